@@ -1,0 +1,2 @@
+# Google Benchmark programs (scripts/bench.sh runs them).
+closecap_add_subfolders()

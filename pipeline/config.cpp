@@ -1,0 +1,483 @@
+#include "pipeline/config.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <set>
+#include <sstream>
+
+namespace closecap {
+
+namespace fs = std::filesystem;
+
+std::string Location::ToString() const {
+  std::ostringstream s;
+  s << file;
+  if (line > 0) s << ":" << line << ":" << column;
+  if (!key_path.empty()) s << ": " << key_path;
+  return s.str();
+}
+
+const ObjectConfig* SessionConfig::FindObject(const std::string& oid) const {
+  for (const auto& o : objects)
+    if (o.id == oid) return &o;
+  return nullptr;
+}
+const TakeConfig* SessionConfig::FindTake(const std::string& tid) const {
+  for (const auto& t : takes)
+    if (t.id == tid) return &t;
+  return nullptr;
+}
+const SessionConfig* DatabaseConfig::FindSession(const std::string& sid) const {
+  for (const auto& s : sessions)
+    if (s.id == sid) return &s;
+  return nullptr;
+}
+
+namespace {
+
+// Reads YAML with a key path, collecting errors that name file:line:col and key.
+class Reader {
+ public:
+  explicit Reader(std::string file) : file_(std::move(file)) {}
+
+  Location Where(const YAML::Node& n, const std::string& path) const {
+    Location l;
+    l.file = file_;
+    l.key_path = path;
+    if (n.IsDefined()) {
+      auto m = n.Mark();
+      if (m.line >= 0) {
+        l.line = m.line + 1;
+        l.column = m.column + 1;
+      }
+    }
+    return l;
+  }
+
+  void Error(const YAML::Node& n, const std::string& path, const std::string& msg) {
+    errors_.push_back(Where(n, path).ToString() + ": " + msg);
+  }
+
+  bool Map(const YAML::Node& n, const std::string& path, const std::set<std::string>& allowed) {
+    if (!n.IsMap()) {
+      Error(n, path, "expected a map");
+      return false;
+    }
+    for (auto it = n.begin(); it != n.end(); ++it) {
+      std::string k = it->first.as<std::string>();
+      if (!allowed.count(k)) {
+        std::string list;
+        for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + a;
+        Error(it->first, Join(path, k), "unknown key '" + k + "' (expected one of: " + list + ")");
+      }
+    }
+    return true;
+  }
+
+  static std::string Join(const std::string& path, const std::string& key) {
+    return path.empty() ? key : path + "." + key;
+  }
+
+  std::string Str(const YAML::Node& parent, const std::string& key, const std::string& path,
+                  bool required, const std::string& def = "") {
+    YAML::Node n = parent[key];
+    if (!n.IsDefined() || n.IsNull()) {
+      if (required) Error(parent, Join(path, key), "missing required key '" + key + "'");
+      return def;
+    }
+    if (!n.IsScalar()) {
+      Error(n, Join(path, key), "expected a string");
+      return def;
+    }
+    return n.Scalar();
+  }
+
+  template <typename T>
+  bool As(const YAML::Node& n, const std::string& path, const char* what, T* out) {
+    if (!n.IsScalar()) {
+      Error(n, path, std::string("expected ") + what);
+      return false;
+    }
+    try {
+      *out = n.as<T>();
+      return true;
+    } catch (const YAML::Exception&) {
+      Error(n, path, std::string("expected ") + what + ", got '" + n.Scalar() + "'");
+      return false;
+    }
+  }
+
+  int Int(const YAML::Node& parent, const std::string& key, const std::string& path, bool required,
+          int def = 0) {
+    YAML::Node n = parent[key];
+    if (!n.IsDefined() || n.IsNull()) {
+      if (required) Error(parent, Join(path, key), "missing required key '" + key + "'");
+      return def;
+    }
+    int v = def;
+    As(n, Join(path, key), "an integer", &v);
+    return v;
+  }
+
+  double Double(const YAML::Node& parent, const std::string& key, const std::string& path,
+                bool required, double def = 0.0) {
+    YAML::Node n = parent[key];
+    if (!n.IsDefined() || n.IsNull()) {
+      if (required) Error(parent, Join(path, key), "missing required key '" + key + "'");
+      return def;
+    }
+    double v = def;
+    As(n, Join(path, key), "a number", &v);
+    return v;
+  }
+
+  template <size_t N>
+  bool Doubles(const YAML::Node& n, const std::string& path, std::array<double, N>* out) {
+    if (!n.IsSequence() || n.size() != N) {
+      Error(n, path, "expected a list of " + std::to_string(N) + " numbers");
+      return false;
+    }
+    bool ok = true;
+    for (size_t i = 0; i < N; ++i) ok &= As(n[i], path + "[" + std::to_string(i) + "]", "a number", &(*out)[i]);
+    return ok;
+  }
+
+  fs::path File(const YAML::Node& parent, const std::string& key, const std::string& path,
+                const fs::path& base, bool must_exist, bool required = false) {
+    std::string s = Str(parent, key, path, required);
+    if (s.empty()) return {};
+    fs::path p = fs::path(s).is_absolute() ? fs::path(s) : base / s;
+    p = p.lexically_normal();
+    if (must_exist && !fs::exists(p)) Error(parent[key], Join(path, key), "file not found: " + p.string());
+    return p;
+  }
+
+  const std::vector<std::string>& errors() const { return errors_; }
+  const std::string& file() const { return file_; }
+
+ private:
+  std::string file_;
+  std::vector<std::string> errors_;
+};
+
+// Stage overrides: a map stage -> map of options. Options are checked against
+// the stages later; here only the shape.
+nlohmann::json ReadOptions(Reader* r, const YAML::Node& n, const std::string& path) {
+  if (!n.IsDefined() || n.IsNull()) return nlohmann::json::object();
+  if (!n.IsMap()) {
+    r->Error(n, path, "expected a map of stage name -> options");
+    return nlohmann::json::object();
+  }
+  for (auto it = n.begin(); it != n.end(); ++it) {
+    if (!it->second.IsMap())
+      r->Error(it->second, Reader::Join(path, it->first.as<std::string>()), "expected a map of options");
+  }
+  return YamlToJson(&n);
+}
+
+bool ValidId(const std::string& s) {
+  if (s.empty()) return false;
+  for (char c : s)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.')) return false;
+  return s != "." && s != "..";
+}
+
+std::map<int, std::string> ReadStationMap(Reader* r, const YAML::Node& n, const std::string& path) {
+  std::map<int, std::string> out;
+  if (!n.IsMap()) {
+    r->Error(n, path, "expected a map of station number -> name");
+    return out;
+  }
+  for (auto it = n.begin(); it != n.end(); ++it) {
+    int st = 0;
+    std::string key = it->first.as<std::string>();
+    if (!r->As(it->first, Reader::Join(path, key), "a station number (1-16)", &st)) continue;
+    if (st < 1 || st > 16) {
+      r->Error(it->first, Reader::Join(path, key), "station must be 1-16");
+      continue;
+    }
+    if (!it->second.IsScalar()) {
+      r->Error(it->second, Reader::Join(path, key), "expected a name");
+      continue;
+    }
+    out[st] = it->second.Scalar();
+  }
+  return out;
+}
+
+void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const fs::path& base,
+                 SessionConfig* s) {
+  if (!r->Map(n, path, {"id", "path", "rig", "marker_set", "skeleton", "field_calibration",
+                        "landmarks", "world_scan", "objects", "takes", "options"}))
+    return;
+  s->where = r->Where(n, path);
+  s->id = r->Str(n, "id", path, true);
+  if (!s->id.empty() && !ValidId(s->id))
+    r->Error(n["id"], path + ".id", "session id may use letters, digits, '_', '-', '.' only");
+  s->path = r->File(n, "path", path, base, true, true);
+  if (!s->path.empty() && fs::exists(s->path) && !fs::is_directory(s->path))
+    r->Error(n["path"], path + ".path", "not a folder: " + s->path.string());
+
+  YAML::Node rig = n["rig"];
+  if (rig.IsDefined() && !rig.IsNull()) {
+    if (rig.IsScalar()) {
+      s->rig_file = r->File(n, "rig", path, base, true);
+      if (!s->rig_file.empty() && fs::exists(s->rig_file)) {
+        try {
+          YAML::Node rf = YAML::LoadFile(s->rig_file.string());
+          Reader rr(s->rig_file.string());
+          if (rr.Map(rf, "", {"name", "stations", "description"}))
+            s->rig = ReadStationMap(&rr, rf["stations"], "stations");
+          for (const auto& e : rr.errors()) r->Error(rig, path + ".rig", e);
+        } catch (const YAML::Exception& e) {
+          r->Error(rig, path + ".rig", std::string("cannot parse ") + s->rig_file.string() + ": " + e.what());
+        }
+      }
+    } else {
+      s->rig = ReadStationMap(r, rig, path + ".rig");
+    }
+  }
+  s->marker_set = r->File(n, "marker_set", path, base, true);
+  s->skeleton = r->File(n, "skeleton", path, base, true);
+
+  if (YAML::Node fc = n["field_calibration"]; fc.IsDefined()) {
+    std::string p = path + ".field_calibration";
+    FieldCalibrationConfig f;
+    if (r->Map(fc, p, {"pole_stations", "pole_spacing_m", "pole_direction", "grid_spacing_m",
+                       "positions", "model"})) {
+      if (YAML::Node ps = fc["pole_stations"]; ps.IsSequence()) {
+        for (size_t i = 0; i < ps.size(); ++i) {
+          int v = 0;
+          if (r->As(ps[i], p + ".pole_stations[" + std::to_string(i) + "]", "a station number", &v))
+            f.pole_stations.push_back(v);
+        }
+      } else {
+        r->Error(fc, p + ".pole_stations", "expected a list of station numbers");
+      }
+      f.pole_spacing_m = r->Double(fc, "pole_spacing_m", p, true);
+      f.grid_spacing_m = r->Double(fc, "grid_spacing_m", p, false);
+      if (fc["pole_direction"].IsDefined()) r->Doubles(fc["pole_direction"], p + ".pole_direction", &f.pole_direction);
+      f.model = r->Str(fc, "model", p, false);
+      YAML::Node pos = fc["positions"];
+      if (!pos.IsSequence()) {
+        r->Error(fc, p + ".positions", "expected a list of pole positions");
+      } else {
+        for (size_t i = 0; i < pos.size(); ++i) {
+          std::string pp = p + ".positions[" + std::to_string(i) + "]";
+          if (!r->Map(pos[i], pp, {"recording", "cell", "base_m"})) continue;
+          FieldCalibrationPosition fp;
+          fp.recording = r->Str(pos[i], "recording", pp, true);
+          std::array<double, 2> cell{0, 0};
+          if (r->Doubles(pos[i]["cell"], pp + ".cell", &cell)) {
+            fp.row = static_cast<int>(cell[0]);
+            fp.col = static_cast<int>(cell[1]);
+          }
+          if (pos[i]["base_m"].IsDefined()) {
+            std::array<double, 3> b{};
+            if (r->Doubles(pos[i]["base_m"], pp + ".base_m", &b)) fp.base_m = b;
+          }
+          f.positions.push_back(fp);
+        }
+      }
+    }
+    s->field_calibration = f;
+  }
+  if (YAML::Node lm = n["landmarks"]; lm.IsDefined()) {
+    std::string p = path + ".landmarks";
+    LandmarkConfig l;
+    if (r->Map(lm, p, {"recording", "stations"})) {
+      l.recording = r->Str(lm, "recording", p, true);
+      l.stations = ReadStationMap(r, lm["stations"], p + ".stations");
+    }
+    s->landmarks = l;
+  }
+  s->world_scan = r->Str(n, "world_scan", path, false);
+
+  if (YAML::Node objs = n["objects"]; objs.IsDefined()) {
+    if (!objs.IsSequence()) r->Error(objs, path + ".objects", "expected a list of objects");
+    for (size_t i = 0; objs.IsSequence() && i < objs.size(); ++i) {
+      std::string p = path + ".objects[" + std::to_string(i) + "]";
+      if (!r->Map(objs[i], p, {"id", "scan", "station", "mesh", "options"})) continue;
+      ObjectConfig o;
+      o.where = r->Where(objs[i], p);
+      o.id = r->Str(objs[i], "id", p, true);
+      if (!o.id.empty() && !ValidId(o.id)) r->Error(objs[i]["id"], p + ".id", "invalid object id");
+      o.scan = r->Str(objs[i], "scan", p, false);
+      o.station = r->Int(objs[i], "station", p, false);
+      o.mesh = r->File(objs[i], "mesh", p, base, true).string();
+      o.options = ReadOptions(r, objs[i]["options"], p + ".options");
+      for (const auto& prev : s->objects)
+        if (prev.id == o.id) r->Error(objs[i]["id"], p + ".id", "duplicate object id '" + o.id + "'");
+      s->objects.push_back(std::move(o));
+    }
+  }
+  if (YAML::Node takes = n["takes"]; takes.IsDefined()) {
+    if (!takes.IsSequence()) r->Error(takes, path + ".takes", "expected a list of takes");
+    for (size_t i = 0; takes.IsSequence() && i < takes.size(); ++i) {
+      std::string p = path + ".takes[" + std::to_string(i) + "]";
+      if (!r->Map(takes[i], p, {"id", "recording", "objects", "manual_pose", "options"})) continue;
+      TakeConfig t;
+      t.where = r->Where(takes[i], p);
+      t.id = r->Str(takes[i], "id", p, true);
+      if (!t.id.empty() && !ValidId(t.id)) r->Error(takes[i]["id"], p + ".id", "invalid take id");
+      t.recording = r->Str(takes[i], "recording", p, false, t.id);
+      if (YAML::Node ob = takes[i]["objects"]; ob.IsDefined()) {
+        if (!ob.IsSequence()) {
+          r->Error(ob, p + ".objects", "expected a list of object ids");
+        } else {
+          for (size_t k = 0; k < ob.size(); ++k) {
+            std::string oid = ob[k].IsScalar() ? ob[k].Scalar() : "";
+            if (!s->FindObject(oid))
+              r->Error(ob[k], p + ".objects[" + std::to_string(k) + "]",
+                       "unknown object '" + oid + "' (not in this session's objects)");
+            t.objects.push_back(oid);
+          }
+        }
+      }
+      if (YAML::Node mp = takes[i]["manual_pose"]; mp.IsDefined()) {
+        if (!mp.IsMap()) {
+          r->Error(mp, p + ".manual_pose", "expected a map object -> 16 numbers (row-major 4x4)");
+        } else {
+          for (auto it = mp.begin(); it != mp.end(); ++it) {
+            std::string oid = it->first.as<std::string>();
+            std::array<double, 16> m{};
+            if (!s->FindObject(oid))
+              r->Error(it->first, p + ".manual_pose." + oid, "unknown object '" + oid + "'");
+            if (r->Doubles(it->second, p + ".manual_pose." + oid, &m)) t.manual_pose[oid] = m;
+          }
+        }
+      }
+      t.options = ReadOptions(r, takes[i]["options"], p + ".options");
+      for (const auto& prev : s->takes)
+        if (prev.id == t.id) r->Error(takes[i]["id"], p + ".id", "duplicate take id '" + t.id + "'");
+      s->takes.push_back(std::move(t));
+    }
+  }
+  s->options = ReadOptions(r, n["options"], path + ".options");
+}
+
+}  // namespace
+
+nlohmann::json YamlToJson(const void* yaml_node) {
+  const YAML::Node& n = *static_cast<const YAML::Node*>(yaml_node);
+  switch (n.Type()) {
+    case YAML::NodeType::Null:
+    case YAML::NodeType::Undefined:
+      return nullptr;
+    case YAML::NodeType::Scalar: {
+      const std::string& s = n.Scalar();
+      if (n.Tag() == "!") return s;  // quoted scalar: a string
+      if (s == "true" || s == "True" || s == "yes") return true;
+      if (s == "false" || s == "False" || s == "no") return false;
+      char* end = nullptr;
+      long long iv = std::strtoll(s.c_str(), &end, 10);
+      if (!s.empty() && *end == '\0') return iv;
+      double dv = std::strtod(s.c_str(), &end);
+      if (!s.empty() && *end == '\0') return dv;
+      return s;
+    }
+    case YAML::NodeType::Sequence: {
+      nlohmann::json a = nlohmann::json::array();
+      for (const auto& e : n) a.push_back(YamlToJson(&e));
+      return a;
+    }
+    case YAML::NodeType::Map: {
+      nlohmann::json o = nlohmann::json::object();
+      for (auto it = n.begin(); it != n.end(); ++it) o[it->first.as<std::string>()] = YamlToJson(&it->second);
+      return o;
+    }
+  }
+  return nullptr;
+}
+
+Status MergeOptions(nlohmann::json* base, const nlohmann::json& overrides, const std::string& where) {
+  if (!overrides.is_object()) return InvalidArgument(where + ": expected a map of options");
+  for (auto it = overrides.begin(); it != overrides.end(); ++it) {
+    std::string key_where = where + "." + it.key();
+    if (!base->contains(it.key())) {
+      std::string list;
+      for (auto b = base->begin(); b != base->end(); ++b) list += (list.empty() ? "" : ", ") + b.key();
+      return InvalidArgument(key_where + ": unknown option '" + it.key() + "' (known: " + list + ")");
+    }
+    nlohmann::json& dst = (*base)[it.key()];
+    const nlohmann::json& src = it.value();
+    if (dst.is_object()) {
+      CLOSECAP_RETURN_IF_ERROR(MergeOptions(&dst, src, key_where));
+    } else if (dst.is_number_float()) {
+      if (!src.is_number()) return InvalidArgument(key_where + ": expected a number, got " + src.dump());
+      dst = src.get<double>();
+    } else if (dst.is_number_integer()) {
+      if (!src.is_number_integer()) return InvalidArgument(key_where + ": expected an integer, got " + src.dump());
+      dst = src;
+    } else if (dst.is_boolean()) {
+      if (!src.is_boolean()) return InvalidArgument(key_where + ": expected true or false, got " + src.dump());
+      dst = src;
+    } else if (dst.is_string()) {
+      if (!src.is_string()) return InvalidArgument(key_where + ": expected a string, got " + src.dump());
+      dst = src;
+    } else if (dst.is_array()) {
+      if (!src.is_array()) return InvalidArgument(key_where + ": expected a list, got " + src.dump());
+      dst = src;
+    } else {
+      dst = src;  // null default: anything goes
+    }
+  }
+  return Status::Ok();
+}
+
+Result<DatabaseConfig> LoadDatabaseConfig(const fs::path& file_in) {
+  std::error_code ec;
+  fs::path file = fs::absolute(file_in, ec).lexically_normal();
+  if (!fs::exists(file)) return NotFound("config file not found: " + file_in.string());
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(file.string());
+  } catch (const YAML::ParserException& e) {
+    return InvalidArgument(file_in.string() + ":" + std::to_string(e.mark.line + 1) + ":" +
+                           std::to_string(e.mark.column + 1) + ": YAML syntax error: " + e.msg);
+  } catch (const YAML::Exception& e) {
+    return InvalidArgument(file_in.string() + ": cannot read: " + e.what());
+  }
+  Reader r(file_in.string());
+  DatabaseConfig db;
+  db.file = file;
+  db.base_dir = file.parent_path();
+  if (r.Map(root, "", {"database", "output", "stage_defaults", "pipeline", "options", "sessions"})) {
+    db.name = r.Str(root, "database", "", true);
+    std::string out = r.Str(root, "output", "", false, "");
+    db.output = out.empty() ? fs::path() : (fs::path(out).is_absolute() ? fs::path(out) : db.base_dir / out).lexically_normal();
+    std::string sd = r.Str(root, "stage_defaults", "", false, "stages");
+    db.stage_defaults_dir = (fs::path(sd).is_absolute() ? fs::path(sd) : db.base_dir / sd).lexically_normal();
+    if (root["stage_defaults"].IsDefined() && !fs::is_directory(db.stage_defaults_dir))
+      r.Error(root["stage_defaults"], "stage_defaults", "folder not found: " + db.stage_defaults_dir.string());
+    if (YAML::Node p = root["pipeline"]; p.IsDefined()) {
+      if (!p.IsSequence()) r.Error(p, "pipeline", "expected a list of stage names");
+      for (size_t i = 0; p.IsSequence() && i < p.size(); ++i) {
+        if (!p[i].IsScalar()) r.Error(p[i], "pipeline[" + std::to_string(i) + "]", "expected a stage name");
+        else db.pipeline.push_back(p[i].Scalar());
+      }
+    }
+    db.options = ReadOptions(&r, root["options"], "options");
+    YAML::Node ss = root["sessions"];
+    if (!ss.IsDefined() || !ss.IsSequence()) {
+      r.Error(ss.IsDefined() ? ss : root, "sessions", "expected a list of sessions");
+    } else {
+      for (size_t i = 0; i < ss.size(); ++i) {
+        SessionConfig s;
+        ReadSession(&r, ss[i], "sessions[" + std::to_string(i) + "]", db.base_dir, &s);
+        for (const auto& prev : db.sessions)
+          if (!s.id.empty() && prev.id == s.id)
+            r.Error(ss[i]["id"], "sessions[" + std::to_string(i) + "].id", "duplicate session id '" + s.id + "'");
+        db.sessions.push_back(std::move(s));
+      }
+    }
+  }
+  if (!r.errors().empty()) {
+    std::string msg;
+    for (const auto& e : r.errors()) msg += (msg.empty() ? "" : "\n") + e;
+    return InvalidArgument(msg);
+  }
+  return db;
+}
+
+}  // namespace closecap

@@ -1,0 +1,2 @@
+# closecap-record and closecap-liberty-sim live here.
+closecap_add_subfolders()

@@ -1,0 +1,97 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "pipeline/config.h"
+
+namespace closecap {
+namespace {
+
+namespace fs = std::filesystem;
+
+class ConfigTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("cc_cfg_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_ / "s01");
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path Write(const std::string& text) {
+    fs::path p = dir_ / "db.yaml";
+    std::ofstream(p) << text;
+    return p;
+  }
+  fs::path dir_;
+};
+
+TEST_F(ConfigTest, LoadsSessionsTakesAndOptions) {
+  auto r = LoadDatabaseConfig(Write(R"(database: demo
+sessions:
+  - id: s01
+    path: s01
+    rig: {1: right_thumb_tip, 13: bottle}
+    objects:
+      - {id: bottle, scan: scan_bottle, station: 13}
+    takes:
+      - id: t01
+        objects: [bottle]
+        options: {template_alignment: {icp_max_distance_m: 0.02}}
+)"));
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  ASSERT_EQ(r->sessions.size(), 1u);
+  const auto& s = r->sessions[0];
+  EXPECT_EQ(s.rig.at(13), "bottle");
+  ASSERT_EQ(s.takes.size(), 1u);
+  EXPECT_EQ(s.takes[0].recording, "t01");  // defaults to the take id
+  EXPECT_DOUBLE_EQ(s.takes[0].options["template_alignment"]["icp_max_distance_m"].get<double>(), 0.02);
+  EXPECT_EQ(s.path, (dir_ / "s01").lexically_normal());
+}
+
+TEST_F(ConfigTest, UnknownKeyNamesFileLineAndKeyPath) {
+  auto r = LoadDatabaseConfig(Write("database: demo\nsessions:\n  - id: s01\n    path: s01\n    takes:\n      - id: t01\n        objcts: [x]\n"));
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("db.yaml:7:"), std::string::npos) << m;
+  EXPECT_NE(m.find("sessions[0].takes[0].objcts"), std::string::npos) << m;
+  EXPECT_NE(m.find("unknown key"), std::string::npos) << m;
+}
+
+TEST_F(ConfigTest, WrongTypeAndMissingFolderAreErrors) {
+  auto r = LoadDatabaseConfig(Write(
+      "database: demo\nsessions:\n  - id: s01\n    path: nope\n    objects:\n      - {id: cup, station: abc}\n"));
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("sessions[0].path: file not found"), std::string::npos) << m;
+  EXPECT_NE(m.find("sessions[0].objects[0].station: expected an integer, got 'abc'"), std::string::npos) << m;
+}
+
+TEST_F(ConfigTest, TakeNamingUnknownObjectIsAnError) {
+  auto r = LoadDatabaseConfig(Write(
+      "database: demo\nsessions:\n  - id: s01\n    path: s01\n    takes:\n      - {id: t01, objects: [ghost]}\n"));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("unknown object 'ghost'"), std::string::npos);
+}
+
+TEST_F(ConfigTest, YamlSyntaxErrorHasLine) {
+  auto r = LoadDatabaseConfig(Write("database: demo\nsessions: [\n"));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("YAML syntax error"), std::string::npos);
+}
+
+TEST(MergeOptions, TypesFollowDefaults) {
+  nlohmann::json base = {{"voxel_m", 0.005}, {"iterations", 50}, {"method", "icp"}, {"nested", {{"a", true}}}};
+  ASSERT_TRUE(MergeOptions(&base, {{"voxel_m", 1}, {"nested", {{"a", false}}}}, "x").ok());
+  EXPECT_TRUE(base["voxel_m"].is_number_float());  // 1 -> 1.0: canonical for hashing
+  EXPECT_EQ(base["nested"]["a"], false);
+  Status st = MergeOptions(&base, {{"iteratons", 3}}, "stages.fc");
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("stages.fc.iteratons: unknown option"), std::string::npos) << st.message();
+  st = MergeOptions(&base, {{"iterations", 2.5}}, "stages.fc");
+  EXPECT_NE(st.message().find("expected an integer"), std::string::npos) << st.message();
+}
+
+}  // namespace
+}  // namespace closecap
