@@ -8,6 +8,9 @@ add_library(closecap_core STATIC
   config.cpp
   stage.cpp
   cli.cpp
+  engine_dag.cpp
+  engine_run.cpp
+  engine_tools.cpp
 )
 target_include_directories(closecap_core PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(closecap_core PUBLIC CLOSECAP_VERSION="${CLOSECAP_GIT_DESCRIBE}")

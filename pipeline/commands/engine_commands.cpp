@@ -1,0 +1,269 @@
+// The engine's commands: check, plan, run, status, clean, reproduce.
+// Exit status: 0 ok, 1 a node failed (or reproduction differs), 2 bad config
+// or arguments, 130 interrupted.
+#include <unistd.h>
+
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include "pipeline/cli.h"
+#include "pipeline/engine.h"
+#include "pipeline/log.h"
+
+namespace closecap {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Loaded {
+  DatabaseConfig config;
+  Dag dag;
+};
+
+// Loads the config and builds the DAG, or exits 2 with the errors.
+std::unique_ptr<Loaded> LoadOrExit(const std::string& file) {
+  auto cfg = LoadDatabaseConfig(file);
+  if (!cfg.ok()) {
+    std::fprintf(stderr, "config error:\n%s\n", cfg.status().message().c_str());
+    ExitWith(2);
+  }
+  auto l = std::make_unique<Loaded>();
+  l->config = std::move(cfg).value();
+  auto dag = BuildDag(l->config, StageRegistry::Global());
+  if (!dag.ok()) {
+    std::fprintf(stderr, "config error:\n%s\n", dag.status().message().c_str());
+    ExitWith(2);
+  }
+  l->dag = std::move(dag).value();
+  l->dag.config = &l->config;
+  return l;
+}
+
+fs::path OutputOf(const Loaded& l, const std::string& flag) {
+  return flag.empty() ? DefaultOutput(l.config) : fs::absolute(flag).lexically_normal();
+}
+
+void AddCheck(CLI::App& app) {
+  auto* cmd = app.add_subcommand("check", "Validate a database config without running anything");
+  auto file = std::make_shared<std::string>();
+  cmd->add_option("config", *file, "database YAML")->required();
+  cmd->callback([file] {
+    auto l = LoadOrExit(*file);
+    int takes = 0, objects = 0;
+    for (const auto& s : l->config.sessions) takes += s.takes.size(), objects += s.objects.size();
+    int problems = 0;
+    for (const auto& n : l->dag.nodes) {
+      if (!n.raw_inputs_error.empty()) {
+        std::fprintf(stderr, "%s: %s\n", n.id.c_str(), n.raw_inputs_error.c_str());
+        ++problems;
+        continue;
+      }
+      for (const auto& rel : n.raw_inputs) {
+        fs::path p = n.scope.session.empty() ? l->config.base_dir / rel
+                                              : l->config.FindSession(n.scope.session)->path / rel;
+        if (!fs::exists(p)) {
+          std::fprintf(stderr, "%s: missing raw file %s\n", n.id.c_str(), p.string().c_str());
+          ++problems;
+        }
+      }
+    }
+    std::printf("%s: %zu sessions, %d objects, %d takes, %zu nodes; %s\n", file->c_str(), l->config.sessions.size(),
+                objects, takes, l->dag.nodes.size(), problems ? "PROBLEMS FOUND" : "OK");
+    if (problems) ExitWith(2);
+  });
+}
+
+void AddPlan(CLI::App& app) {
+  auto* cmd = app.add_subcommand("plan", "Show the nodes, their edges and which are cached or stale, and why");
+  auto file = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto edges = std::make_shared<bool>(false);
+  auto json = std::make_shared<bool>(false);
+  cmd->add_option("config", *file, "database YAML")->required();
+  cmd->add_option("--output,-o", *out, "output folder (default: from the config)");
+  cmd->add_flag("--edges", *edges, "list each node's inputs");
+  cmd->add_flag("--json", *json, "machine-readable output on stdout");
+  cmd->callback([=] {
+    auto l = LoadOrExit(*file);
+    fs::path output = OutputOf(*l, *out);
+    auto states = PlanDag(l->dag, output);
+    if (!states.ok()) {
+      std::fprintf(stderr, "%s\n", states.status().message().c_str());
+      ExitWith(1);
+    }
+    int cached = 0, stale = 0, blocked = 0;
+    nlohmann::json j = nlohmann::json::array();
+    std::string text;
+    for (int i : l->dag.topo_order) {
+      const Node& n = l->dag.nodes[i];
+      const NodeState& s = (*states)[i];
+      const char* kind = s.kind == NodeState::kCached ? "cached" : s.kind == NodeState::kStale ? "stale" : "pending";
+      cached += s.kind == NodeState::kCached;
+      stale += s.kind == NodeState::kStale;
+      blocked += s.kind == NodeState::kBlocked;
+      if (*json) {
+        nlohmann::json deps = nlohmann::json::array();
+        for (int d : n.deps) deps.push_back(l->dag.nodes[d].id);
+        j.push_back({{"node", n.id}, {"state", kind}, {"reason", s.reason}, {"key", s.key}, {"deps", deps}});
+        continue;
+      }
+      text += std::string(kind) + "  " + n.id;
+      if (!s.reason.empty()) text += "  (" + s.reason + ")";
+      text += "\n";
+      if (*edges)
+        for (int d : n.deps) text += "    <- " + l->dag.nodes[d].id + "\n";
+    }
+    if (*json) {
+      std::cout << j.dump(2) << "\n";
+    } else {
+      std::fwrite(text.data(), 1, text.size(), stdout);
+      std::printf("plan: %zu nodes: %d cached, %d stale, %d pending on stale inputs; output %s\n",
+                  l->dag.nodes.size(), cached, stale, blocked, output.string().c_str());
+    }
+  });
+}
+
+void AddRun(CLI::App& app) {
+  auto* cmd = app.add_subcommand("run", "Process a database: run every stale node, in parallel");
+  auto file = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto opt = std::make_shared<RunOptions>();
+  auto log_json = std::make_shared<std::string>();
+  auto no_bar = std::make_shared<bool>(false);
+  cmd->add_option("config", *file, "database YAML")->required();
+  cmd->add_option("--output,-o", *out, "output folder (default: from the config)");
+  cmd->add_option("--jobs,-j", opt->jobs, "threads for the whole run (default: all cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--only", opt->only, "run only nodes matching this glob (and what they need); repeatable");
+  cmd->add_option("--force", opt->force, "rerun nodes matching this glob even when cached; repeatable");
+  cmd->add_option("--log-json", *log_json, "write node events as JSON lines to this file");
+  cmd->add_flag("--no-progress", *no_bar, "one log line per node event even on a terminal");
+  cmd->add_flag("--quiet,-q", opt->quiet, "only failures and the summary");
+  cmd->callback([=] {
+    auto l = LoadOrExit(*file);
+    RunOptions ro = *opt;
+    ro.output = OutputOf(*l, *out);
+    if (!log_json->empty()) ro.log_json = fs::absolute(*log_json);
+    if (*no_bar) ro.progress = 0;
+    auto sum = RunDag(l->dag, ro);
+    if (!sum.ok()) {
+      std::fprintf(stderr, "error: %s\n", sum.status().message().c_str());
+      ExitWith(2);
+    }
+    if (!sum->failures.empty()) {
+      std::fprintf(stderr, "failed nodes:\n");
+      for (const auto& f : sum->failures) std::fprintf(stderr, "  %s\n", f.c_str());
+    }
+    std::printf("summary: executed %d, cached %d, failed %d, skipped %d\n", sum->executed, sum->cached, sum->failed,
+                sum->skipped);
+    std::printf("outputs: %s\nlogs: %s\n", (ro.output / "database").string().c_str(), sum->log_file.string().c_str());
+    std::fflush(stdout);
+    if (sum->interrupted) ExitWith(130);
+    if (sum->failed > 0) ExitWith(1);
+  });
+}
+
+void AddStatus(CLI::App& app) {
+  auto* cmd = app.add_subcommand("status", "Per stage: how many nodes are up to date, stale, or failed last run");
+  auto file = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  cmd->add_option("config", *file, "database YAML")->required();
+  cmd->add_option("--output,-o", *out, "output folder (default: from the config)");
+  cmd->callback([=] {
+    auto l = LoadOrExit(*file);
+    fs::path output = OutputOf(*l, *out);
+    auto states = PlanDag(l->dag, output);
+    if (!states.ok()) {
+      std::fprintf(stderr, "%s\n", states.status().message().c_str());
+      ExitWith(1);
+    }
+    nlohmann::json last;
+    try {
+      std::ifstream in(output / "logs" / "last_run.json");
+      if (in) in >> last;
+    } catch (const std::exception&) {
+    }
+    std::map<std::string, std::array<int, 3>> per_stage;
+    std::vector<std::string> order;
+    for (const Node& n : l->dag.nodes) {
+      auto& c = per_stage[n.stage->Name()];
+      if (c[0] + c[1] + c[2] == 0 && std::find(order.begin(), order.end(), n.stage->Name()) == order.end())
+        order.push_back(n.stage->Name());
+      const NodeState& s = (*states)[n.index];
+      if (s.kind == NodeState::kCached) ++c[0];
+      else ++c[1];
+      if (last.contains("failures") && last["failures"].contains(n.id)) ++c[2];
+    }
+    std::printf("%-28s %8s %8s %8s\n", "stage", "done", "to do", "failed");
+    for (const auto& st : order) {
+      const auto& c = per_stage[st];
+      std::printf("%-28s %8d %8d %8d\n", st.c_str(), c[0], c[1], c[2]);
+    }
+    if (last.contains("finished"))
+      std::printf("last run finished %s: executed %d, cached %d, failed %d, skipped %d%s\n",
+                  last["finished"].get<std::string>().c_str(), last.value("executed", 0), last.value("cached", 0),
+                  last.value("failed", 0), last.value("skipped", 0), last.value("interrupted", false) ? " (interrupted)" : "");
+    if (last.contains("failures"))
+      for (auto it = last["failures"].begin(); it != last["failures"].end(); ++it)
+        std::printf("  failed %s: %s\n", it.key().c_str(), it.value().get<std::string>().c_str());
+  });
+}
+
+void AddClean(CLI::App& app) {
+  auto* cmd = app.add_subcommand("clean", "Drop cache entries the database tree no longer refers to");
+  auto file = std::make_shared<std::string>();
+  auto out = std::make_shared<std::string>();
+  auto dry = std::make_shared<bool>(false);
+  cmd->add_option("config", *file, "database YAML")->required();
+  cmd->add_option("--output,-o", *out, "output folder (default: from the config)");
+  cmd->add_flag("--dry-run,-n", *dry, "only report what would be removed");
+  cmd->callback([=] {
+    auto l = LoadOrExit(*file);
+    auto s = CleanCache(l->dag, OutputOf(*l, *out), *dry);
+    if (!s.ok()) {
+      std::fprintf(stderr, "%s\n", s.status().message().c_str());
+      ExitWith(1);
+    }
+    std::printf("clean: %s %d entries (%.1f MB), kept %d\n", *dry ? "would remove" : "removed", s->removed,
+                s->bytes_freed / 1e6, s->kept);
+  });
+}
+
+void AddReproduce(CLI::App& app) {
+  auto* cmd = app.add_subcommand("reproduce", "Re-run one node from its manifest and verify every output's SHA-256");
+  auto file = std::make_shared<std::string>();
+  auto scratch = std::make_shared<std::string>();
+  cmd->add_option("manifest", *file, "a node's manifest.json (cache/<key>/manifest.json)")->required();
+  cmd->add_option("--scratch", *scratch, "folder for the re-run (default: a temporary folder)");
+  cmd->callback([=] {
+    fs::path dir = scratch->empty() ? fs::temp_directory_path() / ("closecap-reproduce-" + std::to_string(::getpid()))
+                                    : fs::path(*scratch);
+    auto r = Reproduce(*file, StageRegistry::Global(), dir);
+    if (!r.ok()) {
+      std::fprintf(stderr, "reproduce: %s\n", r.status().message().c_str());
+      ExitWith(2);
+    }
+    if (scratch->empty()) fs::remove_all(dir);
+    if (r->identical) {
+      std::printf("reproduced: all %d outputs identical (SHA-256)\n", r->outputs);
+      return;
+    }
+    std::printf("NOT reproduced: %zu of %d outputs differ:\n", r->differing.size(), r->outputs);
+    for (const auto& d : r->differing) std::printf("  %s\n", d.c_str());
+    ExitWith(1);
+  });
+}
+
+void AddEngineCommands(CLI::App& app) {
+  AddCheck(app);
+  AddPlan(app);
+  AddRun(app);
+  AddStatus(app);
+  AddClean(app);
+  AddReproduce(app);
+}
+
+}  // namespace
+}  // namespace closecap
+
+CLOSECAP_REGISTER_COMMAND(closecap::AddEngineCommands);

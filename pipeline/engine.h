@@ -1,0 +1,112 @@
+// The pipeline engine: builds the DAG of nodes (a stage applied to a scope)
+// from a database config, and runs it in parallel with a content-addressed
+// cache.
+//
+// Cache layout under the output folder:
+//   cache/<key>/            one node's outputs + manifest.json (complete or absent:
+//                           written in cache/.tmp/ and renamed into place)
+//   database/<session>/...  the tree users browse: one symlink per node into cache/
+//   logs/                   run logs and the last run's summary
+//   state/                  raw-file hash cache (path, size, mtime -> sha256)
+// A node's key hashes its stage name and version, its scope and the config data
+// it reads, its effective options (canonical JSON) and the SHA-256 of every
+// input file. Inputs produced by other nodes enter by their content hash, so a
+// rerun that reproduces the same bytes does not invalidate anything downstream.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "pipeline/config.h"
+#include "pipeline/stage.h"
+#include "pipeline/status.h"
+
+namespace closecap {
+
+struct Node {
+  int index = 0;
+  const Stage* stage = nullptr;
+  ScopeRef scope;
+  std::string id;  // "<stage>@<scope id>"
+  struct StageInput {
+    std::string name;      // "<producer stage>/<artifact>"
+    int producer = -1;
+    std::string artifact;
+  };
+  std::vector<StageInput> stage_inputs;  // declaration order, expanded per producer
+  std::vector<std::string> raw_inputs;   // relative to the session folder
+  std::string raw_inputs_error;          // set when RawInputs() failed: the node fails
+  nlohmann::json options;                // effective options
+  nlohmann::json config_inputs;          // the scope's config section (part of the key)
+  std::vector<int> deps;                 // unique producer nodes, sorted
+  std::vector<int> dependents;
+  std::filesystem::path db_rel;          // path under database/ for this node
+};
+
+struct Dag {
+  const DatabaseConfig* config = nullptr;
+  std::vector<Node> nodes;
+  std::vector<int> topo_order;
+  std::map<std::string, int> by_id;
+  // Context for a node (without inputs/output_dir/seed).
+  StageContext Context(const Node& n) const;
+};
+
+// Builds and validates the DAG. Unknown stages, unknown or mistyped options,
+// inputs from stages not in the pipeline, unknown artifacts and cycles are
+// errors naming the config file and key.
+Result<Dag> BuildDag(const DatabaseConfig& config, const StageRegistry& registry);
+
+struct RunOptions {
+  std::filesystem::path output;        // output folder (required)
+  int jobs = 0;                        // threads for the whole run; 0 = all cores
+  std::vector<std::string> only;       // run only nodes matching (and what they need)
+  std::vector<std::string> force;      // rerun matching nodes even when cached
+  std::filesystem::path log_json;      // JSON-lines event log, optional
+  int progress = -1;                   // -1 auto (terminal), 0 log lines, 1 progress bar
+  bool quiet = false;                  // no per-node log lines
+};
+
+struct RunSummary {
+  int executed = 0, cached = 0, failed = 0, skipped = 0;
+  bool interrupted = false;
+  std::vector<std::string> failures;         // "node: message"
+  std::filesystem::path log_file;
+};
+
+// Runs the DAG. Returns an error only when the run could not start (lock held,
+// output folder unusable); node failures are counted in the summary.
+Result<RunSummary> RunDag(const Dag& dag, const RunOptions& options);
+
+// Node state for plan/status.
+struct NodeState {
+  enum Kind { kCached, kStale, kBlocked } kind = kStale;
+  std::string key;     // when computable
+  std::string reason;  // why stale
+};
+Result<std::vector<NodeState>> PlanDag(const Dag& dag, const std::filesystem::path& output);
+
+// Removes cache entries not linked from the database tree of the current DAG.
+struct CleanSummary { int removed = 0, kept = 0; uint64_t bytes_freed = 0; };
+Result<CleanSummary> CleanCache(const Dag& dag, const std::filesystem::path& output, bool dry_run);
+
+// Re-runs the node of a manifest into `scratch` and compares every output.
+struct ReproduceResult { bool identical = false; std::vector<std::string> differing; int outputs = 0; };
+Result<ReproduceResult> Reproduce(const std::filesystem::path& manifest, const StageRegistry& registry,
+                                  const std::filesystem::path& scratch);
+
+// fnmatch-style glob on node ids ("*" matches across '/').
+bool GlobMatch(const std::string& pattern, const std::string& text);
+
+// Canonical JSON text for hashing (sorted keys, no whitespace).
+std::string CanonicalJson(const nlohmann::json& j);
+
+// The output folder for a config: --output, else the config's `output`, else
+// "<config dir>/out/<database>".
+std::filesystem::path DefaultOutput(const DatabaseConfig& config);
+
+}  // namespace closecap

@@ -1,0 +1,439 @@
+// Engine tests with the small stages of test_stages.cpp: DAG construction and
+// errors, execution order, cache hits and misses for each kind of change,
+// failure isolation, resume after kill -9 of a real child run, --jobs 1 vs 2
+// byte equality, reproduce, and config errors naming the key.
+#include <gtest/gtest.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include "pipeline/engine.h"
+#include "pipeline/fs.h"
+#include "pipeline/hash.h"
+
+namespace closecap {
+namespace {
+
+namespace fs = std::filesystem;
+
+class EngineTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    root_ = fs::temp_directory_path() /
+            ("cc_engine_" + std::to_string(::getpid()) + "_" +
+             ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(root_);
+    for (const char* s : {"s01", "s02"}) {
+      fs::create_directories(root_ / s / "takes");
+      fs::create_directories(root_ / s / "objects");
+      for (int t = 1; t <= 3; ++t) WriteRaw(s, "takes/t0" + std::to_string(t) + ".txt", std::string(s) + " take " + std::to_string(t));
+      WriteRaw(s, "objects/cup.txt", "a cup");
+      WriteRaw(s, "objects/pen.txt", "a pen");
+    }
+  }
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(root_);
+  }
+  void WriteRaw(const std::string& s, const std::string& rel, const std::string& text) {
+    std::ofstream(root_ / s / rel) << text;
+  }
+  fs::path WriteConfig(const std::string& pipeline, const std::string& extra_take_opts = "",
+                       const std::string& name = "db.yaml", int sleep_ms = 0) {
+    std::string y = "database: test\noutput: out\npipeline: " + pipeline + "\n";
+    if (sleep_ms) y += "options: {t_ingest: {sleep_ms: " + std::to_string(sleep_ms) + "}}\n";
+    y += "sessions:\n";
+    for (const char* s : {"s01", "s02"}) {
+      y += std::string("  - id: ") + s + "\n    path: " + s + "\n";
+      y += "    objects:\n      - {id: cup, scan: cup, station: 13}\n      - {id: pen, scan: pen, station: 14}\n";
+      y += "    takes:\n";
+      // The extra options go to take t01 of session s01 only.
+      y += "      - {id: t01, objects: [cup]" + (std::string(s) == "s01" ? extra_take_opts : "") + "}\n";
+      y += "      - {id: t02, objects: [cup, pen]}\n";
+      y += "      - {id: t03}\n";
+    }
+    fs::path p = root_ / name;
+    std::ofstream(p) << y;
+    return p;
+  }
+  static constexpr const char* kAll = "[t_ingest, t_object, t_take_obj, t_session_sum, t_db_index]";
+
+  struct Loaded {
+    DatabaseConfig cfg;
+    Dag dag;
+  };
+  std::unique_ptr<Loaded> Load(const fs::path& cfg) {
+    auto c = LoadDatabaseConfig(cfg);
+    EXPECT_TRUE(c.ok()) << c.status().message();
+    auto l = std::make_unique<Loaded>();
+    l->cfg = std::move(c).value();
+    auto d = BuildDag(l->cfg, StageRegistry::Global());
+    EXPECT_TRUE(d.ok()) << d.status().message();
+    if (d.ok()) l->dag = std::move(d).value();
+    l->dag.config = &l->cfg;
+    return l;
+  }
+  RunSummary Run(const fs::path& cfg, int jobs = 2, fs::path out = {}, std::vector<std::string> force = {}) {
+    auto l = Load(cfg);
+    RunOptions o;
+    o.output = out.empty() ? root_ / "out" : out;
+    o.jobs = jobs;
+    o.progress = 0;
+    o.quiet = true;
+    o.force = force;
+    o.log_json = root_ / "events.jsonl";
+    auto r = RunDag(l->dag, o);
+    EXPECT_TRUE(r.ok()) << r.status().message();
+    return r.ok() ? *r : RunSummary{};
+  }
+  // Runs a command, returns exit status and captured stdout+stderr.
+  static std::pair<int, std::string> Sh(const std::string& cmd) {
+    std::string out;
+    FILE* p = ::popen((cmd + " 2>&1").c_str(), "r");
+    char buf[4096];
+    size_t n;
+    while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+    int st = ::pclose(p);
+    return {WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st), out};
+  }
+  static std::string Bin() { return std::string(CLOSECAP_BIN_DIR) + "/closecap-teststages"; }
+
+  fs::path root_;
+};
+
+TEST_F(EngineTest, BuildsNodesAndEdgesForEveryScope) {
+  auto l = Load(WriteConfig(kAll));
+  const Dag& d = l->dag;
+  // 6 ingest + 4 objects + 4 take_obj (takes with objects) + 2 sessions + 1 database.
+  ASSERT_EQ(d.nodes.size(), 17u);
+  const Node& n = d.nodes[d.by_id.at("t_take_obj@s01/t02")];
+  std::vector<std::string> deps;
+  for (int i : n.deps) deps.push_back(d.nodes[i].id);
+  std::sort(deps.begin(), deps.end());
+  EXPECT_EQ(deps, (std::vector<std::string>{"t_ingest@s01/t02", "t_object@s01/obj:cup", "t_object@s01/obj:pen"}));
+  EXPECT_EQ(d.nodes[d.by_id.at("t_session_sum@s02")].deps.size(), 3u);
+  EXPECT_EQ(d.nodes[d.by_id.at("t_db_index@database")].deps.size(), 2u);
+  EXPECT_EQ(d.by_id.count("t_take_obj@s01/t03"), 0u);  // AppliesTo: no objects
+  // Topological order puts producers first.
+  std::vector<int> pos(d.nodes.size());
+  for (size_t i = 0; i < d.topo_order.size(); ++i) pos[d.topo_order[i]] = static_cast<int>(i);
+  for (const Node& x : d.nodes)
+    for (int dep : x.deps) EXPECT_LT(pos[dep], pos[x.index]) << x.id;
+}
+
+TEST_F(EngineTest, DagErrorsAreConfigErrors) {
+  auto cfg = LoadDatabaseConfig(WriteConfig("[t_session_sum]"));
+  ASSERT_TRUE(cfg.ok());
+  auto d = BuildDag(*cfg, StageRegistry::Global());
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("reads t_ingest/data.txt but stage 't_ingest' is not in the pipeline"),
+            std::string::npos) << d.status().message();
+
+  cfg = LoadDatabaseConfig(WriteConfig("[t_cycle_a, t_cycle_b]"));
+  d = BuildDag(*cfg, StageRegistry::Global());
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("cycle between stages: t_cycle_a, t_cycle_b"), std::string::npos)
+      << d.status().message();
+
+  cfg = LoadDatabaseConfig(WriteConfig("[t_ingest, t_nonsense]"));
+  d = BuildDag(*cfg, StageRegistry::Global());
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("pipeline[1]: unknown stage 't_nonsense'"), std::string::npos);
+}
+
+TEST_F(EngineTest, OptionErrorsNameFileLineAndKeyPath) {
+  auto cfg = LoadDatabaseConfig(WriteConfig(kAll, ", options: {t_ingest: {sufix: x}}"));
+  ASSERT_TRUE(cfg.ok());
+  auto d = BuildDag(*cfg, StageRegistry::Global());
+  ASSERT_FALSE(d.ok());
+  const std::string& m = d.status().message();
+  EXPECT_NE(m.find("db.yaml:11:9:"), std::string::npos) << m;
+  EXPECT_NE(m.find("sessions[0].takes[0].options.t_ingest.sufix: unknown option 'sufix'"), std::string::npos) << m;
+
+  cfg = LoadDatabaseConfig(WriteConfig(kAll, ", options: {t_ingest: {sleep_ms: soon}}"));
+  d = BuildDag(*cfg, StageRegistry::Global());
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("sleep_ms: expected an integer"), std::string::npos) << d.status().message();
+
+  cfg = LoadDatabaseConfig(WriteConfig(kAll, ", options: {t_ingest: {sleep_ms: -5}}"));
+  d = BuildDag(*cfg, StageRegistry::Global());
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("sleep_ms must be >= 0"), std::string::npos) << d.status().message();
+
+  // Defaults files are checked too.
+  fs::create_directories(root_ / "stages");
+  std::ofstream(root_ / "stages" / "t_ingest.yaml") << "suffix: 3\n";
+  cfg = LoadDatabaseConfig(WriteConfig(kAll));
+  d = BuildDag(*cfg, StageRegistry::Global());
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("t_ingest.yaml: t_ingest.suffix: expected a string"), std::string::npos)
+      << d.status().message();
+}
+
+TEST_F(EngineTest, ExecutesInDependencyOrderAndCachesEverything) {
+  fs::path cfg = WriteConfig(kAll);
+  RunSummary a = Run(cfg);
+  EXPECT_EQ(a.executed, 17);
+  EXPECT_EQ(a.cached + a.failed + a.skipped, 0);
+  // Every node's executed event comes after its producers'.
+  auto l = Load(cfg);
+  std::map<std::string, int> when;
+  std::ifstream ev(root_ / "events.jsonl");
+  std::string line;
+  int k = 0;
+  while (std::getline(ev, line)) {
+    auto j = nlohmann::json::parse(line);
+    if (j["event"] == "executed") when[j["node"]] = k++;
+  }
+  ASSERT_EQ(when.size(), 17u);
+  for (const Node& n : l->dag.nodes)
+    for (int d : n.deps) EXPECT_LT(when[l->dag.nodes[d].id], when[n.id]) << n.id;
+  // The database tree refers into the cache.
+  fs::path link = root_ / "out" / "database" / "s01" / "takes" / "t01" / "t_ingest";
+  ASSERT_TRUE(fs::is_symlink(link));
+  EXPECT_EQ(*ReadFile(link / "data.txt"), "S01 TAKE 1");
+  EXPECT_TRUE(fs::exists(link / "manifest.json"));
+  EXPECT_TRUE(fs::exists(root_ / "out" / "database" / "_database" / "t_db_index" / "index.txt"));
+  EXPECT_TRUE(fs::exists(root_ / "out" / "database" / "s02" / "objects" / "pen" / "t_object" / "shape.txt"));
+
+  RunSummary b = Run(cfg);
+  EXPECT_EQ(b.executed, 0);
+  EXPECT_EQ(b.cached, 17);
+}
+
+TEST_F(EngineTest, OneOptionOfOneTakeRerunsOnlyItsDependents) {
+  Run(WriteConfig(kAll));
+  RunSummary b = Run(WriteConfig(kAll, ", options: {t_ingest: {suffix: '!'}}"));
+  // t_ingest@s01/t01, t_take_obj@s01/t01, t_session_sum@s01, t_db_index.
+  EXPECT_EQ(b.executed, 4);
+  EXPECT_EQ(b.cached, 13);
+  // An option change that leaves the output bytes unchanged stops at that node:
+  // downstream keys depend on content, not on upstream options.
+  RunSummary c = Run(WriteConfig(kAll, ", options: {t_ingest: {suffix: '!', sleep_ms: 1}}"));
+  EXPECT_EQ(c.executed, 1);
+  EXPECT_EQ(c.cached, 16);
+}
+
+TEST_F(EngineTest, ChangedRawFileRerunsWhatReadsIt) {
+  fs::path cfg = WriteConfig(kAll);
+  Run(cfg);
+  // Same size, new content: the stat cache must not hide it (mtime changes).
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  WriteRaw("s02", "objects/pen.txt", "a PEN");
+  RunSummary b = Run(cfg);
+  // t_object@s02/obj:pen and t_take_obj@s02/t02 only (no session stage reads objects).
+  EXPECT_EQ(b.executed, 2);
+  EXPECT_EQ(b.cached, 15);
+
+  auto l = Load(cfg);
+  WriteRaw("s02", "takes/t03.txt", "changed");
+  auto states = PlanDag(l->dag, root_ / "out");
+  ASSERT_TRUE(states.ok());
+  const NodeState& s = (*states)[l->dag.by_id.at("t_ingest@s02/t03")];
+  EXPECT_EQ(s.kind, NodeState::kStale);
+  EXPECT_NE(s.reason.find("raw file changed: takes/t03.txt"), std::string::npos) << s.reason;
+  EXPECT_EQ((*states)[l->dag.by_id.at("t_session_sum@s02")].kind, NodeState::kBlocked);
+  EXPECT_EQ((*states)[l->dag.by_id.at("t_session_sum@s01")].kind, NodeState::kCached);
+}
+
+TEST_F(EngineTest, PlanExplainsOptionChanges) {
+  Run(WriteConfig(kAll));
+  auto l = Load(WriteConfig(kAll, ", options: {t_ingest: {suffix: '?'}}"));
+  auto states = PlanDag(l->dag, root_ / "out");
+  ASSERT_TRUE(states.ok());
+  const NodeState& s = (*states)[l->dag.by_id.at("t_ingest@s01/t01")];
+  EXPECT_EQ(s.kind, NodeState::kStale);
+  EXPECT_NE(s.reason.find("options changed: /suffix"), std::string::npos) << s.reason;
+  int cached = 0;
+  for (const auto& x : *states) cached += x.kind == NodeState::kCached;
+  EXPECT_EQ(cached, 13);
+}
+
+TEST_F(EngineTest, FailingTakeDoesNotStopIndependentWork) {
+  WriteRaw("s01", "takes/t02.txt", "CORRUPT bytes");
+  RunSummary a = Run(WriteConfig(kAll));
+  EXPECT_EQ(a.failed, 1);
+  // t_take_obj@s01/t02, t_session_sum@s01 and t_db_index are skipped.
+  EXPECT_EQ(a.skipped, 3);
+  EXPECT_EQ(a.executed, 13);
+  ASSERT_EQ(a.failures.size(), 1u);
+  const std::string& f = a.failures[0];
+  EXPECT_NE(f.find("t_ingest@s01/t02"), std::string::npos) << f;
+  EXPECT_NE(f.find("session s01, take t02"), std::string::npos) << f;
+  EXPECT_NE(f.find("s01/takes/t02.txt: corrupt recording"), std::string::npos) << f;
+  // Nothing of the failed node reached the cache or the database tree.
+  EXPECT_FALSE(fs::exists(root_ / "out" / "database" / "s01" / "takes" / "t02" / "t_ingest"));
+  // A missing raw file fails only its node, naming the file.
+  fs::remove(root_ / "s02" / "takes" / "t03.txt");
+  RunSummary b = Run(WriteConfig(kAll));
+  EXPECT_EQ(b.failed, 2);
+  bool named = false;
+  for (const auto& x : b.failures) named |= x.find("missing raw file") != std::string::npos && x.find("s02/takes/t03.txt") != std::string::npos;
+  EXPECT_TRUE(named);
+}
+
+std::map<std::string, std::string> TreeHashes(const fs::path& out) {
+  std::map<std::string, std::string> h;
+  for (auto it = fs::recursive_directory_iterator(out / "cache"); it != fs::recursive_directory_iterator(); ++it)
+    if (it->is_regular_file() && it->path().filename() != "manifest.json")
+      h[fs::relative(it->path(), out).string()] = *Sha256File(it->path());
+  return h;
+}
+
+TEST_F(EngineTest, JobsOneAndTwoGiveIdenticalBytes) {
+  fs::path cfg = WriteConfig(kAll);
+  Run(cfg, 1, root_ / "out1");
+  Run(cfg, 2, root_ / "out2");
+  auto a = TreeHashes(root_ / "out1"), b = TreeHashes(root_ / "out2");
+  EXPECT_EQ(a.size(), 17u);  // one output per node
+  EXPECT_EQ(a, b);
+}
+
+TEST_F(EngineTest, ReproduceVerifiesAndDetectsTampering) {
+  fs::path cfg = WriteConfig("[t_ingest, t_object, t_take_obj, t_session_sum, t_clock]");
+  Run(cfg);
+  fs::path m = root_ / "out" / "database" / "s01" / "takes" / "t02" / "t_take_obj" / "manifest.json";
+  auto [rc, out] = Sh(Bin() + " reproduce " + m.string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("reproduced: all 1 outputs identical"), std::string::npos) << out;
+
+  // A non-deterministic stage is caught.
+  fs::path mc = root_ / "out" / "database" / "s01" / "t_clock" / "manifest.json";
+  std::tie(rc, out) = Sh(Bin() + " reproduce " + mc.string());
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_NE(out.find("NOT reproduced: 1 of 1 outputs differ"), std::string::npos) << out;
+  EXPECT_NE(out.find("now.txt"), std::string::npos) << out;
+
+  // A tampered manifest (recorded hash edited) is caught.
+  fs::path entry = fs::canonical(m.parent_path());
+  std::string text = *ReadFile(entry / "manifest.json");
+  auto j = nlohmann::json::parse(text);
+  j["outputs"][0]["sha256"] = std::string(64, '0');
+  fs::permissions(entry / "manifest.json", fs::perms::owner_write, fs::perm_options::add);
+  ASSERT_TRUE(WriteFileAtomic(entry / "manifest.json", j.dump(2)).ok());
+  std::tie(rc, out) = Sh(Bin() + " reproduce " + (entry / "manifest.json").string());
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_NE(out.find("combined.txt"), std::string::npos) << out;
+
+  // A changed input is refused by name.
+  fs::path mi = root_ / "out" / "database" / "s01" / "takes" / "t01" / "t_ingest" / "manifest.json";
+  WriteRaw("s01", "takes/t01.txt", "tampered");
+  std::tie(rc, out) = Sh(Bin() + " reproduce " + mi.string());
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("s01/takes/t01.txt (content changed)"), std::string::npos) << out;
+}
+
+TEST_F(EngineTest, KillNineMidRunLeavesNoPartialArtifactAndResumes) {
+  // 12 slow take nodes on one thread: the kill lands mid-run.
+  fs::path cfg = WriteConfig("[t_ingest, t_session_sum]", "", "db.yaml", 150);
+  pid_t pid = ::fork();
+  if (pid == 0) {
+    int fd = ::open("/dev/null", O_WRONLY);
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    ::execl(Bin().c_str(), Bin().c_str(), "run", cfg.c_str(), "--jobs", "1", "--no-progress", nullptr);
+    ::_exit(127);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  ASSERT_EQ(::kill(pid, SIGKILL), 0);
+  int st = 0;
+  ::waitpid(pid, &st, 0);
+  ASSERT_TRUE(WIFSIGNALED(st));
+  // Every cache entry is complete: its manifest lists exactly its files, with matching hashes.
+  int complete = 0;
+  for (auto& e : fs::directory_iterator(root_ / "out" / "cache")) {
+    if (e.path().filename() == ".tmp") continue;
+    ASSERT_TRUE(fs::exists(e.path() / "manifest.json")) << e.path();
+    auto j = nlohmann::json::parse(*ReadFile(e.path() / "manifest.json"));
+    for (const auto& o : j["outputs"])
+      EXPECT_EQ(*Sha256File(e.path() / o["file"].get<std::string>()), o["sha256"].get<std::string>());
+    ++complete;
+  }
+  EXPECT_GT(complete, 0);
+  EXPECT_LT(complete, 8);
+  auto [rc, out] = Sh(Bin() + " run " + cfg.string() + " --no-progress");
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("summary: executed " + std::to_string(8 - complete) + ", cached " + std::to_string(complete) +
+                     ", failed 0, skipped 0"),
+            std::string::npos)
+      << out;
+  EXPECT_TRUE(fs::is_empty(root_ / "out" / "cache" / ".tmp"));
+}
+
+TEST_F(EngineTest, CtrlCStopsCleanlyWithStatus130) {
+  fs::path cfg = WriteConfig("[t_ingest, t_session_sum]", "", "db.yaml", 200);
+  pid_t pid = ::fork();
+  if (pid == 0) {
+    int fd = ::open((root_ / "child.log").c_str(), O_WRONLY | O_CREAT, 0644);
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    ::execl(Bin().c_str(), Bin().c_str(), "run", cfg.c_str(), "--jobs", "1", "--no-progress", nullptr);
+    ::_exit(127);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ::kill(pid, SIGINT);
+  int st = 0;
+  ::waitpid(pid, &st, 0);
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(WEXITSTATUS(st), 130) << *ReadFile(root_ / "child.log");
+  std::string log = *ReadFile(root_ / "child.log");
+  EXPECT_NE(log.find("summary: executed"), std::string::npos) << log;
+  EXPECT_TRUE(fs::is_empty(root_ / "out" / "cache" / ".tmp"));
+  auto [rc, out] = Sh(Bin() + " run " + cfg.string() + " --no-progress");
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("failed 0, skipped 0"), std::string::npos) << out;
+}
+
+TEST_F(EngineTest, CliSummaryOnlyForceAndExitStatus) {
+  fs::path cfg = WriteConfig(kAll);
+  auto [rc, out] = Sh(Bin() + " run " + cfg.string() + " --only 't_take_obj@s01/*' --no-progress");
+  EXPECT_EQ(rc, 0) << out;
+  // 2 take_obj + their 2 ingest + 2 objects.
+  EXPECT_NE(out.find("summary: executed 6, cached 0, failed 0, skipped 0"), std::string::npos) << out;
+  EXPECT_NE(out.find("outputs: "), std::string::npos);
+  EXPECT_NE(out.find("logs: "), std::string::npos);
+  // Forced objects re-execute; their unchanged bytes leave the 2 take_obj nodes cached.
+  std::tie(rc, out) = Sh(Bin() + " run " + cfg.string() + " --force 't_object@*' -q");
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("summary: executed 13, cached 4, failed 0, skipped 0"), std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " check " + cfg.string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("2 sessions, 4 objects, 6 takes, 17 nodes; OK"), std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " plan " + cfg.string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("plan: 17 nodes: 17 cached, 0 stale"), std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " status " + cfg.string());
+  EXPECT_NE(out.find("t_take_obj"), std::string::npos) << out;
+
+  WriteRaw("s01", "takes/t03.txt", "CORRUPT");
+  std::tie(rc, out) = Sh(Bin() + " run " + cfg.string() + " -q");
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_NE(out.find("failed 1, skipped 2"), std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " status " + cfg.string());
+  EXPECT_NE(out.find("failed t_ingest@s01/t03"), std::string::npos) << out;
+
+  std::ofstream(root_ / "bad.yaml") << "database: x\nsessions:\n  - id: s01\n    pth: s01\n";
+  std::tie(rc, out) = Sh(Bin() + " check " + (root_ / "bad.yaml").string());
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("bad.yaml:4:5: sessions[0].pth: unknown key 'pth'"), std::string::npos) << out;
+}
+
+TEST_F(EngineTest, CleanDropsOnlyUnreferencedEntries) {
+  Run(WriteConfig(kAll));
+  fs::path cfg2 = WriteConfig(kAll, ", options: {t_ingest: {suffix: '#'}}");
+  Run(cfg2);
+  auto l = Load(cfg2);
+  auto s = CleanCache(l->dag, root_ / "out", false);
+  ASSERT_TRUE(s.ok());
+  EXPECT_EQ(s->removed, 4);  // the superseded entries of the 4 rerun nodes
+  EXPECT_EQ(s->kept, 17);
+  RunSummary r = Run(cfg2);
+  EXPECT_EQ(r.cached, 17);
+}
+
+}  // namespace
+}  // namespace closecap
