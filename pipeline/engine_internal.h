@@ -34,6 +34,10 @@ struct KeyParts {
 KeyParts MakeKeyParts(const Node& n, const std::vector<std::pair<std::string, std::string>>& inputs,
                       const std::vector<std::pair<std::string, std::string>>& raw);
 
+// Beside manifest.json in every cache entry: "<sha256>  <file>" per output, so
+// `sha256sum -c outputs.sha256` verifies an entry and the engine reads hashes fast.
+inline constexpr const char* kOutputsFile = "outputs.sha256";
+
 // Reads cache/<key>/manifest.json's outputs (file -> sha256).
 Result<std::map<std::string, std::string>> ReadManifestOutputs(const std::filesystem::path& entry);
 

@@ -115,6 +115,19 @@ KeyParts MakeKeyParts(const Node& n, const std::vector<std::pair<std::string, st
 }
 
 Result<std::map<std::string, std::string>> ReadManifestOutputs(const fs::path& entry) {
+  // Fast path: the sha256sum-style sidecar (one "<sha256>  <file>" line per output).
+  if (auto side = ReadFile(entry / kOutputsFile); side.ok()) {
+    std::map<std::string, std::string> out;
+    size_t pos = 0;
+    const std::string& t = *side;
+    while (pos < t.size()) {
+      size_t nl = t.find('\n', pos);
+      if (nl == std::string::npos) nl = t.size();
+      if (nl - pos > 66) out[t.substr(pos + 66, nl - pos - 66)] = t.substr(pos, 64);
+      pos = nl + 1;
+    }
+    return out;
+  }
   CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(entry / "manifest.json"));
   std::map<std::string, std::string> out;
   try {
@@ -450,7 +463,9 @@ class Runner {
     bool forced = false;
     for (const auto& g : opt_.force) forced |= GlobMatch(g, n.id);
     if (!forced && fs::exists(entry / "manifest.json")) {
-      auto outs = internal::ReadManifestOutputs(entry);
+      // Outputs are only needed by dependents.
+      auto outs = n.dependents.empty() ? Result<std::map<std::string, std::string>>(std::map<std::string, std::string>{})
+                                       : internal::ReadManifestOutputs(entry);
       if (outs.ok()) {
         r->outputs = *outs;
         r->status = NodeStatus::kCached;
@@ -526,6 +541,9 @@ class Runner {
         {"finished", internal::NowIso8601()},
         {"seconds", r->seconds},
     };
+    std::string sums;
+    for (const auto& [file, sha] : r->outputs) sums += sha + "  " + file + "\n";
+    CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(tmp / internal::kOutputsFile, sums));
     CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(tmp / "manifest.json", manifest.dump(2) + "\n"));
     FsyncDir(tmp);
     // Commit: one rename makes the entry appear complete.

@@ -128,7 +128,8 @@ Result<std::vector<NodeState>> PlanDag(const Dag& dag, const fs::path& output) {
     s.key = kp.Key();
     fs::path entry = output / "cache" / s.key;
     if (fs::exists(entry / "manifest.json")) {
-      auto outs = internal::ReadManifestOutputs(entry);
+      auto outs = n.dependents.empty() ? Result<std::map<std::string, std::string>>(std::map<std::string, std::string>{})
+                                       : internal::ReadManifestOutputs(entry);
       if (outs.ok()) {
         s.kind = NodeState::kCached;
         outputs[i] = *outs;
@@ -239,7 +240,7 @@ Result<ReproduceResult> Reproduce(const fs::path& manifest_path, const StageRegi
   for (auto it = fs::recursive_directory_iterator(out); it != fs::recursive_directory_iterator(); ++it)
     if (it->is_regular_file()) {
       std::string rel = fs::relative(it->path(), out).string();
-      if (rel != "manifest.json" && !recorded.count(rel)) res.differing.push_back(rel + " (not in the manifest)");
+      if (rel != "manifest.json" && rel != internal::kOutputsFile && !recorded.count(rel)) res.differing.push_back(rel + " (not in the manifest)");
     }
   res.identical = res.differing.empty();
   return res;

@@ -279,7 +279,7 @@ TEST_F(EngineTest, FailingTakeDoesNotStopIndependentWork) {
 std::map<std::string, std::string> TreeHashes(const fs::path& out) {
   std::map<std::string, std::string> h;
   for (auto it = fs::recursive_directory_iterator(out / "cache"); it != fs::recursive_directory_iterator(); ++it)
-    if (it->is_regular_file() && it->path().filename() != "manifest.json")
+    if (it->is_regular_file() && it->path().filename() != "manifest.json" && it->path().filename() != "outputs.sha256")
       h[fs::relative(it->path(), out).string()] = *Sha256File(it->path());
   return h;
 }

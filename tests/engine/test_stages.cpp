@@ -190,6 +190,20 @@ class Trivial : public Stage {
   }
 };
 
+// Session stage over all trivial takes (benchmark edges).
+class TrivialSession : public Stage {
+ public:
+  std::string Name() const override { return "t_trivial_session"; }
+  int Version() const override { return 1; }
+  Scope GetScope() const override { return Scope::kSession; }
+  std::vector<InputDecl> Inputs() const override { return {{"t_trivial", "out.txt", Relation::kAllInSession}}; }
+  std::vector<std::string> Outputs() const override { return {"count.txt"}; }
+  Status Run(const StageContext& ctx) const override {
+    return WriteFileAtomic(ctx.output_dir / "count.txt", std::to_string(ctx.inputs.size()));
+  }
+};
+
+CLOSECAP_REGISTER_STAGE(TrivialSession);
 CLOSECAP_REGISTER_STAGE(Ingest);
 CLOSECAP_REGISTER_STAGE(ObjectShape);
 CLOSECAP_REGISTER_STAGE(TakeObjects);

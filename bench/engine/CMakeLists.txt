@@ -1,0 +1,4 @@
+add_executable(engine_bench engine_bench.cpp)
+target_link_libraries(engine_bench PRIVATE closecap_core benchmark::benchmark
+  "$<LINK_LIBRARY:WHOLE_ARCHIVE,closecap_test_stages>")
+set_target_properties(engine_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

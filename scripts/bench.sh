@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Builds and runs every Google Benchmark program under build/bench/.
+# Results (JSON) go to build/bench/results/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/build.sh
+mkdir -p build/bench/results
+for b in build/bench/*_bench; do
+  [ -x "$b" ] || continue
+  name=$(basename "$b")
+  echo "== $name"
+  "$b" --benchmark_out="build/bench/results/$name.json" --benchmark_out_format=json "$@"
+done
