@@ -3,5 +3,7 @@
 # generator and the stages that read raw LIBERTY recordings).
 add_library(closecap_liberty STATIC
   liberty_format.cpp
+  liberty_parser.cpp
+  liberty_synthetic.cpp
 )
 target_link_libraries(closecap_liberty PUBLIC closecap_core)

@@ -1,4 +1,4 @@
 closecap_add_gtest(liberty_test
-  SOURCES format_test.cpp
+  SOURCES format_test.cpp parser_test.cpp
   LIBS closecap_liberty
   LABEL unit)
