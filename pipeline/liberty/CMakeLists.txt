@@ -7,3 +7,8 @@ add_library(closecap_liberty STATIC
   liberty_synthetic.cpp
 )
 target_link_libraries(closecap_liberty PUBLIC closecap_core)
+
+# `closecap liberty2csv` (linked whole-archive into build/bin/closecap).
+closecap_add_plugin(closecap_liberty_cli
+  SOURCES liberty2csv_command.cpp
+  LIBS closecap_liberty yaml-cpp)
