@@ -1,0 +1,41 @@
+# closecap-record: the session recorder (docs/session_format.md).
+if(NOT OpenCV_FOUND)
+  find_package(OpenCV QUIET COMPONENTS core imgcodecs)
+endif()
+if(NOT OpenCV_FOUND)
+  message(STATUS "closecap-record: OpenCV (core, imgcodecs) not found, recorder not built")
+  return()
+endif()
+
+add_library(closecap_recorder STATIC liberty_link.cpp kinect.cpp)
+target_link_libraries(closecap_recorder PUBLIC closecap_session closecap_liberty closecap_core
+                      opencv_core opencv_imgcodecs)
+target_include_directories(closecap_recorder SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+# Optional Kinect drivers: compiled only when their Debian packages are
+# installed at configure time (libfreenect-dev, libopenni2-dev).
+find_path(FREENECT_INCLUDE_DIR libfreenect.h PATH_SUFFIXES libfreenect)
+find_library(FREENECT_LIBRARY freenect)
+if(FREENECT_INCLUDE_DIR AND FREENECT_LIBRARY)
+  message(STATUS "closecap-record: libfreenect found, --kinect freenect enabled")
+  target_sources(closecap_recorder PRIVATE kinect_freenect.cpp)
+  target_compile_definitions(closecap_recorder PRIVATE CLOSECAP_HAVE_FREENECT=1)
+  target_include_directories(closecap_recorder PRIVATE ${FREENECT_INCLUDE_DIR})
+  target_link_libraries(closecap_recorder PRIVATE ${FREENECT_LIBRARY})
+else()
+  message(STATUS "closecap-record: libfreenect not found, --kinect freenect disabled")
+endif()
+find_path(OPENNI2_INCLUDE_DIR OpenNI.h PATH_SUFFIXES openni2 OpenNI2)
+find_library(OPENNI2_LIBRARY OpenNI2)
+if(OPENNI2_INCLUDE_DIR AND OPENNI2_LIBRARY)
+  message(STATUS "closecap-record: OpenNI2 found, --kinect openni2 enabled")
+  target_sources(closecap_recorder PRIVATE kinect_openni2.cpp)
+  target_compile_definitions(closecap_recorder PRIVATE CLOSECAP_HAVE_OPENNI2=1)
+  target_include_directories(closecap_recorder PRIVATE ${OPENNI2_INCLUDE_DIR})
+  target_link_libraries(closecap_recorder PRIVATE ${OPENNI2_LIBRARY})
+else()
+  message(STATUS "closecap-record: OpenNI2 not found, --kinect openni2 disabled")
+endif()
+
+add_executable(closecap-record record_main.cpp)
+target_link_libraries(closecap-record PRIVATE closecap_recorder)
