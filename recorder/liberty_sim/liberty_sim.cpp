@@ -198,8 +198,16 @@ class Device {
         continue;
       }
       if (line->empty() && (c == 'P' || c == 'p')) {  // P takes no CR
-        continuous_ = false;
-        EmitFrame(CurrentFrame(NowNs()), 'P');
+        if (continuous_) {
+          // Leave continuous mode without skipping a frame count: print what is
+          // due (a loaded host may have fallen behind), then P prints the next.
+          int64_t now = NowNs();
+          while (FrameTimeNs(next_frame_) <= now) EmitFrame(next_frame_++, 'C');
+          continuous_ = false;
+          EmitFrame(next_frame_, 'P');
+        } else {
+          EmitFrame(CurrentFrame(NowNs()), 'P');
+        }
         continue;
       }
       if (c == '\r' || c == '\n') {

@@ -61,6 +61,8 @@ class KinectRecorder {
   KinectRecorder(std::unique_ptr<KinectSource> source, std::filesystem::path dir, KinectWriterOptions options);
   ~KinectRecorder();
   Status Start(double seconds);
+  // No frame arriving at or after `stop_host_ns` is kept; returns at once.
+  void RequestStop(int64_t stop_host_ns);
   // Stops capturing, writes what is queued, writes frames.csv. Idempotent.
   Status Stop();
   // Rewrites frames.csv atomically with the frames completed so far.
@@ -73,6 +75,8 @@ class KinectRecorder {
   int64_t offered() const { return offered_.load(); }
   int64_t written() const { return written_.load(); }
   int64_t dropped() const { return dropped_.load(); }
+  // Mean time a writer spent on one frame (encode + write both PNGs), ms.
+  double mean_write_ms() const { return written_ > 0 ? write_ns_.load() * 1e-6 / written_.load() : 0.0; }
 
  private:
   struct Job {
@@ -88,6 +92,7 @@ class KinectRecorder {
   std::filesystem::path dir_;
   KinectWriterOptions options_;
   double seconds_ = 0;
+  std::atomic<int64_t> end_ns_{INT64_MAX};  // frames stamped at or after this are not kept
   std::thread capture_;
   std::vector<std::thread> writers_;
   std::mutex mu_;
@@ -98,7 +103,7 @@ class KinectRecorder {
   std::string failure_message_;
   std::vector<session::FrameRow> rows_;  // guarded by mu_
   std::mutex index_mu_;                  // one frames.csv writer at a time
-  std::atomic<int64_t> offered_{0}, written_{0}, dropped_{0};
+  std::atomic<int64_t> offered_{0}, written_{0}, dropped_{0}, write_ns_{0};
 };
 
 }  // namespace closecap::recorder

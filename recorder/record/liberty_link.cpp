@@ -100,7 +100,7 @@ Status LibertyLink::WriteAll(const std::string& bytes) {
   return Status::Ok();
 }
 
-std::string LibertyLink::ReadUntilQuiet(int quiet_ms, int max_ms) {
+std::string LibertyLink::ReadUntilQuiet(int quiet_ms, int max_ms, int silent_ms) {
   std::string out;
   int64_t start = MonotonicNs();
   int64_t last = start;
@@ -109,7 +109,7 @@ std::string LibertyLink::ReadUntilQuiet(int quiet_ms, int max_ms) {
     int64_t now = MonotonicNs();
     if ((now - start) / 1000000 >= max_ms) break;
     if (!out.empty() && (now - last) / 1000000 >= quiet_ms) break;
-    if (out.empty() && (now - start) / 1000000 >= std::max(quiet_ms, 500)) break;  // silent device
+    if (out.empty() && (now - start) / 1000000 >= silent_ms) break;  // nothing to read
     pollfd pfd{fd_, POLLIN, 0};
     int r = poll(&pfd, 1, 20);
     if (r > 0 && (pfd.revents & POLLIN)) {
@@ -129,10 +129,10 @@ Result<std::string> LibertyLink::Identify() {
   // A device left in continuous mode (earlier crash) would bury the answer in
   // data: stop it, let the line go quiet, and drop what is pending.
   CLOSECAP_RETURN_IF_ERROR(WriteAll("P"));
-  ReadUntilQuiet(100, 1500);
+  ReadUntilQuiet(100, 1500, 300);
   tcflush(fd_, TCIFLUSH);
   CLOSECAP_RETURN_IF_ERROR(WriteAll("\x16\r"));
-  std::string ident = ReadUntilQuiet(200, 3000);
+  std::string ident = ReadUntilQuiet(200, 3000, 2000);
   if (ident.empty())
     return FailedPrecondition("no answer to ^V (who-am-I) from the LIBERTY on " + port_ +
                               ": is it powered, connected and set to 115200 baud?");
@@ -143,7 +143,7 @@ Result<std::string> LibertyLink::SendConfiguration(const std::vector<std::string
   std::string answers;
   for (const auto& c : commands) {
     CLOSECAP_RETURN_IF_ERROR(WriteAll(c + "\r"));
-    answers += ReadUntilQuiet(30, 300);
+    answers += ReadUntilQuiet(30, 300, 40);
   }
   return answers;
 }

@@ -49,7 +49,9 @@ class LibertyLink {
  private:
   explicit LibertyLink(int fd, std::string port);
   Status WriteAll(const std::string& bytes);
-  std::string ReadUntilQuiet(int quiet_ms, int max_ms);
+  // Reads until `quiet_ms` pass without a byte (after at least one), or
+  // `silent_ms` pass with none at all, or `max_ms` in total.
+  std::string ReadUntilQuiet(int quiet_ms, int max_ms, int silent_ms);
   void ReaderLoop();
   void SyncLoop();
   void Fail(Failure f, const std::string& message);

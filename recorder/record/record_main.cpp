@@ -350,6 +350,7 @@ int main(int argc, char** argv) {
     }
   }
   const int64_t stop_ns = rec::MonotonicNs();
+  if (kinect) kinect->RequestStop(stop_ns);
   if (!failure.empty()) std::fprintf(stderr, "closecap-record: error: %s; stopping cleanly\n", failure.c_str());
 
   // ---- stop: flush everything, then close the recording entry
@@ -399,7 +400,8 @@ int main(int argc, char** argv) {
   }
   if (kinect) {
     summary += "Kinect: " + std::to_string(r.kinect_frames_written) + " of " + std::to_string(r.kinect_frames_offered) +
-               " frames written, " + std::to_string(r.kinect_frames_dropped) + " dropped\n";
+               " frames written, " + std::to_string(r.kinect_frames_dropped) + " dropped (queue full: disk or CPU " +
+               "too slow); " + std::to_string(kinect->mean_write_ms()).substr(0, 6) + " ms per frame per writer\n";
   }
   r.stop_host_ns = stop_ns;
   r.stop_reason = reason;
