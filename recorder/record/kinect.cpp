@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -66,7 +67,7 @@ class ReplaySource : public KinectSource {
     src->describe_.color_height = src->frames_[0].color_bgr.rows;
     src->describe_.depth_width = src->frames_[0].depth_mm.cols;
     src->describe_.depth_height = src->frames_[0].depth_mm.rows;
-    src->describe_.fps = 1e9 / period_ns;
+    src->describe_.fps = std::round(1e9 / period_ns * 1000.0) / 1000.0;
     if (fs::exists(dir / "intrinsics.yaml")) {
       auto k = session::ReadIntrinsicsYaml(dir / "intrinsics.yaml");
       if (!k.ok()) return k.status();

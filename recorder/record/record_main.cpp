@@ -61,8 +61,12 @@ struct Options {
   int kinect_writers = 2;
 };
 
+// Set while the disk reserve file exists, so that Die() removes it.
+std::string g_reserve_path;
+
 [[noreturn]] void Die(int code, const std::string& message) {
   std::fprintf(stderr, "closecap-record: error: %s\n", message.c_str());
+  if (!g_reserve_path.empty()) ::unlink(g_reserve_path.c_str());
   std::exit(code);
 }
 
@@ -89,8 +93,12 @@ class DiskReserve {
       ::fsync(fd);
       ::close(fd);
     }
+    g_reserve_path = path_.string();
   }
-  void Release() { ::unlink(path_.c_str()); }
+  void Release() {
+    ::unlink(path_.c_str());
+    g_reserve_path.clear();
+  }
   ~DiskReserve() { Release(); }
 
  private:

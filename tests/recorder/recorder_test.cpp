@@ -31,6 +31,8 @@
 #include "pipeline/session/session.h"
 #include "recorder/liberty_sim/scripted_motion.h"
 
+#include <random>
+
 namespace fs = std::filesystem;
 namespace cs = closecap::session;
 namespace lib = closecap::liberty;
@@ -63,14 +65,15 @@ struct Child {
   }
 };
 
-Child Spawn(const std::vector<std::string>& args, const fs::path& log_stem) {
+Child Spawn(const std::vector<std::string>& args, const fs::path& log_stem,
+            const std::string& stdin_path = "/dev/null") {
   Child c;
   c.out = log_stem.string() + ".out";
   c.err = log_stem.string() + ".err";
   c.start_ns = MonoNs();
   c.pid = fork();
   if (c.pid == 0) {
-    int in = open("/dev/null", O_RDONLY);
+    int in = open(stdin_path.c_str(), O_RDWR);
     int o = open(c.out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     int e = open(c.err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     dup2(in, 0);
@@ -512,5 +515,82 @@ TEST(Recorder, TakeKinectWindowSigtermAndLabelReuse) {
   auto s2 = cs::ReadSessionYaml(cs::SessionYamlPath(session));
   ASSERT_TRUE(s2.ok());
   EXPECT_EQ(s2->recordings.size(), 1u);
+  fs::remove_all(dir);
+}
+
+// The simulator plays a pose CSV, answers R3 with 120 Hz and prints the 4-byte
+// header; the recorder stops on Enter when stdin is a terminal.
+TEST(Recorder, PoseFileAt120HzAndStopOnEnter) {
+  fs::path dir = MakeTempDir("poses");
+  // 7 frames of 3 stations (2, 5, 9), seeded random poses.
+  std::mt19937 rng(12345);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::map<std::pair<int, int>, closecap::liberty_sim::ScriptedPose> truth;
+  std::string csv = "frame,station,x_m,y_m,z_m,qw,qx,qy,qz\n";
+  for (int f = 0; f < 7; ++f)
+    for (int st : {2, 5, 9}) {
+      closecap::liberty_sim::ScriptedPose p;
+      p.position_m = closecap::Vec3(0.4 + 0.3 * u(rng), 0.3 * u(rng), 0.3 * u(rng));
+      p.orientation = closecap::Quat(u(rng), u(rng), u(rng), u(rng)).normalized();
+      truth[{f, st}] = p;
+      char line[256];
+      std::snprintf(line, sizeof(line), "%d,%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n", f, st, p.position_m.x(),
+                    p.position_m.y(), p.position_m.z(), p.orientation.w(), p.orientation.x(), p.orientation.y(),
+                    p.orientation.z());
+      csv += line;
+    }
+  ASSERT_TRUE(closecap::WriteFileAtomic(dir / "poses.csv", csv).ok());
+  Simulator sim(dir, {"--poses", (dir / "poses.csv").string(), "--header-bytes", "4"});
+  ASSERT_FALSE(sim.path().empty()) << sim.child().Stderr();
+
+  // A pty as the recorder's stdin, so that it sees a terminal.
+  int master = posix_openpt(O_RDWR | O_NOCTTY);
+  ASSERT_GE(master, 0);
+  ASSERT_EQ(grantpt(master), 0);
+  ASSERT_EQ(unlockpt(master), 0);
+  std::string tty = ptsname(master);
+  fs::path session = dir / "session";
+  Child rec = Spawn({kBin + "/closecap-record", "--session", session.string(), "--kind", "field_calibration",
+                     "--label", "pos_a1", "--liberty", sim.path(), "--rate", "120"},
+                    dir / "rec", tty);
+  fs::path txt = cs::LibertyTxtPath(session, "pos_a1");
+  for (int i = 0; i < 500 && (!fs::exists(txt) || fs::file_size(txt) == 0); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  ASSERT_EQ(write(master, "\n", 1), 1);
+  bool done = WaitFor(&rec, 20);
+  close(master);
+  ASSERT_TRUE(done);
+  EXPECT_EQ(rec.ExitCode(), 0) << rec.Stderr();
+
+  auto s = cs::ReadSessionYaml(cs::SessionYamlPath(session));
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  EXPECT_EQ(s->recordings[0].stop_reason, "enter");
+  EXPECT_EQ(s->liberty->rate_hz, 120.0);
+  EXPECT_EQ(s->liberty->commands[2], "R3");
+  EXPECT_EQ(s->liberty->stations, (std::vector<int>{2, 5, 9}));
+  const double duration_s = (s->recordings[0].stop_host_ns - s->recordings[0].start_host_ns) * 1e-9;
+
+  lib::ParserOptions po = Options();
+  po.rate_hz = 120;
+  Collect c;
+  auto stats = lib::ParseFile(txt, po, &c);
+  ASSERT_TRUE(stats.ok()) << stats.status().ToString();
+  EXPECT_EQ(stats->gaps, 0u);
+  EXPECT_EQ(stats->bad_records, 0u);
+  EXPECT_EQ(stats->last_frame - stats->first_frame + 1, stats->frames);
+  EXPECT_NEAR(static_cast<double>(stats->frames), duration_s * 120.0, 0.03 * duration_s * 120.0);
+  int bad = 0;
+  for (const auto& smp : c.samples) {
+    const auto& p = truth.at({static_cast<int>(smp.frame % 7), smp.station});
+    for (int i = 0; i < 3; ++i)
+      if (std::fabs(smp.position_m[i] - lib::PrintedPositionMetres(p.position_m[i], 2, lib::Units::kCentimetres)) >
+          1e-12)
+        ++bad;
+    if ((smp.orientation.coeffs() - p.orientation.coeffs()).cwiseAbs().maxCoeff() > 1e-5) ++bad;  // 5 decimals
+    if (smp.timestamp_ms != (smp.frame * 1000000000ULL / 120) / 1000000ULL) ++bad;
+  }
+  EXPECT_EQ(bad, 0) << "of " << c.samples.size() << " samples";
+  EXPECT_EQ(c.samples.size(), stats->frames * 3);
   fs::remove_all(dir);
 }
