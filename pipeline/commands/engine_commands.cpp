@@ -131,6 +131,7 @@ void AddRun(CLI::App& app) {
   auto opt = std::make_shared<RunOptions>();
   auto log_json = std::make_shared<std::string>();
   auto no_bar = std::make_shared<bool>(false);
+  auto bar = std::make_shared<bool>(false);
   cmd->add_option("config", *file, "database YAML")->required();
   cmd->add_option("--output,-o", *out, "output folder (default: from the config)");
   cmd->add_option("--jobs,-j", opt->jobs, "threads for the whole run (default: all cores)")->check(CLI::NonNegativeNumber);
@@ -138,6 +139,7 @@ void AddRun(CLI::App& app) {
   cmd->add_option("--force", opt->force, "rerun nodes matching this glob even when cached; repeatable");
   cmd->add_option("--log-json", *log_json, "write node events as JSON lines to this file");
   cmd->add_flag("--no-progress", *no_bar, "one log line per node event even on a terminal");
+  cmd->add_flag("--progress", *bar, "progress bar even when stderr is not a terminal");
   cmd->add_flag("--quiet,-q", opt->quiet, "only failures and the summary");
   cmd->callback([=] {
     auto l = LoadOrExit(*file);
@@ -145,6 +147,7 @@ void AddRun(CLI::App& app) {
     ro.output = OutputOf(*l, *out);
     if (!log_json->empty()) ro.log_json = fs::absolute(*log_json);
     if (*no_bar) ro.progress = 0;
+    if (*bar) ro.progress = 1;
     auto sum = RunDag(l->dag, ro);
     if (!sum.ok()) {
       std::fprintf(stderr, "error: %s\n", sum.status().message().c_str());

@@ -422,6 +422,18 @@ TEST_F(EngineTest, CliSummaryOnlyForceAndExitStatus) {
   EXPECT_NE(out.find("bad.yaml:4:5: sessions[0].pth: unknown key 'pth'"), std::string::npos) << out;
 }
 
+TEST_F(EngineTest, ProgressBarShowsDoneTotalRunningAndEta) {
+  fs::path cfg = WriteConfig("[t_ingest, t_session_sum]", "", "db.yaml", 150);
+  auto [rc, out] = Sh(Bin() + " run " + cfg.string() + " --jobs 1 --progress");
+  EXPECT_EQ(rc, 0) << out;
+  // The bar redraws in place (carriage return) with done/total, running nodes, elapsed and ETA.
+  EXPECT_NE(out.find("] 8/8"), std::string::npos) << out;
+  EXPECT_NE(out.find("running 1: t_ingest@"), std::string::npos) << out;
+  EXPECT_NE(out.find("ETA 00:0"), std::string::npos) << out;
+  EXPECT_NE(out.find("\r"), std::string::npos);
+  EXPECT_NE(out.find("summary: executed 8, cached 0, failed 0, skipped 0"), std::string::npos) << out;
+}
+
 TEST_F(EngineTest, CleanDropsOnlyUnreferencedEntries) {
   Run(WriteConfig(kAll));
   fs::path cfg2 = WriteConfig(kAll, ", options: {t_ingest: {suffix: '#'}}");
