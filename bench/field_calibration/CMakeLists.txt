@@ -1,0 +1,2 @@
+add_executable(field_calibration_bench apply_bench.cpp)
+target_link_libraries(field_calibration_bench PRIVATE closecap_field_calibration benchmark::benchmark)
