@@ -147,7 +147,7 @@ Result<AveragedPose> AveragePoses(const std::vector<Rigid3>& samples, const Aver
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> es(M);
   Eigen::Vector4d c = es.eigenvectors().col(3);
   Quat q(c[3], c[0], c[1], c[2]);
-  if (q.dot(qmed) < 0) q.coeffs() = -q.coeffs();
+  if (q.w() < 0) q.coeffs() = -q.coeffs();  // canonical sign: same bytes whatever the input signs
   out.pose = Rigid3(q, p);
   double sp = 0, sr = 0;
   for (int i : inliers) {

@@ -61,22 +61,27 @@ std::string RenderQaSvg(const std::vector<CalibrationPoint>& pts, const FitRepor
   std::sort(layers.begin(), layers.end());
   layers.erase(std::unique(layers.begin(), layers.end()), layers.end());
 
-  double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300, emax = 0;
+  double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300;
+  double emax[2] = {0, 0};  // largest horizontal error drawn per row
+  auto error_of = [&](size_t i, int row) -> Vec3 {
+    if (row == 0) return pts[i].measured_pose.translation - pts[i].true_pose.translation;
+    return i < report.lopo_position_residual_m.size() ? report.lopo_position_residual_m[i] : Vec3::Zero();
+  };
   for (size_t i = 0; i < pts.size(); ++i) {
     const Vec3& t = pts[i].true_pose.translation;
     xmin = std::min(xmin, t.dot(e1)), xmax = std::max(xmax, t.dot(e1));
     ymin = std::min(ymin, t.dot(e2)), ymax = std::max(ymax, t.dot(e2));
-    const Vec3 e = pts[i].measured_pose.translation - t;
-    emax = std::max(emax, std::hypot(e.dot(e1), e.dot(e2)));
+    for (int row = 0; row < 2; ++row) {
+      const Vec3 e = error_of(i, row);
+      emax[row] = std::max(emax[row], std::hypot(e.dot(e1), e.dot(e2)));
+    }
   }
   if (pts.empty()) xmin = ymin = 0, xmax = ymax = 1;
   const double span = std::max({xmax - xmin, ymax - ymin, 1e-3});
-  const double panel = 300, pad = 45, top = 80, bottom = 70;
+  const double panel = 300, pad = 60, top = 80, row_gap = 50;
   const double px_per_m = (panel - 2 * pad) / span;
-  // Error arrows: the largest raw error is drawn 45 px long.
-  const double px_per_err_m = emax > 0 ? 45.0 / emax : 1e4;
   const int cols = std::max<int>(1, static_cast<int>(layers.size()));
-  const double width = cols * panel, height = top + panel + bottom;
+  const double width = std::max(cols * panel, 900.0), height = top + 2 * (panel + row_gap);
 
   std::string s;
   s += "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n";
@@ -94,7 +99,7 @@ std::string RenderQaSvg(const std::vector<CalibrationPoint>& pts, const FitRepor
   std::string title = "Field calibration: raw RMS " + F("%.2f", report.raw_position_rms_m * 1e3) + " mm / " +
                       F("%.2f", report.raw_orientation_rms_rad * 180 / M_PI) + " deg";
   if (chosen)
-    title += "; " + chosen->name + " (leave-one-position-out) RMS " +
+    title += "; corrected (" + chosen->name + ", leave-one-position-out) RMS " +
              F("%.2f", chosen->lopo_position_rms_m * 1e3) + " mm / " +
              F("%.2f", chosen->lopo_orientation_rms_rad * 180 / M_PI) + " deg";
   s += "<text x=\"10\" y=\"22\" font-size=\"15\" font-weight=\"bold\">" + Xml(title) + "</text>\n";
@@ -105,48 +110,53 @@ std::string RenderQaSvg(const std::vector<CalibrationPoint>& pts, const FitRepor
                           F("%.2f", m.lopo_orientation_rms_rad * 180 / M_PI) + " deg"
                     : std::string("not fitted")) +
               "   ";
-  s += "<text x=\"10\" y=\"42\" font-size=\"12\">LOPO RMS per model: " + Xml(others) + "</text>\n";
-  s += "<text x=\"10\" y=\"60\" font-size=\"12\"><tspan fill=\"red\">red: raw error (measured - true)</tspan>"
-       "  <tspan fill=\"blue\">blue: residual after correction (held-out pole)</tspan>"
-       "  top view along the pole axis; horizontal components, same arrow scale</text>\n";
+  s += "<text x=\"10\" y=\"42\" font-size=\"12\">leave-one-position-out RMS per model: " + Xml(others) +
+       "</text>\n";
+  s += "<text x=\"10\" y=\"60\" font-size=\"12\">top view along the pole axis, one panel per pole sensor; "
+       "arrows: horizontal components of the position error (RMS figures are 3-D)</text>\n";
 
-  for (size_t li = 0; li < layers.size(); ++li) {
-    const double ox = li * panel;
-    s += "<g>\n<rect x=\"" + F("%.1f", ox + 4) + "\" y=\"" + F("%.1f", top) + "\" width=\"" +
-         F("%.1f", panel - 8) + "\" height=\"" + F("%.1f", panel) +
-         "\" fill=\"none\" stroke=\"#bbb\"/>\n";
-    s += "<text x=\"" + F("%.1f", ox + 12) + "\" y=\"" + F("%.1f", top + 16) +
-         "\" font-size=\"12\">pole sensor " + std::to_string(layers[li]) + "</text>\n";
-    for (size_t i = 0; i < pts.size(); ++i) {
-      if (pts[i].sensor != layers[li]) continue;
-      const Vec3& t = pts[i].true_pose.translation;
-      const double cx = ox + pad + (t.dot(e1) - xmin) * px_per_m;
-      const double cy = top + panel - pad - (t.dot(e2) - ymin) * px_per_m;
-      s += "<circle cx=\"" + F("%.1f", cx) + "\" cy=\"" + F("%.1f", cy) + "\" r=\"2\" fill=\"#444\"/>\n";
-      auto arrow = [&](const Vec3& e, const char* color) {
+  const char* colors[2] = {"red", "blue"};
+  const char* row_names[2] = {"before correction: measured - true",
+                              "after correction: corrected - true, pole held out of the fit"};
+  for (int row = 0; row < 2; ++row) {
+    const double oy = top + row * (panel + row_gap);
+    // The largest error of the row is drawn 45 px long; rows have their own scale.
+    const double px_per_err_m = emax[row] > 0 ? 45.0 / emax[row] : 1e4;
+    for (size_t li = 0; li < layers.size(); ++li) {
+      const double ox = li * panel;
+      s += "<g>\n<rect x=\"" + F("%.1f", ox + 4) + "\" y=\"" + F("%.1f", oy) + "\" width=\"" +
+           F("%.1f", panel - 8) + "\" height=\"" + F("%.1f", panel) + "\" fill=\"none\" stroke=\"#bbb\"/>\n";
+      s += "<text x=\"" + F("%.1f", ox + 12) + "\" y=\"" + F("%.1f", oy + 16) + "\" font-size=\"12\">pole sensor " +
+           std::to_string(layers[li]) + "</text>\n";
+      for (size_t i = 0; i < pts.size(); ++i) {
+        if (pts[i].sensor != layers[li]) continue;
+        const Vec3& t = pts[i].true_pose.translation;
+        const double cx = ox + pad + (t.dot(e1) - xmin) * px_per_m;
+        const double cy = oy + panel - pad - (t.dot(e2) - ymin) * px_per_m;
+        s += "<circle cx=\"" + F("%.1f", cx) + "\" cy=\"" + F("%.1f", cy) + "\" r=\"2\" fill=\"#444\"/>\n";
+        const Vec3 e = error_of(i, row);
         const double dx = e.dot(e1) * px_per_err_m, dy = -e.dot(e2) * px_per_err_m;
-        if (std::hypot(dx, dy) < 0.5) return;
+        if (std::hypot(dx, dy) < 0.5) continue;
         s += "<line x1=\"" + F("%.1f", cx) + "\" y1=\"" + F("%.1f", cy) + "\" x2=\"" + F("%.1f", cx + dx) +
-             "\" y2=\"" + F("%.1f", cy + dy) + "\" stroke=\"" + color +
-             "\" stroke-width=\"1.5\" marker-end=\"url(#head_" + color + ")\"/>\n";
-      };
-      arrow(pts[i].measured_pose.translation - t, "red");
-      if (i < report.lopo_position_residual_m.size()) arrow(report.lopo_position_residual_m[i], "blue");
+             "\" y2=\"" + F("%.1f", cy + dy) + "\" stroke=\"" + colors[row] +
+             "\" stroke-width=\"1.5\" marker-end=\"url(#head_" + colors[row] + ")\"/>\n";
+      }
+      s += "</g>\n";
     }
-    s += "</g>\n";
+    // Row caption and its error scale bar.
+    const double by = oy + panel + 22;
+    const double err_len = NiceBelow(60.0 / px_per_err_m);
+    s += "<line x1=\"20\" y1=\"" + F("%.1f", by) + "\" x2=\"" + F("%.1f", 20 + err_len * px_per_err_m) +
+         "\" y2=\"" + F("%.1f", by) + "\" stroke=\"" + colors[row] + "\" stroke-width=\"3\"/>\n";
+    s += "<text x=\"" + F("%.1f", 30 + 60) + "\" y=\"" + F("%.1f", by + 4) + "\" font-size=\"12\" fill=\"" +
+         colors[row] + "\">error scale " + F("%g", err_len * 1e3) + " mm; " + row_names[row] + "</text>\n";
   }
-
-  // Scale bars: error length and distance.
-  const double err_len = NiceBelow(60.0 / px_per_err_m);  // metres of error
   const double dist_len = NiceBelow(0.4 * (panel - 2 * pad) / px_per_m);
-  const double by = top + panel + 30;
-  s += "<line x1=\"20\" y1=\"" + F("%.1f", by) + "\" x2=\"" + F("%.1f", 20 + err_len * px_per_err_m) + "\" y2=\"" +
-       F("%.1f", by) + "\" stroke=\"black\" stroke-width=\"3\"/>\n";
-  s += "<text x=\"20\" y=\"" + F("%.1f", by + 18) + "\" font-size=\"12\">error scale: " +
-       F("%g", err_len * 1e3) + " mm</text>\n";
-  s += "<line x1=\"220\" y1=\"" + F("%.1f", by) + "\" x2=\"" + F("%.1f", 220 + dist_len * px_per_m) +
-       "\" y2=\"" + F("%.1f", by) + "\" stroke=\"#666\" stroke-width=\"3\"/>\n";
-  s += "<text x=\"220\" y=\"" + F("%.1f", by + 18) + "\" font-size=\"12\">distance scale: " +
+  const double dy = height - 8;
+  s += "<line x1=\"" + F("%.1f", width - 260) + "\" y1=\"" + F("%.1f", dy - 4) + "\" x2=\"" +
+       F("%.1f", width - 260 + dist_len * px_per_m) + "\" y2=\"" + F("%.1f", dy - 4) +
+       "\" stroke=\"#666\" stroke-width=\"3\"/>\n";
+  s += "<text x=\"" + F("%.1f", width - 150) + "\" y=\"" + F("%.1f", dy) + "\" font-size=\"12\">distance " +
        F("%g", dist_len) + " m</text>\n";
   s += "</svg>\n";
   return s;

@@ -250,12 +250,18 @@ TEST_F(SyntheticFieldTest, QaSvgHasVectorsScaleBarAndRms) {
   char raw[32];
   std::snprintf(raw, sizeof raw, "raw RMS %.2f mm", report.raw_position_rms_m * 1e3);
   EXPECT_NE(svg.find(raw), std::string::npos) << svg.substr(0, 600);
-  EXPECT_NE(svg.find("error scale:"), std::string::npos);
+  EXPECT_NE(svg.find("error scale "), std::string::npos);
   EXPECT_NE(svg.find("pole sensor 4"), std::string::npos);
-  // One red arrow per calibration point (all raw errors are visible).
-  size_t reds = 0;
-  for (size_t p = svg.find("stroke=\"red\""); p != std::string::npos; p = svg.find("stroke=\"red\"", p + 1)) ++reds;
-  EXPECT_EQ(reds, 125u);
+  // One red arrow per calibration point (all raw errors are visible) plus the
+  // row's scale bar; blue residual arrows drawn at their own, larger scale.
+  auto count = [&](const std::string& what) {
+    size_t n = 0;
+    for (size_t p = svg.find(what); p != std::string::npos; p = svg.find(what, p + 1)) ++n;
+    return n;
+  };
+  EXPECT_EQ(count("stroke=\"red\""), 125u + 1u);
+  EXPECT_GE(count("stroke=\"blue\""), 100u);
+  EXPECT_NE(svg.find("after correction"), std::string::npos);
 }
 
 TEST_F(SyntheticFieldTest, LinearNeedsACompleteGrid) {
