@@ -180,7 +180,7 @@ nlohmann::json ModelDoc(const FieldModel& m) {
   nlohmann::json j;
   j["format"] = kFormat;
   j["version"] = kVersion;
-  j["model"] = m.Name();
+  j["model"] = m.Kind();
   j["volume"] = m.volume.ToJson();
   j["params"] = m.ParamsJson();
   return j;
@@ -297,26 +297,62 @@ Result<FieldCorrection> FieldCorrection::Fit(const std::vector<CalibrationPoint>
     report.models.push_back(mr);
   }
 
+  std::string kind;
+  const FamilyFit* chosen = nullptr;
+  FamilyFit composite;
   if (o.model == "auto") {
-    double best = 1e300;
-    for (const auto& m : report.models)
-      if (m.ok && m.score < best) best = m.score, report.chosen = m.name;
-    if (report.chosen.empty()) return FailedPrecondition("no field correction model could be fitted");
+    // Position and orientation are independent fields: take each from the
+    // family that cross-validates best for it.
+    const ModelReport *best_pos = nullptr, *best_rot = nullptr;
+    for (const auto& m : report.models) {
+      if (!m.ok) continue;
+      if (!best_pos || m.lopo_position_rms_m < best_pos->lopo_position_rms_m) best_pos = &m;
+      if (!best_rot || m.lopo_orientation_rms_rad < best_rot->lopo_orientation_rms_rad) best_rot = &m;
+    }
+    if (!best_pos) return FailedPrecondition("no field correction model could be fitted");
+    if (best_pos == best_rot) {
+      report.chosen = best_pos->name;
+    } else {
+      const FamilyFit& fp = fits.at(best_pos->name);
+      const FamilyFit& fr = fits.at(best_rot->name);
+      composite.cv.dp = fp.cv.dp;
+      composite.cv.w = fr.cv.w;
+      composite.params["position"] = {{"model", best_pos->name}, {"params", fp.params}};
+      composite.params["orientation"] = {{"model", best_rot->name}, {"params", fr.params}};
+      composite.description = "position: " + best_pos->name + ", " + fp.description + "; orientation: " +
+                              best_rot->name + ", " + fr.description;
+      ModelReport mr;
+      mr.name = best_pos->name + "+" + best_rot->name;
+      mr.ok = true;
+      mr.parameters = composite.description;
+      mr.lopo_position_rms_m = best_pos->lopo_position_rms_m;
+      mr.lopo_position_max_m = best_pos->lopo_position_max_m;
+      mr.lopo_orientation_rms_rad = best_rot->lopo_orientation_rms_rad;
+      mr.lopo_orientation_max_rad = best_rot->lopo_orientation_max_rad;
+      mr.score = mr.lopo_position_rms_m / kPosUnit + mr.lopo_orientation_rms_rad / kRotUnit;
+      report.chosen = mr.name;
+      report.models.push_back(mr);
+      chosen = &composite;
+      kind = "composite";
+    }
   } else {
     report.chosen = o.model;
     for (const auto& m : report.models)
       if (m.name == o.model && !m.ok)
         return FailedPrecondition("field correction model '" + o.model + "' cannot be fitted: " + m.failure);
   }
-  const FamilyFit& chosen = fits.at(report.chosen);
+  if (!chosen) {
+    chosen = &fits.at(report.chosen);
+    kind = report.chosen;
+  }
   for (int i = 0; i < N; ++i) {
-    report.lopo_position_residual_m.push_back(chosen.cv.dp[i] - t.dp[i]);
+    report.lopo_position_residual_m.push_back(chosen->cv.dp[i] - t.dp[i]);
     report.lopo_orientation_residual_rad.push_back(
-        2.0 * std::asin(std::min(1.0, (ExpRotation(chosen.cv.w[i]) * ExpRotation(t.w[i]).conjugate()).vec().norm())));
+        2.0 * std::asin(std::min(1.0, (ExpRotation(chosen->cv.w[i]) * ExpRotation(t.w[i]).conjugate()).vec().norm())));
   }
 
   FieldCorrection fc;
-  CLOSECAP_ASSIGN_OR_RETURN(fc.model_, ModelFromJson(report.chosen, chosen.params, vol, "fitted correction"));
+  CLOSECAP_ASSIGN_OR_RETURN(fc.model_, ModelFromJson(kind, chosen->params, vol, "fitted correction"));
   if (report_out) *report_out = std::move(report);
   return fc;
 }

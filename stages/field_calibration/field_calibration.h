@@ -41,9 +41,12 @@
 //           4 as in Hagemeister et al. 2008) fitted by ridge-regularised least
 //           squares; degree and ridge chosen by cross-validation, separately
 //           for position and orientation.
-//   auto    the model with the lowest cross-validated score
-//           position_rms / 0.71 mm + orientation_rms / 0.15 deg, i.e. the error
-//           in units of the LIBERTY's specified accuracy.
+//   auto    for the position field the family with the lowest cross-validated
+//           position RMS, for the orientation field the one with the lowest
+//           orientation RMS (the two fields are independent); when they differ
+//           the result is a composite, named e.g. "rbf+poly". Reports rank
+//           models by score = position_rms / 0.71 mm + orientation_rms /
+//           0.15 deg, the error in units of the LIBERTY's specified accuracy.
 //
 // Extrapolation. The calibrated volume is the box (in the grid lattice's frame
 // when the positions form a lattice, else axis-aligned) bounding the measured
@@ -137,7 +140,7 @@ struct FieldCorrectionOptions {
 
 // The cross-validation result of one model family.
 struct ModelReport {
-  std::string name;            // linear | rbf | poly
+  std::string name;            // linear | rbf | poly | "<position>+<orientation>" (auto's composite)
   bool ok = false;             // false: the model could not be fitted
   std::string failure;         // why, when !ok
   std::string parameters;      // chosen hyper-parameters in words
@@ -153,8 +156,9 @@ struct FitReport {
   int num_positions = 0;
   double raw_position_rms_m = 0.0;      // measured vs true
   double raw_orientation_rms_rad = 0.0;
-  std::vector<ModelReport> models;      // every model tried, in a fixed order
-  std::string chosen;                   // the model kept
+  // linear, rbf, poly (in this order), then auto's composite if it made one.
+  std::vector<ModelReport> models;
+  std::string chosen;                   // name of the model kept
   // Leave-one-position-out residuals of the chosen model, one per input point
   // in input order (corrected - true position; angle), for the QA plot.
   std::vector<Vec3> lopo_position_residual_m;

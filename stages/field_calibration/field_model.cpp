@@ -357,6 +357,32 @@ class PolyModel final : public FieldModel {
   int max_degree_ = 0;
 };
 
+// ---------------------------------------------------------------------------
+// Composite: position from one family, orientation from another (the two
+// fields are independent, and cross-validation may favour different families).
+
+class CompositeModel final : public FieldModel {
+ public:
+  CompositeModel(std::shared_ptr<const FieldModel> pos, std::shared_ptr<const FieldModel> rot)
+      : pos_(std::move(pos)), rot_(std::move(rot)), name_(pos_->Name() + "+" + rot_->Name()) {}
+  const std::string& Name() const override { return name_; }
+  std::string Kind() const override { return "composite"; }
+  void Eval(const Vec3& p, Vec3* dp, Vec3* w) const override {
+    Vec3 unused;
+    pos_->Eval(p, dp, &unused);
+    rot_->Eval(p, &unused, w);
+  }
+  nlohmann::json ParamsJson() const override {
+    nlohmann::json j;
+    j["position"] = {{"model", pos_->Name()}, {"params", pos_->ParamsJson()}};
+    j["orientation"] = {{"model", rot_->Name()}, {"params", rot_->ParamsJson()}};
+    return j;
+  }
+ private:
+  std::shared_ptr<const FieldModel> pos_, rot_;
+  std::string name_;
+};
+
 }  // namespace
 
 std::shared_ptr<FieldModel> MakeLinearModel(const Vec3& origin, const Mat3& A, std::array<int, 3> dims,
@@ -429,8 +455,20 @@ Result<std::shared_ptr<const FieldModel>> ModelFromJson(const std::string& name,
       CLOSECAP_RETURN_IF_ERROR(ReadDoubles(*it, "coeffs", 3 * m, w2, &parts[i].coeffs));
     }
     model = std::make_shared<PolyModel>(center, half, std::move(parts[0]), std::move(parts[1]));
+  } else if (name == "composite") {
+    std::shared_ptr<const FieldModel> parts[2];
+    const char* keys[2] = {"position", "orientation"};
+    for (int i = 0; i < 2; ++i) {
+      auto it = j.find(keys[i]);
+      if (it == j.end() || !it->is_object() || !it->contains("model") || !(*it)["model"].is_string() ||
+          (*it)["model"] == "composite" || !it->contains("params"))
+        return DataLoss(where + ": '" + keys[i] + "' must name a model (linear, rbf, poly) and its params");
+      CLOSECAP_ASSIGN_OR_RETURN(parts[i], ModelFromJson((*it)["model"].get<std::string>(), (*it)["params"], volume,
+                                                        where_in + ", " + keys[i]));
+    }
+    model = std::make_shared<CompositeModel>(parts[0], parts[1]);
   } else {
-    return DataLoss(where_in + ": unknown model '" + name + "' (expected linear, rbf or poly)");
+    return DataLoss(where_in + ": unknown model '" + name + "' (expected linear, rbf, poly or composite)");
   }
   model->volume = volume;
   return std::shared_ptr<const FieldModel>(std::move(model));

@@ -37,7 +37,10 @@ struct Volume {
 class FieldModel {
  public:
   virtual ~FieldModel() = default;
+  // linear | rbf | poly, or "<position model>+<orientation model>" for a composite.
   virtual const std::string& Name() const = 0;
+  // The "model" key of the serialised document.
+  virtual std::string Kind() const { return Name(); }
   virtual void Eval(const Vec3& p, Vec3* dp, Vec3* w) const = 0;
   virtual nlohmann::json ParamsJson() const = 0;
   Volume volume;

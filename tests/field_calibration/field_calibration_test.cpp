@@ -137,7 +137,18 @@ TEST_F(SyntheticFieldTest, ReportsEveryModelAndAutoPicksLowestScore) {
   FitReport report;
   auto fc = FitModel("auto", &report);
   ASSERT_TRUE(fc.ok());
-  ASSERT_EQ(report.models.size(), 3u);
+  ASSERT_GE(report.models.size(), 3u);
+  EXPECT_EQ(report.models[0].name, "linear");
+  EXPECT_EQ(report.models[1].name, "rbf");
+  EXPECT_EQ(report.models[2].name, "poly");
+  // auto takes position and orientation from the best family for each.
+  double best_pos = 1e300, best_rot = 1e300;
+  for (int i = 0; i < 3; ++i) {
+    best_pos = std::min(best_pos, report.models[i].lopo_position_rms_m);
+    best_rot = std::min(best_rot, report.models[i].lopo_orientation_rms_rad);
+  }
+  EXPECT_EQ(report.Chosen()->lopo_position_rms_m, best_pos);
+  EXPECT_EQ(report.Chosen()->lopo_orientation_rms_rad, best_rot);
   EXPECT_EQ(report.num_points, 125);
   EXPECT_EQ(report.num_positions, 25);
   double best = 1e300;
@@ -203,14 +214,15 @@ TEST_F(SyntheticFieldTest, ContinuousAcrossTheCalibratedBoundary) {
 TEST_F(SyntheticFieldTest, SerialisationRoundTripIsBitIdentical) {
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(-0.2, 1.0);
-  for (const char* model : {"linear", "rbf", "poly"}) {
+  for (const char* model : {"linear", "rbf", "poly", "auto"}) {
     FitReport report;
     auto fc = FitModel(model, &report);
     ASSERT_TRUE(fc.ok());
     const std::string json = fc->ToJson();
     auto back = FieldCorrection::FromJson(json, "mem.json");
     ASSERT_TRUE(back.ok()) << back.status().ToString();
-    EXPECT_EQ(back->model_name(), model);
+    EXPECT_EQ(back->model_name(), fc->model_name());
+    if (std::string(model) != "auto") EXPECT_EQ(back->model_name(), model);
     EXPECT_EQ(back->ToJson(), json);
     for (int i = 0; i < 2000; ++i) {
       const Rigid3 m(Quat(u(rng), u(rng), u(rng), u(rng)).normalized(),
@@ -228,6 +240,40 @@ TEST_F(SyntheticFieldTest, SerialisationRoundTripIsBitIdentical) {
     ASSERT_TRUE(back2.ok());
     EXPECT_EQ(back2->ToJson(), json);
   }
+}
+
+TEST_F(SyntheticFieldTest, CompositeTakesPositionAndOrientationFromItsParts) {
+  auto rbf = FitModel("rbf");
+  auto poly = FitModel("poly");
+  ASSERT_TRUE(rbf.ok() && poly.ok());
+  // Assemble the document auto writes when position and orientation favour
+  // different families (the volume is the same: same calibration points).
+  const std::string a = rbf->ToJson(), b = poly->ToJson();
+  auto params_of = [](const std::string& doc) {
+    const size_t p = doc.find("\"params\":");
+    const size_t v = doc.find("\"version\":");
+    return doc.substr(p + 9, doc.rfind(',', v) - (p + 9));
+  };
+  const size_t vol = a.find("\"volume\":");
+  const std::string doc = "{\"format\": \"closecap.field_correction\", \"version\": 1, \"model\": \"composite\", "
+                          "\"params\": {\"position\": {\"model\": \"rbf\", \"params\": " + params_of(a) +
+                          "}, \"orientation\": {\"model\": \"poly\", \"params\": " + params_of(b) + "}}, " +
+                          a.substr(vol, a.rfind('}') - vol) + "}";
+  auto comp = FieldCorrection::FromJson(doc, "composite.json");
+  ASSERT_TRUE(comp.ok()) << comp.status().ToString() << "\n" << doc.substr(0, 300);
+  EXPECT_EQ(comp->model_name(), "rbf+poly");
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int i = 0; i < 200; ++i) {
+    const Rigid3 m(Quat(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5).normalized(),
+                   grid_.Lo() + (grid_.Hi() - grid_.Lo()).cwiseProduct(Vec3(u(rng), u(rng), u(rng))));
+    const CorrectedPose c = comp->Apply(m), p = rbf->Apply(m), o = poly->Apply(m);
+    EXPECT_EQ(c.pose.translation, p.pose.translation);
+    EXPECT_EQ(c.pose.rotation.coeffs(), o.pose.rotation.coeffs());
+  }
+  auto again = FieldCorrection::FromJson(comp->ToJson(), "composite.json");
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->ToJson(), comp->ToJson());
 }
 
 TEST_F(SyntheticFieldTest, JsonBytesAreDeterministic) {
