@@ -46,11 +46,11 @@ void RunCalibrate(const CalibrateArgs& a) {
   std::printf("leave-one-position-out RMS per model:\n");
   for (const auto& m : report.models) {
     if (m.ok)
-      std::printf("  %-7s %8.3f mm %7.3f deg  score %7.2f  (%s)%s\n", m.name.c_str(), m.lopo_position_rms_m * 1e3,
+      std::printf("  %-9s %8.3f mm %7.3f deg  score %7.2f  (%s)%s\n", m.name.c_str(), m.lopo_position_rms_m * 1e3,
                   m.lopo_orientation_rms_rad * 180 / M_PI, m.score, m.parameters.c_str(),
                   m.name == report.chosen ? "  <- chosen" : "");
     else
-      std::printf("  %-7s not fitted: %s\n", m.name.c_str(), m.failure.c_str());
+      std::printf("  %-9s not fitted: %s\n", m.name.c_str(), m.failure.c_str());
   }
   st = WriteFileAtomic(a.output, fit->ToJson(&report));
   if (!st.ok()) Fail(cmd, st);
