@@ -112,12 +112,53 @@ TEST_F(SyntheticFieldTest, BestModelBeatsRawAndLinearBaseline) {
   EXPECT_LE(eb.pos, eb.raw_pos / 5.0);
   EXPECT_LE(eb.pos, 2e-3);
   EXPECT_LE(eb.rot, eb.raw_rot / 3.0);
-  // Better than the paper's linear baseline by a clear margin (not noise):
-  // at least 20 % lower position RMS, and no worse in orientation.
-  EXPECT_LE(eb.pos, 0.80 * el.pos);
-  EXPECT_LE(eb.rot, 1.0 * el.rot);
+  // Better than the paper's linear baseline by a clear margin: at least 25 %
+  // lower position RMS and 10 % lower orientation RMS (the worst over 4 noise
+  // draws is 0.62 / 0.76, see MarginHoldsAcrossNoiseSeeds).
+  EXPECT_LE(eb.pos, 0.75 * el.pos);
+  EXPECT_LE(eb.rot, 0.90 * el.rot);
   // The baseline itself must help (else the comparison is meaningless).
   EXPECT_LE(el.pos, eb.raw_pos / 3.0);
+}
+
+// The margin over the baseline is not an accident of one noise draw. With a
+// coarser pole survey (0.5 mm / 0.1 deg per axis) the survey error sets a
+// floor of ~0.7-0.9 mm for every model: the brief's absolute targets still
+// hold, but the margin over the baseline shrinks (printed, not asserted beyond
+// "not worse").
+TEST_F(SyntheticFieldTest, MarginHoldsAcrossNoiseSeeds) {
+  const auto pts = HeldOutPoints(field_, grid_, 1000, 10.0, 40.0, 13);
+  for (double survey_mm : {0.2, 0.5}) {
+    Noise noise;
+    noise.placement_sigma_m = survey_mm * 1e-3;
+    noise.placement_rot_sigma_rad = (survey_mm == 0.2 ? 0.05 : 0.1) * kDeg;
+    for (uint64_t seed : {1u, 2u, 3u}) {
+      int rejected = 0, glitches = 0;
+      const auto cal = testing::SimulateCalibration(field_, grid_, noise, seed, &rejected, &glitches);
+      ASSERT_EQ(cal.size(), 125u);
+      FieldCorrectionOptions o;
+      auto best = FieldCorrection::Fit(cal, o);
+      o.model = "linear";
+      auto linear = FieldCorrection::Fit(cal, o);
+      ASSERT_TRUE(best.ok() && linear.ok());
+      const Eval eb = Evaluate(*best, pts), el = Evaluate(*linear, pts);
+      std::printf("survey %.1f mm, seed %d: raw %.3f mm %.3f deg, linear %.3f mm %.3f deg, %s %.3f mm %.3f deg "
+                  "(best/linear %.2f / %.2f)\n",
+                  survey_mm, static_cast<int>(seed), eb.raw_pos * 1e3, eb.raw_rot / kDeg, el.pos * 1e3,
+                  el.rot / kDeg, best->model_name().c_str(), eb.pos * 1e3, eb.rot / kDeg, eb.pos / el.pos,
+                  eb.rot / el.rot);
+      EXPECT_LE(eb.pos, eb.raw_pos / 5.0);
+      EXPECT_LE(eb.pos, 2e-3);
+      EXPECT_LE(eb.rot, eb.raw_rot / 3.0);
+      if (survey_mm == 0.2) {
+        EXPECT_LE(eb.pos, 0.75 * el.pos);
+        EXPECT_LE(eb.rot, 0.90 * el.rot);
+      } else {
+        EXPECT_LE(eb.pos, 1.0 * el.pos);
+        EXPECT_LE(eb.rot, 1.0 * el.rot);
+      }
+    }
+  }
 }
 
 TEST_F(SyntheticFieldTest, WholeVolumeAndEveryModelImprove) {

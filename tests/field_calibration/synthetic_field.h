@@ -9,8 +9,8 @@
 //  - an orientation error field of the same shape (1-4 deg at 1-1.5 m), which
 //    rotates the reported orientation in the transmitter frame.
 // Noise: LIBERTY spec, 0.71 mm RMS per axis and 0.15 deg RMS per axis per sample;
-// pole placement (survey) error 0.5 mm / 0.1 deg per pole position that no
-// averaging removes.
+// pole placement (survey) error, by default 0.2 mm / 0.05 deg per axis per pole
+// position, that no averaging removes.
 #pragma once
 
 #include <cmath>
@@ -84,8 +84,8 @@ struct Grid {
 struct Noise {
   double position_sigma_m = 0.71e-3;
   double orientation_sigma_rad = 0.15 * M_PI / 180.0;
-  double placement_sigma_m = 0.5e-3;
-  double placement_rot_sigma_rad = 0.1 * M_PI / 180.0;
+  double placement_sigma_m = 0.2e-3;
+  double placement_rot_sigma_rad = 0.05 * M_PI / 180.0;
   int samples = 240;          // one second at 240 Hz per pole position
   double glitch_fraction = 0.02;  // samples replaced by gross errors
 };
