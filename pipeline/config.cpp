@@ -243,8 +243,8 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
   if (YAML::Node fc = n["field_calibration"]; fc.IsDefined()) {
     std::string p = path + ".field_calibration";
     FieldCalibrationConfig f;
-    if (r->Map(fc, p, {"pole_stations", "pole_spacing_m", "pole_direction", "grid_spacing_m",
-                       "positions", "model"})) {
+    if (r->Map(fc, p, {"pole_stations", "pole_spacing_m", "pole_direction", "pole_sensor_rotation",
+                       "grid_spacing_m", "positions", "model"})) {
       if (YAML::Node ps = fc["pole_stations"]; ps.IsSequence()) {
         for (size_t i = 0; i < ps.size(); ++i) {
           int v = 0;
@@ -257,6 +257,8 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
       f.pole_spacing_m = r->Double(fc, "pole_spacing_m", p, true);
       f.grid_spacing_m = r->Double(fc, "grid_spacing_m", p, false);
       if (fc["pole_direction"].IsDefined()) r->Doubles(fc["pole_direction"], p + ".pole_direction", &f.pole_direction);
+      if (fc["pole_sensor_rotation"].IsDefined())
+        r->Doubles(fc["pole_sensor_rotation"], p + ".pole_sensor_rotation", &f.pole_sensor_rotation);
       f.model = r->Str(fc, "model", p, false);
       YAML::Node pos = fc["positions"];
       if (!pos.IsSequence()) {
@@ -264,7 +266,7 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
       } else {
         for (size_t i = 0; i < pos.size(); ++i) {
           std::string pp = p + ".positions[" + std::to_string(i) + "]";
-          if (!r->Map(pos[i], pp, {"recording", "cell", "base_m"})) continue;
+          if (!r->Map(pos[i], pp, {"recording", "cell", "base_m", "yaw_deg"})) continue;
           FieldCalibrationPosition fp;
           fp.recording = r->Str(pos[i], "recording", pp, true);
           std::array<double, 2> cell{0, 0};
@@ -276,6 +278,7 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
             std::array<double, 3> b{};
             if (r->Doubles(pos[i]["base_m"], pp + ".base_m", &b)) fp.base_m = b;
           }
+          fp.yaw_deg = r->Double(pos[i], "yaw_deg", pp, false, 0.0);
           f.positions.push_back(fp);
         }
       }

@@ -29,13 +29,16 @@ struct Location {
 struct FieldCalibrationPosition {
   std::string recording;        // recording label in the session
   int row = 0, col = 0;         // grid cell
-  std::optional<std::array<double, 3>> base_m;  // pole base in the transmitter frame, if surveyed
+  std::optional<std::array<double, 3>> base_m;  // base sensor position in the transmitter frame (surveyed)
+  double yaw_deg = 0.0;         // the pole's turn about its axis at this placement (surveyed)
 };
 
 struct FieldCalibrationConfig {
   std::vector<int> pole_stations;   // stations along the pole, base first
   double pole_spacing_m = 0.0;      // distance between neighbouring pole sensors
   std::array<double, 3> pole_direction{0, 0, 1};  // pole axis in the transmitter frame
+  // transmitter_from_sensor rotation (w, x, y, z) of every pole sensor at yaw 0.
+  std::array<double, 4> pole_sensor_rotation{1, 0, 0, 0};
   double grid_spacing_m = 0.0;      // spacing of the 5x5 grid
   std::vector<FieldCalibrationPosition> positions;
   std::string model;                // empty = choose the best automatically

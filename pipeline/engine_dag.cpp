@@ -41,12 +41,13 @@ nlohmann::json ScopeConfigJson(const DatabaseConfig& db, const ScopeRef& scope) 
       const auto& f = *s->field_calibration;
       nlohmann::json pos = nlohmann::json::array();
       for (const auto& p : f.positions) {
-        nlohmann::json e = {{"recording", p.recording}, {"cell", {p.row, p.col}}};
+        nlohmann::json e = {{"recording", p.recording}, {"cell", {p.row, p.col}}, {"yaw_deg", p.yaw_deg}};
         if (p.base_m) e["base_m"] = *p.base_m;
         pos.push_back(e);
       }
       j["field_calibration"] = {{"pole_stations", f.pole_stations}, {"pole_spacing_m", f.pole_spacing_m},
-                                {"pole_direction", f.pole_direction}, {"grid_spacing_m", f.grid_spacing_m},
+                                {"pole_direction", f.pole_direction}, {"pole_sensor_rotation", f.pole_sensor_rotation},
+                                {"grid_spacing_m", f.grid_spacing_m},
                                 {"positions", pos}, {"model", f.model}};
     }
     if (s->landmarks) {

@@ -13,3 +13,8 @@ target_compile_options(closecap_field_calibration PRIVATE -fno-math-errno)
 closecap_add_plugin(closecap_field_calibration_cli
   SOURCES field_calibration_cli.cpp
   LIBS closecap_field_calibration)
+
+# The pipeline stage (session scope): pole recordings -> correction.json.
+closecap_add_plugin(closecap_stage_field_calibration
+  SOURCES field_calibration_stage.cpp
+  LIBS closecap_field_calibration closecap_tracker_import)
