@@ -48,7 +48,95 @@ inline int Fail(Cursor& c, const char* why) {
 }
 
 // [spaces] [sign [spaces]] digits '.' exactly `decimals` digits, then a blank/CR/LF.
+// Returns the digits as an integer-valued double (value * 10^decimals).
+// Fast paths for the exact device layouts (8 bytes + blank), taken only when
+// the bytes match the layout completely; they give the same value and end
+// position as the general reader below, which handles everything else. They
+// avoid the data-dependent branches (sign position, digit count) that cost
+// most of the time in the general reader.
+enum ByteClass : uint8_t { kClsDigit = 0, kClsSpace = 1, kClsMinus = 2, kClsPlus = 3, kClsOther = 4 };
+struct Tables {
+  uint8_t cls[256];
+  bool valid3[125];  // bytes 0..2 of "Sxxx.xxx" form [blank]* [sign]? [digit]*
+  Tables() {
+    for (int i = 0; i < 256; ++i) {
+      cls[i] = (i >= '0' && i <= '9') ? kClsDigit : i == ' ' ? kClsSpace : i == '-' ? kClsMinus
+               : i == '+' ? kClsPlus : kClsOther;
+    }
+    for (int k = 0; k < 125; ++k) {
+      int c[3] = {k / 25, (k / 5) % 5, k % 5};
+      int state = 0;  // 0 blanks, 1 after sign, 2 digits
+      bool ok = true;
+      for (int j = 0; j < 3 && ok; ++j) {
+        if (c[j] == kClsSpace) ok = state == 0;
+        else if (c[j] == kClsMinus || c[j] == kClsPlus) { ok = state == 0; state = 1; }
+        else if (c[j] == kClsDigit) state = 2;
+        else ok = false;
+      }
+      valid3[k] = ok;
+    }
+  }
+};
+const Tables kTables;
+
+inline uint64_t Load8(const char* f) {
+  uint64_t x;
+  std::memcpy(&x, f, 8);  // little-endian: f[0] is the low byte
+  return x;
+}
+// True when every byte selected by `mask` (0xFF per byte) is an ASCII digit.
+inline bool DigitsAt(uint64_t x, uint64_t mask) {
+  const uint64_t hi = x & 0xF0F0F0F0F0F0F0F0ull & mask;
+  const uint64_t lo = ((x & 0x0F0F0F0F0F0F0F0Full) + 0x0606060606060606ull) & 0x1010101010101010ull & mask;
+  return hi == (0x3030303030303030ull & mask) && lo == 0;
+}
+// Eight digit values (one per byte, f[0] most significant) to their number.
+inline uint64_t Swar8(uint64_t d) {
+  d = (d * 10 + (d >> 8)) & 0x00FF00FF00FF00FFull;
+  d = (d * 100 + (d >> 16)) & 0x0000FFFF0000FFFFull;
+  return (d * 10000 + (d >> 32)) & 0xFFFFFFFFull;
+}
+
+// "Sxxx.xxx" + blank/CR/LF; needs 9 readable bytes.
+inline bool FastFixed3(const char* f, double* out) {
+  const uint64_t x = Load8(f);
+  // Bytes 3, 5, 6, 7 digits, byte 4 '.', byte 8 a terminator.
+  if (!DigitsAt(x, 0xFFFFFF00FF000000ull) || f[4] != '.' || !IsTerminator(f[8])) return false;
+  const uint8_t* cls = kTables.cls;
+  unsigned c0 = cls[static_cast<unsigned char>(f[0])], c1 = cls[static_cast<unsigned char>(f[1])],
+           c2 = cls[static_cast<unsigned char>(f[2])];
+  if (!kTables.valid3[c0 * 25 + c1 * 5 + c2]) return false;
+  const uint64_t mask = 0xFFFFFF00FF000000ull | (c0 == kClsDigit ? 0xFFull : 0) |
+                        (c1 == kClsDigit ? 0xFF00ull : 0) | (c2 == kClsDigit ? 0xFF0000ull : 0);
+  const uint64_t v = Swar8(x & 0x0F0F0F0F0F0F0F0Full & mask);  // int_part * 10^4 + frac ('.' counts 0)
+  const uint64_t m = (v / 10000) * 1000 + v % 10000;
+  const bool neg = (c0 == kClsMinus) | (c1 == kClsMinus) | (c2 == kClsMinus);
+  const double d = static_cast<double>(m);
+  *out = neg ? -d : d;
+  return true;
+}
+
+// "Sx.xxxxx" + blank/CR/LF; needs 9 readable bytes.
+inline bool FastFixed5(const char* f, double* out) {
+  const uint64_t x = Load8(f);
+  unsigned c0 = kTables.cls[static_cast<unsigned char>(f[0])];
+  // Bytes 1, 3..7 digits, byte 2 '.', byte 0 a sign or blank, byte 8 a terminator.
+  if (!DigitsAt(x, 0xFFFFFFFFFF00FF00ull) || f[2] != '.' || c0 == kClsDigit || c0 == kClsOther ||
+      !IsTerminator(f[8]))
+    return false;
+  const uint64_t v = Swar8(x & 0x0F0F0F0F0F0F0F0Full & 0xFFFFFFFFFF00FF00ull);  // d1 * 10^6 + frac
+  const uint64_t d1 = static_cast<uint64_t>(f[1] - '0');
+  const double d = static_cast<double>(v - d1 * 900000);
+  *out = c0 == kClsMinus ? -d : d;
+  return true;
+}
+
 inline int ReadFixed(Cursor& c, int decimals, double* out) {
+  if (c.end - c.p >= 9 && (decimals == 3 ? FastFixed3(c.p, out) : decimals == 5 && FastFixed5(c.p, out))) {
+    c.p += 8;
+    if (*c.p == ' ') ++c.p;  // the field's trailing blank
+    return kOk;
+  }
   if (SkipSpaces(c)) return kNeedMore;
   bool neg = false;
   if (*c.p == '-' || *c.p == '+') {
@@ -75,9 +163,17 @@ inline int ReadFixed(Cursor& c, int decimals, double* out) {
   }
   if (c.p == c.end) return kNeedMore;
   if (!IsTerminator(*c.p)) return Fail(c, "expected a blank after a number");
-  double v = static_cast<double>(m) / kPow10[decimals];  // correctly rounded, as strtod
+  if (*c.p == ' ') ++c.p;  // the field's trailing blank
+  // Unscaled: the caller divides by 10^decimals (a correctly rounded division,
+  // so the result equals strtod's), batched per item so the divisions pipeline.
+  double v = static_cast<double>(m);
   *out = neg ? -v : v;
   return kOk;
+}
+
+template <int N>
+inline void Scale(double* v, double pow10) {
+  for (int i = 0; i < N; ++i) v[i] /= pow10;
 }
 
 // [spaces] [sign] d '.' d{1,9} 'E' sign d{1,3}, then a blank/CR/LF.
@@ -191,7 +287,9 @@ struct RawRecord {
   char error = ' ';
   bool has_pos = false, has_pos_ext = false, has_euler = false, has_euler_ext = false;
   bool has_dcm = false, has_quat = false, has_ts = false, has_fc = false;
-  double pos[3], pos_ext[3], euler[3], euler_ext[3], dcm[9], quat[4];
+  double pos[3], pos_ext[3], euler[3], euler_ext[3], dcm[9];
+  double quat[4];  // W X Y Z as printed, times 1e5 (integer-valued)
+  double quat_norm2 = 1.0;  // of quat[]
   uint32_t ts = 0, fc = 0;
   int stylus = -1, distortion = -1, sync = -1;
 };
@@ -267,6 +365,7 @@ struct Parser::Impl {
   double metres_per_unit = 0.0254;
   bool items_have_fc = false, items_have_ts = false;
   uint32_t active_mask = 0;  // from options; 0 = learn
+  double quat_norm2_min = 0, quat_norm2_max = 0;
 
   // Streaming state.
   std::string carry;
@@ -400,12 +499,19 @@ struct Parser::Impl {
     }
     if (o == kNeedMore) return kNeedMore;
     if (o == kFail) return fail(c.p, c.why);
+    if (r->has_pos) Scale<3>(r->pos, 1e3);
+    if (r->has_euler) Scale<3>(r->euler, 1e3);
+    // The quaternion stays unscaled (digits x 1e5): only its direction is used,
+    // so normalising skips four divisions on the critical path.
+    if (r->has_dcm) Scale<9>(r->dcm, 1e5);
     // Plausibility: catches corrupt digits that still look like numbers.
-    if (r->has_quat && opt.quaternion_norm_tolerance > 0) {
-      double n = std::sqrt(r->quat[0] * r->quat[0] + r->quat[1] * r->quat[1] +
-                           r->quat[2] * r->quat[2] + r->quat[3] * r->quat[3]);
-      if (std::fabs(n - 1.0) > opt.quaternion_norm_tolerance)
+    if (r->has_quat) {
+      r->quat_norm2 = r->quat[0] * r->quat[0] + r->quat[1] * r->quat[1] + r->quat[2] * r->quat[2] +
+                      r->quat[3] * r->quat[3];
+      // |n - 1| <= tol  <=>  (1 - tol)^2 <= n^2 <= (1 + tol)^2 (bounds scaled by 1e10)
+      if (opt.quaternion_norm_tolerance > 0 && (r->quat_norm2 < quat_norm2_min || r->quat_norm2 > quat_norm2_max))
         return fail(p, "quaternion is not of unit norm");
+      if (!(r->quat_norm2 > 0)) return fail(p, "quaternion is zero");
     }
     if (r->has_dcm && opt.quaternion_norm_tolerance > 0) {
       for (int row = 0; row < 3; ++row) {
@@ -545,7 +651,14 @@ struct Parser::Impl {
       s.euler_deg = Vec3(r.euler[0], r.euler[1], r.euler[2]);
     s.has_orientation = true;
     if (r.has_quat) {
-      s.orientation = Quat(r.quat[0], r.quat[1], r.quat[2], r.quat[3]).normalized();
+      // 1/|q| with |q| = 1 + O(1e-5) for a printed unit quaternion: a short
+      // series is exact to < 1e-16 and avoids the sqrt + divide latency.
+      const double e = r.quat_norm2 * 1e-10 - 1.0;
+      const double inv = std::fabs(e) < 1e-4
+                             ? 1.0 + e * (-0.5 + e * (0.375 + e * -0.3125))
+                             : 1e5 / std::sqrt(r.quat_norm2);
+      const double sc = inv * 1e-5;
+      s.orientation = Quat(r.quat[0] * sc, r.quat[1] * sc, r.quat[2] * sc, r.quat[3] * sc);
     } else if (r.has_dcm) {
       Mat3 m;  // printed row k = sensor axis k = column k
       for (int k = 0; k < 3; ++k) m.col(k) = Vec3(r.dcm[k * 3], r.dcm[k * 3 + 1], r.dcm[k * 3 + 2]);
@@ -773,6 +886,9 @@ Result<std::unique_ptr<Parser>> Parser::Create(const ParserOptions& options, Sin
     if (it == kItemTimestamp) impl->items_have_ts = true;
   }
   for (int s : options.stations) impl->active_mask |= 1u << s;
+  const double tol = options.quaternion_norm_tolerance;
+  impl->quat_norm2_min = (tol < 1 ? (1 - tol) * (1 - tol) : 0.0) * 1e10;
+  impl->quat_norm2_max = (1 + tol) * (1 + tol) * 1e10;
   impl->frame.samples.reserve(kMaxStation);
   return std::unique_ptr<Parser>(new Parser(std::move(impl)));
 }

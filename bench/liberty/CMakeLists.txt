@@ -1,0 +1,2 @@
+add_executable(liberty_bench liberty_bench.cpp)
+target_link_libraries(liberty_bench PRIVATE closecap_liberty benchmark::benchmark)
