@@ -406,6 +406,78 @@ TEST(LibertyParser, CorruptStreamEveryFaultReportedNoGoodRecordLost) {
   EXPECT_EQ(good.size() + destroyed, static_cast<size_t>(so.frames) * so.stations.size());
 }
 
+// Field layouts other than the formatter's (printf '+' sign, sign apart from the
+// digits, narrower or wider fields) take the general reader; every one must read
+// exactly what strtod reads.
+TEST(LibertyParser, FieldVariantsEqualStrtod) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> pos(-1500, 1500), unit(-1, 1);
+  const char* pos_formats[] = {"%8.3f ", "%+8.3f ", "%7.3f ", "%.3f ", "%10.3f  ", "%08.3f "};
+  const char* q_formats[] = {"%8.5f ", "%+8.5f ", "%.5f ", "%9.5f "};
+  ParserOptions o;
+  o.items = {2, 7, 1};
+  o.units = Units::kCentimetres;
+  o.quaternion_norm_tolerance = 0;  // random components: not unit quaternions
+  for (int i = 0; i < 3000; ++i) {
+    const char* pf = pos_formats[i % 6];
+    const char* qf = q_formats[i % 4];
+    double p[3] = {pos(rng), pos(rng), i % 50 == 0 ? -0.0001 : pos(rng)};
+    double q[4] = {unit(rng), unit(rng), unit(rng), 0.5};
+    std::string rec = i % 2 ? "07P  " : "07  ";
+    char buf[64];
+    for (double v : p) {
+      std::snprintf(buf, sizeof(buf), pf, v);
+      rec += buf;
+    }
+    for (double v : q) {
+      std::snprintf(buf, sizeof(buf), qf, v);
+      rec += buf;
+    }
+    rec += "\r\n";
+    CollectSink sink = Parse(rec, o);
+    ASSERT_EQ(sink.samples.size(), 1u) << rec;
+    for (int k = 0; k < 3; ++k) {
+      std::snprintf(buf, sizeof(buf), pf, p[k]);
+      ASSERT_EQ(sink.samples[0].position_m[k], std::strtod(buf, nullptr) * 0.01) << rec;
+    }
+    double qq[4];
+    for (int k = 0; k < 4; ++k) {
+      std::snprintf(buf, sizeof(buf), qf, q[k]);
+      qq[k] = std::strtod(buf, nullptr);
+    }
+    Quat expect = Quat(qq[0], qq[1], qq[2], qq[3]).normalized();
+    ASSERT_NEAR((sink.samples[0].orientation.coeffs() - expect.coeffs()).norm(), 0.0, 1e-15) << rec;
+  }
+}
+
+// Headers may change style between records; error indicators are delivered and
+// reported once per station and code.
+TEST(LibertyParser, MixedHeadersAndSensorErrorCodes) {
+  Format five, four;
+  five.items = four.items = {2, 7, 9, 1};
+  four.header = HeaderStyle::kFourByte;
+  SyntheticStreamOptions so;
+  so.stations = {1, 2};
+  so.frames = 20;
+  std::string data;
+  for (int i = 0; i < so.frames; ++i) {
+    auto st = SyntheticFrame(so, i);
+    if (i >= 5 && i < 8) st[1].error = 'e';
+    data += FormatRecord(i % 2 ? five : four, st[0]) + FormatRecord(i % 2 ? four : five, st[1]);
+  }
+  Stats stats;
+  CollectSink sink = Parse(data, OptionsFor(five), 0, &stats);
+  ASSERT_EQ(sink.samples.size(), 40u);
+  ASSERT_EQ(sink.Count(EventKind::kSensorError), 1u);
+  EXPECT_NE(sink.events[0].message.find("station 2 reports error code 'e'"), std::string::npos);
+  EXPECT_EQ(stats.sensor_error_records, 3u);
+  EXPECT_EQ(sink.samples[11].error, 'e');
+  EXPECT_EQ(sink.samples[10].error, ' ');
+  ASSERT_EQ(sink.frames.size(), 20u);
+  EXPECT_EQ(sink.frames[3].samples.size(), 2u);
+  EXPECT_TRUE(sink.frames[3].missing_stations.empty());
+}
+
 TEST(LibertyParser, RandomGarbageNeverCrashesAndStaysBounded) {
   std::mt19937_64 rng(99);
   std::string data(1 << 20, '\0');
