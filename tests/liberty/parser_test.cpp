@@ -316,11 +316,19 @@ TEST(LibertyParser, GapsAndDuplicatesFromTimestampsOnly) {
 // Faults injected at known places, one per damaged record, with good records in
 // between: each fault is reported (offset inside the reported region), every
 // undamaged record comes out with its exact values, and nothing else does.
-TEST(LibertyParser, CorruptStreamEveryFaultReportedNoGoodRecordLost) {
+class CorruptStream : public ::testing::TestWithParam<int> {};
+
+TEST_P(CorruptStream, EveryFaultReportedNoGoodRecordLost) {
   Format f;
   SyntheticStreamOptions so;
-  f.items = {2, 7, 6, 8, 9, 10, 1};
-  f.units = Units::kCentimetres;
+  if (GetParam() == 0) {
+    f.items = {2, 7, 6, 8, 9, 10, 1};  // item 6 spans lines
+    f.units = Units::kCentimetres;
+  } else {
+    f.items = {9, 2, 4, 7, 11};  // no CR LF: records run together on one line
+    f.units = Units::kInches;
+    f.header = HeaderStyle::kFourByte;
+  }
   so.stations = {1, 2, 3, 4};
   so.frames = 600;
   std::mt19937_64 rng(12345);
@@ -477,6 +485,8 @@ TEST(LibertyParser, MixedHeadersAndSensorErrorCodes) {
   EXPECT_EQ(sink.frames[3].samples.size(), 2u);
   EXPECT_TRUE(sink.frames[3].missing_stations.empty());
 }
+
+INSTANTIATE_TEST_SUITE_P(LibertyParser, CorruptStream, ::testing::Values(0, 1));
 
 TEST(LibertyParser, RandomGarbageNeverCrashesAndStaysBounded) {
   std::mt19937_64 rng(99);
