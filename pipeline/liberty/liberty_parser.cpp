@@ -630,8 +630,9 @@ struct Parser::Impl {
   }
 
   // Builds the sample, assigns it to a frame and delivers it.
-  void OnRecord(const RawRecord& r, uint64_t offset, uint64_t ln) {
+  void OnRecord(const RawRecord& r, uint64_t offset, uint32_t length, uint64_t ln) {
     Sample& s = sample;
+    s.byte_length = length;
     s.station = r.station;
     s.error = r.error;
     s.byte_offset = offset;
@@ -824,7 +825,7 @@ struct Parser::Impl {
       uint64_t off = base + static_cast<uint64_t>(p - buf);
       if (o == kOk) {
         CloseBad();
-        OnRecord(r, off, line);
+        OnRecord(r, off, static_cast<uint32_t>(len), line);
         line += static_cast<uint64_t>(nl);
         p += len;
         continue;

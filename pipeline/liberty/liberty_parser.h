@@ -70,6 +70,8 @@ struct Sample {
   int sync = -1;             // item 12
   bool duplicate = false;    // only with ParserOptions::emit_duplicates
   uint64_t byte_offset = 0;  // offset of the record's first byte in the stream
+  uint32_t byte_length = 0;  // record size: its last byte is at byte_offset + byte_length - 1
+                             // (the .idx chunk holding that byte gives the best host time)
   uint64_t line = 0;         // 1-based line of that byte
 };
 

@@ -403,6 +403,8 @@ TEST_P(CorruptStream, EveryFaultReportedNoGoodRecordLost) {
     auto it = good.find({s.frame, s.station});
     ASSERT_NE(it, good.end()) << "unexpected record frame " << s.frame << " station " << s.station;
     EXPECT_EQ(data.compare(s.byte_offset, it->second.size(), it->second), 0);
+    // The record's extent covers its bytes (the trailing blank of a list without CR LF included).
+    EXPECT_EQ(s.byte_length, it->second.size());
     matched += 1;
   }
   EXPECT_EQ(matched, good.size());
