@@ -490,6 +490,47 @@ TEST(LibertyParser, MixedHeadersAndSensorErrorCodes) {
 
 INSTANTIATE_TEST_SUITE_P(LibertyParser, CorruptStream, ::testing::Values(0, 1));
 
+// Randomly mutated streams (byte flips, insertions, deletions) for several item
+// lists: never a crash, every byte accounted for, and the same output for every
+// chunking.
+TEST(LibertyParser, MutatedStreamsAreChunkInvariant) {
+  const std::vector<std::vector<int>> lists = {{2, 7, 8, 9, 1}, {6, 3, 5, 1}, {9, 2, 10, 11, 12}};
+  for (int seed = 0; seed < 30; ++seed) {
+    Format f;
+    f.items = lists[seed % 3];
+    f.header = seed % 2 ? HeaderStyle::kFourByte : HeaderStyle::kFiveByte;
+    SyntheticStreamOptions so;
+    so.stations = {1, 2, 3};
+    so.frames = 40;
+    so.seed = static_cast<uint64_t>(seed);
+    std::string data = SyntheticStream(f, so);
+    std::mt19937_64 rng(static_cast<uint64_t>(seed) + 100);
+    for (int k = 0; k < 25; ++k) {
+      size_t at = std::uniform_int_distribution<size_t>(0, data.size() - 1)(rng);
+      switch (rng() % 3) {
+        case 0: data[at] = static_cast<char>(rng()); break;
+        case 1: data.insert(at, 1, "0123456789 .-+\r\nEP"[rng() % 18]); break;
+        default: data.erase(at, 1 + rng() % 5); break;
+      }
+    }
+    ParserOptions o = OptionsFor(f);
+    Stats whole_stats, part_stats;
+    CollectSink whole = Parse(data, o, 0, &whole_stats);
+    CollectSink part = Parse(data, o, 1 + seed % 7, &part_stats);
+    ASSERT_EQ(whole.samples.size(), part.samples.size()) << "seed " << seed;
+    for (size_t i = 0; i < whole.samples.size(); ++i) {
+      ASSERT_EQ(whole.samples[i].byte_offset, part.samples[i].byte_offset);
+      ASSERT_EQ(whole.samples[i].position_m, part.samples[i].position_m);
+      ASSERT_EQ(whole.samples[i].orientation.coeffs(), part.samples[i].orientation.coeffs());
+    }
+    ASSERT_EQ(whole.events.size(), part.events.size()) << "seed " << seed;
+    for (size_t i = 0; i < whole.events.size(); ++i) ASSERT_EQ(whole.events[i].message, part.events[i].message);
+    EXPECT_GE(whole_stats.bad_records, 1u) << "seed " << seed;
+    // 25 mutations damage at most 25 records (plus up to 5 bytes deleted each).
+    EXPECT_GE(whole.samples.size(), so.stations.size() * so.frames - 50) << "seed " << seed;
+  }
+}
+
 TEST(LibertyParser, RandomGarbageNeverCrashesAndStaysBounded) {
   std::mt19937_64 rng(99);
   std::string data(1 << 20, '\0');
