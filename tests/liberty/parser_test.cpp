@@ -316,11 +316,19 @@ TEST(LibertyParser, GapsAndDuplicatesFromTimestampsOnly) {
 // Faults injected at known places, one per damaged record, with good records in
 // between: each fault is reported (offset inside the reported region), every
 // undamaged record comes out with its exact values, and nothing else does.
-TEST(LibertyParser, CorruptStreamEveryFaultReportedNoGoodRecordLost) {
+class CorruptStream : public ::testing::TestWithParam<int> {};
+
+TEST_P(CorruptStream, EveryFaultReportedNoGoodRecordLost) {
   Format f;
   SyntheticStreamOptions so;
-  f.items = {2, 7, 6, 8, 9, 10, 1};
-  f.units = Units::kCentimetres;
+  if (GetParam() == 0) {
+    f.items = {2, 7, 6, 8, 9, 10, 1};  // item 6 spans lines
+    f.units = Units::kCentimetres;
+  } else {
+    f.items = {9, 2, 4, 7, 11};  // no CR LF: records run together on one line
+    f.units = Units::kInches;
+    f.header = HeaderStyle::kFourByte;
+  }
   so.stations = {1, 2, 3, 4};
   so.frames = 600;
   std::mt19937_64 rng(12345);
@@ -395,6 +403,8 @@ TEST(LibertyParser, CorruptStreamEveryFaultReportedNoGoodRecordLost) {
     auto it = good.find({s.frame, s.station});
     ASSERT_NE(it, good.end()) << "unexpected record frame " << s.frame << " station " << s.station;
     EXPECT_EQ(data.compare(s.byte_offset, it->second.size(), it->second), 0);
+    // The record's extent covers its bytes (the trailing blank of a list without CR LF included).
+    EXPECT_EQ(s.byte_length, it->second.size());
     matched += 1;
   }
   EXPECT_EQ(matched, good.size());
@@ -404,6 +414,121 @@ TEST(LibertyParser, CorruptStreamEveryFaultReportedNoGoodRecordLost) {
   for (const Fault& fa : faults) destroyed += fa.kind != "random_bytes";
   EXPECT_EQ(st.incomplete_frames, destroyed);
   EXPECT_EQ(good.size() + destroyed, static_cast<size_t>(so.frames) * so.stations.size());
+}
+
+// Field layouts other than the formatter's (printf '+' sign, sign apart from the
+// digits, narrower or wider fields) take the general reader; every one must read
+// exactly what strtod reads.
+TEST(LibertyParser, FieldVariantsEqualStrtod) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> pos(-1500, 1500), unit(-1, 1);
+  const char* pos_formats[] = {"%8.3f ", "%+8.3f ", "%7.3f ", "%.3f ", "%10.3f  ", "%08.3f "};
+  const char* q_formats[] = {"%8.5f ", "%+8.5f ", "%.5f ", "%9.5f "};
+  ParserOptions o;
+  o.items = {2, 7, 1};
+  o.units = Units::kCentimetres;
+  o.quaternion_norm_tolerance = 0;  // random components: not unit quaternions
+  for (int i = 0; i < 3000; ++i) {
+    const char* pf = pos_formats[i % 6];
+    const char* qf = q_formats[i % 4];
+    double p[3] = {pos(rng), pos(rng), i % 50 == 0 ? -0.0001 : pos(rng)};
+    double q[4] = {unit(rng), unit(rng), unit(rng), 0.5};
+    std::string rec = i % 2 ? "07P  " : "07  ";
+    char buf[64];
+    for (double v : p) {
+      std::snprintf(buf, sizeof(buf), pf, v);
+      rec += buf;
+    }
+    for (double v : q) {
+      std::snprintf(buf, sizeof(buf), qf, v);
+      rec += buf;
+    }
+    rec += "\r\n";
+    CollectSink sink = Parse(rec, o);
+    ASSERT_EQ(sink.samples.size(), 1u) << rec;
+    for (int k = 0; k < 3; ++k) {
+      std::snprintf(buf, sizeof(buf), pf, p[k]);
+      ASSERT_EQ(sink.samples[0].position_m[k], std::strtod(buf, nullptr) * 0.01) << rec;
+    }
+    double qq[4];
+    for (int k = 0; k < 4; ++k) {
+      std::snprintf(buf, sizeof(buf), qf, q[k]);
+      qq[k] = std::strtod(buf, nullptr);
+    }
+    Quat expect = Quat(qq[0], qq[1], qq[2], qq[3]).normalized();
+    ASSERT_NEAR((sink.samples[0].orientation.coeffs() - expect.coeffs()).norm(), 0.0, 1e-15) << rec;
+  }
+}
+
+// Headers may change style between records; error indicators are delivered and
+// reported once per station and code.
+TEST(LibertyParser, MixedHeadersAndSensorErrorCodes) {
+  Format five, four;
+  five.items = four.items = {2, 7, 9, 1};
+  four.header = HeaderStyle::kFourByte;
+  SyntheticStreamOptions so;
+  so.stations = {1, 2};
+  so.frames = 20;
+  std::string data;
+  for (int i = 0; i < so.frames; ++i) {
+    auto st = SyntheticFrame(so, i);
+    if (i >= 5 && i < 8) st[1].error = 'e';
+    data += FormatRecord(i % 2 ? five : four, st[0]) + FormatRecord(i % 2 ? four : five, st[1]);
+  }
+  Stats stats;
+  CollectSink sink = Parse(data, OptionsFor(five), 0, &stats);
+  ASSERT_EQ(sink.samples.size(), 40u);
+  ASSERT_EQ(sink.Count(EventKind::kSensorError), 1u);
+  EXPECT_NE(sink.events[0].message.find("station 2 reports error code 'e'"), std::string::npos);
+  EXPECT_EQ(stats.sensor_error_records, 3u);
+  EXPECT_EQ(sink.samples[11].error, 'e');
+  EXPECT_EQ(sink.samples[10].error, ' ');
+  ASSERT_EQ(sink.frames.size(), 20u);
+  EXPECT_EQ(sink.frames[3].samples.size(), 2u);
+  EXPECT_TRUE(sink.frames[3].missing_stations.empty());
+}
+
+INSTANTIATE_TEST_SUITE_P(LibertyParser, CorruptStream, ::testing::Values(0, 1));
+
+// Randomly mutated streams (byte flips, insertions, deletions) for several item
+// lists: never a crash, every byte accounted for, and the same output for every
+// chunking.
+TEST(LibertyParser, MutatedStreamsAreChunkInvariant) {
+  const std::vector<std::vector<int>> lists = {{2, 7, 8, 9, 1}, {6, 3, 5, 1}, {9, 2, 10, 11, 12}};
+  for (int seed = 0; seed < 30; ++seed) {
+    Format f;
+    f.items = lists[seed % 3];
+    f.header = seed % 2 ? HeaderStyle::kFourByte : HeaderStyle::kFiveByte;
+    SyntheticStreamOptions so;
+    so.stations = {1, 2, 3};
+    so.frames = 40;
+    so.seed = static_cast<uint64_t>(seed);
+    std::string data = SyntheticStream(f, so);
+    std::mt19937_64 rng(static_cast<uint64_t>(seed) + 100);
+    for (int k = 0; k < 25; ++k) {
+      size_t at = std::uniform_int_distribution<size_t>(0, data.size() - 1)(rng);
+      switch (rng() % 3) {
+        case 0: data[at] = static_cast<char>(rng()); break;
+        case 1: data.insert(at, 1, "0123456789 .-+\r\nEP"[rng() % 18]); break;
+        default: data.erase(at, 1 + rng() % 5); break;
+      }
+    }
+    ParserOptions o = OptionsFor(f);
+    Stats whole_stats, part_stats;
+    CollectSink whole = Parse(data, o, 0, &whole_stats);
+    CollectSink part = Parse(data, o, 1 + seed % 7, &part_stats);
+    ASSERT_EQ(whole.samples.size(), part.samples.size()) << "seed " << seed;
+    for (size_t i = 0; i < whole.samples.size(); ++i) {
+      ASSERT_EQ(whole.samples[i].byte_offset, part.samples[i].byte_offset);
+      ASSERT_EQ(whole.samples[i].position_m, part.samples[i].position_m);
+      ASSERT_EQ(whole.samples[i].orientation.coeffs(), part.samples[i].orientation.coeffs());
+    }
+    ASSERT_EQ(whole.events.size(), part.events.size()) << "seed " << seed;
+    for (size_t i = 0; i < whole.events.size(); ++i) ASSERT_EQ(whole.events[i].message, part.events[i].message);
+    EXPECT_GE(whole_stats.bad_records, 1u) << "seed " << seed;
+    // 25 mutations damage at most 25 records (plus up to 5 bytes deleted each).
+    EXPECT_GE(whole.samples.size(), so.stations.size() * so.frames - 50) << "seed " << seed;
+  }
 }
 
 TEST(LibertyParser, RandomGarbageNeverCrashesAndStaysBounded) {
