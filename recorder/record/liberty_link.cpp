@@ -50,6 +50,7 @@ LibertyLink::~LibertyLink() {
   stop_requested_ = true;
   stop_sent_ns_ = 1;
   if (reader_.joinable()) reader_.join();
+  if (writer_.joinable()) writer_.join();
   if (syncer_.joinable()) syncer_.join();
   if (txt_fd_ >= 0) ::close(txt_fd_);
   if (idx_fd_ >= 0) ::close(idx_fd_);
@@ -160,6 +161,7 @@ Status LibertyLink::StartCapture(const std::string& txt_path, const std::string&
     return IoError("cannot write " + idx_path + ": " + std::strerror(err));
   tcflush(fd_, TCIFLUSH);  // configuration answers are not part of the recording
   reader_ = std::thread([this] { ReaderLoop(); });
+  writer_ = std::thread([this] { WriterLoop(); });
   syncer_ = std::thread([this] { SyncLoop(); });
   Status st = WriteAll("C\r");
   if (!st.ok()) Fail(Failure::kDeviceLost, st.message());
@@ -180,10 +182,11 @@ std::string LibertyLink::failure_message() const {
 }
 
 void LibertyLink::ReaderLoop() {
-  std::vector<char> buf(1 << 16);
+  // Reads only; the writer thread owns the files, so a slow disk never keeps
+  // bytes waiting in the small kernel tty buffer (where they could be lost).
   uint64_t offset = 0;
   int64_t last_data_ns = MonotonicNs();
-  bool files_ok = true;
+  std::vector<char> buf(1 << 16);
   while (true) {
     if (stop_requested_) {
       int64_t now = MonotonicNs();
@@ -213,31 +216,62 @@ void LibertyLink::ReaderLoop() {
       break;
     }
     last_data_ns = mono;
-    if (!files_ok) continue;  // disk failed: stop is on its way, keep the line drained
+    Chunk c{session::IdxEntry{offset, mono, wall}, std::string(buf.data(), static_cast<size_t>(n))};
+    offset += static_cast<uint64_t>(n);
+    std::lock_guard<std::mutex> lock(queue_mu_);
+    queued_bytes_ += c.data.size();
+    if (queued_bytes_ > kMaxQueuedBytes) {
+      Fail(Failure::kIoError, "the disk is too slow: " + std::to_string(queued_bytes_ >> 20) +
+                                  " MB of tracker data waiting to be written to " + txt_path_);
+    }
+    queue_.push_back(std::move(c));
+    queue_cv_.notify_one();
+  }
+  {
+    std::lock_guard<std::mutex> lock(queue_mu_);
+    reader_done_ = true;
+  }
+  queue_cv_.notify_all();
+}
+
+void LibertyLink::WriterLoop() {
+  bool files_ok = true;
+  uint64_t written_total = 0;
+  while (true) {
+    Chunk c;
+    {
+      std::unique_lock<std::mutex> lock(queue_mu_);
+      queue_cv_.wait(lock, [this] { return !queue_.empty() || reader_done_; });
+      if (queue_.empty()) break;
+      c = std::move(queue_.front());
+      queue_.pop_front();
+      queued_bytes_ -= c.data.size();
+    }
+    if (!files_ok) continue;  // disk failed: the stop is on its way
     size_t written = 0;
-    int err = WriteFd(txt_fd_, buf.data(), static_cast<size_t>(n), &written);
+    int err = WriteFd(txt_fd_, c.data.data(), c.data.size(), &written);
     if (written > 0) {
-      std::string line = session::FormatIdxEntry({offset, mono, wall});
+      std::string line = session::FormatIdxEntry(c.entry);
       size_t wi;
       int err2 = WriteFd(idx_fd_, line.data(), line.size(), &wi);
       if (err == 0) err = err2;
-      offset += written;
-      bytes_ = offset;
+      written_total += written;
+      bytes_ = written_total;
       ++chunks_;
     }
     if (err != 0) {
       files_ok = false;
       Fail(err == ENOSPC || err == EDQUOT ? Failure::kDiskFull : Failure::kIoError,
-           "cannot write " + txt_path_ + " at byte " + std::to_string(offset) + ": " + std::strerror(err));
+           "cannot write " + txt_path_ + " at byte " + std::to_string(written_total) + ": " + std::strerror(err));
     }
   }
-  reader_done_ = true;
+  writer_done_ = true;
 }
 
 void LibertyLink::SyncLoop() {
   // fdatasync twice a second: a kill or power cut loses at most ~0.5 s.
-  while (!reader_done_) {
-    for (int i = 0; i < 10 && !reader_done_; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  while (!writer_done_) {
+    for (int i = 0; i < 10 && !writer_done_; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
     for (int fd : {txt_fd_, idx_fd_}) {
       if (::fdatasync(fd) != 0) {
         int err = errno;
@@ -257,6 +291,7 @@ Status LibertyLink::StopCapture() {
   stop_sent_ns_ = MonotonicNs();
   stop_requested_ = true;
   if (reader_.joinable()) reader_.join();
+  if (writer_.joinable()) writer_.join();
   if (syncer_.joinable()) syncer_.join();
   for (int* fd : {&txt_fd_, &idx_fd_}) {
     if (*fd < 0) continue;

@@ -4,6 +4,8 @@
 #pragma once
 
 #include <atomic>
+#include <condition_variable>
+#include <deque>
 #include <cstdint>
 #include <memory>
 #include <mutex>
@@ -11,6 +13,7 @@
 #include <thread>
 #include <vector>
 
+#include "pipeline/session/session.h"
 #include "pipeline/status.h"
 
 namespace closecap::recorder {
@@ -53,6 +56,7 @@ class LibertyLink {
   // `silent_ms` pass with none at all, or `max_ms` in total.
   std::string ReadUntilQuiet(int quiet_ms, int max_ms, int silent_ms);
   void ReaderLoop();
+  void WriterLoop();
   void SyncLoop();
   void Fail(Failure f, const std::string& message);
 
@@ -60,8 +64,20 @@ class LibertyLink {
   std::string port_;
   int txt_fd_ = -1, idx_fd_ = -1;
   std::string txt_path_, idx_path_;
-  std::thread reader_, syncer_;
-  std::atomic<bool> stop_requested_{false}, reader_done_{false};
+  struct Chunk {
+    session::IdxEntry entry;
+    std::string data;
+  };
+  // Tracker data read but not yet written: bounded only by this much memory
+  // (about 15 minutes of 16 stations at 240 Hz), never by dropping bytes.
+  static constexpr size_t kMaxQueuedBytes = size_t(256) << 20;
+  std::thread reader_, writer_, syncer_;
+  std::mutex queue_mu_;
+  std::condition_variable queue_cv_;
+  std::deque<Chunk> queue_;
+  size_t queued_bytes_ = 0;
+  bool reader_done_ = false;  // guarded by queue_mu_
+  std::atomic<bool> stop_requested_{false}, writer_done_{false};
   std::atomic<int64_t> stop_sent_ns_{0};
   std::atomic<int> failure_{0};
   mutable std::mutex mu_;
