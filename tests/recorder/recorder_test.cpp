@@ -15,6 +15,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -289,11 +290,20 @@ TEST(Recorder, TenSecondsSixteenStationsWithKinect) {
   EXPECT_LT(idx->entries.back().byte_offset, static_cast<uint64_t>(r.liberty_bytes));
   EXPECT_GE(idx->entries.front().host_monotonic_ns, r.start_host_ns);
   EXPECT_LE(idx->entries.back().host_monotonic_ns, r.stop_host_ns + 1500000000LL);
-  // Device clock vs host clock over the recording: the simulator's pacing is
-  // absolute, so 240 Hz holds to well under 1% between first and last chunk.
-  const double host_span = (idx->entries.back().host_monotonic_ns - idx->entries.front().host_monotonic_ns) * 1e-9;
-  const double device_span = (stats->last_timestamp_ms - stats->first_timestamp_ms) * 1e-3;
-  EXPECT_NEAR(host_span, device_span, 0.1);
+  // Pacing drift: host arrival time minus device timestamp, at its minimum
+  // (the least-delayed read) over the first and over the last 2 s. Absolute
+  // sleeps in the simulator mean the two minima agree to a few ms.
+  double min_lag_first = 1e18, min_lag_last = 1e18;
+  const uint64_t ts0 = stats->first_timestamp_ms, ts1 = stats->last_timestamp_ms;
+  for (const auto& smp : c.samples) {
+    int64_t chunk = cs::ChunkOfByte(idx->entries, smp.byte_offset);
+    ASSERT_GE(chunk, 0);
+    const double lag_ms = idx->entries[chunk].host_monotonic_ns * 1e-6 - static_cast<double>(smp.timestamp_ms);
+    if (smp.timestamp_ms < ts0 + 2000) min_lag_first = std::min(min_lag_first, lag_ms);
+    if (smp.timestamp_ms + 2000 > ts1) min_lag_last = std::min(min_lag_last, lag_ms);
+  }
+  const double drift_ms = min_lag_last - min_lag_first;
+  EXPECT_LT(std::fabs(drift_ms), 10.0) << "device clock drifts against the host clock";
 
   // Kinect: honest counters, every listed frame on disk and lossless.
   auto rows = cs::ReadFramesCsv(cs::KinectDir(session, "scan_01") / "frames.csv");
@@ -326,9 +336,10 @@ TEST(Recorder, TenSecondsSixteenStationsWithKinect) {
               frames_what.c_str(), static_cast<long long>(r.kinect_frames_offered), r.kinect_frames_offered / duration_s,
               static_cast<long long>(r.kinect_frames_written), r.kinect_frames_written / duration_s,
               static_cast<long long>(r.kinect_frames_dropped));
-  std::printf("[ figures  ] LIBERTY: %llu frames x 16 stations, %lld bytes, %zu reads, 0 lost\n",
+  std::printf("[ figures  ] LIBERTY: %llu frames x 16 stations, %lld bytes, %zu reads, 0 lost; pacing drift "
+              "%.2f ms over %.1f s\n",
               static_cast<unsigned long long>(stats->frames), static_cast<long long>(r.liberty_bytes),
-              idx->entries.size());
+              idx->entries.size(), drift_ms, (ts1 - ts0) * 1e-3);
   std::printf("[ recorder ] %s", rec.Stderr().c_str());
   ::testing::Test::RecordProperty("recorder_cpu_percent", std::to_string(100.0 * cpu / rec.wall_s));
   ::testing::Test::RecordProperty("kinect_written_per_s", std::to_string(r.kinect_frames_written / duration_s));
