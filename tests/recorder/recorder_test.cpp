@@ -460,6 +460,51 @@ TEST(Recorder, DiskFullStopsCleanly) {
   fs::remove_all(dir);
 }
 
+// Disk full hit by the Kinect writers first (PNGs are large): same clean stop;
+// frames.csv lists only frames whose PNGs are complete.
+TEST(Recorder, DiskFullFromKinectStopsCleanly) {
+  fs::path dir = MakeTempDir("fullk");
+  std::string reason;
+  bool loop = false;
+  fs::path mnt = MountSmallFs(dir, &reason, &loop);
+  if (mnt.empty()) {
+    fs::remove_all(dir);
+    GTEST_SKIP() << reason;
+  }
+  std::string frames_what;
+  fs::path frames = MakeFrameFolder(dir, &frames_what);
+  Simulator sim(dir);
+  ASSERT_FALSE(sim.path().empty());
+  fs::path session = mnt / "session";
+  Child rec = Spawn({kBin + "/closecap-record", "--session", session.string(), "--kind", "object_scan", "--label",
+                     "obj", "--liberty", sim.path(), "--kinect", "replay:" + frames.string(), "--duration", "30"},
+                    dir / "rec");
+  ASSERT_TRUE(WaitFor(&rec, 45));
+  const std::string err = rec.Stderr();
+  EXPECT_EQ(rec.ExitCode(), 3) << err;
+  EXPECT_NE(err.find("No space left on device"), std::string::npos) << err;
+  auto s = cs::ReadSessionYaml(cs::SessionYamlPath(session));
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  const auto& r = s->recordings[0];
+  EXPECT_EQ(r.stop_reason, "disk_full");
+  EXPECT_TRUE(r.complete);
+  EXPECT_EQ(r.kinect_frames_offered, r.kinect_frames_written + r.kinect_frames_dropped);
+  auto rows = cs::ReadFramesCsv(cs::KinectDir(session, "obj") / "frames.csv");
+  ASSERT_TRUE(rows.ok()) << rows.status().ToString();
+  EXPECT_EQ(static_cast<int64_t>(rows->size()), r.kinect_frames_written);
+  for (const auto& row : *rows)
+    EXPECT_EQ(cv::imread((cs::KinectDir(session, "obj") / row.depth_file).string(), cv::IMREAD_UNCHANGED).type(),
+              CV_16UC1);
+  Collect c;
+  auto stats = lib::ParseFile(cs::LibertyTxtPath(session, "obj"), Options(), &c);
+  ASSERT_TRUE(stats.ok()) << stats.status().ToString();
+  EXPECT_EQ(stats->gaps, 0u);
+  EXPECT_LE(stats->bad_records, 1u);
+  sim.Stop();
+  umount2(mnt.c_str(), MNT_DETACH);
+  fs::remove_all(dir);
+}
+
 // Unplugging (the pty closes): clear message, valid files, exit 4.
 TEST(Recorder, DeviceLostStopsCleanly) {
   fs::path dir = MakeTempDir("lost");
