@@ -48,7 +48,7 @@ Result<std::unique_ptr<KinectSource>> OpenKinectSource(const std::string& spec);
 std::string AvailableKinectSources();
 
 struct KinectWriterOptions {
-  int queue_frames = 8;      // frames buffered between capture and writers (~1.5 MB each)
+  int queue_frames = 32;     // frames buffered between capture and writers (~1.5 MB each)
   int writers = 2;           // PNG encoder/writer threads
   int png_compression = 1;   // zlib level: 1 = fast
   Status Check() const;

@@ -57,7 +57,7 @@ struct Options {
   std::string hemisphere = "1,0,0";
   std::string notes;
   std::string session_id;
-  int kinect_queue = 8;
+  int kinect_queue = 32;  // ~50 MB: absorbs a take's first second when the disk stalls
   int kinect_writers = 2;
 };
 
@@ -359,7 +359,9 @@ int main(int argc, char** argv) {
   }
   const int64_t stop_ns = rec::MonotonicNs();
   if (kinect) kinect->RequestStop(stop_ns);
-  if (!failure.empty()) std::fprintf(stderr, "closecap-record: error: %s; stopping cleanly\n", failure.c_str());
+  if (!failure.empty())
+    std::fprintf(stderr, "closecap-record: error: %s%s; stopping cleanly\n", reason == "disk_full" ? "disk full: " : "",
+                 failure.c_str());
 
   // ---- stop: flush everything, then close the recording entry
   if (link) {
@@ -408,7 +410,7 @@ int main(int argc, char** argv) {
   }
   if (kinect) {
     summary += "Kinect: " + std::to_string(r.kinect_frames_written) + " of " + std::to_string(r.kinect_frames_offered) +
-               " frames written, " + std::to_string(r.kinect_frames_dropped) + " dropped (queue full: disk or CPU " +
+               " frames written, " + std::to_string(r.kinect_frames_dropped) + " dropped (writer queue full, or a write failed; disk or CPU " +
                "too slow); " + std::to_string(kinect->mean_write_ms()).substr(0, 6) + " ms per frame per writer\n";
   }
   r.stop_host_ns = stop_ns;
