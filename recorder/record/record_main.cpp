@@ -284,7 +284,11 @@ int main(int argc, char** argv) {
       Die(kStartFailed, st.message());
     }
   }
-  const bool tty = isatty(0);
+  // Enter stops only a foreground recorder: a background one reading the
+  // terminal would be stopped by SIGTTIN.
+  // (tcgetpgrp fails for a terminal that is not our controlling one: no SIGTTIN then.)
+  const pid_t foreground = isatty(0) ? tcgetpgrp(0) : -1;
+  const bool tty = isatty(0) && (foreground < 0 || foreground == getpgrp());
   std::fprintf(stderr, "closecap-record: recording '%s' (%s) into %s%s\n", o.label.c_str(), o.kind.c_str(),
                dir.string().c_str(),
                o.duration > 0 ? (" for " + std::to_string(o.duration) + " s").c_str()

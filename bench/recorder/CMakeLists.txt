@@ -1,0 +1,6 @@
+if(TARGET closecap_recorder)
+  add_executable(recorder_png_bench png_bench.cpp)
+  target_link_libraries(recorder_png_bench PRIVATE closecap_core opencv_core opencv_imgcodecs benchmark::benchmark)
+  target_include_directories(recorder_png_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_compile_definitions(recorder_png_bench PRIVATE CLOSECAP_SHARED_DATA="${CLOSECAP_SHARED_DATA}")
+endif()
