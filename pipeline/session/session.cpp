@@ -229,6 +229,17 @@ Result<Session> ReadSessionYaml(const fs::path& path) {
   return ParseSessionYaml(*text, path.string());
 }
 
+Result<Session> OpenSession(const fs::path& session_dir) {
+  auto s = ReadSessionYaml(SessionYamlPath(session_dir));
+  if (!s.ok()) return s.status();
+  for (const auto& r : s->recordings)
+    for (const auto& f : r.files)
+      if (!fs::exists(session_dir / f))
+        return NotFound("session " + session_dir.string() + ", recording '" + r.label + "': missing file " + f +
+                        (r.complete ? "" : " (the recording is incomplete: the recorder was killed at its start?)"));
+  return s;
+}
+
 std::string FormatSessionYaml(const Session& s) {
   YAML::Emitter e;
   e << YAML::BeginMap;

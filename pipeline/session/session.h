@@ -74,7 +74,7 @@ struct Recording {
   int64_t start_wall_ns = 0;    // CLOCK_REALTIME at start
   bool complete = false;        // false while running and after a crash/kill
   std::vector<std::string> files;  // relative to the session folder
-  std::string stop_reason;      // "duration", "enter", "signal", "disk_full", "device_lost", ...
+  std::string stop_reason;      // duration, enter, signal, disk_full, device_lost, kinect_error, io_error
   // Honest counters, filled at stop (0 for an incomplete recording).
   int64_t liberty_bytes = 0;
   int64_t kinect_frames_offered = 0;   // frames the source delivered
@@ -102,6 +102,11 @@ Result<Session> ReadSessionYaml(const fs::path& path);
 std::string FormatSessionYaml(const Session& session);
 // Atomic (temp file + fsync + rename + directory fsync).
 Status WriteSessionYaml(const fs::path& path, const Session& session);
+
+// Reads <session_dir>/session.yaml and checks that every file each recording
+// lists exists (an error names the session, recording and file). The pipeline
+// uses this; incomplete recordings are returned too (check `complete`).
+Result<Session> OpenSession(const fs::path& session_dir);
 
 // ---- liberty/<label>.idx -------------------------------------------------
 // Text, one line per read() chunk of tracker bytes: the byte offset of the

@@ -246,7 +246,7 @@ TEST(Recorder, TenSecondsSixteenStationsWithKinect) {
   ASSERT_TRUE(WaitFor(&rec, 60)) << "closecap-record hung";
   ASSERT_EQ(rec.ExitCode(), 0) << rec.Stderr();
 
-  auto s = cs::ReadSessionYaml(cs::SessionYamlPath(session));
+  auto s = cs::OpenSession(session);  // session.yaml + every listed file present
   ASSERT_TRUE(s.ok()) << s.status().ToString();
   ASSERT_EQ(s->recordings.size(), 1u);
   const cs::Recording& r = s->recordings[0];
@@ -369,7 +369,7 @@ TEST(Recorder, KillNineLeavesReadableIncompleteRecording) {
   Wait(&rec);
   EXPECT_EQ(rec.ExitCode(), 128 + SIGKILL);
 
-  auto s = cs::ReadSessionYaml(cs::SessionYamlPath(session));
+  auto s = cs::OpenSession(session);
   ASSERT_TRUE(s.ok()) << s.status().ToString();
   ASSERT_EQ(s->recordings.size(), 1u);
   EXPECT_FALSE(s->recordings[0].complete);

@@ -202,3 +202,21 @@ TEST(Labels, RejectPathLikeLabels) {
   EXPECT_FALSE(cs::CheckLabel("a b").ok());
   EXPECT_FALSE(cs::CheckLabel(".hidden").ok());
 }
+
+TEST(OpenSession, ChecksListedFiles) {
+  closecap::fs::path dir = closecap::fs::temp_directory_path() / ("cc_open_session_" + std::to_string(::getpid()));
+  closecap::fs::remove_all(dir);
+  closecap::fs::create_directories(dir / "liberty");
+  cs::Session s = ExampleSession();
+  ASSERT_TRUE(cs::WriteSessionYaml(cs::SessionYamlPath(dir), s).ok());
+  auto r = cs::OpenSession(dir);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("recording 'take_01': missing file liberty/take_01.txt"), std::string::npos)
+      << r.status().message();
+  ASSERT_TRUE(closecap::WriteFileAtomic(dir / "liberty/take_01.txt", "").ok());
+  ASSERT_TRUE(closecap::WriteFileAtomic(dir / "liberty/take_01.idx", std::string(cs::kIdxHeader)).ok());
+  r = cs::OpenSession(dir);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(r->recordings.size(), 2u);
+  closecap::fs::remove_all(dir);
+}
