@@ -1,0 +1,18 @@
+closecap_add_gtest(world_aruco_photos_test
+  SOURCES aruco_photos_test.cpp
+  LIBS closecap_world_alignment ${OpenCV_LIBS}
+  LABEL integration)
+target_include_directories(world_aruco_photos_test PRIVATE ${OpenCV_INCLUDE_DIRS})
+add_dependencies(world_aruco_photos_test closecap)
+
+closecap_add_gtest(world_camera_pose_test
+  SOURCES camera_pose_test.cpp render.cpp
+  LIBS closecap_world_alignment ${OpenCV_LIBS}
+  LABEL unit)
+target_include_directories(world_camera_pose_test PRIVATE ${OpenCV_INCLUDE_DIRS})
+add_dependencies(world_camera_pose_test closecap)
+
+closecap_add_gtest(world_magnetic_alignment_test
+  SOURCES magnetic_alignment_test.cpp
+  LIBS closecap_world_alignment
+  LABEL unit)

@@ -1,0 +1,365 @@
+// Camera pose from synthetic renders of floor markers with a known camera, and
+// ChArUco calibration from synthetic board renders with known intrinsics.
+#include <gtest/gtest.h>
+
+#include <opencv2/aruco/charuco.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "pipeline/fs.h"
+#include "render.h"
+
+namespace fs = std::filesystem;
+using namespace closecap;
+using namespace closecap::world;
+using closecap::world::test::Finish;
+using closecap::world::test::LookAt;
+
+namespace {
+
+CameraIntrinsics Kinect() {
+  CameraIntrinsics k;
+  k.fx = 525;
+  k.fy = 525;
+  k.cx = 319.5;
+  k.cy = 239.5;
+  k.width = 640;
+  k.height = 480;
+  return k;
+}
+
+// 4 floor markers (DICT_4X4_50 ids 0-3), 0.15 m, on a 0.6 m x 0.5 m rectangle,
+// world frame as docs/world_frame.md: marker 0 at the origin, marker 1 on +x.
+MarkerLayout FloorLayout(double size = 0.15) {
+  MarkerLayout l;
+  l.dictionary = "DICT_4X4_50";
+  const Vec3 c[4] = {{0, 0, 0}, {0.6, 0, 0}, {0, 0.5, 0}, {0.6, 0.5, 0}};
+  const double yaw_deg[4] = {0, 90, -30, 180};  // mixed orientations exercise the corner order
+  for (int i = 0; i < 4; ++i) l.corners_world[i] = FloorMarkerCorners(c[i], size, yaw_deg[i] * M_PI / 180);
+  return l;
+}
+
+struct Render {
+  GrayImage image;
+  Rigid3 world_from_camera;
+};
+
+Render RenderFloor(const MarkerLayout& layout, const std::vector<int>& ids, const Rigid3& world_from_camera,
+                   uint32_t seed) {
+  std::mt19937 rng(seed);
+  const CameraIntrinsics k = Kinect();
+  cv::Mat img = test::Background(k, rng);
+  auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
+  for (int id : ids) test::RenderMarker(*dict, id, layout.corners_world.at(id), k, world_from_camera, &img);
+  return {Finish(img, /*blur_sigma=*/0.6, /*noise_sigma=*/2.0, rng), world_from_camera};
+}
+
+// Camera `distance` from the layout centre, `elevation_deg` above the floor, azimuth around +z.
+Rigid3 CameraAt(double distance, double elevation_deg, double azimuth_deg) {
+  const Vec3 centre(0.3, 0.25, 0);
+  const double el = elevation_deg * M_PI / 180, az = azimuth_deg * M_PI / 180;
+  const Vec3 eye = centre + distance * Vec3(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+  return LookAt(eye, centre);
+}
+
+struct PoseError {
+  double mm, deg, rms_px;
+  int markers;
+  double corner_rms_px = 0;  // detected corners vs the true projections
+};
+
+PoseError Solve(const Render& r, const MarkerLayout& layout) {
+  MarkerDetectorOptions det;
+  det.dictionary = "DICT_4X4_50";
+  auto markers = DetectMarkers(r.image, det);
+  EXPECT_TRUE(markers.ok()) << markers.status().ToString();
+  if (!markers.ok()) return {1e9, 1e9, 1e9, 0};
+  double sum = 0;
+  int n = 0;
+  for (const auto& m : *markers) {
+    for (int k = 0; k < 4; ++k) {
+      Eigen::Vector2d p;
+      EXPECT_TRUE(ProjectPoint(Kinect(), r.world_from_camera, layout.corners_world.at(m.id)[k], &p));
+      sum += (m.corners[k] - p).squaredNorm();
+      ++n;
+    }
+  }
+  const double corner_rms = n ? std::sqrt(sum / n) : 0;
+  auto pose = EstimateCameraPose(*markers, layout, Kinect(), CameraPoseOptions{});
+  EXPECT_TRUE(pose.ok()) << pose.status().ToString();
+  if (!pose.ok()) return {1e9, 1e9, 1e9, 0};
+  return {(pose->world_from_camera.translation - r.world_from_camera.translation).norm() * 1e3,
+          RotationErrorDeg(pose->world_from_camera.rotation, r.world_from_camera.rotation), pose->rms_px,
+          static_cast<int>(pose->marker_ids.size()), corner_rms};
+}
+
+TEST(CameraPose, SyntheticFloorMarkersWithin3mmAndHalfDegree) {
+  const MarkerLayout layout = FloorLayout();
+  std::printf("[ measured ] distance  elevation  azimuth  markers  corner_err_px  pos_err_mm  rot_err_deg  reproj_px\n");
+  uint32_t seed = 1;
+  double worst_mm = 0, worst_deg = 0;
+  for (double distance : {1.2, 1.6, 2.0}) {
+    for (double azimuth : {-110.0, -60.0, 200.0}) {
+      const double elevation = 55;
+      const Render r = RenderFloor(layout, {0, 1, 2, 3}, CameraAt(distance, elevation, azimuth), seed++);
+      const PoseError e = Solve(r, layout);
+      std::printf("[ measured ] %8.1f  %9.0f  %7.0f  %7d  %13.3f  %10.2f  %11.3f  %9.3f\n", distance, elevation,
+                  azimuth, e.markers, e.corner_rms_px, e.mm, e.deg, e.rms_px);
+      EXPECT_EQ(e.markers, 4);
+      EXPECT_LT(e.corner_rms_px, 0.4);
+      EXPECT_LT(e.mm, 3.0) << "distance " << distance << " azimuth " << azimuth;
+      EXPECT_LT(e.deg, 0.5) << "distance " << distance << " azimuth " << azimuth;
+      EXPECT_LT(e.rms_px, 0.5);
+      worst_mm = std::max(worst_mm, e.mm);
+      worst_deg = std::max(worst_deg, e.deg);
+    }
+  }
+  std::printf("[ measured ] worst: %.2f mm, %.3f deg\n", worst_mm, worst_deg);
+}
+
+TEST(CameraPose, ErrorVersusMarkersSeen) {
+  const MarkerLayout layout = FloorLayout();
+  std::printf("[ measured ] markers_seen  pos_err_mm(mean of 3)  rot_err_deg(mean of 3)\n");
+  const std::vector<std::vector<int>> subsets = {{0, 3}, {0, 1, 2}, {0, 1, 2, 3}};
+  for (const auto& ids : subsets) {
+    double mm = 0, deg = 0;
+    for (int trial = 0; trial < 3; ++trial) {
+      const Render r = RenderFloor(layout, ids, CameraAt(1.5, 50, -80 + 40 * trial), 100 + trial);
+      const PoseError e = Solve(r, layout);
+      EXPECT_EQ(e.markers, static_cast<int>(ids.size()));
+      mm += e.mm / 3;
+      deg += e.deg / 3;
+      // Fewer corners, weaker depth: measured 2 markers ~8 mm, 3 ~2 mm, 4 < 1 mm at 1.5 m.
+      const double max_mm = ids.size() == 2 ? 15.0 : ids.size() == 3 ? 5.0 : 3.0;
+      const double max_deg = ids.size() == 2 ? 0.6 : ids.size() == 3 ? 0.3 : 0.2;
+      EXPECT_LT(e.mm, max_mm) << ids.size() << " markers, trial " << trial;
+      EXPECT_LT(e.deg, max_deg) << ids.size() << " markers, trial " << trial;
+    }
+    std::printf("[ measured ] %12zu  %21.2f  %22.3f\n", ids.size(), mm, deg);
+  }
+}
+
+TEST(CameraPose, OneMarkerIsAClearError) {
+  const MarkerLayout layout = FloorLayout();
+  const Render r = RenderFloor(layout, {2}, CameraAt(1.2, 60, -90), 7);
+  MarkerDetectorOptions det;
+  det.dictionary = "DICT_4X4_50";
+  auto markers = DetectMarkers(r.image, det);
+  ASSERT_TRUE(markers.ok());
+  ASSERT_EQ(markers->size(), 1u);
+  auto pose = EstimateCameraPose(*markers, layout, Kinect(), CameraPoseOptions{});
+  ASSERT_FALSE(pose.ok());
+  EXPECT_NE(pose.status().message().find("1 layout marker(s) in view (ids: 2), need at least 2"), std::string::npos)
+      << pose.status().message();
+}
+
+TEST(CameraPose, MarkersOutsideTheLayoutAreIgnored) {
+  MarkerLayout layout = FloorLayout();
+  const Render r = RenderFloor(layout, {0, 1, 2, 3}, CameraAt(1.5, 55, -70), 9);
+  layout.corners_world.erase(3);
+  MarkerDetectorOptions det;
+  det.dictionary = "DICT_4X4_50";
+  auto markers = DetectMarkers(r.image, det);
+  ASSERT_TRUE(markers.ok());
+  auto pose = EstimateCameraPose(*markers, layout, Kinect(), CameraPoseOptions{});
+  ASSERT_TRUE(pose.ok()) << pose.status().ToString();
+  EXPECT_EQ(pose->ignored_ids, std::vector<int>{3});
+  EXPECT_LT((pose->world_from_camera.translation - r.world_from_camera.translation).norm(), 4e-3);
+}
+
+TEST(CameraPose, WrongLayoutIsRefusedByReprojectionError) {
+  const MarkerLayout layout = FloorLayout();
+  const Render r = RenderFloor(layout, {0, 1, 2, 3}, CameraAt(1.5, 55, -70), 11);
+  MarkerLayout wrong = layout;
+  wrong.corners_world[1] = FloorMarkerCorners(Vec3(0.8, 0.1, 0), 0.15, M_PI / 2);  // mis-measured by 22 cm
+  MarkerDetectorOptions det;
+  det.dictionary = "DICT_4X4_50";
+  auto markers = DetectMarkers(r.image, det);
+  ASSERT_TRUE(markers.ok());
+  auto pose = EstimateCameraPose(*markers, wrong, Kinect(), CameraPoseOptions{});
+  ASSERT_FALSE(pose.ok());
+  EXPECT_NE(pose.status().message().find("RMS reprojection error"), std::string::npos) << pose.status().message();
+}
+
+// The `closecap camera-pose` command end to end: files in, 4x4 out.
+TEST(CameraPose, CommandWritesWorldFromCamera) {
+  const MarkerLayout layout = FloorLayout();
+  const Rigid3 truth = CameraAt(1.5, 55, -100);
+  const Render r = RenderFloor(layout, {0, 1, 2, 3}, truth, 13);
+  const fs::path dir = fs::temp_directory_path() / "closecap_world_pose_cmd";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  cv::Mat img(r.image.height, r.image.width, CV_8U, const_cast<uint8_t*>(r.image.pixels.data()));
+  ASSERT_TRUE(cv::imwrite((dir / "frame.png").string(), img));
+  ASSERT_TRUE(WriteFileAtomic(dir / "intrinsics.yaml", IntrinsicsToYaml(Kinect())).ok());
+  ASSERT_TRUE(WriteFileAtomic(dir / "layout.yaml",
+                              "dictionary: DICT_4X4_50\nmarker_size: 0.15\nmarkers:\n"
+                              "  - {id: 0, center: [0, 0, 0]}\n  - {id: 1, center: [0.6, 0, 0], yaw_deg: 90}\n"
+                              "  - {id: 2, center: [0, 0.5, 0], yaw_deg: -30}\n"
+                              "  - {id: 3, center: [0.6, 0.5, 0], yaw_deg: 180}\n")
+                  .ok());
+  const std::string cmd = std::string(CLOSECAP_BIN_DIR) + "/closecap camera-pose " + (dir / "frame.png").string() +
+                          " --layout " + (dir / "layout.yaml").string() + " --intrinsics " +
+                          (dir / "intrinsics.yaml").string() + " -o " + (dir / "pose.txt").string() + " > " +
+                          (dir / "stdout.txt").string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  std::ifstream in(dir / "pose.txt");
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line.rfind("# world_from_camera", 0), 0u) << line;
+  Mat4 m;
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) in >> m(i, j);
+  ASSERT_TRUE(in.good());
+  const Rigid3 est = Rigid3::FromMatrix(m);
+  EXPECT_LT((est.translation - truth.translation).norm(), 3e-3);
+  EXPECT_LT(RotationErrorDeg(est.rotation, truth.rotation), 0.5);
+  auto text = ReadFile(dir / "pose.txt");
+  ASSERT_TRUE(text.ok());
+  EXPECT_NE(text->find("# rms_reprojection_px: "), std::string::npos);
+  EXPECT_NE(text->find("# markers_used: 0 1 2 3"), std::string::npos) << *text;
+
+  // A missing layout names the file and fails.
+  const std::string bad = std::string(CLOSECAP_BIN_DIR) + "/closecap camera-pose " + (dir / "frame.png").string() +
+                          " --layout " + (dir / "nope.yaml").string() + " --intrinsics " +
+                          (dir / "intrinsics.yaml").string() + " -o " + (dir / "pose2.txt").string() + " 2> " +
+                          (dir / "stderr.txt").string();
+  EXPECT_NE(std::system(bad.c_str()), 0);
+  auto err = ReadFile(dir / "stderr.txt");
+  EXPECT_NE(err->find("nope.yaml does not exist"), std::string::npos) << *err;
+  EXPECT_FALSE(fs::exists(dir / "pose2.txt"));
+  fs::remove_all(dir);
+}
+
+TEST(Layout, YamlErrorsNameTheFileAndEntry) {
+  const fs::path dir = fs::temp_directory_path() / "closecap_world_layout";
+  fs::create_directories(dir);
+  ASSERT_TRUE(WriteFileAtomic(dir / "a.yaml", "markers:\n  - {id: 0, center: [0, 0, 0]}\n").ok());
+  auto r = ReadMarkerLayoutYaml(dir / "a.yaml");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("a.yaml: markers[0]: needs `size`"), std::string::npos) << r.status().message();
+  ASSERT_TRUE(WriteFileAtomic(dir / "b.yaml", "markers:\n  - {id: 4, corners: [[0,0,0],[0.1,0,0],[0.1,0.3,0],[0,0.1,0]]}\n").ok());
+  r = ReadMarkerLayoutYaml(dir / "b.yaml");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("marker 4 is not square"), std::string::npos) << r.status().message();
+  ASSERT_TRUE(WriteFileAtomic(dir / "c.yaml", "intrinsics: [1,2]\n").ok());
+  auto k = ReadIntrinsicsYaml(dir / "c.yaml");
+  ASSERT_FALSE(k.ok());
+  EXPECT_NE(k.status().message().find("c.yaml: missing key `fx`"), std::string::npos) << k.status().message();
+  fs::remove_all(dir);
+}
+
+TEST(Intrinsics, YamlRoundTrip) {
+  CameraIntrinsics k = Kinect();
+  k.distortion = {0.1, -0.2, 0.001, 0.002, 0.05};
+  const fs::path p = fs::temp_directory_path() / "closecap_world_intrinsics.yaml";
+  ASSERT_TRUE(WriteFileAtomic(p, IntrinsicsToYaml(k)).ok());
+  auto r = ReadIntrinsicsYaml(p);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_DOUBLE_EQ(r->fx, 525);
+  EXPECT_DOUBLE_EQ(r->cy, 239.5);
+  EXPECT_EQ(r->distortion, k.distortion);
+  fs::remove(p);
+}
+
+// --- ChArUco calibration on synthetic renders with known intrinsics -------------
+
+// Texture of a ChArUco board drawn from the board's own object points (so the
+// test does not depend on the library's drawing axes), `ppm` texels per metre.
+cv::Mat CharucoTexture(const cv::aruco::CharucoBoard& board, double ppm) {
+  const cv::Size2f size = board.getChessboardSize();
+  const float sq = board.getSquareLength();
+  const int w = static_cast<int>(std::lround(size.width * sq * ppm));
+  const int h = static_cast<int>(std::lround(size.height * sq * ppm));
+  cv::Mat tex(h, w, CV_8U, cv::Scalar(255));
+  // A square is white iff a marker centre lies in it.
+  std::vector<std::vector<bool>> has_marker(size.height, std::vector<bool>(size.width, false));
+  for (const auto& c : board.objPoints) {
+    const cv::Point3f m = 0.25f * (c[0] + c[1] + c[2] + c[3]);
+    has_marker[static_cast<int>(m.y / sq)][static_cast<int>(m.x / sq)] = true;
+  }
+  const int sq_px = static_cast<int>(std::lround(sq * ppm));
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x)
+      if (!has_marker[y][x]) tex(cv::Rect(x * sq_px, y * sq_px, sq_px, sq_px)).setTo(0);
+  const int bits = board.dictionary->markerSize + 2;
+  for (size_t i = 0; i < board.ids.size(); ++i) {
+    cv::Mat marker;
+    board.dictionary->drawMarker(board.ids[i], bits * 20, marker, 1);
+    const float s = static_cast<float>(bits * 20);
+    std::vector<cv::Point2f> src = {{-0.5f, -0.5f}, {s - 0.5f, -0.5f}, {s - 0.5f, s - 0.5f}, {-0.5f, s - 0.5f}};
+    std::vector<cv::Point2f> dst;
+    for (const auto& c : board.objPoints[i]) dst.emplace_back(c.x * ppm - 0.5f, c.y * ppm - 0.5f);
+    cv::warpPerspective(marker, tex, cv::getPerspectiveTransform(src, dst), tex.size(), cv::INTER_NEAREST,
+                        cv::BORDER_TRANSPARENT);
+  }
+  return tex;
+}
+
+TEST(Charuco, CalibrationRecoversFocalLengthWithin1Percent) {
+  CharucoBoardSpec spec;  // 5 x 7 squares, 40 mm squares, 20 mm markers, DICT_6X6_250
+  spec.square_length_m = 0.04;
+  spec.marker_length_m = 0.028;
+  auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_6X6_250);
+  auto board = cv::aruco::CharucoBoard::create(spec.squares_x, spec.squares_y, spec.square_length_m,
+                                               spec.marker_length_m, dict);
+  const double ppm = 5000;
+  cv::Mat tex8 = CharucoTexture(*board, ppm), tex;
+  tex8.convertTo(tex, CV_32F, (230.0 - 25.0) / 255.0, 25.0);
+  // Board plane: texel (u, v) at board point ((u+0.5)/ppm, (v+0.5)/ppm, 0). The
+  // printed side faces the normal of marker 0's corner order.
+  const auto& c = board->objPoints[0];
+  const Vec3 e1(c[1].x - c[0].x, c[1].y - c[0].y, 0), e3(c[3].x - c[0].x, c[3].y - c[0].y, 0);
+  const Vec3 face = e3.cross(e1).normalized();
+  const Vec3 centre(0.5 * spec.squares_x * spec.square_length_m, 0.5 * spec.squares_y * spec.square_length_m, 0);
+
+  CameraIntrinsics truth = Kinect();
+  truth.fx = 531.0;
+  truth.fy = 528.0;
+  truth.cx = 322.0;
+  truth.cy = 236.0;
+  std::mt19937 rng(42);
+  std::vector<GrayImage> frames;
+  for (int i = 0; i < 12; ++i) {
+    const double tilt = (25 + 4 * (i % 4)) * M_PI / 180, turn = i * 2 * M_PI / 12;
+    const Vec3 dir = (std::cos(tilt) * face + std::sin(tilt) * Vec3(std::cos(turn), std::sin(turn), 0)).normalized();
+    const Vec3 eye = centre + (0.45 + 0.03 * (i % 3)) * dir;
+    const Vec3 offset(0.02 * std::sin(1.7 * i), 0.02 * std::cos(1.3 * i), 0);
+    const Rigid3 world_from_camera = LookAt(eye, centre + offset, Vec3(0, -1, 0));
+    cv::Mat img = test::Background(truth, rng);
+    test::RenderPlanarTexture(tex, Vec3::Zero(), Vec3(1.0 / ppm, 0, 0), Vec3(0, 1.0 / ppm, 0), truth,
+                              world_from_camera, &img);
+    frames.push_back(Finish(img, 0.6, 2.0, rng));
+  }
+  CharucoCalibrationOptions opt;
+  auto cal = CalibrateFromCharuco(frames, spec, opt);
+  ASSERT_TRUE(cal.ok()) << cal.status().ToString();
+  const auto& k = cal->intrinsics;
+  std::printf("[ measured ] charuco: %d frames, rms %.3f px, fx %.2f (true %.1f, %.3f %%), fy %.2f (%.3f %%), "
+              "cx %.2f (%.1f), cy %.2f (%.1f)\n",
+              cal->frames_used, cal->rms_px, k.fx, truth.fx, 100 * std::abs(k.fx / truth.fx - 1), k.fy,
+              100 * std::abs(k.fy / truth.fy - 1), k.cx, truth.cx, k.cy, truth.cy);
+  EXPECT_EQ(cal->frames_used, 12);
+  EXPECT_LT(std::abs(k.fx / truth.fx - 1), 0.01);
+  EXPECT_LT(std::abs(k.fy / truth.fy - 1), 0.01);
+  EXPECT_LT(std::abs(k.cx - truth.cx), 5.0);
+  EXPECT_LT(std::abs(k.cy - truth.cy), 5.0);
+  // calibrateCameraCharuco's RMS on these renders is ~1.1 px (the interpolated
+  // ChArUco corners, not the intrinsics: fx/fy land within 0.4 %).
+  EXPECT_LT(cal->rms_px, 1.5);
+
+  // Too few frames is a clear error.
+  std::vector<GrayImage> two(frames.begin(), frames.begin() + 2);
+  auto few = CalibrateFromCharuco(two, spec, opt);
+  ASSERT_FALSE(few.ok());
+  EXPECT_NE(few.status().message().find("only 2 of 2 frames"), std::string::npos) << few.status().message();
+}
+
+}  // namespace
