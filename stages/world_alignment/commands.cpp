@@ -83,14 +83,15 @@ void AddCameraPoseCommand(CLI::App& app) {
     world::MarkerDetectorOptions det;
     det.dictionary = !args->dict.empty() ? args->dict : !layout->dictionary.empty() ? layout->dictionary : "DICT_6X6_250";
     det.dictionary_file = !args->dict_file.empty() ? args->dict_file : args->dict.empty() ? layout->dictionary_file : "";
-    auto markers = world::DetectMarkersInFile(args->image, det);
-    if (!markers.ok()) Fail("camera-pose", markers.status());
     auto gimg = world::ReadGrayImage(args->image);
-    if (gimg.ok() && (gimg->width != intr->width || gimg->height != intr->height)) {
+    if (!gimg.ok()) Fail("camera-pose", gimg.status());
+    if (gimg->width != intr->width || gimg->height != intr->height) {
       Fail("camera-pose", InvalidArgument("image " + args->image + " is " + std::to_string(gimg->width) + "x" +
                                           std::to_string(gimg->height) + " but " + args->intrinsics + " is for " +
                                           std::to_string(intr->width) + "x" + std::to_string(intr->height)));
     }
+    auto markers = world::DetectMarkers(*gimg, det);
+    if (!markers.ok()) Fail("camera-pose", markers.status().WithContext("image " + args->image));
     world::CameraPoseOptions popt;
     popt.min_markers = args->min_markers;
     popt.max_rms_px = args->max_rms;

@@ -5,6 +5,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include <unistd.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -68,10 +70,17 @@ std::map<int, std::array<Eigen::Vector2d, 4>> ReadCsv(const fs::path& path, std:
   return out;
 }
 
-int RunCommand(const std::string& cmd) { return std::system((cmd + " 2>/tmp/closecap_world_test_stderr.txt").c_str()); }
+// Per-process names: ctest runs the cases of this binary in parallel processes.
+fs::path TempPath(const std::string& name) {
+  return fs::temp_directory_path() / ("closecap_world_" + std::to_string(::getpid()) + "_" + name);
+}
+
+int RunCommand(const std::string& cmd) {
+  return std::system((cmd + " 2>" + TempPath("stderr.txt").string()).c_str());
+}
 
 std::string LastStderr() {
-  auto r = closecap::ReadFile("/tmp/closecap_world_test_stderr.txt");
+  auto r = closecap::ReadFile(TempPath("stderr.txt"));
   return r.ok() ? *r : "";
 }
 
@@ -88,7 +97,7 @@ void CheckAgainstGold(const std::string& image, const std::string& refine, doubl
   ASSERT_TRUE(gold.count(image)) << image << " not in gt_corners.txt";
   const Gold& g = gold[image];
   const bool custom = g.dict.rfind("DICT_", 0) != 0;
-  const fs::path out = fs::temp_directory_path() / ("closecap_world_" + image + ".csv");
+  const fs::path out = TempPath(image + "." + refine + ".csv");
   fs::remove(out);
   std::string cmd = kBin.string() + " markers " + (kData / image).string() +
                     (custom ? " --dict-file " + (kData / g.dict).string() : " --dict " + g.dict) + " --refine " +
@@ -198,13 +207,13 @@ TEST(ArucoPhotos, OutputIsDeterministic) {
 }
 
 TEST(ArucoCommand, BadInputsGiveClearErrors) {
-  const fs::path out = fs::temp_directory_path() / "closecap_world_bad.csv";
+  const fs::path out = TempPath("bad.csv");
   fs::remove(out);
   EXPECT_NE(RunCommand(kBin.string() + " markers /nonexistent/img.png -o " + out.string()), 0);
   EXPECT_NE(LastStderr().find("/nonexistent/img.png"), std::string::npos) << LastStderr();
   EXPECT_FALSE(fs::exists(out));
 
-  const fs::path img = fs::temp_directory_path() / "closecap_world_not_image.png";
+  const fs::path img = TempPath("not_image.png");
   ASSERT_TRUE(closecap::WriteFileAtomic(img, "not a png").ok());
   EXPECT_NE(RunCommand(kBin.string() + " markers " + img.string() + " -o " + out.string()), 0);
   EXPECT_NE(LastStderr().find("cannot decode"), std::string::npos) << LastStderr();
@@ -214,7 +223,7 @@ TEST(ArucoCommand, BadInputsGiveClearErrors) {
                   out.string()),
               0);
     EXPECT_NE(LastStderr().find("unknown ArUco dictionary \"DICT_9X9_1\""), std::string::npos) << LastStderr();
-    const fs::path bad_dict = fs::temp_directory_path() / "closecap_world_bad_dict.yml";
+    const fs::path bad_dict = TempPath("bad_dict.yml");
     ASSERT_TRUE(closecap::WriteFileAtomic(bad_dict, "%YAML:1.0\nnmarkers: 2\nmarkersize: 6\nmarker_0: \"0101\"\n"
                                                     "marker_1: \"101011111011111001001001101100000000\"\n")
                     .ok());
@@ -226,6 +235,7 @@ TEST(ArucoCommand, BadInputsGiveClearErrors) {
   }
   EXPECT_FALSE(fs::exists(out));
   fs::remove(img);
+  fs::remove(TempPath("stderr.txt"));
 }
 
 }  // namespace

@@ -6,6 +6,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <unistd.h>
+
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -146,6 +148,40 @@ TEST(CameraPose, ErrorVersusMarkersSeen) {
   }
 }
 
+TEST(CameraPose, ErrorVersusElevation) {
+  const MarkerLayout layout = FloorLayout();
+  std::printf("[ measured ] elevation_deg  distance  corner_err_px  pos_err_mm  rot_err_deg\n");
+  for (double elevation : {30.0, 45.0, 70.0, 85.0}) {
+    const Render r = RenderFloor(layout, {0, 1, 2, 3}, CameraAt(1.6, elevation, -75), 200 + elevation);
+    const PoseError e = Solve(r, layout);
+    std::printf("[ measured ] %13.0f  %8.1f  %13.3f  %10.2f  %11.3f\n", elevation, 1.6, e.corner_rms_px, e.mm, e.deg);
+    EXPECT_EQ(e.markers, 4);
+    EXPECT_LT(e.mm, 3.0) << "elevation " << elevation;
+    EXPECT_LT(e.deg, 0.5) << "elevation " << elevation;
+  }
+}
+
+// One marker raised on a 0.25 m box: the corners are not coplanar, so the start
+// is SQPnP instead of IPPE.
+TEST(CameraPose, NonPlanarLayoutUsesSqpnp) {
+  MarkerLayout layout = FloorLayout();
+  layout.corners_world[3] = FloorMarkerCorners(Vec3(0.6, 0.5, 0.25), 0.15, M_PI);
+  const Render r = RenderFloor(layout, {0, 1, 2, 3}, CameraAt(1.6, 60, -80), 31);
+  MarkerDetectorOptions det;
+  det.dictionary = "DICT_4X4_50";
+  auto markers = DetectMarkers(r.image, det);
+  ASSERT_TRUE(markers.ok());
+  auto pose = EstimateCameraPose(*markers, layout, Kinect(), CameraPoseOptions{});
+  ASSERT_TRUE(pose.ok()) << pose.status().ToString();
+  EXPECT_FALSE(pose->planar);
+  const double mm = (pose->world_from_camera.translation - r.world_from_camera.translation).norm() * 1e3;
+  const double deg = RotationErrorDeg(pose->world_from_camera.rotation, r.world_from_camera.rotation);
+  std::printf("[ measured ] non-planar layout (SQPnP start): %.2f mm, %.3f deg, reprojection %.3f px\n", mm, deg,
+              pose->rms_px);
+  EXPECT_LT(mm, 3.0);
+  EXPECT_LT(deg, 0.5);
+}
+
 TEST(CameraPose, OneMarkerIsAClearError) {
   const MarkerLayout layout = FloorLayout();
   const Render r = RenderFloor(layout, {2}, CameraAt(1.2, 60, -90), 7);
@@ -193,7 +229,7 @@ TEST(CameraPose, CommandWritesWorldFromCamera) {
   const MarkerLayout layout = FloorLayout();
   const Rigid3 truth = CameraAt(1.5, 55, -100);
   const Render r = RenderFloor(layout, {0, 1, 2, 3}, truth, 13);
-  const fs::path dir = fs::temp_directory_path() / "closecap_world_pose_cmd";
+  const fs::path dir = fs::temp_directory_path() / ("closecap_world_pose_cmd_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   cv::Mat img(r.image.height, r.image.width, CV_8U, const_cast<uint8_t*>(r.image.pixels.data()));
@@ -239,7 +275,7 @@ TEST(CameraPose, CommandWritesWorldFromCamera) {
 }
 
 TEST(Layout, YamlErrorsNameTheFileAndEntry) {
-  const fs::path dir = fs::temp_directory_path() / "closecap_world_layout";
+  const fs::path dir = fs::temp_directory_path() / ("closecap_world_layout_" + std::to_string(::getpid()));
   fs::create_directories(dir);
   ASSERT_TRUE(WriteFileAtomic(dir / "a.yaml", "markers:\n  - {id: 0, center: [0, 0, 0]}\n").ok());
   auto r = ReadMarkerLayoutYaml(dir / "a.yaml");
@@ -259,7 +295,7 @@ TEST(Layout, YamlErrorsNameTheFileAndEntry) {
 TEST(Intrinsics, YamlRoundTrip) {
   CameraIntrinsics k = Kinect();
   k.distortion = {0.1, -0.2, 0.001, 0.002, 0.05};
-  const fs::path p = fs::temp_directory_path() / "closecap_world_intrinsics.yaml";
+  const fs::path p = fs::temp_directory_path() / ("closecap_world_intrinsics_" + std::to_string(::getpid()) + ".yaml");
   ASSERT_TRUE(WriteFileAtomic(p, IntrinsicsToYaml(k)).ok());
   auto r = ReadIntrinsicsYaml(p);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
