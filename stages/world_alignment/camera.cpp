@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <algorithm>
 #include <set>
 #include <sstream>
 
@@ -216,44 +217,12 @@ bool ProjectPoint(const CameraIntrinsics& intrinsics, const Rigid3& world_from_c
   return true;
 }
 
-Result<CameraPose> EstimateCameraPose(const std::vector<MarkerDetection>& detections, const MarkerLayout& layout,
-                                      const CameraIntrinsics& intrinsics, const CameraPoseOptions& options) {
-  CLOSECAP_RETURN_IF_ERROR(options.Check());
-  CLOSECAP_RETURN_IF_ERROR(intrinsics.Check());
-  CLOSECAP_RETURN_IF_ERROR(layout.Check());
-  CameraPose pose;
-  std::vector<cv::Point3d> obj;
-  std::vector<cv::Point2d> img;
-  std::set<int> seen;
-  for (const auto& d : detections) {
-    auto it = layout.corners_world.find(d.id);
-    if (it == layout.corners_world.end()) {
-      pose.ignored_ids.push_back(d.id);
-      continue;
-    }
-    if (!seen.insert(d.id).second) {
-      // Two detections with one id: one of them is a false positive or a
-      // duplicate print; we cannot tell which, so refuse rather than guess.
-      return FailedPrecondition("camera pose: marker " + std::to_string(d.id) +
-                                " detected twice; each layout marker must appear once");
-    }
-    pose.marker_ids.push_back(d.id);
-    for (int k = 0; k < 4; ++k) {
-      const Vec3& p = it->second[k];
-      obj.emplace_back(p.x(), p.y(), p.z());
-      img.emplace_back(d.corners[k].x(), d.corners[k].y());
-    }
-  }
-  const int n_markers = static_cast<int>(pose.marker_ids.size());
-  if (n_markers < options.min_markers) {
-    std::string ids;
-    for (int id : pose.marker_ids) ids += " " + std::to_string(id);
-    return FailedPrecondition("camera pose: " + std::to_string(n_markers) + " layout marker(s) in view (ids:" +
-                              (ids.empty() ? std::string(" none") : ids) + "), need at least " +
-                              std::to_string(options.min_markers) +
-                              ": a single marker gives an ambiguous (flipping) pose");
-  }
+namespace {
 
+// One PnP over the given corners (4 per marker): IPPE or SQPnP start, LM refinement.
+Result<CameraPose> SolveMarkersPnP(const std::vector<cv::Point3d>& obj, const std::vector<cv::Point2d>& img,
+                                   const CameraIntrinsics& intrinsics, const CameraPoseOptions& options) {
+  CameraPose pose;
   // Planarity of the used corners decides the start: IPPE needs a plane.
   Eigen::MatrixXd P(3, obj.size());
   for (size_t i = 0; i < obj.size(); ++i) P.col(i) = Vec3(obj[i].x, obj[i].y, obj[i].z);
@@ -300,12 +269,100 @@ Result<CameraPose> EstimateCameraPose(const std::vector<MarkerDetection>& detect
   }
   pose.rms_px = std::sqrt(sum / proj.size());
   pose.world_from_camera = camera_from_world.Inverse();
-  if (pose.rms_px > options.max_rms_px) {
+  return pose;
+}
+
+}  // namespace
+
+Result<CameraPose> EstimateCameraPose(const std::vector<MarkerDetection>& detections, const MarkerLayout& layout,
+                                      const CameraIntrinsics& intrinsics, const CameraPoseOptions& options) {
+  CLOSECAP_RETURN_IF_ERROR(options.Check());
+  CLOSECAP_RETURN_IF_ERROR(intrinsics.Check());
+  CLOSECAP_RETURN_IF_ERROR(layout.Check());
+  std::vector<int> used, ignored;
+  std::vector<std::array<cv::Point3d, 4>> obj4;
+  std::vector<std::array<cv::Point2d, 4>> img4;
+  std::set<int> seen;
+  for (const auto& d : detections) {
+    auto it = layout.corners_world.find(d.id);
+    if (it == layout.corners_world.end()) {
+      ignored.push_back(d.id);
+      continue;
+    }
+    if (!seen.insert(d.id).second) {
+      // Two detections with one id: one of them is a false positive or a
+      // duplicate print; we cannot tell which, so refuse rather than guess.
+      return FailedPrecondition("camera pose: marker " + std::to_string(d.id) +
+                                " detected twice; each layout marker must appear once");
+    }
+    used.push_back(d.id);
+    std::array<cv::Point3d, 4> o;
+    std::array<cv::Point2d, 4> i;
+    for (int k = 0; k < 4; ++k) {
+      const Vec3& p = it->second[k];
+      o[k] = cv::Point3d(p.x(), p.y(), p.z());
+      i[k] = cv::Point2d(d.corners[k].x(), d.corners[k].y());
+    }
+    obj4.push_back(o);
+    img4.push_back(i);
+  }
+  const int n_markers = static_cast<int>(used.size());
+  if (n_markers < options.min_markers) {
+    std::string ids;
+    for (int id : used) ids += " " + std::to_string(id);
+    return FailedPrecondition("camera pose: " + std::to_string(n_markers) + " layout marker(s) in view (ids:" +
+                              (ids.empty() ? std::string(" none") : ids) + "), need at least " +
+                              std::to_string(options.min_markers) +
+                              ": a single marker gives an ambiguous (flipping) pose");
+  }
+  // Solve on all markers except those in `drop`.
+  auto solve = [&](const std::set<size_t>& drop) -> Result<CameraPose> {
+    std::vector<cv::Point3d> obj;
+    std::vector<cv::Point2d> img;
+    std::vector<int> ids;
+    for (size_t m = 0; m < used.size(); ++m) {
+      if (drop.count(m)) continue;
+      obj.insert(obj.end(), obj4[m].begin(), obj4[m].end());
+      img.insert(img.end(), img4[m].begin(), img4[m].end());
+      ids.push_back(used[m]);
+    }
+    CLOSECAP_ASSIGN_OR_RETURN(CameraPose p, SolveMarkersPnP(obj, img, intrinsics, options));
+    p.marker_ids = ids;
+    p.ignored_ids = ignored;
+    for (size_t m : drop) p.rejected_ids.push_back(used[m]);
+    std::sort(p.rejected_ids.begin(), p.rejected_ids.end());
+    return p;
+  };
+  std::set<size_t> drop;
+  Result<CameraPose> pose = solve(drop);
+  // A bumped or mis-measured marker: drop the one whose removal lowers the
+  // error most, while >= 3 consistent markers remain (with 2 we could not tell
+  // which one moved).
+  while (options.reject_inconsistent_markers && (!pose.ok() || pose->rms_px > options.max_rms_px) &&
+         n_markers - static_cast<int>(drop.size()) - 1 >= std::max(3, options.min_markers)) {
+    Result<CameraPose> best = pose;
+    size_t best_m = used.size();
+    for (size_t m = 0; m < used.size(); ++m) {
+      if (drop.count(m)) continue;
+      std::set<size_t> d = drop;
+      d.insert(m);
+      Result<CameraPose> p = solve(d);
+      if (p.ok() && (!best.ok() || p->rms_px < best->rms_px)) {
+        best = p;
+        best_m = m;
+      }
+    }
+    if (best_m == used.size()) break;
+    drop.insert(best_m);
+    pose = best;
+  }
+  if (!pose.ok()) return pose;
+  if (pose->rms_px > options.max_rms_px) {
     char buf[200];
     std::snprintf(buf, sizeof(buf),
                   "camera pose: RMS reprojection error %.2f px exceeds %.2f px (wrong layout, intrinsics or a "
                   "misdetected marker?)",
-                  pose.rms_px, options.max_rms_px);
+                  pose->rms_px, options.max_rms_px);
     return FailedPrecondition(buf);
   }
   return pose;

@@ -64,6 +64,10 @@ struct CameraPoseOptions {
   double max_rms_px = 3.0;
   // Corners within this distance of their best-fit plane count as planar (IPPE), metres.
   double planar_tolerance_m = 1e-3;
+  // When the RMS exceeds max_rms_px, drop the marker whose removal lowers it
+  // most (repeatedly, while >= 3 markers remain) and report it in rejected_ids:
+  // a bumped or mis-measured marker. false: refuse instead.
+  bool reject_inconsistent_markers = true;
   Status Check() const;
 };
 
@@ -73,6 +77,7 @@ struct CameraPose {
   double max_px = 0;          // largest corner reprojection error
   std::vector<int> marker_ids;    // layout markers used
   std::vector<int> ignored_ids;   // detected but not in the layout
+  std::vector<int> rejected_ids;  // in the layout but inconsistent with the others (moved?)
   bool planar = false;            // IPPE (planar) or SQPnP (non-planar) start
 };
 

@@ -111,7 +111,13 @@ void AddCameraPoseCommand(CLI::App& app) {
     for (int id : pose->marker_ids) out += " " + std::to_string(id);
     out += "\n# markers_not_in_layout:";
     for (int id : pose->ignored_ids) out += " " + std::to_string(id);
+    out += "\n# markers_rejected_inconsistent:";
+    for (int id : pose->rejected_ids) out += " " + std::to_string(id);
     out += "\n";
+    if (!pose->rejected_ids.empty()) {
+      std::fprintf(stderr, "closecap camera-pose: warning: %zu layout marker(s) disagree with the others and were "
+                           "left out (moved, or a wrong layout entry?)\n", pose->rejected_ids.size());
+    }
     std::cout << out;
     Status st = WriteFileAtomic(args->output, out);
     if (!st.ok()) Fail("camera-pose", st);

@@ -210,7 +210,7 @@ TEST(CameraPose, MarkersOutsideTheLayoutAreIgnored) {
   EXPECT_LT((pose->world_from_camera.translation - r.world_from_camera.translation).norm(), 4e-3);
 }
 
-TEST(CameraPose, WrongLayoutIsRefusedByReprojectionError) {
+TEST(CameraPose, InconsistentMarkerIsRejectedOrRefused) {
   const MarkerLayout layout = FloorLayout();
   const Render r = RenderFloor(layout, {0, 1, 2, 3}, CameraAt(1.5, 55, -70), 11);
   MarkerLayout wrong = layout;
@@ -219,7 +219,24 @@ TEST(CameraPose, WrongLayoutIsRefusedByReprojectionError) {
   det.dictionary = "DICT_4X4_50";
   auto markers = DetectMarkers(r.image, det);
   ASSERT_TRUE(markers.ok());
-  auto pose = EstimateCameraPose(*markers, wrong, Kinect(), CameraPoseOptions{});
+  CameraPoseOptions strict;
+  strict.reject_inconsistent_markers = false;
+  auto pose = EstimateCameraPose(*markers, wrong, Kinect(), strict);
+  ASSERT_FALSE(pose.ok());
+  EXPECT_NE(pose.status().message().find("RMS reprojection error"), std::string::npos) << pose.status().message();
+
+  // By default the one inconsistent marker is left out and reported.
+  pose = EstimateCameraPose(*markers, wrong, Kinect(), CameraPoseOptions{});
+  ASSERT_TRUE(pose.ok()) << pose.status().ToString();
+  EXPECT_EQ(pose->rejected_ids, std::vector<int>{1});
+  EXPECT_EQ(pose->marker_ids, (std::vector<int>{0, 2, 3}));
+  EXPECT_LT((pose->world_from_camera.translation - r.world_from_camera.translation).norm(), 5e-3);
+
+  // With only 3 markers, one wrong cannot be singled out (2 left): refused.
+  std::vector<MarkerDetection> three;
+  for (const auto& m : *markers)
+    if (m.id != 3) three.push_back(m);
+  pose = EstimateCameraPose(three, wrong, Kinect(), CameraPoseOptions{});
   ASSERT_FALSE(pose.ok());
   EXPECT_NE(pose.status().message().find("RMS reprojection error"), std::string::npos) << pose.status().message();
 }
