@@ -124,8 +124,55 @@ void AddCameraPoseCommand(CLI::App& app) {
   });
 }
 
+struct CalibArgs {
+  std::vector<std::string> images;
+  world::CharucoBoardSpec board;
+  bool distortion = false;
+  std::string output;
+};
+
+void AddCalibrateCharucoCommand(CLI::App& app) {
+  auto args = std::make_shared<CalibArgs>();
+  CLI::App* cmd = app.add_subcommand("calibrate-charuco", "Camera intrinsics from ChArUco board images "
+                                                          "(writes intrinsics.yaml)");
+  cmd->add_option("IMAGE", args->images, "board images (>= 4, one camera, one size)")->required();
+  cmd->add_option("--squares-x", args->board.squares_x, "chessboard squares along x")->capture_default_str();
+  cmd->add_option("--squares-y", args->board.squares_y, "chessboard squares along y")->capture_default_str();
+  cmd->add_option("--square", args->board.square_length_m, "square side, metres")->capture_default_str();
+  cmd->add_option("--marker", args->board.marker_length_m, "marker side, metres")->capture_default_str();
+  cmd->add_option("--dict", args->board.dictionary, "predefined dictionary")->capture_default_str();
+  cmd->add_option("--dict-file", args->board.dictionary_file, "custom dictionary YAML");
+  cmd->add_flag("--distortion", args->distortion, "also estimate k1, k2 (needs many varied views)");
+  cmd->add_option("-o,--output", args->output, "output intrinsics YAML (written atomically)")->required();
+  cmd->callback([args]() {
+    std::vector<world::GrayImage> frames;
+    for (const auto& image : args->images) {
+      auto g = world::ReadGrayImage(image);
+      if (!g.ok()) Fail("calibrate-charuco", g.status());
+      frames.push_back(std::move(*g));
+    }
+    world::CharucoCalibrationOptions opt;
+    opt.estimate_distortion = args->distortion;
+    auto cal = world::CalibrateFromCharuco(frames, args->board, opt);
+    if (!cal.ok()) Fail("calibrate-charuco", cal.status());
+    for (int f : cal->frames_skipped) {
+      std::fprintf(stderr, "closecap calibrate-charuco: skipped %s (too few board corners)\n",
+                   args->images[f].c_str());
+    }
+    std::string yaml = world::IntrinsicsToYaml(cal->intrinsics);
+    char buf[160];
+    std::snprintf(buf, sizeof(buf), "# calibrate-charuco: %d frames, RMS reprojection %.3f px\n", cal->frames_used,
+                  cal->rms_px);
+    yaml = buf + yaml;
+    Status st = WriteFileAtomic(args->output, yaml);
+    if (!st.ok()) Fail("calibrate-charuco", st);
+    std::cout << yaml;
+  });
+}
+
 }  // namespace
 }  // namespace closecap
 
+CLOSECAP_REGISTER_COMMAND(closecap::AddCalibrateCharucoCommand);
 CLOSECAP_REGISTER_COMMAND(closecap::AddMarkersCommand);
 CLOSECAP_REGISTER_COMMAND(closecap::AddCameraPoseCommand);

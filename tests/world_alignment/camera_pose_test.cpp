@@ -408,6 +408,26 @@ TEST(Charuco, CalibrationRecoversFocalLengthWithin1Percent) {
   // ChArUco corners, not the intrinsics: fx/fy land within 0.4 %).
   EXPECT_LT(cal->rms_px, 1.5);
 
+  // The command on the same frames as PNG files.
+  const fs::path dir = fs::temp_directory_path() / ("closecap_world_charuco_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::string cmd = std::string(CLOSECAP_BIN_DIR) + "/closecap calibrate-charuco";
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const fs::path f = dir / ("frame" + std::to_string(i) + ".png");
+    cv::Mat m(frames[i].height, frames[i].width, CV_8U, frames[i].pixels.data());
+    ASSERT_TRUE(cv::imwrite(f.string(), m));
+    cmd += " " + f.string();
+  }
+  cmd += " --squares-x 5 --squares-y 7 --square 0.04 --marker 0.028 --dict DICT_6X6_250 -o " +
+         (dir / "intrinsics.yaml").string() + " > " + (dir / "stdout.txt").string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  auto from_cmd = ReadIntrinsicsYaml(dir / "intrinsics.yaml");
+  ASSERT_TRUE(from_cmd.ok()) << from_cmd.status().ToString();
+  EXPECT_NEAR(from_cmd->fx, k.fx, 1e-3);  // same frames (PNG is lossless), same result
+  EXPECT_NEAR(from_cmd->cy, k.cy, 1e-3);
+  fs::remove_all(dir);
+
   // Too few frames is a clear error.
   std::vector<GrayImage> two(frames.begin(), frames.begin() + 2);
   auto few = CalibrateFromCharuco(two, spec, opt);
