@@ -5,6 +5,7 @@
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <Eigen/SVD>
 
@@ -395,6 +396,7 @@ Result<CharucoCalibration> CalibrateFromCharuco(const std::vector<GrayImage>& fr
                                                 static_cast<float>(board.square_length_m),
                                                 static_cast<float>(board.marker_length_m), dict);
   auto params = internal::MakeDetectorParameters(options.detector);
+  params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;  // RefineCornersSubPix below
   const int width = frames[0].width, height = frames[0].height;
   CharucoCalibration out;
   std::vector<cv::Mat> all_corners, all_ids;
@@ -410,6 +412,7 @@ Result<CharucoCalibration> CalibrateFromCharuco(const std::vector<GrayImage>& fr
       std::vector<std::vector<cv::Point2f>> corners;
       std::vector<int> ids;
       cv::aruco::detectMarkers(image, dict, corners, ids, params);
+      internal::RefineCornersSubPix(image, dict->markerSize, options.detector, &corners);
       cv::Mat ch_corners, ch_ids;
       int n = 0;
       if (!ids.empty()) n = cv::aruco::interpolateCornersCharuco(corners, ids, image, cboard, ch_corners, ch_ids);
@@ -417,6 +420,16 @@ Result<CharucoCalibration> CalibrateFromCharuco(const std::vector<GrayImage>& fr
         out.frames_skipped.push_back(static_cast<int>(f));
         continue;
       }
+      // OpenCV 4.6's interpolated ChArUco corners sit ~0.5 px off in x and y
+      // (measured on exact synthetic renders, where cornerSubPix from the same
+      // start lands within 0.01 px): refine them again ourselves, with a window
+      // of a fifth of a chessboard square (2-5 px).
+      double side_px = 0;
+      for (const auto& c : corners) side_px += cv::arcLength(c, true) / 4.0 / corners.size();
+      const double square_px = side_px * board.square_length_m / board.marker_length_m;
+      const int win = std::clamp(static_cast<int>(0.2 * square_px), 2, 5);
+      cv::cornerSubPix(image, ch_corners, cv::Size(win, win), cv::Size(-1, -1),
+                       cv::TermCriteria(cv::TermCriteria::MAX_ITER | cv::TermCriteria::EPS, 100, 0.001));
       all_corners.push_back(ch_corners);
       all_ids.push_back(ch_ids);
     }

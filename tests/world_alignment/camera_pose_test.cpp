@@ -402,11 +402,11 @@ TEST(Charuco, CalibrationRecoversFocalLengthWithin1Percent) {
   EXPECT_EQ(cal->frames_used, 12);
   EXPECT_LT(std::abs(k.fx / truth.fx - 1), 0.01);
   EXPECT_LT(std::abs(k.fy / truth.fy - 1), 0.01);
-  EXPECT_LT(std::abs(k.cx - truth.cx), 5.0);
-  EXPECT_LT(std::abs(k.cy - truth.cy), 5.0);
-  // calibrateCameraCharuco's RMS on these renders is ~1.1 px (the interpolated
-  // ChArUco corners, not the intrinsics: fx/fy land within 0.4 %).
-  EXPECT_LT(cal->rms_px, 1.5);
+  EXPECT_LT(std::abs(k.cx - truth.cx), 1.5);
+  EXPECT_LT(std::abs(k.cy - truth.cy), 1.5);
+  // Measured 0.085 px; with OpenCV 4.6's interpolated corners unrefined it was
+  // 1.06 px (a ~0.5 px offset) and cx/cy were 1-3 px off.
+  EXPECT_LT(cal->rms_px, 0.3);
 
   // The command on the same frames as PNG files.
   const fs::path dir = fs::temp_directory_path() / ("closecap_world_charuco_" + std::to_string(::getpid()));
