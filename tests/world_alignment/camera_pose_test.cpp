@@ -182,6 +182,60 @@ TEST(CameraPose, NonPlanarLayoutUsesSqpnp) {
   EXPECT_LT(deg, 0.5);
 }
 
+// Distortion is applied in PnP: corners projected through a distorted camera
+// (no image) give the pose back exactly without noise. With independent
+// Gaussian corner noise (0.15 px per coordinate, 20 seeds) the error is larger
+// than on the renders, whose corner errors are correlated within a marker: a
+// more honest figure for real images.
+TEST(CameraPose, UsesLensDistortion) {
+  const MarkerLayout layout = FloorLayout();
+  CameraIntrinsics k = Kinect();
+  k.distortion = {0.25, -0.35, 0.001, -0.0015, 0.1};
+  const Rigid3 truth = CameraAt(1.6, 50, -70);
+  double mean_mm = 0, max_mm = 0, mean_deg = 0, max_deg = 0;
+  const int seeds = 20;
+  for (int seed = 0; seed <= seeds; ++seed) {
+    const double sigma = seed == 0 ? 0.0 : 0.15;
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> noise(0, 1);
+    std::vector<MarkerDetection> detections;
+    for (const auto& [id, corners] : layout.corners_world) {
+      MarkerDetection d;
+      d.id = id;
+      for (int c = 0; c < 4; ++c) {
+        ASSERT_TRUE(ProjectPoint(k, truth, corners[c], &d.corners[c]));
+        d.corners[c] += sigma * Eigen::Vector2d(noise(rng), noise(rng));
+      }
+      detections.push_back(d);
+    }
+    auto pose = EstimateCameraPose(detections, layout, k, CameraPoseOptions{});
+    ASSERT_TRUE(pose.ok()) << pose.status().ToString();
+    const double mm = (pose->world_from_camera.translation - truth.translation).norm() * 1e3;
+    const double deg = RotationErrorDeg(pose->world_from_camera.rotation, truth.rotation);
+    if (seed == 0) {
+      EXPECT_LT(mm, 0.01);
+      EXPECT_LT(deg, 0.001);
+      EXPECT_LT(pose->rms_px, 1e-3);
+      // Ignoring the distortion leaves a visible reprojection error.
+      CameraIntrinsics pinhole = k;
+      pinhole.distortion.clear();
+      auto wrong = EstimateCameraPose(detections, layout, pinhole, CameraPoseOptions{});
+      ASSERT_TRUE(wrong.ok());
+      EXPECT_GT(wrong->rms_px, 0.1);
+      continue;
+    }
+    mean_mm += mm / seeds;
+    mean_deg += deg / seeds;
+    max_mm = std::max(max_mm, mm);
+    max_deg = std::max(max_deg, deg);
+  }
+  std::printf("[ measured ] distorted camera, 1.6 m, 4 markers, iid corner noise 0.15 px: mean %.2f mm %.3f deg, "
+              "max %.2f mm %.3f deg\n", mean_mm, mean_deg, max_mm, max_deg);
+  EXPECT_LT(mean_mm, 3.0);
+  EXPECT_LT(max_mm, 6.0);
+  EXPECT_LT(max_deg, 0.5);
+}
+
 TEST(CameraPose, OneMarkerIsAClearError) {
   const MarkerLayout layout = FloorLayout();
   const Render r = RenderFloor(layout, {2}, CameraAt(1.2, 60, -90), 7);
