@@ -1,0 +1,501 @@
+#include "pipeline/skeleton/motion.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "pipeline/skeleton/ik.h"
+
+namespace closecap::skeleton {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+// Deterministic across platforms (std:: distributions are implementation-defined).
+class Rng {
+ public:
+  explicit Rng(uint64_t seed) : s_(seed ^ 0x9E3779B97F4A7C15ull) {}
+  uint64_t Next() {  // splitmix64
+    uint64_t z = (s_ += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return z ^ (z >> 31);
+  }
+  double Uniform(double lo, double hi) { return lo + (hi - lo) * ((Next() >> 11) * 0x1.0p-53); }
+
+ private:
+  uint64_t s_;
+};
+
+double MinJerk(double u) {
+  u = std::min(1.0, std::max(0.0, u));
+  return u * u * u * (10.0 + u * (-15.0 + 6.0 * u));
+}
+
+Rigid3 RotationAbout(const Vec3& point, const Vec3& axis, double angle) {
+  Quat q(Eigen::AngleAxisd(angle, axis.normalized()));
+  return Rigid3(q, point - q * point);
+}
+
+Rigid3 Translation(const Vec3& t) { return Rigid3(Quat::Identity(), t); }
+
+struct HandModel {
+  double side = -1.0;  // -1 right (hand points along -x), +1 left
+  int hand = -1;
+  std::vector<FingerChain> chains;
+  std::vector<std::string> arm_joints;
+  Vec3 palm_point = Vec3::Zero();  // palm surface centre in the hand frame
+};
+
+// Mirrors right-hand angles (x, y, z) to the left hand (x, -y, -z).
+Vec3 Side(const HandModel& h, double x_deg, double y_deg, double z_deg) {
+  const double m = h.side < 0 ? 1.0 : -1.0;
+  return Vec3(x_deg * kDeg, m * y_deg * kDeg, m * z_deg * kDeg);
+}
+
+// Finger postures (right-hand degrees; per chain joint).
+struct FingerPosture {
+  Vec3 thumb[3];
+  Vec3 finger[3];
+};
+const FingerPosture kOpen = {{{0, -10, -10}, {0, 0, 0}, {0, 0, 0}}, {{0, 0, 5}, {0, 0, 5}, {0, 0, 3}}};
+const FingerPosture kClosed = {{{10, 10, 45}, {0, 5, 55}, {0, 0, 75}}, {{0, 0, 88}, {0, 0, 105}, {0, 0, 75}}};
+const FingerPosture kRelaxed = {{{0, 0, 10}, {0, 0, 15}, {0, 0, 15}}, {{0, 0, 20}, {0, 0, 30}, {0, 0, 15}}};
+
+void SetFingers(const HandModel& h, const FingerPosture& p, JointAngles* a) {
+  for (size_t c = 0; c < h.chains.size(); ++c) {
+    const Vec3* src = c == 0 ? p.thumb : p.finger;
+    for (size_t k = 0; k < h.chains[c].joints.size() && k < 3; ++k)
+      (*a)[h.chains[c].joints[k]] = Side(h, src[k].x(), src[k].y(), src[k].z());
+  }
+}
+
+Result<HandModel> MakeHand(const Skeleton& sk, const std::string& hand) {
+  HandModel h;
+  if (hand != "Right" && hand != "Left") return InvalidArgument("MotionOptions.hand must be Right or Left, got '" + hand + "'");
+  h.side = hand == "Right" ? -1.0 : 1.0;
+  CLOSECAP_ASSIGN_OR_RETURN(h.hand, sk.Require(hand + "Hand"));
+  CLOSECAP_ASSIGN_OR_RETURN(h.chains, HandFingerChains(sk, hand));
+  h.arm_joints = {hand + "Shoulder", hand + "Arm", hand + "ForeArm", hand + "Hand"};
+  for (const auto& n : h.arm_joints) CLOSECAP_RETURN_IF_ERROR(sk.Require(n).status());
+  Vec3 mcp = Vec3::Zero();
+  for (size_t c = 1; c < h.chains.size(); ++c) mcp += sk.joints[h.chains[c].joints[0]].offset;
+  mcp /= static_cast<double>(h.chains.size() - 1);
+  const double scale = std::abs(mcp.x()) / 0.088;  // 1 for the adult hand
+  h.palm_point = Vec3(0.58 * mcp.x(), -0.017 * scale, 0.0);
+  return h;
+}
+
+}  // namespace
+
+SignedDistanceFn SphereSdf(double radius) {
+  return [radius](const Vec3& p) { return p.norm() - radius; };
+}
+
+SignedDistanceFn BoxSdf(const Vec3& half) {
+  return [half](const Vec3& p) {
+    Vec3 q = p.cwiseAbs() - half;
+    return q.cwiseMax(0.0).norm() + std::min(q.maxCoeff(), 0.0);
+  };
+}
+
+SignedDistanceFn CylinderSdf(double radius, double half_height) {
+  return [radius, half_height](const Vec3& p) {
+    double dr = std::hypot(p.x(), p.y()) - radius;
+    double dz = std::abs(p.z()) - half_height;
+    return std::min(std::max(dr, dz), 0.0) + std::hypot(std::max(dr, 0.0), std::max(dz, 0.0));
+  };
+}
+
+const char* MotionPhaseName(MotionPhase phase) {
+  switch (phase) {
+    case MotionPhase::kIdle: return "idle";
+    case MotionPhase::kReach: return "reach";
+    case MotionPhase::kApproach: return "approach";
+    case MotionPhase::kGrasp: return "grasp";
+    case MotionPhase::kManipulate: return "manipulate";
+    case MotionPhase::kPlace: return "place";
+    case MotionPhase::kRelease: return "release";
+    case MotionPhase::kRetreat: return "retreat";
+    case MotionPhase::kReturn: return "return";
+  }
+  return "unknown";
+}
+
+Status MotionOptions::Check() const {
+  if (!(rate_hz > 0)) return InvalidArgument("MotionOptions.rate_hz must be > 0");
+  if (hand != "Right" && hand != "Left") return InvalidArgument("MotionOptions.hand must be Right or Left");
+  const double d[] = {idle_s, reach_s, approach_s, grasp_s, lift_s, manipulate_s,
+                      place_s, release_s, retreat_s, return_s, end_idle_s};
+  for (double x : d)
+    if (!(x > 0)) return InvalidArgument("MotionOptions: every phase duration must be > 0 seconds");
+  if (!(duration_jitter >= 0 && duration_jitter < 0.9))
+    return InvalidArgument("MotionOptions.duration_jitter must be in [0, 0.9)");
+  if (!(lift_height_m >= 0 && lift_height_m < 0.5)) return InvalidArgument("MotionOptions.lift_height_m must be in [0, 0.5)");
+  if (!(approach_distance_m >= 0)) return InvalidArgument("MotionOptions.approach_distance_m must be >= 0");
+  if (!(palm_clearance_m >= 0)) return InvalidArgument("MotionOptions.palm_clearance_m must be >= 0");
+  if (!(place_offset_m >= 0)) return InvalidArgument("MotionOptions.place_offset_m must be >= 0");
+  if (!(idle_sway_deg >= 0 && idle_sway_deg < 10)) return InvalidArgument("MotionOptions.idle_sway_deg must be in [0, 10)");
+  return Status::Ok();
+}
+
+Result<std::vector<FingerChain>> HandFingerChains(const Skeleton& sk, const std::string& hand) {
+  std::vector<FingerChain> chains;
+  for (const char* f : {"Thumb", "Index", "Middle", "Ring", "Pinky"}) {
+    FingerChain c;
+    const std::string base = hand + "Hand" + f;
+    for (int k = 1; k <= 3; ++k) {
+      CLOSECAP_ASSIGN_OR_RETURN(int j, sk.Require(base + std::to_string(k)));
+      c.joints.push_back(j);
+    }
+    c.tip = base + "Tip";
+    CLOSECAP_ASSIGN_OR_RETURN(c.tip_joint, sk.Require(c.tip));
+    chains.push_back(c);
+  }
+  return chains;
+}
+
+Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_root, const GraspObject& object,
+                                   const MotionOptions& opt) {
+  CLOSECAP_RETURN_IF_ERROR(opt.Check());
+  if (!object.signed_distance) return InvalidArgument("object '" + object.name + "': no signed distance function");
+  CLOSECAP_ASSIGN_OR_RETURN(HandModel hm, MakeHand(sk, opt.hand));
+  Rng rng(opt.seed);
+  const std::string& hand = opt.hand;
+  const Quat& root_q = world_from_root.rotation;
+  const Vec3 up = root_q * Vec3::UnitY();
+  const Vec3 fwd = root_q * Vec3::UnitZ();
+  const Vec3 outward = root_q * Vec3(hm.side, 0, 0);  // towards the grasping hand's side
+  const Rigid3& world_from_object0 = object.world_from_object;
+  auto sdf_world = [&](const Rigid3& world_from_object, const Vec3& p) {
+    return object.signed_distance(world_from_object.Inverse() * p);
+  };
+
+  // ---- Seeded variation.
+  auto dur = [&](double d) { return d * rng.Uniform(1.0 - opt.duration_jitter, 1.0 + opt.duration_jitter); };
+  const double approach_angle = (opt.approach_angle_deg + rng.Uniform(-1, 1) * opt.approach_jitter_deg) * kDeg;
+  const double lift_h = opt.lift_height_m * rng.Uniform(0.75, 1.25);
+  const double rot1 = opt.rotate_deg * kDeg * rng.Uniform(0.5, 1.0) * (rng.Uniform(0, 1) < 0.5 ? -1 : 1);
+  const double tilt = opt.tilt_deg * kDeg * rng.Uniform(0.5, 1.0);
+  const double place_dir = rng.Uniform(0, 2 * M_PI);
+  const double place_r = opt.place_offset_m * std::sqrt(rng.Uniform(0, 1));
+  const double place_rot = rng.Uniform(-0.5, 0.5) * std::abs(rot1);
+  const double sway_phase[3] = {rng.Uniform(0, 2 * M_PI), rng.Uniform(0, 2 * M_PI), rng.Uniform(0, 2 * M_PI)};
+
+  // ---- Grasp: hand joint pose in the world at the grasp.
+  const Vec3 center = world_from_object0 * object.grasp_center;
+  if (sdf_world(world_from_object0, center) >= 0)
+    return InvalidArgument("object '" + object.name + "': grasp centre is not inside the object (signed distance " +
+                           std::to_string(sdf_world(world_from_object0, center)) + " m)");
+  Rigid3 world_from_hand_grasp;
+  Vec3 palm_normal;  // from the object towards the hand
+  if (object.object_from_hand) {
+    world_from_hand_grasp = world_from_object0 * *object.object_from_hand;
+    palm_normal = world_from_hand_grasp.rotation * Vec3::UnitY();
+  } else {
+    Vec3 n = std::cos(approach_angle) * outward - std::sin(approach_angle) * fwd;
+    n = (n - n.dot(up) * up).normalized();
+    // First surface crossing along n from the centre.
+    double lo = 0.0, hi = 0.0;
+    for (double t = 0.002; t <= 1.0; t += 0.002) {
+      if (sdf_world(world_from_object0, center + t * n) > 0) {
+        hi = t;
+        break;
+      }
+      lo = t;
+    }
+    if (hi == 0.0) return InvalidArgument("object '" + object.name + "': no surface within 1 m of the grasp centre");
+    for (int i = 0; i < 50; ++i) {
+      double mid = 0.5 * (lo + hi);
+      (sdf_world(world_from_object0, center + mid * n) > 0 ? hi : lo) = mid;
+    }
+    const Vec3 surface = center + hi * n;
+    // Hand axes: +y (back of the hand) = n; fingers along -x (right) / +x (left); thumb (+z) up.
+    Vec3 fingers = hm.side < 0 ? up.cross(n) : n.cross(up);
+    Mat3 r;
+    r.col(0) = hm.side < 0 ? Vec3(-fingers) : fingers;
+    r.col(1) = n;
+    r.col(2) = r.col(0).cross(r.col(1));
+    Quat q(r);
+    world_from_hand_grasp = Rigid3(q, surface + opt.palm_clearance_m * n - q * hm.palm_point);
+    palm_normal = n;
+  }
+
+  // ---- Keyframe postures.
+  JointAngles idle = sk.ZeroAngles();
+  idle[sk.Find("RightArm")] = Vec3(0, 8 * kDeg, 78 * kDeg);
+  idle[sk.Find("LeftArm")] = Vec3(0, -8 * kDeg, -78 * kDeg);
+  idle[sk.Find("RightForeArm")] = Vec3(0, 12 * kDeg, 0);
+  idle[sk.Find("LeftForeArm")] = Vec3(0, -12 * kDeg, 0);
+  {
+    SetFingers(hm, kRelaxed, &idle);
+    auto o = MakeHand(sk, hand == "Right" ? "Left" : "Right");
+    if (o.ok()) SetFingers(*o, kRelaxed, &idle);
+  }
+  ClampToLimits(sk, &idle);
+
+  IkOptions ik_opt;
+  CLOSECAP_ASSIGN_OR_RETURN(std::vector<IkDof> dofs, FreeDofs(sk, hm.arm_joints));
+  if (opt.full_body) {
+    CLOSECAP_ASSIGN_OR_RETURN(std::vector<IkDof> spine, FreeDofs(sk, {"Spine", "Spine1"}));
+    for (IkDof& d : spine) d.weight = 0.25;
+    dofs.insert(dofs.end(), spine.begin(), spine.end());
+  }
+  // A reach-forward start for the solver, so it does not begin from the hanging arm.
+  JointAngles reach_seed = idle;
+  reach_seed[sk.Find(hand + "Arm")] = Side(hm, 0, 55, 25);
+  reach_seed[sk.Find(hand + "ForeArm")] = Side(hm, -40, 60, 0);
+  ClampToLimits(sk, &reach_seed);
+
+  auto solve_hand = [&](const Rigid3& world_from_hand, const JointAngles& start, const char* what) -> Result<JointAngles> {
+    IkGoal goal;
+    goal.joint = hm.hand;
+    goal.world_from_target = world_from_hand;
+    IkResult best;
+    bool have = false;
+    for (const JointAngles* s : std::vector<const JointAngles*>{&start, &reach_seed}) {
+      CLOSECAP_ASSIGN_OR_RETURN(IkResult r, SolveIk(sk, world_from_root, *s, dofs, {goal}, ik_opt));
+      double cost = r.position_error_m + 0.1 * r.rotation_error_rad;
+      double best_cost = best.position_error_m + 0.1 * best.rotation_error_rad;
+      if (!have || cost < best_cost - 1e-9) {
+        best = r;
+        have = true;
+      }
+    }
+    if (best.position_error_m > 0.005 || best.rotation_error_rad > 3 * kDeg) {
+      const Vec3 shoulder = ForwardKinematics(sk, world_from_root, idle)[sk.Find(hand + "Arm")].translation;
+      return FailedPrecondition("object '" + object.name + "': " + what + " pose out of reach of the " + hand +
+                                " hand (hand target " + std::to_string((world_from_hand.translation - shoulder).norm()) +
+                                " m from the shoulder; residual " + std::to_string(best.position_error_m * 1000) +
+                                " mm, " + std::to_string(best.rotation_error_rad / kDeg) + " deg)");
+    }
+    return best.angles;
+  };
+  auto look_at = [&](JointAngles* a, const Vec3& target) {
+    if (!opt.full_body) return;
+    auto dof = FreeDofs(sk, {"Neck", "Head"});
+    if (!dof.ok()) return;
+    for (IkDof& d : *dof) d.weight = (d.axis == 2) ? 0.05 : 1.0;  // little head roll
+    const int head = sk.Find("Head");
+    std::vector<Rigid3> fk = ForwardKinematics(sk, world_from_root, *a);
+    const double dist = (target - fk[head].translation).norm();
+    IkGoal g;
+    g.joint = head;
+    g.joint_from_point = Translation(Vec3(0, 0.0, dist));
+    g.world_from_target = Translation(target);
+    g.use_rotation = false;
+    IkOptions o;
+    o.max_iterations = 60;
+    auto r = SolveIk(sk, world_from_root, *a, *dof, {g}, o);
+    if (r.ok()) *a = r->angles;
+  };
+
+  JointAngles open_start = idle;
+  SetFingers(hm, kOpen, &open_start);
+  const Rigid3 world_from_hand_pre = Translation(opt.approach_distance_m * palm_normal) * world_from_hand_grasp;
+  CLOSECAP_ASSIGN_OR_RETURN(JointAngles pre, solve_hand(world_from_hand_pre, open_start, "pre-grasp"));
+  CLOSECAP_ASSIGN_OR_RETURN(JointAngles grasp_open, solve_hand(world_from_hand_grasp, pre, "grasp"));
+  look_at(&pre, center);
+  look_at(&grasp_open, center);
+
+  // ---- Close each finger until its tip reaches the surface.
+  Motion motion;
+  motion.rate_hz = opt.rate_hz;
+  motion.hand = hand;
+  // Closing works like an "autograsp": all three joints of a chain flex together
+  // along the open->closed synergy until a knuckle or the tip meets the surface;
+  // when a knuckle touches first, the joints proximal to it stop and the distal
+  // ones keep flexing, until the tip touches (or every joint is fully flexed).
+  // Points already inside at the open pose (the thumb base on a large object)
+  // are ignored so they cannot block the closing.
+  JointAngles grasp_closed = grasp_open;
+  for (size_t c = 0; c < hm.chains.size(); ++c) {
+    const FingerChain& ch = hm.chains[c];
+    const Vec3* o = c == 0 ? kOpen.thumb : kOpen.finger;
+    const Vec3* cl = c == 0 ? kClosed.thumb : kClosed.finger;
+    const int points[3] = {ch.joints[1], ch.joints[2], ch.tip_joint};
+    double closure[3] = {0, 0, 0};
+    auto pose_with = [&](int first_free, double s) {
+      JointAngles a = grasp_closed;
+      for (int k = 0; k < 3; ++k) {
+        const double sk_ = k < first_free ? closure[k] : s;
+        Vec3 deg = o[k] + sk_ * (cl[k] - o[k]);
+        a[ch.joints[k]] = Side(hm, deg.x(), deg.y(), deg.z());
+      }
+      ClampToLimits(sk, &a);
+      return a;
+    };
+    auto point_sdf = [&](const JointAngles& a, double* out) {
+      std::vector<Rigid3> fk = ForwardKinematics(sk, world_from_root, a);
+      for (int k = 0; k < 3; ++k)
+        out[k] = sdf_world(world_from_object0, fk[points[k]].translation) - opt.fingertip_clearance_m;
+    };
+    bool eligible[3];
+    {
+      double d0[3];
+      point_sdf(pose_with(0, 0.0), d0);
+      for (int k = 0; k < 3; ++k) eligible[k] = d0[k] > 0 || k == 2;
+    }
+    // Index of the first eligible point (>= first_free) in contact, -1 if none.
+    auto touching = [&](int first_free, double s) {
+      double d[3];
+      point_sdf(pose_with(first_free, s), d);
+      for (int k = 2; k >= first_free; --k)
+        if (eligible[k] && d[k] <= 0) return k;
+      return -1;
+    };
+    FingerContact fc;
+    fc.tip = ch.tip;
+    int first_free = 0;
+    double s_now = 0.0;
+    while (first_free < 3) {
+      if (touching(first_free, s_now) == 2) {  // tip already on/in the surface
+        fc.touching = true;
+        break;
+      }
+      double lo = s_now, hi = -1.0;
+      for (double s = s_now + 0.01; s <= 1.0 + 1e-9; s += 0.01) {
+        if (touching(first_free, std::min(s, 1.0)) >= 0) {
+          hi = std::min(s, 1.0);
+          break;
+        }
+        lo = std::min(s, 1.0);
+      }
+      if (hi < 0) {  // no contact up to full flexion
+        for (int k = first_free; k < 3; ++k) closure[k] = 1.0;
+        break;
+      }
+      for (int i = 0; i < 40; ++i) {
+        double mid = 0.5 * (lo + hi);
+        (touching(first_free, mid) >= 0 ? hi : lo) = mid;
+      }
+      const int k = touching(first_free, hi);
+      // Rest on the outside end of the bracket (on, not in, the surface).
+      for (int j = first_free; j < 3; ++j) closure[j] = lo;
+      s_now = lo;
+      if (k == 2) {
+        fc.touching = true;
+        break;
+      }
+      first_free = k + 1;
+    }
+    grasp_closed = pose_with(3, 0.0);
+    {
+      double d[3];
+      point_sdf(grasp_closed, d);
+      fc.signed_distance_m = d[2] + opt.fingertip_clearance_m;
+    }
+    fc.closure = (closure[0] + closure[1] + closure[2]) / 3.0;
+    motion.contacts.push_back(fc);
+  }
+
+  // ---- Manipulation keyframes: the object follows the hand rigidly.
+  const std::vector<Rigid3> fk_grasp = ForwardKinematics(sk, world_from_root, grasp_closed);
+  const Rigid3 hand_from_object = fk_grasp[hm.hand].Inverse() * world_from_object0;
+  motion.object_from_hand = hand_from_object.Inverse();
+  auto hand_for_object = [&](const Rigid3& world_from_object) { return world_from_object * motion.object_from_hand; };
+
+  const Rigid3 world_from_object_lift =
+      Translation(lift_h * up) * RotationAbout(center, up, rot1) * world_from_object0;
+  const Vec3 center_lift = world_from_object_lift * object.grasp_center;
+  const Vec3 tilt_axis = up.cross(palm_normal).normalized();
+  const Rigid3 world_from_object_tilt =
+      Translation(0.03 * fwd) * RotationAbout(center_lift, tilt_axis, -tilt) * world_from_object_lift;
+  const Vec3 place_shift = place_r * (std::cos(place_dir) * fwd + std::sin(place_dir) * up.cross(fwd));
+  const Rigid3 world_from_object_place =
+      Translation(place_shift) * RotationAbout(center, up, place_rot) * world_from_object0;
+
+  JointAngles fingers_closed = grasp_closed;
+  auto with_closed_fingers = [&](JointAngles a) {
+    for (const FingerChain& ch : hm.chains)
+      for (int j : ch.joints) a[j] = fingers_closed[j];
+    return a;
+  };
+  CLOSECAP_ASSIGN_OR_RETURN(JointAngles lift, solve_hand(hand_for_object(world_from_object_lift), grasp_closed, "lift"));
+  lift = with_closed_fingers(lift);
+  look_at(&lift, center_lift);
+  CLOSECAP_ASSIGN_OR_RETURN(JointAngles tilted, solve_hand(hand_for_object(world_from_object_tilt), lift, "tilt"));
+  tilted = with_closed_fingers(tilted);
+  look_at(&tilted, world_from_object_tilt * object.grasp_center);
+  CLOSECAP_ASSIGN_OR_RETURN(JointAngles place, solve_hand(hand_for_object(world_from_object_place), grasp_closed, "place"));
+  place = with_closed_fingers(place);
+  look_at(&place, world_from_object_place * object.grasp_center);
+  JointAngles release = place;
+  SetFingers(hm, kOpen, &release);
+  const Rigid3 world_from_hand_place = ForwardKinematics(sk, world_from_root, place)[hm.hand];
+  const Vec3 palm_normal_place = world_from_hand_place.rotation * Vec3::UnitY();
+  CLOSECAP_ASSIGN_OR_RETURN(
+      JointAngles retreat,
+      solve_hand(Translation(opt.approach_distance_m * palm_normal_place) * world_from_hand_place, release, "retreat"));
+  SetFingers(hm, kOpen, &retreat);
+
+  // ---- Segments.
+  struct Segment {
+    MotionPhase phase;
+    double duration;
+    const JointAngles* to;
+    bool held;
+    bool sway;
+  };
+  const std::vector<Segment> segs = {
+      {MotionPhase::kIdle, dur(opt.idle_s), &idle, false, true},
+      {MotionPhase::kReach, dur(opt.reach_s), &pre, false, false},
+      {MotionPhase::kApproach, dur(opt.approach_s), &grasp_open, false, false},
+      {MotionPhase::kGrasp, dur(opt.grasp_s), &grasp_closed, false, false},
+      {MotionPhase::kManipulate, dur(opt.lift_s), &lift, true, false},
+      {MotionPhase::kManipulate, dur(opt.manipulate_s), &tilted, true, false},
+      {MotionPhase::kPlace, dur(opt.place_s), &place, true, false},
+      {MotionPhase::kRelease, dur(opt.release_s), &release, false, false},
+      {MotionPhase::kRetreat, dur(opt.retreat_s), &retreat, false, false},
+      {MotionPhase::kReturn, dur(opt.return_s), &idle, false, false},
+      {MotionPhase::kIdle, dur(opt.end_idle_s), &idle, false, true},
+  };
+  double total = 0;
+  for (const Segment& s : segs) total += s.duration;
+  const int n_frames = static_cast<int>(std::floor(total * opt.rate_hz)) + 1;
+  const int spine = sk.Find("Spine"), neck = sk.Find("Neck");
+  size_t si = 0;
+  double seg_start = 0.0;
+  const JointAngles* from = &idle;
+  Rigid3 object_rest = world_from_object0;
+  motion.frames.reserve(n_frames);
+  for (int i = 0; i < n_frames; ++i) {
+    const double t = i / opt.rate_hz;
+    while (si + 1 < segs.size() && t >= seg_start + segs[si].duration) {
+      seg_start += segs[si].duration;
+      from = segs[si].to;
+      ++si;
+    }
+    const Segment& s = segs[si];
+    const double u = std::min(1.0, (t - seg_start) / s.duration);
+    const double w = MinJerk(u);
+    MotionFrame f;
+    f.time_s = t;
+    f.phase = s.phase;
+    f.world_from_root = world_from_root;
+    f.angles.resize(sk.joints.size());
+    for (size_t j = 0; j < sk.joints.size(); ++j) f.angles[j] = (1.0 - w) * (*from)[j] + w * (*s.to)[j];
+    if (s.sway && opt.idle_sway_deg > 0) {
+      // Breathing-like sway that fades in and out (zero value and slope at the segment ends).
+      const double env = std::pow(std::sin(M_PI * u), 2);
+      const double a = opt.idle_sway_deg * kDeg * env;
+      if (spine >= 0) {
+        f.angles[spine].x() += a * std::sin(2 * M_PI * 0.3 * t + sway_phase[0]);
+        f.angles[spine].z() += 0.5 * a * std::sin(2 * M_PI * 0.2 * t + sway_phase[1]);
+      }
+      if (neck >= 0) f.angles[neck].y() += a * std::sin(2 * M_PI * 0.25 * t + sway_phase[2]);
+    }
+    ClampToLimits(sk, &f.angles);
+    f.object_held = s.held;
+    if (s.held) {
+      f.world_from_object = ForwardKinematics(sk, world_from_root, f.angles)[hm.hand] * hand_from_object;
+      object_rest = f.world_from_object;
+    } else {
+      f.world_from_object = object_rest;
+    }
+    motion.frames.push_back(std::move(f));
+  }
+  motion.world_from_object_placed = object_rest;
+  return motion;
+}
+
+}  // namespace closecap::skeleton
