@@ -394,30 +394,46 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
   motion.object_from_hand = hand_from_object.Inverse();
   auto hand_for_object = [&](const Rigid3& world_from_object) { return world_from_object * motion.object_from_hand; };
 
-  const Rigid3 world_from_object_lift =
-      Translation(lift_h * up) * RotationAbout(center, up, rot1) * world_from_object0;
-  const Vec3 center_lift = world_from_object_lift * object.grasp_center;
-  const Vec3 tilt_axis = up.cross(palm_normal).normalized();
-  const Rigid3 world_from_object_tilt =
-      Translation(0.03 * fwd) * RotationAbout(center_lift, tilt_axis, -tilt) * world_from_object_lift;
-  const Vec3 place_shift = place_r * (std::cos(place_dir) * fwd + std::sin(place_dir) * up.cross(fwd));
-  const Rigid3 world_from_object_place =
-      Translation(place_shift) * RotationAbout(center, up, place_rot) * world_from_object0;
-
   JointAngles fingers_closed = grasp_closed;
   auto with_closed_fingers = [&](JointAngles a) {
     for (const FingerChain& ch : hm.chains)
       for (int j : ch.joints) a[j] = fingers_closed[j];
     return a;
   };
-  CLOSECAP_ASSIGN_OR_RETURN(JointAngles lift, solve_hand(hand_for_object(world_from_object_lift), grasp_closed, "lift"));
-  lift = with_closed_fingers(lift);
-  look_at(&lift, center_lift);
-  CLOSECAP_ASSIGN_OR_RETURN(JointAngles tilted, solve_hand(hand_for_object(world_from_object_tilt), lift, "tilt"));
-  tilted = with_closed_fingers(tilted);
+  // The sampled rotation/tilt may ask more of the wrist than its limits allow;
+  // then the manipulation is scaled down (and the turn direction flipped) until
+  // every keyframe is reachable, rather than failing the take.
+  const Vec3 tilt_axis = up.cross(palm_normal).normalized();
+  const Vec3 place_shift_full = place_r * (std::cos(place_dir) * fwd + std::sin(place_dir) * up.cross(fwd));
+  const std::pair<double, double> attempts[] = {{1, 1}, {1, -1}, {0.6, 1}, {0.6, -1}, {0.3, 1}, {0.0, 1}};
+  JointAngles lift, tilted, place;
+  Rigid3 world_from_object_lift, world_from_object_tilt, world_from_object_place;
+  Status last = Status::Ok();
+  bool planned = false;
+  for (const auto& [k, sign] : attempts) {
+    world_from_object_lift = Translation(lift_h * (0.5 + 0.5 * k) * up) * RotationAbout(center, up, sign * k * rot1) *
+                             world_from_object0;
+    const Vec3 center_lift = world_from_object_lift * object.grasp_center;
+    world_from_object_tilt =
+        Translation(0.03 * k * fwd) * RotationAbout(center_lift, tilt_axis, -k * tilt) * world_from_object_lift;
+    world_from_object_place =
+        Translation(k * place_shift_full) * RotationAbout(center, up, sign * k * place_rot) * world_from_object0;
+    auto l = solve_hand(hand_for_object(world_from_object_lift), grasp_closed, "lift");
+    if (!l.ok()) { last = l.status(); continue; }
+    auto t = solve_hand(hand_for_object(world_from_object_tilt), *l, "tilt");
+    if (!t.ok()) { last = t.status(); continue; }
+    auto p = solve_hand(hand_for_object(world_from_object_place), grasp_closed, "place");
+    if (!p.ok()) { last = p.status(); continue; }
+    lift = with_closed_fingers(*l);
+    tilted = with_closed_fingers(*t);
+    place = with_closed_fingers(*p);
+    planned = true;
+    motion.manipulation_scale = k;
+    break;
+  }
+  if (!planned) return last;
+  look_at(&lift, world_from_object_lift * object.grasp_center);
   look_at(&tilted, world_from_object_tilt * object.grasp_center);
-  CLOSECAP_ASSIGN_OR_RETURN(JointAngles place, solve_hand(hand_for_object(world_from_object_place), grasp_closed, "place"));
-  place = with_closed_fingers(place);
   look_at(&place, world_from_object_place * object.grasp_center);
   JointAngles release = place;
   SetFingers(hm, kOpen, &release);

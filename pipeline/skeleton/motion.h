@@ -71,6 +71,9 @@ struct Motion {
   Rigid3 object_from_hand;                 // the grasp used (hand joint in object frame)
   std::vector<FingerContact> contacts;     // thumb, index, middle, ring, pinky
   Rigid3 world_from_object_placed;         // object pose after release
+  // 1 = the sampled lift/rotation/tilt/place offset were used as drawn; less
+  // when they had to be scaled down to stay within reach and joint limits.
+  double manipulation_scale = 1.0;
 };
 
 struct MotionOptions {

@@ -1,3 +1,5 @@
+// The grasp motion generator: limits, contacts, smoothness, object attachment,
+// determinism and the full-body variant, all measured on generated takes.
 #include <gtest/gtest.h>
 
 #include "pipeline/skeleton/motion.h"
@@ -7,6 +9,7 @@ namespace closecap::skeleton {
 namespace {
 
 using testing::Adult;
+constexpr double kDeg = M_PI / 180.0;
 
 struct Scene {
   Skeleton sk = Adult();
@@ -14,8 +17,9 @@ struct Scene {
   GraspObject object;
 };
 
-// Actor standing at the origin facing +y in a z-up world; a 7 cm wide, 16 cm tall
-// cylinder stands on a 0.97 m counter 32 cm in front of the actor, a little to the right.
+// Actor standing at the origin facing +y in a z-up world (+x is the actor's
+// right); a 7 cm wide, 16 cm tall cylinder stands on a 0.97 m counter 32 cm in
+// front of the actor, a little to the right.
 Scene CylinderScene() {
   Scene s;
   s.world_from_root = StandingRootPose(s.sk, Vec3::Zero(), Vec3::UnitY(), Vec3::UnitZ());
@@ -25,17 +29,225 @@ Scene CylinderScene() {
   return s;
 }
 
-TEST(Motion, GraspTakeMeetsConstraints) {
-  Scene s = CylinderScene();
-  MotionOptions opt;
+Motion Generate(const Scene& s, const MotionOptions& opt = {}) {
   auto m = GenerateGraspMotion(s.sk, s.world_from_root, s.object, opt);
-  ASSERT_TRUE(m.ok()) << m.status().ToString();
-  ASSERT_GT(m->frames.size(), 240u * 5);
-  for (const FingerContact& c : m->contacts) {
+  if (!m.ok()) throw std::runtime_error(m.status().ToString());
+  return std::move(m).value();
+}
+
+// Largest signed distance magnitude of the fingertips over every held frame.
+double WorstTipDistance(const Scene& s, const Motion& m, int* held_frames) {
+  auto chains = HandFingerChains(s.sk, m.hand);
+  double worst = 0;
+  *held_frames = 0;
+  for (const MotionFrame& f : m.frames) {
+    if (!f.object_held) continue;
+    ++*held_frames;
+    auto fk = ForwardKinematics(s.sk, f.world_from_root, f.angles);
+    for (const FingerChain& c : *chains)
+      worst = std::max(worst, std::abs(s.object.signed_distance(f.world_from_object.Inverse() *
+                                                                 fk[c.tip_joint].translation)));
+  }
+  return worst;
+}
+
+TEST(Motion, FingertipsRestOnTheSurfaceWhileHeld) {
+  Scene s = CylinderScene();
+  Motion m = Generate(s);
+  ASSERT_EQ(m.contacts.size(), 5u);
+  for (const FingerContact& c : m.contacts) {
     EXPECT_TRUE(c.touching) << c.tip;
     EXPECT_LT(std::abs(c.signed_distance_m), 0.002) << c.tip;
-    std::printf("%s closure %.3f sdf %.5f\n", c.tip.c_str(), c.closure, c.signed_distance_m);
   }
+  int held = 0;
+  const double worst = WorstTipDistance(s, m, &held);
+  EXPECT_GT(held, 240);  // more than a second of manipulation
+  EXPECT_LT(worst, 0.002) << "fingertip off the surface by " << worst * 1000 << " mm";
+  // No finger knuckle or hand joint inside the object at the grasp (beyond 2 mm).
+  for (const MotionFrame& f : m.frames) {
+    if (!f.object_held) continue;
+    auto fk = ForwardKinematics(s.sk, f.world_from_root, f.angles);
+    for (int j : s.sk.Subtree(s.sk.Find("RightHand")))
+      EXPECT_GT(s.object.signed_distance(f.world_from_object.Inverse() * fk[j].translation), -0.002)
+          << s.sk.joints[j].name;
+    break;
+  }
+}
+
+TEST(Motion, StaysInsideJointLimits) {
+  Scene s = CylinderScene();
+  for (uint64_t seed : {1u, 2u, 3u}) {
+    MotionOptions opt;
+    opt.seed = seed;
+    Motion m = Generate(s, opt);
+    double worst = 0;
+    for (const MotionFrame& f : m.frames) worst = std::max(worst, MaxLimitViolation(s.sk, f.angles));
+    EXPECT_EQ(worst, 0.0) << "seed " << seed;
+    std::printf("seed %d: %zu frames, manipulation scale %.2f\n", static_cast<int>(seed), m.frames.size(),
+                m.manipulation_scale);
+  }
+}
+
+TEST(Motion, IsSmooth) {
+  Scene s = CylinderScene();
+  Motion m = Generate(s);
+  const double dt = 1.0 / m.rate_hz;
+  double max_acc = 0, max_step = 0, max_hand_acc = 0;
+  const int hand = s.sk.Find("RightHand");
+  std::vector<Vec3> hand_pos;
+  for (const MotionFrame& f : m.frames)
+    hand_pos.push_back(ForwardKinematics(s.sk, f.world_from_root, f.angles)[hand].translation);
+  for (size_t i = 1; i + 1 < m.frames.size(); ++i) {
+    for (size_t j = 0; j < s.sk.joints.size(); ++j) {
+      const Vec3 acc = (m.frames[i + 1].angles[j] - 2 * m.frames[i].angles[j] + m.frames[i - 1].angles[j]) / (dt * dt);
+      max_acc = std::max(max_acc, acc.cwiseAbs().maxCoeff());
+      const double step = (m.frames[i].angles[j] - m.frames[i - 1].angles[j]).cwiseAbs().maxCoeff();
+      max_step = std::max(max_step, step);
+    }
+    max_hand_acc = std::max(max_hand_acc, ((hand_pos[i + 1] - 2 * hand_pos[i] + hand_pos[i - 1]) / (dt * dt)).norm());
+  }
+  std::printf("max joint acceleration %.1f rad/s^2, max step %.4f rad/frame, max wrist acceleration %.2f m/s^2\n",
+              max_acc, max_step, max_hand_acc);
+  // Minimum-jerk segments: peak acceleration 5.8 * amplitude / T^2 and peak
+  // velocity 1.9 * amplitude / T; fingers open ~1 rad in ~0.4 s when releasing.
+  EXPECT_LT(max_acc, 60.0);
+  EXPECT_LT(max_step, 0.03);       // < 1.7 deg per 1/240 s (7 rad/s): no jumps
+  EXPECT_LT(max_hand_acc, 8.0);    // everyday reaching peaks at a few m/s^2
+}
+
+TEST(Motion, ObjectFollowsTheHandOnlyWhileHeld) {
+  Scene s = CylinderScene();
+  Motion m = Generate(s);
+  const int hand = s.sk.Find("RightHand");
+  bool seen_held = false, released = false;
+  double max_lift = 0;
+  for (const MotionFrame& f : m.frames) {
+    const Rigid3 w_hand = ForwardKinematics(s.sk, f.world_from_root, f.angles)[hand];
+    if (f.object_held) {
+      seen_held = true;
+      const Rigid3 object_from_hand = f.world_from_object.Inverse() * w_hand;
+      EXPECT_LT((object_from_hand.translation - m.object_from_hand.translation).norm(), 1e-9);
+      EXPECT_LT(RotationErrorDeg(object_from_hand.rotation, m.object_from_hand.rotation), 1e-6);
+      max_lift = std::max(max_lift, f.world_from_object.translation.z() - s.object.world_from_object.translation.z());
+    } else if (!seen_held) {
+      EXPECT_EQ(f.world_from_object.translation, s.object.world_from_object.translation);
+    } else {
+      released = true;
+      EXPECT_EQ(f.world_from_object.translation, m.world_from_object_placed.translation);
+    }
+  }
+  EXPECT_TRUE(seen_held);
+  EXPECT_TRUE(released);
+  EXPECT_GT(max_lift, 0.10);
+  // Put down on the same counter (height unchanged, upright) within 1 mm / 0.1 deg.
+  EXPECT_NEAR(m.world_from_object_placed.translation.z(), s.object.world_from_object.translation.z(), 0.001);
+  EXPECT_LT(std::acos(std::min(1.0, (m.world_from_object_placed.rotation * Vec3::UnitZ()).z())) / kDeg, 0.1);
+}
+
+TEST(Motion, PhasesComeInOrder) {
+  Scene s = CylinderScene();
+  Motion m = Generate(s);
+  std::vector<MotionPhase> seen;
+  for (const MotionFrame& f : m.frames)
+    if (seen.empty() || seen.back() != f.phase) seen.push_back(f.phase);
+  std::vector<MotionPhase> expect = {MotionPhase::kIdle,     MotionPhase::kReach,   MotionPhase::kApproach,
+                                     MotionPhase::kGrasp,    MotionPhase::kManipulate, MotionPhase::kPlace,
+                                     MotionPhase::kRelease,  MotionPhase::kRetreat, MotionPhase::kReturn,
+                                     MotionPhase::kIdle};
+  EXPECT_EQ(seen, expect);
+  EXPECT_NEAR(m.frames[1].time_s - m.frames[0].time_s, 1.0 / 240.0, 1e-12);
+}
+
+TEST(Motion, DeterministicForASeed) {
+  Scene s = CylinderScene();
+  MotionOptions opt;
+  opt.seed = 42;
+  Motion a = Generate(s, opt), b = Generate(s, opt);
+  ASSERT_EQ(a.frames.size(), b.frames.size());
+  for (size_t i = 0; i < a.frames.size(); ++i)
+    for (size_t j = 0; j < a.frames[i].angles.size(); ++j) ASSERT_EQ(a.frames[i].angles[j], b.frames[i].angles[j]);
+  opt.seed = 43;
+  Motion c = Generate(s, opt);
+  EXPECT_NE(a.frames.size() == c.frames.size() ? (a.frames[300].angles[s.sk.Find("RightArm")] -
+                                                  c.frames[300].angles[s.sk.Find("RightArm")]).norm()
+                                               : 1.0,
+            0.0);
+}
+
+TEST(Motion, OtherShapesAndTheLeftHand) {
+  // Sphere (radius 4 cm): fingers reaching beyond its equator may miss, but
+  // every finger that reaches the surface stops on it.
+  Scene s = CylinderScene();
+  s.object.signed_distance = SphereSdf(0.04);
+  Motion m = Generate(s);
+  int touching = 0;
+  for (const FingerContact& c : m.contacts) {
+    if (!c.touching) continue;
+    ++touching;
+    EXPECT_LT(std::abs(c.signed_distance_m), 0.002) << c.tip;
+  }
+  EXPECT_GE(touching, 4);
+  // A 6 x 6 x 12 cm box grasped with the left hand, on the actor's left.
+  Scene l = CylinderScene();
+  l.object.signed_distance = BoxSdf(Vec3(0.03, 0.03, 0.06));
+  l.object.world_from_object.translation.x() = -0.12;
+  MotionOptions opt;
+  opt.hand = "Left";
+  Motion ml = Generate(l, opt);
+  for (const FingerContact& c : ml.contacts) EXPECT_TRUE(c.touching) << c.tip;
+  int held = 0;
+  EXPECT_LT(WorstTipDistance(l, ml, &held), 0.002);
+  EXPECT_GT(held, 0);
+  EXPECT_NE(ml.contacts[0].tip.find("Left"), std::string::npos);
+}
+
+TEST(Motion, FullBodyLeansToReachFurther) {
+  // 62 cm in front of the feet, on a 0.8 m table: beyond the arm alone.
+  Scene s = CylinderScene();
+  s.object.world_from_object.translation = Vec3(0.15, 0.62, 0.88);
+  auto arm_only = GenerateGraspMotion(s.sk, s.world_from_root, s.object, {});
+  ASSERT_FALSE(arm_only.ok());
+  EXPECT_EQ(arm_only.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(arm_only.status().message().find("out of reach"), std::string::npos) << arm_only.status().message();
+  MotionOptions opt;
+  opt.full_body = true;
+  Motion m = Generate(s, opt);
+  int held = 0;
+  EXPECT_LT(WorstTipDistance(s, m, &held), 0.002);
+  double max_lean = 0;
+  const int spine = s.sk.Find("Spine"), spine1 = s.sk.Find("Spine1"), head = s.sk.Find("Head");
+  double best_gaze = 180;
+  for (const MotionFrame& f : m.frames) {
+    max_lean = std::max(max_lean, f.angles[spine].x() + f.angles[spine1].x());
+    if (f.phase == MotionPhase::kGrasp) {
+      auto fk = ForwardKinematics(s.sk, f.world_from_root, f.angles);
+      const Vec3 gaze = fk[head].rotation * Vec3::UnitZ();
+      const Vec3 to_obj = (f.world_from_object.translation - fk[head].translation).normalized();
+      best_gaze = std::min(best_gaze, std::acos(std::min(1.0, gaze.dot(to_obj))) / kDeg);
+    }
+  }
+  std::printf("full body: max forward lean %.1f deg, gaze error at grasp %.1f deg\n", max_lean / kDeg, best_gaze);
+  EXPECT_GT(max_lean, 10 * kDeg);
+  EXPECT_LT(best_gaze, 5.0);
+  for (const MotionFrame& f : m.frames) ASSERT_EQ(MaxLimitViolation(s.sk, f.angles), 0.0);
+}
+
+TEST(Motion, RejectsBadInput) {
+  Scene s = CylinderScene();
+  MotionOptions bad;
+  bad.rate_hz = 0;
+  EXPECT_EQ(GenerateGraspMotion(s.sk, s.world_from_root, s.object, bad).status().code(), StatusCode::kInvalidArgument);
+  bad = {};
+  bad.hand = "Middle";
+  EXPECT_FALSE(GenerateGraspMotion(s.sk, s.world_from_root, s.object, bad).ok());
+  GraspObject o = s.object;
+  o.grasp_center = Vec3(0, 0, 0.5);  // outside the cylinder
+  auto r = GenerateGraspMotion(s.sk, s.world_from_root, o, {});
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("not inside"), std::string::npos);
+  o = s.object;
+  o.signed_distance = nullptr;
+  EXPECT_FALSE(GenerateGraspMotion(s.sk, s.world_from_root, o, {}).ok());
 }
 
 }  // namespace
