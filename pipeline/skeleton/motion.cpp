@@ -209,6 +209,21 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
       (sdf_world(world_from_object0, center + mid * n) > 0 ? hi : lo) = mid;
     }
     const Vec3 surface = center + hi * n;
+    // Lay the palm flat on the surface: face the local surface normal (from the
+    // SDF gradient) when it is roughly horizontal, e.g. a box side met at an angle.
+    {
+      const double h = 1e-4;
+      Vec3 g;
+      for (int a = 0; a < 3; ++a)
+        g[a] = sdf_world(world_from_object0, surface + h * Vec3::Unit(a)) -
+               sdf_world(world_from_object0, surface - h * Vec3::Unit(a));
+      if (g.norm() > 1e-12) {
+        g.normalize();
+        const Vec3 horizontal = g - g.dot(up) * up;
+        if (std::abs(g.dot(up)) < 0.7 && horizontal.norm() > 1e-6 && horizontal.normalized().dot(n) > 0.3)
+          n = horizontal.normalized();
+      }
+    }
     // Hand axes: +y (back of the hand) = n; fingers along -x (right) / +x (left); thumb (+z) up.
     Vec3 fingers = hm.side < 0 ? up.cross(n) : n.cross(up);
     Mat3 r;
@@ -250,16 +265,20 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     IkGoal goal;
     goal.joint = hm.hand;
     goal.world_from_target = world_from_hand;
+    // Keep the posture continuous: take the solution from `start` (the previous
+    // keyframe) when it converges, and only fall back to the canonical reach
+    // posture when it does not; otherwise the smaller residual wins.
     IkResult best;
     bool have = false;
     for (const JointAngles* s : std::vector<const JointAngles*>{&start, &reach_seed}) {
       CLOSECAP_ASSIGN_OR_RETURN(IkResult r, SolveIk(sk, world_from_root, *s, dofs, {goal}, ik_opt));
-      double cost = r.position_error_m + 0.1 * r.rotation_error_rad;
-      double best_cost = best.position_error_m + 0.1 * best.rotation_error_rad;
+      const double cost = r.position_error_m + 0.1 * r.rotation_error_rad;
+      const double best_cost = best.position_error_m + 0.1 * best.rotation_error_rad;
       if (!have || cost < best_cost - 1e-9) {
         best = r;
         have = true;
       }
+      if (best.position_error_m < 1e-4 && best.rotation_error_rad < 1e-3) break;
     }
     if (best.position_error_m > 0.005 || best.rotation_error_rad > 3 * kDeg) {
       const Vec3 shoulder = ForwardKinematics(sk, world_from_root, idle)[sk.Find(hand + "Arm")].translation;
@@ -289,10 +308,10 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     if (r.ok()) *a = r->angles;
   };
 
-  JointAngles open_start = idle;
-  SetFingers(hm, kOpen, &open_start);
   const Rigid3 world_from_hand_pre = Translation(opt.approach_distance_m * palm_normal) * world_from_hand_grasp;
-  CLOSECAP_ASSIGN_OR_RETURN(JointAngles pre, solve_hand(world_from_hand_pre, open_start, "pre-grasp"));
+  JointAngles reach_start = reach_seed;
+  SetFingers(hm, kOpen, &reach_start);
+  CLOSECAP_ASSIGN_OR_RETURN(JointAngles pre, solve_hand(world_from_hand_pre, reach_start, "pre-grasp"));
   CLOSECAP_ASSIGN_OR_RETURN(JointAngles grasp_open, solve_hand(world_from_hand_grasp, pre, "grasp"));
   look_at(&pre, center);
   look_at(&grasp_open, center);
@@ -302,17 +321,27 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
   motion.rate_hz = opt.rate_hz;
   motion.hand = hand;
   // Closing works like an "autograsp": all three joints of a chain flex together
-  // along the open->closed synergy until a knuckle or the tip meets the surface;
-  // when a knuckle touches first, the joints proximal to it stop and the distal
-  // ones keep flexing, until the tip touches (or every joint is fully flexed).
-  // Points already inside at the open pose (the thumb base on a large object)
-  // are ignored so they cannot block the closing.
+  // along the open->closed synergy until a point of the finger (knuckles, tip,
+  // or points along the bones) meets the surface. When a point on segment k
+  // touches first, joints 0..k stop and the distal ones keep flexing, until the
+  // tip touches (or everything is fully flexed, or the distal bone itself lies
+  // on the surface). Points already inside at the open pose (the thumb base on
+  // a large object) are ignored so they cannot block the closing.
   JointAngles grasp_closed = grasp_open;
   for (size_t c = 0; c < hm.chains.size(); ++c) {
     const FingerChain& ch = hm.chains[c];
     const Vec3* o = c == 0 ? kOpen.thumb : kOpen.finger;
     const Vec3* cl = c == 0 ? kClosed.thumb : kClosed.finger;
-    const int points[3] = {ch.joints[1], ch.joints[2], ch.tip_joint};
+    // Probe points: (segment k from joint k to the next joint or the tip, fraction along it).
+    const int seg_end[3] = {ch.joints[1], ch.joints[2], ch.tip_joint};
+    struct Probe {
+      int level;
+      double t;
+    };
+    std::vector<Probe> probes;
+    for (int k = 0; k < 3; ++k)
+      for (double t : {0.25, 0.5, 0.75, 1.0}) probes.push_back({k, t});
+    const int tip_probe = static_cast<int>(probes.size()) - 1;
     double closure[3] = {0, 0, 0};
     auto pose_with = [&](int first_free, double s) {
       JointAngles a = grasp_closed;
@@ -324,23 +353,30 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
       ClampToLimits(sk, &a);
       return a;
     };
-    auto point_sdf = [&](const JointAngles& a, double* out) {
+    auto probe_sdf = [&](const JointAngles& a) {
       std::vector<Rigid3> fk = ForwardKinematics(sk, world_from_root, a);
-      for (int k = 0; k < 3; ++k)
-        out[k] = sdf_world(world_from_object0, fk[points[k]].translation) - opt.fingertip_clearance_m;
+      std::vector<double> d(probes.size());
+      for (size_t i = 0; i < probes.size(); ++i) {
+        const Vec3 from = fk[ch.joints[probes[i].level]].translation, to = fk[seg_end[probes[i].level]].translation;
+        d[i] = sdf_world(world_from_object0, from + probes[i].t * (to - from)) - opt.fingertip_clearance_m;
+      }
+      return d;
     };
-    bool eligible[3];
+    std::vector<bool> eligible(probes.size());
     {
-      double d0[3];
-      point_sdf(pose_with(0, 0.0), d0);
-      for (int k = 0; k < 3; ++k) eligible[k] = d0[k] > 0 || k == 2;
+      std::vector<double> d0 = probe_sdf(pose_with(0, 0.0));
+      for (size_t i = 0; i < probes.size(); ++i) eligible[i] = d0[i] > 0 || static_cast<int>(i) == tip_probe;
     }
-    // Index of the first eligible point (>= first_free) in contact, -1 if none.
+    // The touching probe on a free segment (the tip preferred), -1 if none.
     auto touching = [&](int first_free, double s) {
-      double d[3];
-      point_sdf(pose_with(first_free, s), d);
-      for (int k = 2; k >= first_free; --k)
-        if (eligible[k] && d[k] <= 0) return k;
+      std::vector<double> d = probe_sdf(pose_with(first_free, s));
+      if (d[tip_probe] <= 0) return tip_probe;
+      for (size_t i = 0; i < probes.size(); ++i) {
+        // The distal bone may sink in a little (finger pulp is soft, ~1.5 mm) so
+        // that the tip can still reach a surface the bone meets at an edge.
+        const double allowed = probes[i].level == 2 ? -0.0015 : 0.0;
+        if (eligible[i] && probes[i].level >= first_free && d[i] <= allowed) return static_cast<int>(i);
+      }
       return -1;
     };
     FingerContact fc;
@@ -348,9 +384,13 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     int first_free = 0;
     double s_now = 0.0;
     while (first_free < 3) {
-      if (touching(first_free, s_now) == 2) {  // tip already on/in the surface
-        fc.touching = true;
-        break;
+      const int now = touching(first_free, s_now);
+      if (now == tip_probe || (now >= 0 && probes[now].level == 2 && first_free == 2)) break;  // cannot flex further
+      if (now >= 0) {
+        // A contact on the distal bone while proximal joints still move: keep
+        // only the distal joint flexing (it may rotate the tip down onto the surface).
+        first_free = std::min(2, probes[now].level + 1);
+        continue;
       }
       double lo = s_now, hi = -1.0;
       for (double s = s_now + 0.01; s <= 1.0 + 1e-9; s += 0.01) {
@@ -361,6 +401,7 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
         lo = std::min(s, 1.0);
       }
       if (hi < 0) {  // no contact up to full flexion
+
         for (int k = first_free; k < 3; ++k) closure[k] = 1.0;
         break;
       }
@@ -369,21 +410,16 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
         (touching(first_free, mid) >= 0 ? hi : lo) = mid;
       }
       const int k = touching(first_free, hi);
+
       // Rest on the outside end of the bracket (on, not in, the surface).
       for (int j = first_free; j < 3; ++j) closure[j] = lo;
       s_now = lo;
-      if (k == 2) {
-        fc.touching = true;
-        break;
-      }
-      first_free = k + 1;
+      if (k == tip_probe || (probes[k].level == 2 && first_free == 2)) break;
+      first_free = std::min(2, probes[k].level + 1);
     }
     grasp_closed = pose_with(3, 0.0);
-    {
-      double d[3];
-      point_sdf(grasp_closed, d);
-      fc.signed_distance_m = d[2] + opt.fingertip_clearance_m;
-    }
+    fc.signed_distance_m = probe_sdf(grasp_closed)[tip_probe] + opt.fingertip_clearance_m;
+    fc.touching = std::abs(fc.signed_distance_m - opt.fingertip_clearance_m) < 0.002;
     fc.closure = (closure[0] + closure[1] + closure[2]) / 3.0;
     motion.contacts.push_back(fc);
   }
