@@ -201,15 +201,67 @@ double WindingNumber(const TriangleMesh& mesh, const Vec3& p) {
   return total / (4.0 * M_PI);
 }
 
-MeshSignedDistance::MeshSignedDistance(const TriangleMesh& mesh)
-    : tree_(std::make_shared<const TriangleTree>(mesh)) {}
+struct MeshSignedDistance::PseudoNormals {
+  std::vector<Vec3> face;    // unit face normals
+  std::vector<Vec3> vertex;  // angle-weighted sums of incident face normals
+  std::unordered_map<uint64_t, Vec3> edge;  // sum of the two adjacent face normals
+  double orientation = 1.0;  // -1 for a closed mesh whose normals point inwards
+  static uint64_t Key(int a, int b) {
+    if (a > b) std::swap(a, b);
+    return (static_cast<uint64_t>(static_cast<uint32_t>(a)) << 32) | static_cast<uint32_t>(b);
+  }
+};
 
-// |w| so that a closed mesh with inward-facing normals still has a defined inside.
-bool MeshSignedDistance::Inside(const Vec3& p) const { return std::abs(WindingNumber(tree_->mesh(), p)) > 0.5; }
+MeshSignedDistance::MeshSignedDistance(const TriangleMesh& mesh)
+    : tree_(std::make_shared<const TriangleTree>(mesh)) {
+  const WatertightReport w = CheckWatertight(mesh);
+  if (mesh.faces.empty() || !w.watertight() || !w.consistently_oriented()) return;
+  auto n = std::make_shared<PseudoNormals>();
+  n->face.resize(mesh.faces.size());
+  n->vertex.assign(mesh.vertices.size(), Vec3::Zero());
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const int fi = static_cast<int>(f);
+    Vec3 nf = (mesh.Corner(fi, 1) - mesh.Corner(fi, 0)).cross(mesh.Corner(fi, 2) - mesh.Corner(fi, 0));
+    if (nf.norm() > 0) nf.normalize();
+    n->face[f] = nf;
+    for (int k = 0; k < 3; ++k) {
+      const Vec3 e1 = mesh.Corner(fi, (k + 1) % 3) - mesh.Corner(fi, k);
+      const Vec3 e2 = mesh.Corner(fi, (k + 2) % 3) - mesh.Corner(fi, k);
+      const double den = e1.norm() * e2.norm();
+      const double angle = den > 0 ? std::acos(std::max(-1.0, std::min(1.0, e1.dot(e2) / den))) : 0.0;
+      n->vertex[mesh.faces[f][k]] += angle * nf;
+      // Explicit zero: a default-constructed Eigen vector is uninitialised.
+      auto it = n->edge.try_emplace(PseudoNormals::Key(mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]), Vec3::Zero()).first;
+      it->second += nf;
+    }
+  }
+  n->orientation = mesh.Volume() < 0 ? -1.0 : 1.0;
+  normals_ = n;
+}
+
+bool MeshSignedDistance::InsideFromHit(const Vec3& p, const ClosestHit& hit) const {
+  // |w| so that a mesh with inward-facing normals still has a defined inside.
+  if (!normals_) return std::abs(WindingNumber(tree_->mesh(), p)) > 0.5;
+  if (hit.face < 0) return false;
+  const auto& f = tree_->mesh().faces[hit.face];
+  Vec3 nrm;
+  switch (hit.feature) {
+    case TriangleFeature::kVertexA: nrm = normals_->vertex[f[0]]; break;
+    case TriangleFeature::kVertexB: nrm = normals_->vertex[f[1]]; break;
+    case TriangleFeature::kVertexC: nrm = normals_->vertex[f[2]]; break;
+    case TriangleFeature::kEdgeAB: nrm = normals_->edge.at(PseudoNormals::Key(f[0], f[1])); break;
+    case TriangleFeature::kEdgeBC: nrm = normals_->edge.at(PseudoNormals::Key(f[1], f[2])); break;
+    case TriangleFeature::kEdgeCA: nrm = normals_->edge.at(PseudoNormals::Key(f[2], f[0])); break;
+    default: nrm = normals_->face[hit.face]; break;
+  }
+  return normals_->orientation * (p - hit.point).dot(nrm) < 0;
+}
+
+bool MeshSignedDistance::Inside(const Vec3& p) const { return InsideFromHit(p, tree_->Closest(p)); }
 
 double MeshSignedDistance::operator()(const Vec3& p) const {
-  const double d = tree_->Closest(p).distance;
-  return Inside(p) ? -d : d;
+  const ClosestHit hit = tree_->Closest(p);
+  return InsideFromHit(p, hit) ? -hit.distance : hit.distance;
 }
 
 std::function<double(const Vec3&)> MeshSignedDistance::AsFunction() const {

@@ -107,18 +107,27 @@ WatertightReport CheckWatertight(const TriangleMesh& mesh);
 // outward-oriented mesh, ~0 outside; robust to small holes.
 double WindingNumber(const TriangleMesh& mesh, const Vec3& p);
 
-// Signed distance queries against one mesh (negative inside), with the tree built once.
+// Signed distance queries against one mesh (negative inside), with the tree
+// built once. For a closed, consistently oriented mesh the sign comes from the
+// angle-weighted pseudo-normal of the nearest feature (Baerentzen & Aanaes
+// 2005): exact and O(log n). Any other mesh falls back to the generalised
+// winding number, O(n) per query.
 class MeshSignedDistance {
  public:
   explicit MeshSignedDistance(const TriangleMesh& mesh);
   double operator()(const Vec3& p) const;
   double Unsigned(const Vec3& p) const { return tree_->Closest(p).distance; }
   bool Inside(const Vec3& p) const;
+  // True when the fast pseudo-normal sign is in use.
+  bool uses_pseudo_normals() const { return normals_ != nullptr; }
   // A copyable callable (shares the tree), e.g. for skeleton::GraspObject::signed_distance.
   std::function<double(const Vec3&)> AsFunction() const;
 
  private:
+  struct PseudoNormals;
+  bool InsideFromHit(const Vec3& p, const ClosestHit& hit) const;
   std::shared_ptr<const TriangleTree> tree_;
+  std::shared_ptr<const PseudoNormals> normals_;
 };
 
 struct PenetrationStats {

@@ -6,24 +6,28 @@
 
 namespace closecap::eval {
 
-Vec3 ClosestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+Vec3 ClosestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c, TriangleFeature* feature) {
+  TriangleFeature dummy;
+  TriangleFeature& ft = feature ? *feature : dummy;
   const Vec3 ab = b - a, ac = c - a, ap = p - a;
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0 && d2 <= 0) return a;
+  if (d1 <= 0 && d2 <= 0) return ft = TriangleFeature::kVertexA, a;
   const Vec3 bp = p - b;
   const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3) return b;
+  if (d3 >= 0 && d4 <= d3) return ft = TriangleFeature::kVertexB, b;
   const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + (d1 / (d1 - d3)) * ab;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return ft = TriangleFeature::kEdgeAB, a + (d1 / (d1 - d3)) * ab;
   const Vec3 cp = p - c;
   const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6) return c;
+  if (d6 >= 0 && d5 <= d6) return ft = TriangleFeature::kVertexC, c;
   const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + (d2 / (d2 - d6)) * ac;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return ft = TriangleFeature::kEdgeCA, a + (d2 / (d2 - d6)) * ac;
   const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b);
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
+    return ft = TriangleFeature::kEdgeBC, b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b);
   const double denom = va + vb + vc;
-  if (!(std::abs(denom) > 0)) return a;  // degenerate triangle
+  if (!(std::abs(denom) > 0)) return ft = TriangleFeature::kVertexA, a;  // degenerate triangle
+  ft = TriangleFeature::kFace;
   const double v = vb / denom, w = vc / denom;
   return a + v * ab + w * ac;
 }
@@ -83,12 +87,14 @@ ClosestHit TriangleTree::Closest(const Vec3& p) const {
     if (n.left < 0) {
       for (int i = n.begin; i < n.end; ++i) {
         const int f = order_[i];
-        const Vec3 q = ClosestPointOnTriangle(p, mesh_.Corner(f, 0), mesh_.Corner(f, 1), mesh_.Corner(f, 2));
+        TriangleFeature ft;
+        const Vec3 q = ClosestPointOnTriangle(p, mesh_.Corner(f, 0), mesh_.Corner(f, 1), mesh_.Corner(f, 2), &ft);
         const double e = (q - p).squaredNorm();
         if (e < best_d2 || (e == best_d2 && f < best.face)) {
           best_d2 = e;
           best.point = q;
           best.face = f;
+          best.feature = ft;
         }
       }
       continue;

@@ -10,13 +10,18 @@
 
 namespace closecap::eval {
 
+// Which part of a triangle a closest point lies on.
+enum class TriangleFeature { kVertexA, kVertexB, kVertexC, kEdgeAB, kEdgeBC, kEdgeCA, kFace };
+
 // Closest point on triangle (a, b, c) to p (Ericson, Real-Time Collision Detection 5.1.5).
-Vec3 ClosestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c);
+Vec3 ClosestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c,
+                            TriangleFeature* feature = nullptr);
 
 struct ClosestHit {
   double distance = 0.0;  // unsigned, metres
   Vec3 point = Vec3::Zero();
   int face = -1;
+  TriangleFeature feature = TriangleFeature::kFace;
 };
 
 class TriangleTree {

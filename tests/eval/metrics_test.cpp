@@ -243,5 +243,43 @@ TEST(Penetration, DepthInsideClosedMeshes) {
   EXPECT_NE(bad.status().message().find("boundary"), std::string::npos);
 }
 
+TEST(Penetration, PseudoNormalSignAgreesWithWindingNumber) {
+  TriangleMesh two = UnitCube();
+  {
+    TriangleMesh other = UnitCube().Transformed(Rigid3(Quat(Eigen::AngleAxisd(0.5, Vec3(1, 1, 0).normalized())),
+                                                       Vec3(2.6, 0.2, 0.1)));
+    const int off = static_cast<int>(two.vertices.size());
+    two.vertices.insert(two.vertices.end(), other.vertices.begin(), other.vertices.end());
+    for (auto f : other.faces) two.faces.push_back(f + Eigen::Vector3i::Constant(off));
+  }
+  TriangleMesh inward = MakeIcosphere(0.5, 2);
+  for (auto& f : inward.faces) std::swap(f[1], f[2]);
+  int checked = 0, checked_mesh = -1;
+  for (const TriangleMesh& m : {UnitCube(), MakeIcosphere(0.5, 3), MakeCylinder(0.3, 0.6, 24), two, inward}) {
+    ++checked_mesh;
+    MeshSignedDistance sdf(m);
+    ASSERT_TRUE(sdf.uses_pseudo_normals());
+    // Points near the surface (vertex, edge and face regions) and far away.
+    auto pts = SampleSurface(MakeBox(Vec3(1.5, 1.5, 1.5)), 300, 11);
+    auto near = SampleSurface(m, 700, 12);
+    for (size_t i = 0; i < near.size(); ++i) near[i] += 0.02 * Vec3(std::sin(3.0 * i), std::cos(5.0 * i), std::sin(7.0 * i));
+    pts.insert(pts.end(), near.begin(), near.end());
+    pts.insert(pts.end(), m.vertices.begin(), m.vertices.end());
+    for (Vec3& v : pts) {
+      const bool by_winding = std::abs(WindingNumber(m, v)) > 0.5;
+      if (std::abs(std::abs(WindingNumber(m, v)) - 0.5) < 0.25) continue;  // on the surface: either answer
+      EXPECT_EQ(sdf.Inside(v), by_winding) << "mesh " << checked_mesh << ": " << v.transpose();
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 3000);
+  // Open meshes fall back to the winding number.
+  TriangleMesh holed = UnitCube();
+  holed.faces.pop_back();
+  MeshSignedDistance open(holed);
+  EXPECT_FALSE(open.uses_pseudo_normals());
+  EXPECT_TRUE(open.Inside(Vec3(0.5, 0.5, 0.5)));
+}
+
 }  // namespace
 }  // namespace closecap::eval
