@@ -186,55 +186,6 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
   if (sdf_world(world_from_object0, center) >= 0)
     return InvalidArgument("object '" + object.name + "': grasp centre is not inside the object (signed distance " +
                            std::to_string(sdf_world(world_from_object0, center)) + " m)");
-  Rigid3 world_from_hand_grasp;
-  Vec3 palm_normal;  // from the object towards the hand
-  if (object.object_from_hand) {
-    world_from_hand_grasp = world_from_object0 * *object.object_from_hand;
-    palm_normal = world_from_hand_grasp.rotation * Vec3::UnitY();
-  } else {
-    Vec3 n = std::cos(approach_angle) * outward - std::sin(approach_angle) * fwd;
-    n = (n - n.dot(up) * up).normalized();
-    // First surface crossing along n from the centre.
-    double lo = 0.0, hi = 0.0;
-    for (double t = 0.002; t <= 1.0; t += 0.002) {
-      if (sdf_world(world_from_object0, center + t * n) > 0) {
-        hi = t;
-        break;
-      }
-      lo = t;
-    }
-    if (hi == 0.0) return InvalidArgument("object '" + object.name + "': no surface within 1 m of the grasp centre");
-    for (int i = 0; i < 50; ++i) {
-      double mid = 0.5 * (lo + hi);
-      (sdf_world(world_from_object0, center + mid * n) > 0 ? hi : lo) = mid;
-    }
-    const Vec3 surface = center + hi * n;
-    // Lay the palm flat on the surface: face the local surface normal (from the
-    // SDF gradient) when it is roughly horizontal, e.g. a box side met at an angle.
-    {
-      const double h = 1e-4;
-      Vec3 g;
-      for (int a = 0; a < 3; ++a)
-        g[a] = sdf_world(world_from_object0, surface + h * Vec3::Unit(a)) -
-               sdf_world(world_from_object0, surface - h * Vec3::Unit(a));
-      if (g.norm() > 1e-12) {
-        g.normalize();
-        const Vec3 horizontal = g - g.dot(up) * up;
-        if (std::abs(g.dot(up)) < 0.7 && horizontal.norm() > 1e-6 && horizontal.normalized().dot(n) > 0.3)
-          n = horizontal.normalized();
-      }
-    }
-    // Hand axes: +y (back of the hand) = n; fingers along -x (right) / +x (left); thumb (+z) up.
-    Vec3 fingers = hm.side < 0 ? up.cross(n) : n.cross(up);
-    Mat3 r;
-    r.col(0) = hm.side < 0 ? Vec3(-fingers) : fingers;
-    r.col(1) = n;
-    r.col(2) = r.col(0).cross(r.col(1));
-    Quat q(r);
-    world_from_hand_grasp = Rigid3(q, surface + opt.palm_clearance_m * n - q * hm.palm_point);
-    palm_normal = n;
-  }
-
   // ---- Keyframe postures.
   JointAngles idle = sk.ZeroAngles();
   idle[sk.Find("RightArm")] = Vec3(0, 8 * kDeg, 78 * kDeg);
@@ -308,11 +259,90 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     if (r.ok()) *a = r->angles;
   };
 
-  const Rigid3 world_from_hand_pre = Translation(opt.approach_distance_m * palm_normal) * world_from_hand_grasp;
+  // Side grasp for an approach angle: palm normal (from the object towards the
+  // hand) turned `angle` from the actor's grasping side towards the actor.
+  auto plan_side_grasp = [&](double angle) -> Result<std::pair<Rigid3, Vec3>> {
+    Vec3 n = std::cos(angle) * outward - std::sin(angle) * fwd;
+    n = (n - n.dot(up) * up).normalized();
+    // First surface crossing along n from the centre.
+    double lo = 0.0, hi = 0.0;
+    for (double t = 0.002; t <= 1.0; t += 0.002) {
+      if (sdf_world(world_from_object0, center + t * n) > 0) {
+        hi = t;
+        break;
+      }
+      lo = t;
+    }
+    if (hi == 0.0) return InvalidArgument("object '" + object.name + "': no surface within 1 m of the grasp centre");
+    for (int i = 0; i < 50; ++i) {
+      double mid = 0.5 * (lo + hi);
+      (sdf_world(world_from_object0, center + mid * n) > 0 ? hi : lo) = mid;
+    }
+    const Vec3 surface = center + hi * n;
+    // Lay the palm flat on the surface: face the local surface normal (from the
+    // SDF gradient) when it is roughly horizontal, e.g. a box side met at an angle.
+    {
+      const double h = 1e-4;
+      Vec3 g;
+      for (int a = 0; a < 3; ++a)
+        g[a] = sdf_world(world_from_object0, surface + h * Vec3::Unit(a)) -
+               sdf_world(world_from_object0, surface - h * Vec3::Unit(a));
+      if (g.norm() > 1e-12) {
+        g.normalize();
+        const Vec3 horizontal = g - g.dot(up) * up;
+        if (std::abs(g.dot(up)) < 0.7 && horizontal.norm() > 1e-6 && horizontal.normalized().dot(n) > 0.3)
+          n = horizontal.normalized();
+      }
+    }
+    // Hand axes: +y (back of the hand) = n; fingers along -x (right) / +x (left); thumb (+z) up.
+    Vec3 fingers = hm.side < 0 ? up.cross(n) : n.cross(up);
+    Mat3 r;
+    r.col(0) = hm.side < 0 ? Vec3(-fingers) : fingers;
+    r.col(1) = n;
+    r.col(2) = r.col(0).cross(r.col(1));
+    Quat q(r);
+    return std::make_pair(Rigid3(q, surface + opt.palm_clearance_m * n - q * hm.palm_point), n);
+  };
+
+  // The seeded approach angle first; when the wrist cannot take that
+  // orientation, other angles in 15 degree steps (closest first), so objects
+  // near the body's midline or far to the side are still grasped.
+  std::vector<double> angles = {approach_angle};
+  for (int k = 1; k <= 8; ++k)
+    for (double sgn : {1.0, -1.0}) {
+      const double a = approach_angle + sgn * k * 15 * kDeg;
+      if (a >= -30 * kDeg && a <= 120 * kDeg) angles.push_back(a);
+    }
+  if (object.object_from_hand) angles.resize(1);
   JointAngles reach_start = reach_seed;
   SetFingers(hm, kOpen, &reach_start);
-  CLOSECAP_ASSIGN_OR_RETURN(JointAngles pre, solve_hand(world_from_hand_pre, reach_start, "pre-grasp"));
-  CLOSECAP_ASSIGN_OR_RETURN(JointAngles grasp_open, solve_hand(world_from_hand_grasp, pre, "grasp"));
+  Rigid3 world_from_hand_grasp;
+  Vec3 palm_normal;  // from the object towards the hand
+  JointAngles pre, grasp_open;
+  Status first_failure = Status::Ok();
+  bool grasp_found = false;
+  for (double angle : angles) {
+    if (object.object_from_hand) {
+      world_from_hand_grasp = world_from_object0 * *object.object_from_hand;
+      palm_normal = world_from_hand_grasp.rotation * Vec3::UnitY();
+    } else {
+      CLOSECAP_ASSIGN_OR_RETURN(auto g, plan_side_grasp(angle));
+      world_from_hand_grasp = g.first;
+      palm_normal = g.second;
+    }
+    const Rigid3 world_from_hand_pre = Translation(opt.approach_distance_m * palm_normal) * world_from_hand_grasp;
+    auto p = solve_hand(world_from_hand_pre, reach_start, "pre-grasp");
+    auto g = p.ok() ? solve_hand(world_from_hand_grasp, *p, "grasp") : Result<JointAngles>(p.status());
+    if (!g.ok()) {
+      if (first_failure.ok()) first_failure = g.status();
+      continue;
+    }
+    pre = *p;
+    grasp_open = *g;
+    grasp_found = true;
+    break;
+  }
+  if (!grasp_found) return first_failure;
   look_at(&pre, center);
   look_at(&grasp_open, center);
 
@@ -447,7 +477,7 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
   Status last = Status::Ok();
   bool planned = false;
   for (const auto& [k, sign] : attempts) {
-    world_from_object_lift = Translation(lift_h * (0.5 + 0.5 * k) * up) * RotationAbout(center, up, sign * k * rot1) *
+    world_from_object_lift = Translation(lift_h * (0.25 + 0.75 * k) * up) * RotationAbout(center, up, sign * k * rot1) *
                              world_from_object0;
     const Vec3 center_lift = world_from_object_lift * object.grasp_center;
     world_from_object_tilt =
