@@ -255,6 +255,30 @@ TEST(Motion, FullBodyLeansToReachFurther) {
   for (const MotionFrame& f : m.frames) ASSERT_EQ(MaxLimitViolation(s.sk, f.angles), 0.0);
 }
 
+TEST(Motion, GraspsAcrossTheWorkspace) {
+  // Near the midline and close to the chest the seeded side-grasp direction is
+  // beyond the wrist's limits; the generator turns the approach instead.
+  Scene s = CylinderScene();
+  s.object.world_from_object.translation = Vec3(0.0, 0.25, 1.1);
+  Motion near = Generate(s);
+  for (const FingerContact& c : near.contacts) EXPECT_TRUE(c.touching) << c.tip;
+  // Full body: a 2 x 2 x 2 grid from 25 to 55 cm ahead, 0 to 30 cm to the
+  // right and 0.9 to 1.2 m high, every placement grasped with all five tips.
+  MotionOptions opt;
+  opt.full_body = true;
+  int planned = 0;
+  for (double x : {0.0, 0.3})
+    for (double y : {0.25, 0.55})
+      for (double z : {0.9, 1.2}) {
+        s.object.world_from_object.translation = Vec3(x, y, z);
+        auto m = GenerateGraspMotion(s.sk, s.world_from_root, s.object, opt);
+        ASSERT_TRUE(m.ok()) << m.status().ToString();
+        ++planned;
+        for (const FingerContact& c : m->contacts) EXPECT_TRUE(c.touching) << c.tip << " at " << x << " " << y << " " << z;
+      }
+  EXPECT_EQ(planned, 8);
+}
+
 TEST(Motion, RejectsBadInput) {
   Scene s = CylinderScene();
   MotionOptions bad;
