@@ -580,4 +580,12 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
   return motion;
 }
 
+std::vector<std::vector<Rigid3>> SensorTrajectories(const Skeleton& sk, const MarkerSet& ms, const Motion& motion) {
+  std::vector<std::vector<Rigid3>> out;
+  out.reserve(motion.frames.size());
+  for (const MotionFrame& f : motion.frames)
+    out.push_back(SensorPoses(ms, ForwardKinematics(sk, f.world_from_root, f.angles)));
+  return out;
+}
+
 }  // namespace closecap::skeleton

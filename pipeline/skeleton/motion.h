@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "pipeline/geometry.h"
+#include "pipeline/skeleton/marker_set.h"
 #include "pipeline/skeleton/skeleton.h"
 #include "pipeline/status.h"
 
@@ -136,5 +137,11 @@ struct FingerChain {
   int tip_joint = -1;
 };
 Result<std::vector<FingerChain>> HandFingerChains(const Skeleton& skeleton, const std::string& hand);
+
+// World poses of every sensor of a (bound) marker set for every frame:
+// result[frame][i] belongs to marker_set.sensors[i]. What a perfect LIBERTY
+// would report (before any magnetic distortion or noise).
+std::vector<std::vector<Rigid3>> SensorTrajectories(const Skeleton& skeleton, const MarkerSet& marker_set,
+                                                    const Motion& motion);
 
 }  // namespace closecap::skeleton

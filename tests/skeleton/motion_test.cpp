@@ -279,6 +279,27 @@ TEST(Motion, GraspsAcrossTheWorkspace) {
   EXPECT_EQ(planned, 8);
 }
 
+TEST(Motion, SensorTrajectoriesFollowTheFingertips) {
+  Scene s = CylinderScene();
+  Motion m = Generate(s);
+  auto ms = LoadMarkerSet(testing::ConfigPath("marker_sets/intricate_two_hand.yaml"));
+  ASSERT_TRUE(ms.ok());
+  ASSERT_TRUE(BindMarkerSet(s.sk, &*ms).ok());
+  auto tracks = SensorTrajectories(s.sk, *ms, m);
+  ASSERT_EQ(tracks.size(), m.frames.size());
+  ASSERT_EQ(tracks[0].size(), 12u);
+  // The right index nail sensor stays within 2 cm of its fingertip in every frame
+  // (it sits 55 % along a 2 cm distal phalanx, 9 mm above the bone).
+  const int idx = ms->FindStation(2);
+  const int tip = s.sk.Find("RightHandIndexTip");
+  double worst = 0;
+  for (size_t i = 0; i < m.frames.size(); ++i) {
+    const Vec3 t = ForwardKinematics(s.sk, m.frames[i].world_from_root, m.frames[i].angles)[tip].translation;
+    worst = std::max(worst, (tracks[i][idx].translation - t).norm());
+  }
+  EXPECT_NEAR(worst, std::hypot(0.45 * 0.020, 0.009), 1e-6);
+}
+
 TEST(Motion, RejectsBadInput) {
   Scene s = CylinderScene();
   MotionOptions bad;
