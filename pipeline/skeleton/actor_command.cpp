@@ -24,6 +24,7 @@ struct ActorArgs {
   std::string hand = "Right";
   uint64_t seed = 1;
   bool full_body = false;
+  double step_m = 0.0;
   std::string bvh;
   std::string sensors_csv;
 };
@@ -51,6 +52,7 @@ Status RunActorMotion(const ActorArgs& a) {
   opt.hand = a.hand;
   opt.seed = a.seed;
   opt.full_body = a.full_body;
+  opt.step_length_m = a.step_m;
   CLOSECAP_ASSIGN_OR_RETURN(skeleton::Motion m, skeleton::GenerateGraspMotion(sk, root, obj, opt));
   for (const auto& c : m.contacts)
     std::printf("%-20s %s, %.2f mm from the surface, closure %.2f\n", c.tip.c_str(),
@@ -95,6 +97,7 @@ void AddActorMotionCommand(CLI::App& app) {
   cmd->add_option("--hand", args->hand, "Right | Left")->capture_default_str();
   cmd->add_option("--seed", args->seed, "random seed")->capture_default_str();
   cmd->add_flag("--full-body", args->full_body, "lean the torso and turn the head");
+  cmd->add_option("--step", args->step_m, "with --full-body: step forward this far first (m)");
   cmd->add_option("--bvh", args->bvh, "write the motion as BVH (Y-up, metres)");
   cmd->add_option("--sensors", args->sensors_csv, "write world sensor and object poses per frame (CSV)");
   cmd->callback([args]() {

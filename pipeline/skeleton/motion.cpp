@@ -117,6 +117,7 @@ const char* MotionPhaseName(MotionPhase phase) {
     case MotionPhase::kRelease: return "release";
     case MotionPhase::kRetreat: return "retreat";
     case MotionPhase::kReturn: return "return";
+    case MotionPhase::kStep: return "step";
   }
   return "unknown";
 }
@@ -135,6 +136,9 @@ Status MotionOptions::Check() const {
   if (!(palm_clearance_m >= 0)) return InvalidArgument("MotionOptions.palm_clearance_m must be >= 0");
   if (!(place_offset_m >= 0)) return InvalidArgument("MotionOptions.place_offset_m must be >= 0");
   if (!(idle_sway_deg >= 0 && idle_sway_deg < 10)) return InvalidArgument("MotionOptions.idle_sway_deg must be in [0, 10)");
+  if (!(step_length_m >= 0 && step_length_m < 0.7)) return InvalidArgument("MotionOptions.step_length_m must be in [0, 0.7)");
+  if (!(step_s > 0)) return InvalidArgument("MotionOptions.step_s must be > 0");
+  if (!(step_height_m >= 0 && step_height_m < 0.3)) return InvalidArgument("MotionOptions.step_height_m must be in [0, 0.3)");
   return Status::Ok();
 }
 
@@ -154,8 +158,10 @@ Result<std::vector<FingerChain>> HandFingerChains(const Skeleton& sk, const std:
   return chains;
 }
 
-Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_root, const GraspObject& object,
+Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_root0, const GraspObject& object,
                                    const MotionOptions& opt) {
+  // The stance for everything after the optional step (the start pose otherwise).
+  Rigid3 world_from_root = world_from_root0;
   CLOSECAP_RETURN_IF_ERROR(opt.Check());
   if (!object.signed_distance) return InvalidArgument("object '" + object.name + "': no signed distance function");
   CLOSECAP_ASSIGN_OR_RETURN(HandModel hm, MakeHand(sk, opt.hand));
@@ -198,6 +204,46 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     if (o.ok()) SetFingers(*o, kRelaxed, &idle);
   }
   ClampToLimits(sk, &idle);
+
+  // ---- Optional step (full body): the grasping-side foot steps forward, the
+  // pelvis moves half as far and drops just enough for both legs to reach.
+  const bool stepping = opt.full_body && opt.step_length_m > 0;
+  JointAngles idle_start = idle;
+  std::vector<IkDof> leg_dofs;
+  int step_foot = -1, stance_foot = -1;
+  Rigid3 world_from_step_foot0, world_from_stance_foot;
+  if (stepping) {
+    const std::string other = hand == "Right" ? "Left" : "Right";
+    CLOSECAP_ASSIGN_OR_RETURN(leg_dofs, FreeDofs(sk, {"LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg",
+                                                      "RightFoot"}));
+    CLOSECAP_ASSIGN_OR_RETURN(step_foot, sk.Require(hand + "Foot"));
+    CLOSECAP_ASSIGN_OR_RETURN(stance_foot, sk.Require(other + "Foot"));
+    CLOSECAP_ASSIGN_OR_RETURN(int upleg, sk.Require(hand + "UpLeg"));
+    // Soft knees before stepping: a straight knee sits on its limit and at the
+    // IK singularity, and could not start bending. Feet stay flat (the toes rise 0.5 mm).
+    for (const char* side : {"Left", "Right"}) {
+      idle_start[sk.Find(std::string(side) + "UpLeg")].x() = -3 * kDeg;
+      idle_start[sk.Find(std::string(side) + "Leg")].x() = 6 * kDeg;
+      idle_start[sk.Find(std::string(side) + "Foot")].x() = -3 * kDeg;
+    }
+    ClampToLimits(sk, &idle_start);
+    const std::vector<Rigid3> fk0 = ForwardKinematics(sk, world_from_root0, idle_start);
+    world_from_step_foot0 = fk0[step_foot];
+    world_from_stance_foot = fk0[stance_foot];
+    const double leg = (fk0[upleg].translation - fk0[step_foot].translation).norm();
+    const double half = 0.5 * opt.step_length_m;
+    const double drop = leg - std::sqrt(std::max(0.0, leg * leg - half * half)) + 0.015;
+    world_from_root = Translation(half * fwd - drop * up) * world_from_root0;
+    JointAngles seed = idle_start;
+    IkGoal a{step_foot, Translation(opt.step_length_m * fwd) * world_from_step_foot0};
+    IkGoal b{stance_foot, world_from_stance_foot};
+    CLOSECAP_ASSIGN_OR_RETURN(IkResult legs, SolveIk(sk, world_from_root, seed, leg_dofs, {a, b}));
+    if (legs.position_error_m > 0.002 || legs.rotation_error_rad > 2 * kDeg)
+      return FailedPrecondition("a step of " + std::to_string(opt.step_length_m) +
+                                " m is beyond the legs (residual " + std::to_string(legs.position_error_m * 1000) +
+                                " mm)");
+    for (const IkDof& d : leg_dofs) idle[d.joint] = legs.angles[d.joint];
+  }
 
   IkOptions ik_opt;
   CLOSECAP_ASSIGN_OR_RETURN(std::vector<IkDof> dofs, FreeDofs(sk, hm.arm_joints));
@@ -518,8 +564,8 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     bool held;
     bool sway;
   };
-  const std::vector<Segment> segs = {
-      {MotionPhase::kIdle, dur(opt.idle_s), &idle, false, true},
+  std::vector<Segment> segs = {
+      {MotionPhase::kIdle, dur(opt.idle_s), stepping ? &idle_start : &idle, false, true},
       {MotionPhase::kReach, dur(opt.reach_s), &pre, false, false},
       {MotionPhase::kApproach, dur(opt.approach_s), &grasp_open, false, false},
       {MotionPhase::kGrasp, dur(opt.grasp_s), &grasp_closed, false, false},
@@ -531,14 +577,16 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
       {MotionPhase::kReturn, dur(opt.return_s), &idle, false, false},
       {MotionPhase::kIdle, dur(opt.end_idle_s), &idle, false, true},
   };
+  if (stepping) segs.insert(segs.begin() + 1, Segment{MotionPhase::kStep, dur(opt.step_s), &idle, false, false});
   double total = 0;
   for (const Segment& s : segs) total += s.duration;
   const int n_frames = static_cast<int>(std::floor(total * opt.rate_hz)) + 1;
   const int spine = sk.Find("Spine"), neck = sk.Find("Neck");
   size_t si = 0;
   double seg_start = 0.0;
-  const JointAngles* from = &idle;
+  const JointAngles* from = stepping ? &idle_start : &idle;
   Rigid3 object_rest = world_from_object0;
+  JointAngles legs_prev = idle_start;
   motion.frames.reserve(n_frames);
   for (int i = 0; i < n_frames; ++i) {
     const double t = i / opt.rate_hz;
@@ -553,9 +601,22 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     MotionFrame f;
     f.time_s = t;
     f.phase = s.phase;
-    f.world_from_root = world_from_root;
+    f.world_from_root = (stepping && si == 0) ? world_from_root0 : world_from_root;
     f.angles.resize(sk.joints.size());
     for (size_t j = 0; j < sk.joints.size(); ++j) f.angles[j] = (1.0 - w) * (*from)[j] + w * (*s.to)[j];
+    if (s.phase == MotionPhase::kStep) {
+      // Pelvis glides forward; the stepping foot follows a min-jerk path with a
+      // sin^2 lift; the stance foot stays put. Legs by IK from the previous frame.
+      f.world_from_root = Interpolate(world_from_root0, world_from_root, w);
+      const Vec3 lift_off = opt.step_height_m * std::pow(std::sin(M_PI * u), 2) * up;
+      IkGoal a{step_foot, Translation(w * opt.step_length_m * fwd + lift_off) * world_from_step_foot0};
+      IkGoal b{stance_foot, world_from_stance_foot};
+      JointAngles start = f.angles;
+      for (const IkDof& d : leg_dofs) start[d.joint] = legs_prev[d.joint];
+      CLOSECAP_ASSIGN_OR_RETURN(IkResult legs, SolveIk(sk, f.world_from_root, start, leg_dofs, {a, b}));
+      for (const IkDof& d : leg_dofs) f.angles[d.joint] = legs.angles[d.joint];
+      legs_prev = legs.angles;
+    }
     if (s.sway && opt.idle_sway_deg > 0) {
       // Breathing-like sway that fades in and out (zero value and slope at the segment ends).
       const double env = std::pow(std::sin(M_PI * u), 2);

@@ -45,7 +45,7 @@ struct GraspObject {
   std::optional<Rigid3> object_from_hand;
 };
 
-enum class MotionPhase { kIdle, kReach, kApproach, kGrasp, kManipulate, kPlace, kRelease, kRetreat, kReturn };
+enum class MotionPhase { kIdle, kReach, kApproach, kGrasp, kManipulate, kPlace, kRelease, kRetreat, kReturn, kStep };
 const char* MotionPhaseName(MotionPhase phase);
 
 struct MotionFrame {
@@ -86,6 +86,13 @@ struct MotionOptions {
   std::string hand = "Right";
   // Full-body variant: the spine leans into the reach and the head looks at the object.
   bool full_body = false;
+  // Full body only: before reaching, step forward this far (metres) with the
+  // foot on the grasping side; the pelvis moves half as far and the actor
+  // stays in that stance. 0 = no step.
+  double step_length_m = 0.0;
+  // Duration of the step, seconds (jittered like the others), and foot lift, metres.
+  double step_s = 0.9;
+  double step_height_m = 0.05;
   // Nominal phase durations, seconds; each is scaled by 1 +- duration_jitter.
   double idle_s = 0.8;
   double reach_s = 1.0;

@@ -300,6 +300,46 @@ TEST(Motion, SensorTrajectoriesFollowTheFingertips) {
   EXPECT_NEAR(worst, std::hypot(0.45 * 0.020, 0.009), 1e-6);
 }
 
+TEST(Motion, FullBodyStepsTowardsAFarObject) {
+  // 1 m ahead on a 0.8 m table: out of reach even leaning, reachable after a 40 cm step.
+  Scene s = CylinderScene();
+  s.object.world_from_object.translation = Vec3(0.15, 1.0, 0.88);
+  MotionOptions opt;
+  opt.full_body = true;
+  EXPECT_FALSE(GenerateGraspMotion(s.sk, s.world_from_root, s.object, opt).ok());
+  opt.step_length_m = 0.4;
+  Motion m = Generate(s, opt);
+  for (const FingerContact& c : m.contacts) EXPECT_TRUE(c.touching) << c.tip;
+  const int lfoot = s.sk.Find("LeftFoot"), rfoot = s.sk.Find("RightFoot");
+  const auto fk0 = ForwardKinematics(s.sk, m.frames[0].world_from_root, m.frames[0].angles);
+  double stance_slip = 0, lowest_toe = 1e9, max_step = 0, max_lift = 0;
+  bool stepped = false;
+  for (size_t i = 0; i < m.frames.size(); ++i) {
+    const MotionFrame& f = m.frames[i];
+    stepped |= f.phase == MotionPhase::kStep;
+    auto fk = ForwardKinematics(s.sk, f.world_from_root, f.angles);
+    stance_slip = std::max(stance_slip, (fk[lfoot].translation - fk0[lfoot].translation).norm());
+    for (const char* toe : {"LeftToeEnd", "RightToeEnd"}) lowest_toe = std::min(lowest_toe, fk[s.sk.Find(toe)].translation.z());
+    max_lift = std::max(max_lift, fk[rfoot].translation.z() - fk0[rfoot].translation.z());
+    ASSERT_EQ(MaxLimitViolation(s.sk, f.angles), 0.0);
+    if (i > 0)
+      for (size_t j = 0; j < f.angles.size(); ++j)
+      {
+        const double st = (f.angles[j] - m.frames[i - 1].angles[j]).cwiseAbs().maxCoeff();
+        max_step = std::max(max_step, st);
+      }
+  }
+  const auto fk_end = ForwardKinematics(s.sk, m.frames.back().world_from_root, m.frames.back().angles);
+  std::printf("step: stance foot slip %.3f mm, lowest toe %.1f mm, foot lift %.1f mm, max step %.4f rad/frame\n",
+              stance_slip * 1000, lowest_toe * 1000, max_lift * 1000, max_step);
+  EXPECT_TRUE(stepped);
+  EXPECT_LT(stance_slip, 0.001);
+  EXPECT_GT(lowest_toe, -0.002);  // feet never sink into the floor
+  EXPECT_NEAR(max_lift, 0.05, 0.005);
+  EXPECT_NEAR((fk_end[rfoot].translation - fk0[rfoot].translation).dot(Vec3::UnitY()), 0.4, 0.002);
+  EXPECT_LT(max_step, 0.03);
+}
+
 TEST(Motion, RejectsBadInput) {
   Scene s = CylinderScene();
   MotionOptions bad;
