@@ -1,0 +1,377 @@
+// CGAL part of the meshing library (the only file that includes CGAL).
+#include "stages/poisson_mesh/poisson_mesh.h"
+
+// Must come before any CGAL header: see deterministic_arena.h for why.
+#include "stages/poisson_mesh/deterministic_arena.h"
+#define CGAL_ALLOCATOR(T) closecap::internal::ArenaAllocator<T>
+
+#include <chrono>
+#include <cmath>
+#include <numeric>
+
+#include <boost/iterator/counting_iterator.hpp>
+
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Orthogonal_k_neighbor_search.h>
+#include <CGAL/Search_traits_3.h>
+#include <CGAL/Search_traits_adapter.h>
+#include <CGAL/Surface_mesh.h>
+#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Count_stop_predicate.h>
+#include <CGAL/Surface_mesh_simplification/edge_collapse.h>
+#include <CGAL/compute_average_spacing.h>
+#include <CGAL/jet_estimate_normals.h>
+#include <CGAL/mst_orient_normals.h>
+#include <CGAL/poisson_surface_reconstruction.h>
+#include <CGAL/property_map.h>
+
+#include "pipeline/log.h"
+
+namespace closecap {
+namespace {
+
+using K = CGAL::Exact_predicates_inexact_constructions_kernel;
+using Point = K::Point_3;
+using Vector = K::Vector_3;
+using Pwn = std::pair<Point, Vector>;
+using Mesh = CGAL::Surface_mesh<Point>;
+using PointMap = CGAL::First_of_pair_property_map<Pwn>;
+using NormalMap = CGAL::Second_of_pair_property_map<Pwn>;
+
+using TraitsBase = CGAL::Search_traits_3<K>;
+using IndexMap = CGAL::Pointer_property_map<Point>::type;
+using Traits = CGAL::Search_traits_adapter<std::size_t, IndexMap, TraitsBase>;
+using NeighborSearch = CGAL::Orthogonal_k_neighbor_search<Traits>;
+using Tree = NeighborSearch::Tree;
+using Distance = NeighborSearch::Distance;
+
+double Seconds(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Nearest input point queries.
+class Nearest {
+ public:
+  explicit Nearest(const std::vector<Eigen::Vector3d>& pts) {
+    pts_.reserve(pts.size());
+    for (const auto& p : pts) pts_.emplace_back(p.x(), p.y(), p.z());
+    tree_ = std::make_unique<Tree>(boost::counting_iterator<std::size_t>(0),
+                                   boost::counting_iterator<std::size_t>(pts_.size()), Tree::Splitter(),
+                                   Traits(CGAL::make_property_map(pts_)));
+    map_ = CGAL::make_property_map(pts_);
+    tree_->build();
+  }
+  // (index, distance) of the nearest input point.
+  std::pair<size_t, double> Query(const Eigen::Vector3d& q) const {
+    Distance dist(map_);
+    NeighborSearch search(*tree_, Point(q.x(), q.y(), q.z()), 1, 0, true, dist);
+    auto it = search.begin();
+    return {it->first, std::sqrt(it->second)};
+  }
+
+ private:
+  std::vector<Point> pts_;
+  IndexMap map_;
+  std::unique_ptr<Tree> tree_;
+};
+
+void ToArrays(const Mesh& mesh, TriangleMesh* out) {
+  out->vertices.clear();
+  out->faces.clear();
+  out->colors.clear();
+  out->normals.clear();
+  std::vector<int> index(mesh.number_of_vertices() + mesh.number_of_removed_vertices(), -1);
+  for (auto v : mesh.vertices()) {
+    index[v.idx()] = static_cast<int>(out->vertices.size());
+    const Point& p = mesh.point(v);
+    out->vertices.emplace_back(p.x(), p.y(), p.z());
+  }
+  for (auto f : mesh.faces()) {
+    Eigen::Vector3i tri;
+    int k = 0;
+    for (auto v : CGAL::vertices_around_face(mesh.halfedge(f), mesh)) {
+      if (k < 3) tri[k] = index[v.idx()];
+      ++k;
+    }
+    if (k == 3) out->faces.push_back(tri);
+  }
+}
+
+// Builds a Surface_mesh; faces that would make it non-manifold are dropped (counted).
+size_t FromArrays(const TriangleMesh& in, Mesh* mesh) {
+  mesh->clear();
+  std::vector<Mesh::Vertex_index> vs;
+  vs.reserve(in.vertices.size());
+  for (const auto& p : in.vertices) vs.push_back(mesh->add_vertex(Point(p.x(), p.y(), p.z())));
+  size_t dropped = 0;
+  for (const auto& f : in.faces) {
+    if (mesh->add_face(vs[f[0]], vs[f[1]], vs[f[2]]) == Mesh::null_face()) ++dropped;
+  }
+  return dropped;
+}
+
+// Drops unreferenced vertices, keeping the order of the rest.
+void Compact(TriangleMesh* m) {
+  std::vector<int> remap(m->vertices.size(), -1);
+  for (const auto& f : m->faces)
+    for (int k = 0; k < 3; ++k) remap[f[k]] = 0;
+  int next = 0;
+  std::vector<Eigen::Vector3d> vs;
+  for (size_t v = 0; v < remap.size(); ++v) {
+    if (remap[v] < 0) continue;
+    remap[v] = next++;
+    vs.push_back(m->vertices[v]);
+  }
+  for (auto& f : m->faces)
+    for (int k = 0; k < 3; ++k) f[k] = remap[f[k]];
+  m->vertices = std::move(vs);
+}
+
+double FaceArea(const TriangleMesh& m, const Eigen::Vector3i& f) {
+  return 0.5 * (m.vertices[f[1]] - m.vertices[f[0]]).cross(m.vertices[f[2]] - m.vertices[f[0]]).norm();
+}
+Eigen::Vector3d Centroid(const TriangleMesh& m, const Eigen::Vector3i& f) {
+  return (m.vertices[f[0]] + m.vertices[f[1]] + m.vertices[f[2]]) / 3.0;
+}
+
+// Keeps the component with the largest face area near the data; returns the component count.
+size_t KeepBestComponent(const Nearest& nearest, double near, TriangleMesh* m) {
+  const size_t nv = m->vertices.size();
+  std::vector<int> parent(nv);
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](int x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  for (const auto& f : m->faces) {
+    int a = find(f[0]);
+    for (int k = 1; k < 3; ++k) {
+      int b = find(f[k]);
+      if (a != b) parent[std::max(a, b)] = std::min(a, b);  // root = smallest index: deterministic
+      a = find(f[0]);
+    }
+  }
+  std::vector<double> score(nv, 0.0);
+  std::vector<char> is_root(nv, 0);
+  for (const auto& f : m->faces) {
+    int r = find(f[0]);
+    is_root[r] = 1;
+    if (nearest.Query(Centroid(*m, f)).second <= near) score[r] += FaceArea(*m, f);
+  }
+  size_t count = 0;
+  int best = -1;
+  for (size_t v = 0; v < nv; ++v) {
+    if (!is_root[v]) continue;
+    ++count;
+    if (best < 0 || score[v] > score[best]) best = static_cast<int>(v);
+  }
+  if (count > 1) {
+    std::vector<Eigen::Vector3i> kept;
+    for (const auto& f : m->faces)
+      if (find(f[0]) == best) kept.push_back(f);
+    m->faces = std::move(kept);
+    Compact(m);
+  }
+  return count;
+}
+
+// Smallest voxel giving at most `target` points (geometric search).
+PointCloud DownsampleTo(const PointCloud& cloud, size_t target) {
+  Eigen::Vector3d lo = cloud.points[0], hi = cloud.points[0];
+  for (const auto& p : cloud.points) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  // A surface filling the box's largest face at `target` samples.
+  Eigen::Vector3d ext = (hi - lo).cwiseMax(1e-9);
+  double area = std::max({ext.x() * ext.y(), ext.y() * ext.z(), ext.x() * ext.z()}) * 2.0;
+  double voxel = std::sqrt(area / static_cast<double>(target));
+  PointCloud out = VoxelDownsample(cloud, voxel);
+  for (int it = 0; it < 30 && out.size() > target; ++it) {
+    voxel *= std::max(1.02, std::sqrt(static_cast<double>(out.size()) / target));
+    out = VoxelDownsample(cloud, voxel);
+  }
+  // Shrink back while we are well below the target (keeps detail).
+  for (int it = 0; it < 30 && out.size() < target * 0.85; ++it) {
+    double v2 = voxel * std::min(0.98, std::sqrt(static_cast<double>(out.size()) / target) * 1.01);
+    PointCloud o2 = VoxelDownsample(cloud, v2);
+    if (o2.size() > target) break;
+    voxel = v2;
+    out = std::move(o2);
+  }
+  return out;
+}
+
+}  // namespace
+
+size_t KeepComponentNearData(TriangleMesh* mesh, const std::vector<Eigen::Vector3d>& points,
+                             double near_distance) {
+  if (mesh->faces.empty() || points.empty()) return CountComponents(*mesh);
+  Nearest nearest(points);
+  return KeepBestComponent(nearest, near_distance, mesh);
+}
+
+Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptions& options,
+                                 PoissonMeshReport* report_out) {
+  CLOSECAP_RETURN_IF_ERROR(options.Check());
+  // One reconstruction at a time per process: the arena is shared.
+  std::lock_guard<std::mutex> lock(internal::ArenaMutex());
+  internal::ArenaReset();
+  PoissonMeshReport report;
+  const auto t_start = std::chrono::steady_clock::now();
+  report.input_points = cloud.size();
+  if (cloud.size() < 100)
+    return InvalidArgument("poisson_mesh: need at least 100 points, got " + std::to_string(cloud.size()));
+  for (const auto& p : cloud.points)
+    if (!p.allFinite()) return InvalidArgument("poisson_mesh: input has a non-finite point");
+  const bool use_given_normals = cloud.has_normals() && !options.force_normal_estimation;
+
+  // 1. Downsample.
+  auto t0 = std::chrono::steady_clock::now();
+  PointCloud work;
+  if (options.max_points != 0 && cloud.size() > options.max_points) {
+    PointCloud src;
+    src.points = cloud.points;
+    if (use_given_normals) src.normals = cloud.normals;
+    work = DownsampleTo(src, options.max_points);
+  } else {
+    work.points = cloud.points;
+    if (use_given_normals) work.normals = cloud.normals;
+  }
+  report.time_downsample = Seconds(t0);
+
+  std::vector<Pwn> pwn(work.size());
+  for (size_t i = 0; i < work.size(); ++i) {
+    const auto& p = work.points[i];
+    pwn[i].first = Point(p.x(), p.y(), p.z());
+    if (use_given_normals) {
+      Eigen::Vector3d n = work.normals[i];
+      double len = n.norm();
+      if (!(len > 1e-12) || !n.allFinite())
+        return InvalidArgument("poisson_mesh: input normal #" + std::to_string(i) +
+                               " is zero or not finite (pass force_normal_estimation to recompute)");
+      n /= len;
+      pwn[i].second = Vector(n.x(), n.y(), n.z());
+    }
+  }
+
+  // 2. Normals.
+  t0 = std::chrono::steady_clock::now();
+  if (!use_given_normals) {
+    report.normals_estimated = true;
+    CGAL::jet_estimate_normals<CGAL::Sequential_tag>(
+        pwn, options.normal_neighbors,
+        CGAL::parameters::point_map(PointMap()).normal_map(NormalMap()));
+    if (!options.sensor_positions.empty()) {
+      for (auto& [p, n] : pwn) {
+        Eigen::Vector3d q(p.x(), p.y(), p.z());
+        const Eigen::Vector3d* best = &options.sensor_positions[0];
+        for (const auto& s : options.sensor_positions)
+          if ((s - q).squaredNorm() < (*best - q).squaredNorm()) best = &s;
+        Eigen::Vector3d to_sensor = *best - q;
+        if (to_sensor.dot(Eigen::Vector3d(n.x(), n.y(), n.z())) < 0) n = -n;
+      }
+    } else {
+      auto unoriented = CGAL::mst_orient_normals(
+          pwn, options.normal_neighbors, CGAL::parameters::point_map(PointMap()).normal_map(NormalMap()));
+      report.unoriented_dropped = static_cast<size_t>(std::distance(unoriented, pwn.end()));
+      pwn.erase(unoriented, pwn.end());
+    }
+  }
+  report.time_normals = Seconds(t0);
+  report.meshed_points = pwn.size();
+  if (pwn.size() < 100)
+    return FailedPrecondition("poisson_mesh: only " + std::to_string(pwn.size()) +
+                              " points with oriented normals remain");
+
+  // 3. Spacing.
+  t0 = std::chrono::steady_clock::now();
+  const double spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
+      pwn, options.spacing_neighbors, CGAL::parameters::point_map(PointMap()));
+  report.spacing = spacing;
+  report.time_spacing = Seconds(t0);
+  if (!(spacing > 0.0) || !std::isfinite(spacing))
+    return InvalidArgument("poisson_mesh: average spacing is zero (duplicate points?)");
+
+  // 4. Poisson. The surface mesher draws its initial points from CGAL's default
+  // generator: reseed it so repeated calls in one process give the same mesh.
+  t0 = std::chrono::steady_clock::now();
+  CGAL::get_default_random() = CGAL::Random(0);
+  Mesh cgal_mesh;
+  bool ok = CGAL::poisson_surface_reconstruction_delaunay(pwn.begin(), pwn.end(), PointMap(), NormalMap(),
+                                                          cgal_mesh, spacing, options.sm_angle,
+                                                          options.sm_radius, options.sm_distance);
+  report.time_poisson = Seconds(t0);
+  if (!ok || cgal_mesh.number_of_faces() == 0)
+    return Internal("poisson_mesh: CGAL Poisson reconstruction failed on " + std::to_string(pwn.size()) +
+                    " points (solver did not converge or the surface is empty)");
+  TriangleMesh mesh;
+  ToArrays(cgal_mesh, &mesh);
+  cgal_mesh.clear();
+  report.raw_faces = mesh.faces.size();
+
+  // 5. Component selection, against the full input.
+  t0 = std::chrono::steady_clock::now();
+  Nearest nearest(cloud.points);
+  const double near = options.near_data_distance * spacing;
+  if (options.keep_best_component) {
+    report.components = KeepBestComponent(nearest, near, &mesh);
+  } else {
+    report.components = CountComponents(mesh);
+  }
+  report.faces_after_component = mesh.faces.size();
+  report.time_component = Seconds(t0);
+
+  // 6. Decimation. Count_stop_predicate counts edges; a closed triangle mesh has
+  // 3F/2 of them, so aim at 3/2 of the face budget and tighten if a boundary
+  // left us above it.
+  t0 = std::chrono::steady_clock::now();
+  if (options.max_faces != 0 && mesh.faces.size() > options.max_faces) {
+    Mesh m;
+    size_t dropped = FromArrays(mesh, &m);
+    if (dropped > 0) spdlog::warn("poisson_mesh: {} non-manifold faces dropped before decimation", dropped);
+    size_t edge_target = options.max_faces * 3 / 2;
+    for (int pass = 0; pass < 5; ++pass) {
+      namespace SMS = CGAL::Surface_mesh_simplification;
+      SMS::Count_stop_predicate<Mesh> stop(edge_target);
+      SMS::edge_collapse(m, stop);
+      if (m.number_of_faces() <= options.max_faces) break;
+      edge_target = edge_target * 9 / 10;
+    }
+    m.collect_garbage();
+    ToArrays(m, &mesh);
+  }
+  report.faces_after_decimation = mesh.faces.size();
+  report.time_decimate = Seconds(t0);
+
+  // 7. Trim.
+  t0 = std::chrono::steady_clock::now();
+  if (options.trim) {
+    std::vector<Eigen::Vector3i> kept;
+    for (const auto& f : mesh.faces)
+      if (nearest.Query(Centroid(mesh, f)).second <= near) kept.push_back(f);
+    mesh.faces = std::move(kept);
+    Compact(&mesh);
+  }
+  report.faces_after_trim = mesh.faces.size();
+  report.time_trim = Seconds(t0);
+  if (mesh.faces.empty())
+    return FailedPrecondition("poisson_mesh: no faces left after component selection/trimming");
+
+  // 8. Colours.
+  t0 = std::chrono::steady_clock::now();
+  if (options.transfer_colors && cloud.has_colors()) {
+    mesh.colors.resize(mesh.vertices.size());
+    for (size_t v = 0; v < mesh.vertices.size(); ++v)
+      mesh.colors[v] = cloud.colors[nearest.Query(mesh.vertices[v]).first];
+  }
+  report.time_colors = Seconds(t0);
+
+  report.vertices = mesh.vertices.size();
+  report.faces = mesh.faces.size();
+  report.watertight = IsWatertight(mesh);
+  report.time_total = Seconds(t_start);
+  if (report_out) *report_out = report;
+  return mesh;
+}
+
+}  // namespace closecap

@@ -1,0 +1,120 @@
+// Poisson surface reconstruction of an object scan (CGAL), cleaned for the
+// database: normals estimated and oriented when missing, large inputs
+// downsampled, the spurious shells CGAL adds removed, optional trimming of
+// surface far from the data, decimation to a face budget, colours from the
+// nearest input points.
+//
+// Why these steps (FIELD_NOTES "Poisson surface reconstruction"): CGAL's
+// Poisson needs oriented normals and is not robust to outliers; with its
+// defaults it is slow and memory hungry on 300k+ points (38 s, 1.1 GB for the
+// merged bunny) and adds closed shells away from the object, so the input is
+// downsampled to `max_points` and only the component that best covers the data
+// is kept. Poisson output is watertight; trimming makes it open, so the
+// database keeps the untrimmed mesh by default and the report says whether the
+// result is watertight (every edge shared by exactly two faces).
+//
+// CGAL stays inside poisson_mesh.cpp; this header uses Eigen/std types only.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "pipeline/ply/ply.h"
+#include "pipeline/status.h"
+
+namespace closecap {
+
+struct PoissonMeshOptions {
+  // Neighbours used by compute_average_spacing (CGAL's examples use 6).
+  int spacing_neighbors = 6;
+  // Neighbours for jet_estimate_normals and mst_orient_normals (FIELD_NOTES: k ~ 18).
+  int normal_neighbors = 18;
+  // Recompute normals even when the input has them.
+  bool force_normal_estimation = false;
+  // When normals are estimated: orient them towards the nearest of these
+  // positions (the sensors that saw the points); empty = minimum spanning tree
+  // orientation (mst_orient_normals).
+  std::vector<Eigen::Vector3d> sensor_positions;
+  // Inputs with more points are downsampled (voxel centroids, normals averaged)
+  // to about this many points first; 0 = never. Poisson time and memory grow
+  // faster than linearly with the point count.
+  size_t max_points = 60000;
+  // Surface mesher criteria (CGAL's meaning): minimum facet angle in degrees,
+  // maximum Delaunay ball radius and centre-centre distance as multiples of the
+  // estimated average spacing. CGAL's defaults are 20, 30 and 0.375.
+  double sm_angle = 20.0;
+  double sm_radius = 30.0;
+  double sm_distance = 0.375;
+  // Keep only the connected component that covers the data best (largest area
+  // within `near_data_distance` of an input point).
+  bool keep_best_component = true;
+  // Remove faces whose centroid lies farther than `near_data_distance` from
+  // every input point. Makes the mesh open; off for the database.
+  bool trim = false;
+  // "Near the data", in multiples of the average spacing (used by component
+  // selection and trimming).
+  double near_data_distance = 4.0;
+  // Decimate (edge collapse, Lindstrom-Turk) to at most this many faces; 0 = keep all.
+  size_t max_faces = 100000;
+  // Give every vertex the colour of its nearest input point (when the input has colours).
+  bool transfer_colors = true;
+
+  Status Check() const;
+};
+
+struct PoissonMeshReport {
+  size_t input_points = 0;
+  size_t meshed_points = 0;       // after downsampling and dropping unorientable points
+  bool normals_estimated = false;
+  size_t unoriented_dropped = 0;  // points mst_orient_normals could not orient
+  double spacing = 0.0;           // estimated average spacing of the meshed points, metres
+  size_t raw_faces = 0;           // Poisson output
+  size_t components = 0;          // connected components in the Poisson output
+  size_t faces_after_component = 0;
+  size_t faces_after_decimation = 0;
+  size_t faces_after_trim = 0;
+  size_t vertices = 0;            // final
+  size_t faces = 0;               // final
+  bool watertight = false;        // final mesh: every edge shared by exactly two faces
+  // Seconds per step.
+  double time_downsample = 0, time_normals = 0, time_spacing = 0, time_poisson = 0,
+         time_component = 0, time_decimate = 0, time_trim = 0, time_colors = 0, time_total = 0;
+
+  std::string ToJson() const;
+};
+
+// Reconstructs a mesh from `cloud` (metres). Fails with a clear status on too
+// few points, degenerate input or a reconstruction that produced nothing.
+// Deterministic: same input and options give the same mesh, also when called
+// repeatedly in one process (calls are serialised by a process-wide mutex;
+// see deterministic_arena.h).
+Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptions& options,
+                                 PoissonMeshReport* report = nullptr);
+
+// True when every undirected edge is used by exactly two faces with opposite
+// orientations (closed, edge-manifold, consistently oriented).
+bool IsWatertight(const TriangleMesh& mesh);
+
+// Keeps the connected component with the largest face area whose centroids lie
+// within `near_distance` of `points` (the data), not simply the largest one:
+// CGAL's spurious shells can be larger than the object. Returns the number of
+// components found before the selection.
+size_t KeepComponentNearData(TriangleMesh* mesh, const std::vector<Eigen::Vector3d>& points,
+                             double near_distance);
+
+// Number of connected components (faces sharing a vertex are connected).
+size_t CountComponents(const TriangleMesh& mesh);
+
+// Puts the mesh in a canonical order: vertices sorted by (x, y, z), each face
+// rotated to start at its smallest index, faces sorted. Makes the output
+// independent of the order CGAL's internal containers happened to produce.
+void CanonicalizeMesh(TriangleMesh* mesh);
+
+// Voxel-grid downsample (centroids of occupied voxels; normals averaged and
+// renormalised; colours averaged). Output order: sorted voxel keys.
+PointCloud VoxelDownsample(const PointCloud& cloud, double voxel);
+
+}  // namespace closecap
