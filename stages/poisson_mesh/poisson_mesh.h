@@ -41,7 +41,7 @@ struct PoissonMeshOptions {
   // Inputs with more points are downsampled (voxel centroids, normals averaged)
   // to about this many points first; 0 = never. Poisson time and memory grow
   // faster than linearly with the point count.
-  size_t max_points = 60000;
+  size_t max_points = 40000;
   // Surface mesher criteria (CGAL's meaning): minimum facet angle in degrees,
   // maximum Delaunay ball radius and centre-centre distance as multiples of the
   // estimated average spacing. CGAL's defaults are 20, 30 and 0.375.
