@@ -156,6 +156,27 @@ TEST(PoissonMesh, RoundedBoxWithGivenNormalsIsAccurateAndWatertight) {
   EXPECT_LT(e.hausdorff, 0.006);
 }
 
+TEST(PoissonMesh, NormalsOrientedTowardsSensorPositions) {
+  PointCloud cloud = SampleSphere(12000, kNoise, 11, /*with_normals=*/false);
+  PoissonMeshOptions options;
+  for (int i = 0; i < 6; ++i) {  // sensors around the object, as in a scan
+    Vector3d s = Vector3d::Zero();
+    s[i / 2] = (i % 2 ? -0.3 : 0.3);
+    options.sensor_positions.push_back(s);
+  }
+  PoissonMeshReport report;
+  auto mesh = PoissonMesh(cloud, options, &report);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+  EXPECT_TRUE(report.normals_estimated);
+  EXPECT_EQ(report.unoriented_dropped, 0u);
+  EXPECT_TRUE(IsWatertight(*mesh));
+  SurfaceError e = MeasureError(*mesh, SphereSdf, SampleSphere(20000, 0.0, 96, false));
+  std::cout << "sphere, sensor-oriented normals: chamfer " << e.chamfer * 1e3 << " mm, hausdorff "
+            << e.hausdorff * 1e3 << " mm\n";
+  EXPECT_LT(e.chamfer, 0.0015);
+  EXPECT_LT(e.hausdorff, 0.006);
+}
+
 TEST(PoissonMesh, FaceBudgetIsRespectedAndMeshStaysWatertight) {
   PointCloud cloud = SampleSphere(20000, kNoise, 3, true);
   PoissonMeshOptions options;
