@@ -217,7 +217,7 @@ Result<PointCloud> FuseRgbdFrames(const std::vector<RgbdImage>& images, const st
         } else {
           Cloud::Ptr moved = Transformed(*sampled, delta.cast<float>());
           auto [res, ov] = Residual(*moved, tree, o.residual_overlap_distance);
-          if (ov + 1e-9 < fr.overlap_before * 0.9 || res > fr.residual_before * 1.05) {
+          if (ov + 1e-9 < fr.overlap_before * 0.95 || res > fr.residual_before) {
             fr.refine_note = "correction did not improve the overlap, measured pose kept";
           } else {
             fr.refined = true;
