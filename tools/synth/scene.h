@@ -1,0 +1,219 @@
+// The simulator's scene description (YAML, see docs/synth_scene.md).
+//
+// A scene fixes everything the simulator needs to write one raw session: the
+// world (floor, ArUco markers, transmitter), the physics of the sensors
+// (magnetic distortion field, tracker noise, Kinect depth and colour model),
+// the clocks, the objects and the list of recordings. Same scene + same seed =
+// same session bytes.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "pipeline/geometry.h"
+#include "pipeline/status.h"
+
+namespace closecap::synth {
+
+// Rotation from LIBERTY-style Euler angles (degrees): azimuth about Z, then
+// elevation about the new Y, then roll about the new X.
+Quat QuatFromZyxDeg(double az_deg, double el_deg, double roll_deg);
+// Inverse of QuatFromZyxDeg (degrees).
+Vec3 ZyxDegFromQuat(const Quat& q);
+// A camera pose looking from `eye` at `target` with world +Z up, in the OpenCV
+// camera convention (x right, y down, z forward): returns world_from_camera.
+Rigid3 LookAt(const Vec3& eye, const Vec3& target);
+
+struct MarkerPlacement {
+  int id = 0;               // ArUco id in the dictionary
+  Vec3 center_m{0, 0, 0};   // centre on the floor, world frame
+  double yaw_deg = 0.0;     // rotation about world +Z
+};
+
+struct FloorOptions {
+  Vec3 center_m{0.5, 0.0, 0.0};           // floor is the plane z = center.z
+  std::array<double, 2> size_m{2.4, 2.4};  // extent along world x and y
+  std::array<int, 3> color_rgb{150, 140, 125};
+  double texel_m = 0.001;                   // floor texture resolution
+  // ArUco markers printed on white paper and laid on the floor.
+  std::string dictionary = "DICT_4X4_50";   // OpenCV predefined dictionary name
+  double marker_size_m = 0.12;              // black square side (ArUco markerLength)
+  double paper_margin_m = 0.02;             // white border around each marker
+  std::vector<MarkerPlacement> markers;     // exactly 4
+  Status Check() const;
+};
+
+struct DistortionOptions {
+  // |position error| grows as near + (ref - near) * (d / ref_distance)^exponent.
+  double position_near_m = 0.002;     // at the transmitter
+  double position_ref_m = 0.016;      // at ref_distance_m
+  double rotation_near_deg = 0.3;
+  double rotation_ref_deg = 1.6;
+  double ref_distance_m = 1.0;
+  double exponent = 2.0;
+  double wavelength_m = 1.5;          // spatial scale over which the error direction turns
+  // A metal region (e.g. a table leg): a Gaussian bump of extra error.
+  Vec3 metal_center_m{1.1, 0.5, 0.2};  // world frame
+  double metal_radius_m = 0.3;         // Gaussian sigma
+  double metal_position_m = 0.012;     // extra |position error| at its centre
+  double metal_rotation_deg = 1.5;     // extra |rotation error| at its centre
+  Status Check() const;
+};
+
+struct LibertyOptions {
+  std::string identification = "Polhemus LIBERTY 16 (simulated by closecap-synth) serial 0000";
+  std::vector<int> stations;          // active stations (all recordings)
+  double rate_hz = 240.0;
+  double clock_ppm = 35.0;            // tracker oscillator rate error
+  double latency_s = 0.0035;          // sample -> start of bytes on the wire
+  double usb_poll_s = 0.001;          // host read() period
+  double usb_jitter_s = 0.0004;       // uniform extra delay per read
+  int usb_max_chunk = 512;            // bytes per read at most
+  uint32_t timestamp_start_ms = 0;    // device timestamp at the session's Q0 reset
+  double position_rms_m = 0.00071;    // per-axis noise (spec: 0.71 mm RMS)
+  double orientation_rms_deg = 0.15;  // per-axis noise (spec: 0.15 deg RMS)
+  Status Check() const;
+};
+
+struct KinectOptions {
+  int width = 640, height = 480;
+  double fx = 525.0, fy = 525.0, cx = 319.5, cy = 239.5;
+  double rate_hz = 30.0;
+  double clock_ppm = -60.0;
+  double latency_s = 0.030;           // exposure -> host receipt
+  double jitter_s = 0.003;            // uniform extra host delay
+  // Depth (Nguyen, Izadi & Lovell 2012; disparity quantisation).
+  double sigma_a_m = 0.0012;          // sigma_z = a + b (z - z0)^2 + incidence term
+  double sigma_b = 0.0019;
+  double sigma_z0_m = 0.4;
+  double sigma_incidence = 0.0001;    // * theta^2 / (pi/2 - theta)^2 / sqrt(z)
+  double ir_focal_px = 580.0;
+  double baseline_m = 0.075;
+  int subpixel = 8;                   // disparity steps per pixel
+  double max_incidence_deg = 80.0;    // beyond this the pattern is lost
+  double edge_jump_m = 0.03;          // depth discontinuity that drops the far side
+  double min_range_m = 0.45, max_range_m = 4.0;
+  // Colour.
+  double color_noise_sigma = 1.2;     // 8-bit levels, after blur
+  double blur_sigma_px = 0.6;
+  int supersample = 2;                // colour anti-aliasing
+  Vec3 light_dir{0.3, -0.4, 1.0};     // towards the light, world
+  double ambient = 0.45;
+  Status Check() const;
+};
+
+enum class ObjectKind { kBottle, kCup, kPen, kBox };
+
+struct ObjectOptions {
+  std::string id;
+  ObjectKind kind = ObjectKind::kBox;
+  // Per kind: bottle [radius, height, cap_height]; cup [radius, height, wall];
+  // pen [radius, length, cap_length]; box [x, y, z]. Metres.
+  std::array<double, 3> size_m{0.05, 0.05, 0.05};
+  std::array<int, 3> color_rgb{200, 60, 50};
+  std::array<int, 3> cap_color_rgb{30, 30, 160};
+  int station = 0;                    // LIBERTY station of its sensor
+  Rigid3 object_from_marker;          // sensor mounting before any slip
+  double slip_position_m = 0.003;     // per-take slip (uniform radius)
+  double slip_rotation_deg = 2.0;
+  Status Check() const;
+};
+
+struct FieldCalibrationOptions {
+  std::string label_prefix = "fieldcal";
+  std::vector<int> stations;          // base first
+  double pole_spacing_m = 0.2;
+  double base_height_m = 0.1;         // first sensor above the floor
+  std::array<double, 2> grid_origin_m{0.2, -0.5};  // cell (0,0), world x,y
+  double grid_spacing_m = 0.25;
+  int grid_size = 5;
+  double duration_s = 0.4;
+  double hand_wobble_m = 0.0005;      // the pole is held by hand
+};
+
+struct LandmarkSensor {
+  int station = 0;
+  int marker_index = 0;   // index in floor.markers
+  int corner = 0;         // ArUco corner order 0..3
+};
+
+struct LandmarkOptions {
+  std::string label = "landmarks";
+  double duration_s = 1.0;
+  std::vector<LandmarkSensor> sensors;
+};
+
+struct CameraView {
+  Vec3 eye{0, 0, 1};
+  Vec3 target{0, 0, 0};
+};
+
+struct WorldScanOptions {
+  std::string label = "world_scan";
+  std::vector<CameraView> views;
+};
+
+struct ObjectScanOptions {
+  std::string label;
+  std::string object;
+  int views = 24;
+  double radius_m = 0.65;
+  double height_m = 0.55;
+  double view_rate_hz = 5.0;          // frames kept per second (every k-th Kinect frame)
+  std::array<double, 3> rest_xy_yaw{0.5, 0.0, 0.0};  // object on the floor: x, y (m), yaw (deg)
+};
+
+struct TakeObject {
+  std::string id;
+  std::array<double, 3> rest_xy_yaw{0.5, 0.0, 0.0};
+  std::string hand = "right";         // which hand manipulates it
+};
+
+struct TakeOptions {
+  std::string id;
+  double duration_s = 6.0;
+  double kinect_s = 1.0;
+  CameraView camera;
+  std::vector<TakeObject> objects;
+  std::string action = "reach_grasp_manipulate_release";
+};
+
+struct ActorOptions {
+  std::string kind = "hands";         // hands | full_body
+  std::map<int, std::string> rig;     // station -> role
+  double height_m = 1.75;
+  std::string skeleton;               // configs/skeletons/<name>.yaml when the actor library is present
+  std::string marker_set;
+};
+
+struct Scene {
+  std::filesystem::path file;
+  uint64_t seed = 1;
+  std::string session_id = "s00";
+  int64_t host_start_ns = 1765584000000000000;  // host clock at the first recording
+  double gap_s = 2.0;                             // idle time between recordings
+  FloorOptions floor;
+  Rigid3 world_from_transmitter;
+  DistortionOptions distortion;
+  LibertyOptions liberty;
+  KinectOptions kinect;
+  std::vector<ObjectOptions> objects;
+  ActorOptions actor;
+  FieldCalibrationOptions field_calibration;
+  LandmarkOptions landmarks;
+  WorldScanOptions world_scan;
+  std::vector<ObjectScanOptions> object_scans;
+  std::vector<TakeOptions> takes;
+
+  const ObjectOptions* FindObject(const std::string& id) const;
+  Status Check() const;
+};
+
+// Loads a scene YAML; errors name the file and the key path.
+Result<Scene> LoadScene(const std::filesystem::path& file);
+
+}  // namespace closecap::synth
