@@ -1,3 +1,6 @@
+# Stand-alone tools with their own folder (closecap-synth).
+add_subdirectory(synth)
+
 # build/bin/closecap: every plugin (stages and commands) linked whole-archive,
 # so their self-registration runs.
 get_property(_plugins GLOBAL PROPERTY CLOSECAP_PLUGINS)

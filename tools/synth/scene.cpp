@@ -241,12 +241,13 @@ ObjectKind ReadKind(const YAML::Node& n, const std::string& path) {
 
 Scene Parse(const YAML::Node& root) {
   Scene s;
-  Keys(root, "", {"seed", "session_id", "host_start_ns", "gap_s", "floor", "transmitter", "distortion", "liberty",
+  Keys(root, "", {"seed", "session_id", "host_start_ns", "wall_start_ns", "gap_s", "floor", "transmitter", "distortion", "liberty",
                   "kinect", "objects", "actor", "field_calibration", "landmarks", "world_scan", "object_scans",
                   "takes"});
   Opt(root, "seed", "", &s.seed);
   Req(root, "session_id", "", &s.session_id);
   Opt(root, "host_start_ns", "", &s.host_start_ns);
+  Opt(root, "wall_start_ns", "", &s.wall_start_ns);
   Opt(root, "gap_s", "", &s.gap_s);
 
   if (YAML::Node f = root["floor"]; f.IsDefined()) {
@@ -311,7 +312,7 @@ Scene Parse(const YAML::Node& root) {
     const std::string p = "kinect";
     Keys(k, p, {"width", "height", "fx", "fy", "cx", "cy", "rate_hz", "clock_ppm", "latency_s", "jitter_s",
                 "sigma_a_m", "sigma_b", "sigma_z0_m", "sigma_incidence", "ir_focal_px", "baseline_m", "subpixel",
-                "max_incidence_deg", "edge_jump_m", "min_range_m", "max_range_m", "color_noise_sigma",
+                "max_incidence_deg", "depth_noise_cell_px", "edge_jump_m", "min_range_m", "max_range_m", "color_noise_sigma",
                 "blur_sigma_px", "supersample", "light_dir", "ambient"});
     auto& o = s.kinect;
     Opt(k, "width", p, &o.width);
@@ -332,6 +333,7 @@ Scene Parse(const YAML::Node& root) {
     Opt(k, "baseline_m", p, &o.baseline_m);
     Opt(k, "subpixel", p, &o.subpixel);
     Opt(k, "max_incidence_deg", p, &o.max_incidence_deg);
+    Opt(k, "depth_noise_cell_px", p, &o.depth_noise_cell_px);
     Opt(k, "edge_jump_m", p, &o.edge_jump_m);
     Opt(k, "min_range_m", p, &o.min_range_m);
     Opt(k, "max_range_m", p, &o.max_range_m);
@@ -380,7 +382,7 @@ Scene Parse(const YAML::Node& root) {
   if (YAML::Node f = root["field_calibration"]; f.IsDefined()) {
     const std::string p = "field_calibration";
     Keys(f, p, {"label_prefix", "stations", "pole_spacing_m", "base_height_m", "grid_origin_m", "grid_spacing_m",
-                "grid_size", "duration_s", "hand_wobble_m"});
+                "grid_size", "duration_s", "pole_yaw_jitter_deg"});
     auto& o = s.field_calibration;
     Opt(f, "label_prefix", p, &o.label_prefix);
     o.stations = Ints(f, "stations", p);
@@ -390,7 +392,7 @@ Scene Parse(const YAML::Node& root) {
     Opt(f, "grid_spacing_m", p, &o.grid_spacing_m);
     Opt(f, "grid_size", p, &o.grid_size);
     Opt(f, "duration_s", p, &o.duration_s);
-    Opt(f, "hand_wobble_m", p, &o.hand_wobble_m);
+    Opt(f, "pole_yaw_jitter_deg", p, &o.pole_yaw_jitter_deg);
   }
   if (YAML::Node l = root["landmarks"]; l.IsDefined()) {
     const std::string p = "landmarks";

@@ -95,12 +95,13 @@ struct KinectOptions {
   double baseline_m = 0.075;
   int subpixel = 8;                   // disparity steps per pixel
   double max_incidence_deg = 80.0;    // beyond this the pattern is lost
+  int depth_noise_cell_px = 6;        // correlation length of the depth noise (px)
   double edge_jump_m = 0.03;          // depth discontinuity that drops the far side
   double min_range_m = 0.45, max_range_m = 4.0;
   // Colour.
-  double color_noise_sigma = 1.2;     // 8-bit levels, after blur
+  double color_noise_sigma = 0.25;    // 8-bit levels, integer noise after blur (low: PNG size, see docs)
   double blur_sigma_px = 0.6;
-  int supersample = 2;                // colour anti-aliasing
+  int supersample = 1;                // colour samples per pixel side (markers are anti-aliased anyway)
   Vec3 light_dir{0.3, -0.4, 1.0};     // towards the light, world
   double ambient = 0.45;
   Status Check() const;
@@ -132,7 +133,7 @@ struct FieldCalibrationOptions {
   double grid_spacing_m = 0.25;
   int grid_size = 5;
   double duration_s = 0.4;
-  double hand_wobble_m = 0.0005;      // the pole is held by hand
+  double pole_yaw_jitter_deg = 20.0;  // the pole's rotation about its axis differs per cell
 };
 
 struct LandmarkSensor {
@@ -194,7 +195,8 @@ struct Scene {
   std::filesystem::path file;
   uint64_t seed = 1;
   std::string session_id = "s00";
-  int64_t host_start_ns = 1765584000000000000;  // host clock at the first recording
+  int64_t host_start_ns = 3600000000000;          // host CLOCK_MONOTONIC at the first recording
+  int64_t wall_start_ns = 1797130800000000000;    // host CLOCK_REALTIME at the same instant
   double gap_s = 2.0;                             // idle time between recordings
   FloorOptions floor;
   Rigid3 world_from_transmitter;

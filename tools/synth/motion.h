@@ -1,0 +1,64 @@
+// Motion of a take: the true pose of every rig sensor and every object at any
+// time of the take.
+//
+// Scripted motion (used until/unless a skeleton-driven actor is plugged in):
+// each object is manipulated by one hand in the phases reach, grasp,
+// manipulate (lift, tilt, move), place, release, retract; sensors on the hand
+// (roles "<side>_wrist", "<side>_<finger>_tip", ...) follow the hand with a
+// grasp aperture; body sensors (full_body actors) follow a swaying pelvis and
+// lean towards the reaching hand. Roles are matched by the words in their
+// names (left/right, wrist/hand/back, thumb/index/middle/ring/little/pinky,
+// pelvis/hip, chest/spine/torso, head, shoulder/upper_arm, elbow/forearm,
+// thigh/knee, shank/ankle/foot).
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "pipeline/geometry.h"
+#include "pipeline/status.h"
+#include "tools/synth/mesh.h"
+#include "tools/synth/scene.h"
+
+namespace closecap::synth {
+
+struct MotionSample {
+  std::map<int, Rigid3> world_from_sensor;          // station -> pose (rig sensors and object sensors)
+  std::map<std::string, Rigid3> world_from_object;  // object id -> pose
+  std::map<std::string, double> joints;             // named joint angles (radians), when the model has them
+};
+
+class TakeMotion {
+ public:
+  // `object_from_marker`: this take's sensor mounting per object (after slip).
+  static Result<TakeMotion> Create(const Scene& scene, const TakeOptions& take,
+                                   const std::map<std::string, Mesh>& meshes,
+                                   const std::map<std::string, Rigid3>& object_from_marker);
+  MotionSample At(double t) const;  // seconds from the take's start
+
+  struct HandPlan {
+    std::string side;        // left | right
+    std::string object;      // empty = idle hand
+    Rigid3 rest, pre, grasp; // world_from_hand keyframes
+    Rigid3 hand_from_object;
+    Rigid3 world_from_object_rest;
+    Vec3 place_offset = Vec3::Zero();
+    double object_radius = 0.03;
+  };
+
+ private:
+  Rigid3 HandAt(const HandPlan& h, double u, double* aperture, Rigid3* world_from_object) const;
+  const Scene* scene_ = nullptr;
+  TakeOptions take_;
+  std::vector<HandPlan> hands_;
+  std::map<std::string, Rigid3> object_from_marker_;
+  std::map<std::string, Rigid3> object_rest_;  // objects nobody holds
+  Rigid3 world_from_pelvis_;
+};
+
+// Where the actor stands: world_from_pelvis at rest (facing -x, towards the
+// transmitter side of the floor).
+Rigid3 ActorPelvis(const Scene& scene);
+
+}  // namespace closecap::synth

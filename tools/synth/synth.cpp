@@ -1,0 +1,662 @@
+#include "tools/synth/synth.h"
+
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+
+#include <cstdio>
+#include <functional>
+#include <nlohmann/json.hpp>
+
+#include "pipeline/fs.h"
+#include "pipeline/liberty/liberty_format.h"
+#include "pipeline/session/session.h"
+#include "tools/synth/distortion.h"
+#include "tools/synth/mesh.h"
+#include "tools/synth/motion.h"
+#include "tools/synth/render.h"
+#include "tools/synth/rng.h"
+
+namespace closecap::synth {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+Status GenerateOptions::Check() const {
+  if (threads < 0) return InvalidArgument("threads must be >= 0");
+  return Status::Ok();
+}
+
+std::string FieldCalibrationLabel(const Scene& scene, int row, int col) {
+  return scene.field_calibration.label_prefix + "_r" + std::to_string(row) + "c" + std::to_string(col);
+}
+
+Rigid3 ObjectFromMarkerFor(const Scene& scene, const ObjectOptions& o, const std::string& label) {
+  Rng rng(scene.seed, "slip/" + o.id + "/" + label);
+  Vec3 dir(rng.Normal(), rng.Normal(), rng.Normal());
+  Vec3 axis(rng.Normal(), rng.Normal(), rng.Normal());
+  double r = o.slip_position_m * std::cbrt(rng.Uniform());
+  double a = o.slip_rotation_deg * M_PI / 180.0 * rng.Uniform(0.3, 1.0);
+  Rigid3 slip(Quat(Eigen::AngleAxisd(a, axis.normalized())), dir.normalized() * r);
+  return o.object_from_marker * slip;
+}
+
+namespace {
+
+constexpr double kUsbBytesPerSecond = 1.0e6;  // effective USB full-speed payload rate
+constexpr int kUsbPacket = 64;
+
+std::string Fmt(const char* f, double v) {
+  char b[64];
+  std::snprintf(b, sizeof(b), f, v);
+  return b;
+}
+// Full precision (1 um, 1e-7) for static truth; per-frame take truth uses
+// 10 um and 1e-6 (still 10x finer than the device prints) to keep gt small.
+std::string PoseCsv(const Rigid3& p, bool compact = false) {
+  Quat q = p.rotation.normalized();
+  if (q.w() < 0) q.coeffs() *= -1;
+  const char* fp = compact ? "%.5f" : "%.6f";
+  const char* fq = compact ? "%.6f" : "%.7f";
+  return Fmt(fp, p.translation.x()) + "," + Fmt(fp, p.translation.y()) + "," + Fmt(fp, p.translation.z()) +
+         "," + Fmt(fq, q.w()) + "," + Fmt(fq, q.x()) + "," + Fmt(fq, q.y()) + "," + Fmt(fq, q.z());
+}
+json PoseJson(const Rigid3& p) {
+  Quat q = p.rotation.normalized();
+  if (q.w() < 0) q.coeffs() *= -1;
+  auto r6 = [](double v) { return std::round(v * 1e9) / 1e9; };
+  return json{{"position_m", {r6(p.translation.x()), r6(p.translation.y()), r6(p.translation.z())}},
+              {"quaternion_wxyz", {r6(q.w()), r6(q.x()), r6(q.y()), r6(q.z())}}};
+}
+
+struct TrackerFrame {
+  uint32_t frame_count = 0;
+  uint32_t timestamp_ms = 0;
+  int64_t sample_host_ns = 0;
+};
+
+struct TrackerOut {
+  std::string text, idx;
+  std::vector<TrackerFrame> frames;
+  int64_t stop_host_ns = 0;
+};
+
+// Per-frame truth: station -> transmitter_from_sensor (true, undistorted).
+using TruthFn = std::function<std::map<int, Rigid3>(int64_t sample_host_ns, size_t frame)>;
+
+class Simulator {
+ public:
+  Simulator(const Scene& scene, const fs::path& out, const GenerateOptions& options)
+      : scene_(scene), out_(out), options_(options),
+        field_(scene.distortion, scene.world_from_transmitter, scene.seed) {}
+
+  Status Run(GenerateReport* report);
+
+ private:
+  int64_t Wall(int64_t host) const { return host + (scene_.wall_start_ns - scene_.host_start_ns); }
+  Rigid3 TxFromWorld() const { return scene_.world_from_transmitter.Inverse(); }
+
+  TrackerOut SimulateTracker(const std::string& label, int64_t start_ns, double duration_s,
+                             const std::vector<int>& stations, const TruthFn& truth);
+  Status WriteRecording(session::RecordingKind kind, const std::string& label, int64_t start_ns,
+                        const std::vector<int>& stations, const TrackerOut& tr, int64_t kinect_offered,
+                        const std::vector<session::FrameRow>& rows, int64_t stop_ns);
+  // Kinect frames with exposure in [from_ns, to_ns); keeps every `stride`-th.
+  struct KinectShot {
+    int64_t index = 0, device_us = 0, exposure_ns = 0, host_ns = 0;
+  };
+  std::vector<KinectShot> KinectSchedule(const std::string& label, int64_t from_ns, int64_t to_ns, int stride,
+                                         int64_t* offered);
+  Status RenderShots(const std::string& label, const std::vector<KinectShot>& shots,
+                     const std::function<Rigid3(const KinectShot&, size_t)>& camera,
+                     const std::function<std::vector<RenderItem>(const KinectShot&)>& items,
+                     std::vector<session::FrameRow>* rows);
+  Status WriteGt(const std::string& rel, const std::string& data) {
+    gt_bytes_ += static_cast<int64_t>(data.size());
+    return WriteFileAtomic(out_ / "gt" / rel, data);
+  }
+  std::string StaticSensorsCsv(const std::map<int, Rigid3>& truth);
+  std::string TrackerFramesCsv(const TrackerOut& tr);
+
+  Status FieldCalibration(int64_t* t);
+  Status Landmarks(int64_t* t);
+  Status WorldScan(int64_t* t);
+  Status ObjectScan(const ObjectScanOptions& s, int64_t* t);
+  Status Take(const TakeOptions& take, int64_t* t);
+  Status SceneGt();
+
+  const Scene& scene_;
+  fs::path out_;
+  GenerateOptions options_;
+  DistortionField field_;
+  std::unique_ptr<KinectRenderer> renderer_;
+  std::map<std::string, Mesh> meshes_;
+  session::Session session_;
+  liberty::Format format_;
+  int64_t gt_bytes_ = 0;
+  int64_t liberty_bytes_ = 0;
+  int kinect_frames_ = 0;
+  int64_t kinect_clock0_us_ = 0;  // Kinect device clock at scene.host_start_ns
+};
+
+TrackerOut Simulator::SimulateTracker(const std::string& label, int64_t start_ns, double duration_s,
+                                      const std::vector<int>& stations, const TruthFn& truth) {
+  const auto& L = scene_.liberty;
+  Rng rng(scene_.seed, "tracker/" + label);
+  TrackerOut out;
+  out.idx = std::string(session::kIdxHeader);
+  const double rate_host = L.rate_hz * (1.0 + L.clock_ppm * 1e-6);  // frames per host second
+  // Q0 was sent ~10 ms before C; the device's frame clock has an arbitrary phase.
+  const double q0_host_s = start_ns * 1e-9 - 0.010;
+  const double phase = rng.Uniform(0.0, 1.0 / L.rate_hz);
+  const double stop_s = start_ns * 1e-9 + duration_s;
+  struct Packet { double arrival; size_t end; };
+  std::vector<Packet> packets;
+  auto emit = [&](size_t k, bool final_p) {
+    double dev_s = phase + static_cast<double>(k) / L.rate_hz;
+    double host_s = q0_host_s + dev_s * L.rate_hz / rate_host;
+    TrackerFrame f;
+    f.frame_count = static_cast<uint32_t>(k);
+    f.timestamp_ms = static_cast<uint32_t>(static_cast<uint64_t>(std::floor(dev_s * 1000.0)) + L.timestamp_start_ms);
+    f.sample_host_ns = static_cast<int64_t>(std::llround(host_s * 1e9));
+    std::map<int, Rigid3> t = truth(f.sample_host_ns, out.frames.size());
+    Rng noise(scene_.seed, "tracker_noise/" + label, k);
+    std::vector<liberty::StationState> states;
+    for (int st : stations) {
+      Rigid3 d = field_.Distort(t.at(st));
+      Vec3 p = d.translation + L.position_rms_m * Vec3(noise.Normal(), noise.Normal(), noise.Normal());
+      Vec3 w = (L.orientation_rms_deg * M_PI / 180.0) * Vec3(noise.Normal(), noise.Normal(), noise.Normal());
+      Quat q = Quat(Eigen::AngleAxisd(w.norm(), w.norm() > 0 ? Vec3(w.normalized()) : Vec3::UnitX())) * d.rotation;
+      q.normalize();
+      // Hemisphere H*,1,0,0: the device cannot tell p from -p and reports the +X half.
+      if (p.x() < 0) p = -p;
+      if (q.w() < 0) q.coeffs() *= -1;
+      liberty::StationState s;
+      s.station = st;
+      s.position_m = p;
+      s.orientation = q;
+      s.timestamp_ms = f.timestamp_ms;
+      s.frame_count = f.frame_count;
+      states.push_back(s);
+    }
+    format_.command_letter = final_p ? 'P' : 'C';
+    size_t begin = out.text.size();
+    liberty::AppendFrame(format_, states, &out.text);
+    double avail = host_s + L.latency_s;
+    for (size_t b = begin; b < out.text.size(); b += kUsbPacket) {
+      size_t e = std::min(out.text.size(), b + kUsbPacket);
+      packets.push_back({avail + (e - begin) / kUsbBytesPerSecond, e});
+    }
+    out.frames.push_back(f);
+  };
+  size_t k = static_cast<size_t>(std::ceil((start_ns * 1e-9 - q0_host_s - phase) * rate_host));
+  for (;; ++k) {
+    double host_s = q0_host_s + (phase + static_cast<double>(k) / L.rate_hz) * L.rate_hz / rate_host;
+    if (host_s >= stop_s) break;
+    emit(k, false);
+  }
+  emit(k, true);  // the reply to the final P
+  // Host reads: a blocking read returns when data is there, then the reader
+  // loops after ~usb_poll_s; each read takes what has arrived (<= max chunk).
+  size_t done = 0, pi = 0;
+  double next = start_ns * 1e-9;
+  while (done < out.text.size()) {
+    while (pi < packets.size() && packets[pi].end <= done) ++pi;
+    double r = std::max(next, packets[pi].arrival) + rng.Uniform(0.0, L.usb_jitter_s);
+    size_t end = done;
+    while (pi < packets.size() && packets[pi].arrival <= r && packets[pi].end - done <= static_cast<size_t>(L.usb_max_chunk)) {
+      end = packets[pi].end;
+      ++pi;
+    }
+    if (end == done) end = packets[pi++].end;  // a packet larger than the budget: take it whole
+    int64_t r_ns = static_cast<int64_t>(std::llround(r * 1e9));
+    out.idx += session::FormatIdxEntry({done, r_ns, Wall(r_ns)});
+    done = end;
+    next = r + L.usb_poll_s;
+    out.stop_host_ns = r_ns;
+  }
+  out.stop_host_ns += 2000000;  // the recorder closes a few ms after the last read
+  return out;
+}
+
+std::vector<Simulator::KinectShot> Simulator::KinectSchedule(const std::string& label, int64_t from_ns, int64_t to_ns,
+                                                             int stride, int64_t* offered) {
+  const auto& K = scene_.kinect;
+  Rng rng(scene_.seed, "kinect_clock/" + label);
+  const double period_us = 1e6 / K.rate_hz;
+  const double scale = 1.0 + K.clock_ppm * 1e-6;  // device us per host us
+  auto dev_at = [&](int64_t host) { return kinect_clock0_us_ + (host - scene_.host_start_ns) * 1e-3 * scale; };
+  int64_t n0 = static_cast<int64_t>(std::ceil(dev_at(from_ns) / period_us));
+  std::vector<KinectShot> shots;
+  *offered = 0;
+  for (int64_t n = n0;; ++n) {
+    double dev_us = n * period_us;
+    int64_t exposure = scene_.host_start_ns + static_cast<int64_t>(std::llround((dev_us - kinect_clock0_us_) / scale * 1e3));
+    if (exposure >= to_ns) break;
+    KinectShot s;
+    s.index = *offered;
+    s.device_us = static_cast<int64_t>(std::llround(dev_us));
+    s.exposure_ns = exposure;
+    s.host_ns = exposure + static_cast<int64_t>(std::llround((K.latency_s + rng.Uniform(0.0, K.jitter_s)) * 1e9));
+    if (s.index % stride == 0) shots.push_back(s);
+    ++*offered;
+  }
+  return shots;
+}
+
+Status Simulator::RenderShots(const std::string& label, const std::vector<KinectShot>& shots,
+                              const std::function<Rigid3(const KinectShot&, size_t)>& camera,
+                              const std::function<std::vector<RenderItem>(const KinectShot&)>& items,
+                              std::vector<session::FrameRow>* rows) {
+  const fs::path dir = session::KinectDir(out_, label);
+  std::vector<Status> status(shots.size());
+  std::vector<Rigid3> poses(shots.size());
+  for (size_t i = 0; i < shots.size(); ++i) poses[i] = camera(shots[i], i);
+  tbb::parallel_for(size_t(0), shots.size(), [&](size_t i) {
+    const KinectShot& s = shots[i];
+    KinectFrame f = renderer_->Render(items(s), poses[i], StreamKey(scene_.seed, "kinect_noise/" + label, s.index));
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06lld.png", static_cast<long long>(s.index));
+    auto c = EncodeColorPng(f);
+    auto d = EncodeDepthPng(f);
+    if (!c.ok()) { status[i] = c.status(); return; }
+    if (!d.ok()) { status[i] = d.status(); return; }
+    Status st = WriteFileAtomic(dir / "color" / name, *c);
+    if (st.ok()) st = WriteFileAtomic(dir / "depth" / name, *d);
+    status[i] = st;
+  });
+  for (const auto& st : status) CLOSECAP_RETURN_IF_ERROR(st);
+  std::string cam = "index,exposure_host_ns,x,y,z,qw,qx,qy,qz\n";
+  for (size_t i = 0; i < shots.size(); ++i) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06lld.png", static_cast<long long>(shots[i].index));
+    rows->push_back({shots[i].index, shots[i].device_us, shots[i].host_ns, std::string("color/") + name,
+                     std::string("depth/") + name});
+    cam += std::to_string(shots[i].index) + "," + std::to_string(shots[i].exposure_ns) + "," + PoseCsv(poses[i]) + "\n";
+  }
+  kinect_frames_ += static_cast<int>(shots.size());
+  CLOSECAP_RETURN_IF_ERROR(session::WriteFramesCsv(dir / "frames.csv", *rows));
+  return WriteGt("recordings/" + label + "/camera.csv", cam);
+}
+
+Status Simulator::WriteRecording(session::RecordingKind kind, const std::string& label, int64_t start_ns,
+                                 const std::vector<int>& stations, const TrackerOut& tr, int64_t kinect_offered,
+                                 const std::vector<session::FrameRow>& rows, int64_t stop_ns) {
+  CLOSECAP_RETURN_IF_ERROR(session::CheckLabel(label));
+  CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(session::LibertyTxtPath(out_, label), tr.text));
+  CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(session::LibertyIdxPath(out_, label), tr.idx));
+  liberty_bytes_ += static_cast<int64_t>(tr.text.size());
+  session::Recording r;
+  r.label = label;
+  r.kind = kind;
+  r.start_host_ns = start_ns;
+  r.stop_host_ns = stop_ns;
+  r.start_wall_ns = Wall(start_ns);
+  r.complete = true;
+  r.stop_reason = "duration";
+  r.liberty_bytes = static_cast<int64_t>(tr.text.size());
+  r.files = {"liberty/" + label + ".txt", "liberty/" + label + ".idx"};
+  if (kinect_offered > 0) {
+    r.files.push_back("kinect/" + label + "/frames.csv");
+    r.kinect_frames_offered = kinect_offered;
+    r.kinect_frames_written = static_cast<int64_t>(rows.size());
+    r.kinect_frames_dropped = kinect_offered - static_cast<int64_t>(rows.size());
+  }
+  std::vector<int> sorted = stations;
+  std::sort(sorted.begin(), sorted.end());
+  if (!session_.liberty->stations.size()) session_.liberty->stations = sorted;
+  if (sorted != session_.liberty->stations) r.stations = sorted;
+  session_.recordings.push_back(r);
+  return WriteGt("recordings/" + label + "/tracker_frames.csv", TrackerFramesCsv(tr));
+}
+
+std::string Simulator::TrackerFramesCsv(const TrackerOut& tr) {
+  std::string s = "frame,timestamp_ms,sample_host_ns\n";
+  for (const auto& f : tr.frames)
+    s += std::to_string(f.frame_count) + "," + std::to_string(f.timestamp_ms) + "," + std::to_string(f.sample_host_ns) + "\n";
+  return s;
+}
+
+std::string Simulator::StaticSensorsCsv(const std::map<int, Rigid3>& truth) {
+  std::string s = "station,x,y,z,qw,qx,qy,qz,distorted_x,distorted_y,distorted_z,distorted_qw,distorted_qx,distorted_qy,distorted_qz\n";
+  for (const auto& [st, p] : truth) s += std::to_string(st) + "," + PoseCsv(p) + "," + PoseCsv(field_.Distort(p)) + "\n";
+  return s;
+}
+
+Status Simulator::FieldCalibration(int64_t* t) {
+  const auto& fc = scene_.field_calibration;
+  json cells = json::array();
+  for (int row = 0; row < fc.grid_size; ++row)
+    for (int col = 0; col < fc.grid_size; ++col) {
+      std::string label = FieldCalibrationLabel(scene_, row, col);
+      Rng rng(scene_.seed, "pole/" + label);
+      Vec3 base(fc.grid_origin_m[0] + col * fc.grid_spacing_m, fc.grid_origin_m[1] + row * fc.grid_spacing_m,
+                scene_.floor.center_m.z() + fc.base_height_m);
+      Quat yaw(Eigen::AngleAxisd(rng.Uniform(-1, 1) * fc.pole_yaw_jitter_deg * M_PI / 180.0, Vec3::UnitZ()));
+      std::map<int, Rigid3> truth;
+      for (size_t i = 0; i < fc.stations.size(); ++i) {
+        Rigid3 world_from_sensor(yaw, base + Vec3::UnitZ() * (fc.pole_spacing_m * i));
+        truth[fc.stations[i]] = TxFromWorld() * world_from_sensor;
+      }
+      TrackerOut tr = SimulateTracker(label, *t, fc.duration_s, fc.stations, [&](int64_t, size_t) { return truth; });
+      CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kFieldCalibration, label, *t, fc.stations, tr, 0, {}, tr.stop_host_ns));
+      CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + label + "/sensors_static.csv", StaticSensorsCsv(truth)));
+      json info = {{"kind", "field_calibration"}, {"cell", {row, col}},
+                   {"base_sensor_world_m", {base.x(), base.y(), base.z()}},
+                   {"base_sensor_transmitter_m", PoseJson(truth[fc.stations[0]])["position_m"]}};
+      CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + label + "/info.json", info.dump(2) + "\n"));
+      cells.push_back({{"label", label}, {"cell", {row, col}}, {"base_sensor_transmitter_m", info["base_sensor_transmitter_m"]}});
+      *t = tr.stop_host_ns + static_cast<int64_t>(scene_.gap_s * 1e9);
+    }
+  Vec3 pole_dir_tx = TxFromWorld().rotation * Vec3::UnitZ();
+  json j = {{"stations", fc.stations}, {"pole_spacing_m", fc.pole_spacing_m},
+            {"pole_direction_transmitter", {pole_dir_tx.x(), pole_dir_tx.y(), pole_dir_tx.z()}},
+            {"grid_spacing_m", fc.grid_spacing_m}, {"grid_size", fc.grid_size}, {"cells", cells},
+            {"note", "cell (row, col) is at world (grid_origin.x + col * spacing, grid_origin.y + row * spacing)"}};
+  return WriteGt("field_calibration.json", j.dump(2) + "\n");
+}
+
+Status Simulator::Landmarks(int64_t* t) {
+  const auto& lm = scene_.landmarks;
+  if (lm.sensors.empty()) return Status::Ok();
+  std::map<int, Rigid3> truth;
+  std::vector<int> stations;
+  json list = json::array();
+  for (const auto& s : lm.sensors) {
+    Rigid3 wm = renderer_->WorldFromMarker(s.marker_index);
+    Vec3 corner = renderer_->MarkerCorners(s.marker_index)[s.corner];
+    Rigid3 world_from_sensor(wm.rotation, corner);
+    truth[s.station] = TxFromWorld() * world_from_sensor;
+    stations.push_back(s.station);
+    int id = scene_.floor.markers[s.marker_index].id;
+    list.push_back({{"station", s.station}, {"name", "marker" + std::to_string(id) + "_corner" + std::to_string(s.corner)},
+                    {"marker_id", id}, {"corner", s.corner}, {"world_from_sensor", PoseJson(world_from_sensor)}});
+  }
+  std::sort(stations.begin(), stations.end());
+  TrackerOut tr = SimulateTracker(lm.label, *t, lm.duration_s, stations, [&](int64_t, size_t) { return truth; });
+  CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kLandmarks, lm.label, *t, stations, tr, 0, {}, tr.stop_host_ns));
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + lm.label + "/sensors_static.csv", StaticSensorsCsv(truth)));
+  json info = {{"kind", "landmarks"}, {"sensors", list},
+               {"note", "each sensor lies on its marker corner with its axes along the marker's (x right, y up in the marker image, z out of the floor)"}};
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + lm.label + "/info.json", info.dump(2) + "\n"));
+  *t = tr.stop_host_ns + static_cast<int64_t>(scene_.gap_s * 1e9);
+  return Status::Ok();
+}
+
+Status Simulator::WorldScan(int64_t* t) {
+  const auto& ws = scene_.world_scan;
+  if (ws.views.empty()) return Status::Ok();
+  // One view every half second: the operator holds the Kinect still; the recorder keeps one frame in 15.
+  const int stride = static_cast<int>(std::lround(scene_.kinect.rate_hz / 2));
+  const double duration = 0.5 * ws.views.size() + 0.2;
+  int64_t offered = 0;
+  auto shots = KinectSchedule(ws.label, *t, *t + static_cast<int64_t>(duration * 1e9), stride, &offered);
+  shots.resize(std::min(shots.size(), ws.views.size()));
+  std::vector<session::FrameRow> rows;
+  CLOSECAP_RETURN_IF_ERROR(RenderShots(ws.label, shots,
+      [&](const KinectShot&, size_t i) { return LookAt(ws.views[i].eye, ws.views[i].target); },
+      [&](const KinectShot&) { return std::vector<RenderItem>{}; }, &rows));
+  // The landmark sensors stay on their corners during the scan.
+  std::map<int, Rigid3> truth;
+  std::vector<int> stations;
+  for (const auto& s : scene_.landmarks.sensors) {
+    Rigid3 wm = renderer_->WorldFromMarker(s.marker_index);
+    truth[s.station] = TxFromWorld() * Rigid3(wm.rotation, renderer_->MarkerCorners(s.marker_index)[s.corner]);
+    stations.push_back(s.station);
+  }
+  if (stations.empty()) return InvalidArgument("world_scan needs landmarks.sensors (they stay on the corners)");
+  std::sort(stations.begin(), stations.end());
+  TrackerOut tr = SimulateTracker(ws.label, *t, duration, stations, [&](int64_t, size_t) { return truth; });
+  int64_t stop = std::max(tr.stop_host_ns, rows.empty() ? 0 : rows.back().host_timestamp + 1000000);
+  CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kWorldScan, ws.label, *t, stations, tr, offered, rows, stop));
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + ws.label + "/sensors_static.csv", StaticSensorsCsv(truth)));
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + ws.label + "/info.json", json{{"kind", "world_scan"}, {"views", shots.size()}}.dump(2) + "\n"));
+  *t = stop + static_cast<int64_t>(scene_.gap_s * 1e9);
+  return Status::Ok();
+}
+
+Status Simulator::ObjectScan(const ObjectScanOptions& s, int64_t* t) {
+  const ObjectOptions& o = *scene_.FindObject(s.object);
+  const Mesh& mesh = meshes_.at(o.id);
+  const Rigid3 world_from_object = RestPose(mesh, scene_.floor.center_m.z(), s.rest_xy_yaw);
+  const Rigid3 object_from_marker = ObjectFromMarkerFor(scene_, o, s.label);
+  const int stride = std::max(1, static_cast<int>(std::lround(scene_.kinect.rate_hz / s.view_rate_hz)));
+  const double duration = s.views / s.view_rate_hz + 0.3;
+  int64_t offered = 0;
+  auto shots = KinectSchedule(s.label, *t, *t + static_cast<int64_t>(duration * 1e9), stride, &offered);
+  shots.resize(std::min<size_t>(shots.size(), s.views));
+  const Vec3 centre = world_from_object * Vec3(0, 0, 0.5 * (mesh.MinZ() + 0.0)) ;
+  double zmax = -1e9;
+  for (const auto& v : mesh.vertices) zmax = std::max(zmax, (world_from_object * v).z());
+  const Vec3 target(world_from_object.translation.x(), world_from_object.translation.y(),
+                    0.5 * (scene_.floor.center_m.z() + zmax));
+  (void)centre;
+  std::vector<session::FrameRow> rows;
+  CLOSECAP_RETURN_IF_ERROR(RenderShots(s.label, shots,
+      [&](const KinectShot&, size_t i) {
+        double a = 2.0 * M_PI * i / s.views;
+        double h = s.height_m * (1.0 + 0.15 * std::sin(3.0 * a));  // the operator's hand is not steady
+        Vec3 eye = target + Vec3(s.radius_m * std::cos(a), s.radius_m * std::sin(a), h);
+        return LookAt(eye, target);
+      },
+      [&](const KinectShot&) { return std::vector<RenderItem>{{&mesh, world_from_object}}; }, &rows));
+  std::map<int, Rigid3> truth = {{o.station, TxFromWorld() * world_from_object * object_from_marker}};
+  TrackerOut tr = SimulateTracker(s.label, *t, duration, {o.station}, [&](int64_t, size_t) { return truth; });
+  int64_t stop = std::max(tr.stop_host_ns, rows.empty() ? 0 : rows.back().host_timestamp + 1000000);
+  CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kObjectScan, s.label, *t, {o.station}, tr, offered, rows, stop));
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + s.label + "/sensors_static.csv", StaticSensorsCsv(truth)));
+  json info = {{"kind", "object_scan"}, {"object", o.id}, {"station", o.station},
+               {"world_from_object", PoseJson(world_from_object)}, {"object_from_marker", PoseJson(object_from_marker)}};
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + s.label + "/info.json", info.dump(2) + "\n"));
+  *t = stop + static_cast<int64_t>(scene_.gap_s * 1e9);
+  return Status::Ok();
+}
+
+Status Simulator::Take(const TakeOptions& take, int64_t* t) {
+  std::map<std::string, Rigid3> ofm;
+  std::vector<int> stations;
+  for (const auto& [st, role] : scene_.actor.rig) stations.push_back(st);
+  for (const auto& to : take.objects) {
+    const ObjectOptions& o = *scene_.FindObject(to.id);
+    ofm[to.id] = ObjectFromMarkerFor(scene_, o, take.id);
+    stations.push_back(o.station);
+  }
+  std::sort(stations.begin(), stations.end());
+  CLOSECAP_ASSIGN_OR_RETURN(TakeMotion motion, TakeMotion::Create(scene_, take, meshes_, ofm));
+  const int64_t t0 = *t;
+  auto at = [&](int64_t host_ns) { return motion.At((host_ns - t0) * 1e-9); };
+
+  std::string sensors = "frame,station,x,y,z,qw,qx,qy,qz\n", objects = "frame,object,x,y,z,qw,qx,qy,qz\n";
+  std::string joints;
+  TrackerOut tr = SimulateTracker(take.id, t0, take.duration_s, stations, [&](int64_t host_ns, size_t) {
+    MotionSample m = at(host_ns);
+    std::map<int, Rigid3> truth;
+    for (int st : stations) truth[st] = TxFromWorld() * m.world_from_sensor.at(st);
+    return truth;
+  });
+  for (const auto& f : tr.frames) {
+    MotionSample m = at(f.sample_host_ns);
+    std::string fc = std::to_string(f.frame_count);
+    for (int st : stations) sensors += fc + "," + std::to_string(st) + "," + PoseCsv(TxFromWorld() * m.world_from_sensor.at(st), true) + "\n";
+    for (const auto& [id, p] : m.world_from_object) objects += fc + "," + id + "," + PoseCsv(p, true) + "\n";
+    if (joints.empty()) {
+      joints = "frame";
+      for (const auto& [name, v] : m.joints) joints += "," + name;
+      joints += "\n";
+    }
+    joints += fc;
+    for (const auto& [name, v] : m.joints) joints += "," + Fmt("%.6f", v);
+    joints += "\n";
+  }
+  int64_t offered = 0;
+  std::vector<session::FrameRow> rows;
+  if (take.kinect_s > 0) {
+    auto shots = KinectSchedule(take.id, t0, t0 + static_cast<int64_t>(take.kinect_s * 1e9), 1, &offered);
+    const Rigid3 cam = LookAt(take.camera.eye, take.camera.target);
+    CLOSECAP_RETURN_IF_ERROR(RenderShots(take.id, shots, [&](const KinectShot&, size_t) { return cam; },
+        [&](const KinectShot& s) {
+          MotionSample m = at(s.exposure_ns);
+          std::vector<RenderItem> items;
+          for (const auto& [id, p] : m.world_from_object) items.push_back({&meshes_.at(id), p});
+          return items;
+        }, &rows));
+  }
+  CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kTake, take.id, t0, stations, tr, offered, rows, tr.stop_host_ns));
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + take.id + "/sensors.csv", sensors));
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + take.id + "/objects.csv", objects));
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + take.id + "/joints.csv", joints));
+  json ofm_json = json::object();
+  for (const auto& [id, p] : ofm) ofm_json[id] = PoseJson(p);
+  json rig = json::object();
+  for (const auto& [st, role] : scene_.actor.rig) rig[std::to_string(st)] = role;
+  json info = {{"kind", "take"}, {"duration_s", take.duration_s}, {"kinect_s", take.kinect_s}, {"action", take.action},
+               {"objects", ofm_json.size()}, {"object_from_marker", ofm_json}, {"rig", rig},
+               {"motion", "scripted"}, {"camera_world_from_camera", PoseJson(LookAt(take.camera.eye, take.camera.target))}};
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + take.id + "/info.json", info.dump(2) + "\n"));
+  *t = tr.stop_host_ns + static_cast<int64_t>(scene_.gap_s * 1e9);
+  return Status::Ok();
+}
+
+Status Simulator::SceneGt() {
+  json markers = json::array();
+  for (size_t i = 0; i < scene_.floor.markers.size(); ++i) {
+    json corners = json::array();
+    for (const auto& c : renderer_->MarkerCorners(static_cast<int>(i))) corners.push_back({c.x(), c.y(), c.z()});
+    markers.push_back({{"id", scene_.floor.markers[i].id}, {"world_from_marker", PoseJson(renderer_->WorldFromMarker(static_cast<int>(i)))},
+                       {"corners_world_m", corners}});
+  }
+  json objects = json::array();
+  for (const auto& o : scene_.objects) {
+    const char* kinds[] = {"bottle", "cup", "pen", "box"};
+    objects.push_back({{"id", o.id}, {"kind", kinds[static_cast<int>(o.kind)]}, {"station", o.station},
+                       {"mesh", "objects/" + o.id + ".ply"}, {"size_m", o.size_m},
+                       {"object_from_marker_nominal", PoseJson(o.object_from_marker)}});
+    CLOSECAP_RETURN_IF_ERROR(WriteGt("objects/" + o.id + ".ply", FormatPly(meshes_.at(o.id))));
+  }
+  const auto& k = scene_.kinect;
+  json j = {{"format", "closecap-synth-gt 1"}, {"session", scene_.session_id}, {"seed", scene_.seed},
+            {"world", "z up; the floor is the plane z = floor.center_m.z"},
+            {"world_from_transmitter", PoseJson(scene_.world_from_transmitter)},
+            {"floor", {{"center_m", {scene_.floor.center_m.x(), scene_.floor.center_m.y(), scene_.floor.center_m.z()}},
+                       {"size_m", scene_.floor.size_m}, {"dictionary", scene_.floor.dictionary},
+                       {"marker_size_m", scene_.floor.marker_size_m}}},
+            {"markers", markers}, {"objects", objects},
+            {"kinect", {{"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}, {"width", k.width}, {"height", k.height},
+                        {"clock_ppm", k.clock_ppm}, {"latency_s", k.latency_s}, {"device_clock_us_at_host_start", kinect_clock0_us_}}},
+            {"liberty", {{"clock_ppm", scene_.liberty.clock_ppm}, {"latency_s", scene_.liberty.latency_s},
+                         {"position_rms_m", scene_.liberty.position_rms_m}, {"orientation_rms_deg", scene_.liberty.orientation_rms_deg}}},
+            {"actor", {{"kind", scene_.actor.kind}, {"height_m", scene_.actor.height_m}, {"world_from_pelvis_rest", PoseJson(ActorPelvis(scene_))}}}};
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("scene.json", j.dump(2) + "\n"));
+  // The distortion field on a grid over the work volume (world, 0.1 m).
+  std::string csv = "world_x,world_y,world_z,x,y,z,dx,dy,dz,rx,ry,rz,position_error_mm,rotation_error_deg\n";
+  const Vec3 c = scene_.floor.center_m;
+  for (int ix = 0; ix <= 16; ++ix)
+    for (int iy = 0; iy <= 14; ++iy)
+      for (int iz = 0; iz <= 10; ++iz) {
+        Vec3 w(c.x() - 0.6 + 0.1 * ix, c.y() - 0.7 + 0.1 * iy, c.z() + 0.1 * iz);
+        Vec3 p = TxFromWorld() * w;
+        Vec3 e = field_.PositionError(p), r = field_.RotationError(p);
+        char b[320];
+        std::snprintf(b, sizeof(b), "%.3f,%.3f,%.3f,%.6f,%.6f,%.6f,%.7f,%.7f,%.7f,%.7f,%.7f,%.7f,%.3f,%.4f\n", w.x(), w.y(), w.z(),
+                      p.x(), p.y(), p.z(), e.x(), e.y(), e.z(), r.x(), r.y(), r.z(), e.norm() * 1e3, r.norm() * 180.0 / M_PI);
+        csv += b;
+      }
+  return WriteGt("distortion_grid.csv", csv);
+}
+
+Status Simulator::Run(GenerateReport* report) {
+  CLOSECAP_ASSIGN_OR_RETURN(renderer_, KinectRenderer::Create(scene_.kinect, scene_.floor));
+  for (const auto& o : scene_.objects) meshes_[o.id] = MakeObjectMesh(o);
+  format_.items = {2, 7, 8, 9, 1};
+  format_.units = liberty::Units::kCentimetres;
+  format_.header = liberty::HeaderStyle::kFiveByte;
+  CLOSECAP_RETURN_IF_ERROR(format_.Check());
+  Rng clock_rng(scene_.seed, "kinect_clock0");
+  kinect_clock0_us_ = static_cast<int64_t>(clock_rng.Uniform(5e6, 50e6));
+
+  session_.id = scene_.session_id;
+  {
+    time_t secs = static_cast<time_t>(scene_.wall_start_ns / 1000000000);
+    std::tm tm{};
+    gmtime_r(&secs, &tm);
+    char b[32];
+    std::strftime(b, sizeof(b), "%Y-%m-%dT%H:%M:%SZ", &tm);
+    session_.date = b;
+  }
+  session_.notes = "synthetic session written by closecap-synth from " + scene_.file.filename().string() +
+                   " (seed " + std::to_string(scene_.seed) + "); ground truth in gt/";
+  session::LibertyDevice ld;
+  ld.port = "/dev/ttyUSB0";
+  ld.identification = scene_.liberty.identification;
+  ld.commands = {"F0", "U1", scene_.liberty.rate_hz == 240.0 ? "R4" : "R3", "O*,2,7,8,9,1", "H*,1,0,0", "Q0", "C"};
+  ld.units = "cm";
+  ld.items = {2, 7, 8, 9, 1};
+  ld.rate_hz = scene_.liberty.rate_hz;
+  ld.hemisphere = {1, 0, 0};
+  session_.liberty = ld;
+  session::KinectDevice kd;
+  kd.source = "synthetic";
+  kd.serial = "closecap-synth";
+  kd.color_width = kd.depth_width = scene_.kinect.width;
+  kd.color_height = kd.depth_height = scene_.kinect.height;
+  kd.fps = scene_.kinect.rate_hz;
+  session_.kinect = kd;
+
+  session::KinectIntrinsics ki;
+  ki.fx = scene_.kinect.fx;
+  ki.fy = scene_.kinect.fy;
+  ki.cx = scene_.kinect.cx;
+  ki.cy = scene_.kinect.cy;
+  ki.width = scene_.kinect.width;
+  ki.height = scene_.kinect.height;
+  CLOSECAP_RETURN_IF_ERROR(session::WriteIntrinsicsYaml(session::IntrinsicsPath(out_), ki));
+
+  int64_t t = scene_.host_start_ns;
+  CLOSECAP_RETURN_IF_ERROR(FieldCalibration(&t));
+  CLOSECAP_RETURN_IF_ERROR(Landmarks(&t));
+  CLOSECAP_RETURN_IF_ERROR(WorldScan(&t));
+  for (const auto& s : scene_.object_scans) CLOSECAP_RETURN_IF_ERROR(ObjectScan(s, &t));
+  for (const auto& tk : scene_.takes) CLOSECAP_RETURN_IF_ERROR(Take(tk, &t));
+  CLOSECAP_RETURN_IF_ERROR(SceneGt());
+  CLOSECAP_RETURN_IF_ERROR(session::WriteSessionYaml(session::SessionYamlPath(out_), session_));
+
+  report->recordings = static_cast<int>(session_.recordings.size());
+  report->kinect_frames = kinect_frames_;
+  report->liberty_bytes = liberty_bytes_;
+  report->gt_bytes = gt_bytes_;
+  int64_t total = 0;
+  for (const auto& e : fs::recursive_directory_iterator(out_))
+    if (e.is_regular_file()) total += static_cast<int64_t>(e.file_size());
+  report->total_bytes = total;
+  return Status::Ok();
+}
+
+}  // namespace
+
+Result<GenerateReport> GenerateSession(const Scene& scene, const fs::path& out_dir, const GenerateOptions& options) {
+  CLOSECAP_RETURN_IF_ERROR(options.Check());
+  CLOSECAP_RETURN_IF_ERROR(scene.Check());
+  std::error_code ec;
+  if (fs::exists(out_dir)) {
+    if (!fs::is_directory(out_dir)) return InvalidArgument(out_dir.string() + ": exists and is not a folder");
+    if (!fs::is_empty(out_dir)) {
+      if (!options.force)
+        return FailedPrecondition(out_dir.string() + ": folder is not empty (use --force to replace a session folder)");
+      if (!fs::exists(out_dir / "session.yaml"))
+        return FailedPrecondition(out_dir.string() + ": refusing to replace a folder that holds no session.yaml");
+      fs::remove_all(out_dir, ec);
+      if (ec) return IoError(out_dir.string() + ": cannot remove: " + ec.message());
+    }
+  }
+  fs::create_directories(out_dir, ec);
+  if (ec) return IoError(out_dir.string() + ": cannot create: " + ec.message());
+  std::unique_ptr<tbb::global_control> limit;
+  if (options.threads > 0)
+    limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, options.threads);
+  Simulator sim(scene, out_dir, options);
+  GenerateReport report;
+  Status st = sim.Run(&report);
+  if (!st.ok()) return st.WithContext("closecap-synth " + scene.file.string() + " -> " + out_dir.string());
+  return report;
+}
+
+}  // namespace closecap::synth
