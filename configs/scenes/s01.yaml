@@ -1,4 +1,6 @@
-# Sample session s01: intricate two-hand manipulation of a bottle and a cup.
+# Sample session s01: intricate two-hand sensor set (12 sensors on both hands), a bottle and a cup.
+# In each take the first object is grasped and manipulated by its hand (actor motion generator);
+# the second stays on the table.
 # Schema: docs/synth_scene.md. Regenerate with scripts/make_sample_sessions.sh.
 seed: 101
 session_id: s01
@@ -33,7 +35,7 @@ distortion:
   metal_position_m: 0.012
   metal_rotation_deg: 1.5
 liberty:
-  stations: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+  stations: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14]
   clock_ppm: 35
   latency_s: 0.0035
 kinect:
@@ -44,18 +46,18 @@ objects:
     size_m: [0.035, 0.2, 0.025]
     color_rgb: [60, 150, 70]
     cap_color_rgb: [220, 200, 40]
-    station: 9
+    station: 13
     object_from_marker: {position_m: [0.039, 0.0, 0.07], rotation_zyx_deg: [0, -90, 0]}
   - id: cup
     kind: cup
     size_m: [0.04, 0.09, 0.004]
     color_rgb: [200, 70, 60]
-    station: 10
+    station: 14
     object_from_marker: {position_m: [0.0, -0.044, 0.045], rotation_zyx_deg: [90, 0, 0]}
 actor:
   kind: hands
-  rig: {1: right_wrist, 2: right_thumb_tip, 3: right_index_tip, 4: right_middle_tip,
-        5: left_wrist, 6: left_thumb_tip, 7: left_index_tip, 8: left_middle_tip}
+  skeleton: ../skeletons/adult.yaml               # relative to this file
+  marker_set: ../marker_sets/intricate_two_hand.yaml  # fills the rig: stations 1-12
 field_calibration:
   stations: [1, 2, 3, 4, 5]
   pole_spacing_m: 0.18
@@ -63,7 +65,7 @@ field_calibration:
   grid_origin_m: [0.0, -0.5]
   grid_spacing_m: 0.25
   grid_size: 5
-  duration_s: 0.4
+  duration_s: 0.3
 landmarks:
   duration_s: 1.0
   sensors:
@@ -86,23 +88,23 @@ object_scans:
   - {object: cup, label: scan_cup, views: 20, radius_m: 0.55, height_m: 0.5, rest_xy_yaw: [0.5, 0.0, 40.0]}
 takes:
   - id: t01
-    duration_s: 6.0
-    kinect_s: 0.6
+    duration_s: 5.0
+    kinect_s: 0.4
     camera: {eye_m: [-0.3, 0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
     objects:
       - {id: bottle, rest_xy_yaw: [0.5, -0.1, 0.0], hand: right}
       - {id: cup, rest_xy_yaw: [0.5, 0.12, 20.0], hand: left}
   - id: t02
-    duration_s: 6.0
-    kinect_s: 0.6
+    duration_s: 5.0
+    kinect_s: 0.4
     camera: {eye_m: [-0.3, -0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
     objects:
       - {id: bottle, rest_xy_yaw: [0.45, 0.1, 30.0], hand: left}
       - {id: cup, rest_xy_yaw: [0.55, -0.12, -60.0], hand: right}
   - id: t03
-    duration_s: 5.5
-    kinect_s: 0.6
+    duration_s: 5.0
+    kinect_s: 0.4
     camera: {eye_m: [-0.35, 0.0, 0.85], target_m: [0.55, 0.0, 0.05]}
     objects:
-      - {id: cup, rest_xy_yaw: [0.6, -0.05, 90.0], hand: right}
-      - {id: bottle, rest_xy_yaw: [0.4, 0.08, 0.0], hand: left}
+      - {id: bottle, rest_xy_yaw: [0.58, -0.06, 45.0], hand: right}
+      - {id: cup, rest_xy_yaw: [0.4, 0.1, 90.0], hand: left}

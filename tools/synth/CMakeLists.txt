@@ -12,7 +12,7 @@ add_library(closecap_synth STATIC
   motion.cpp
   synth.cpp
 )
-target_link_libraries(closecap_synth PUBLIC closecap_core closecap_liberty closecap_session
+target_link_libraries(closecap_synth PUBLIC closecap_core closecap_liberty closecap_session closecap_skeleton
   PRIVATE opencv_core opencv_imgproc opencv_aruco PNG::PNG)
 target_include_directories(closecap_synth PRIVATE ${OpenCV_INCLUDE_DIRS})
 

@@ -1,5 +1,8 @@
 #include "tools/synth/motion.h"
 
+#include "pipeline/skeleton/marker_set.h"
+#include "pipeline/skeleton/motion.h"
+#include "pipeline/skeleton/skeleton.h"
 #include "tools/synth/rng.h"
 
 namespace closecap::synth {
@@ -71,10 +74,103 @@ Rigid3 ActorPelvis(const Scene& scene) {
   return Rigid3(Quat(Eigen::AngleAxisd(M_PI, Vec3::UnitZ())), Vec3(x + 0.3, 0.0, fz + 0.2));
 }
 
+struct TakeMotion::ActorState {
+  skeleton::Skeleton skeleton;
+  skeleton::MarkerSet marker_set;
+  skeleton::Motion motion;
+  std::string object;          // the grasped object
+  Rigid3 sdf_from_mesh;        // generator's object frame <- mesh frame
+};
+
+namespace {
+
+std::filesystem::path Resolve(const Scene& scene, const std::string& p) {
+  std::filesystem::path path(p);
+  return path.is_absolute() ? path : scene.file.parent_path() / path;
+}
+
+// The signed distance of an object for the motion generator, centred as the
+// generator expects (primitives centred on their origin).
+skeleton::SignedDistanceFn ObjectSdf(const ObjectOptions& o, Rigid3* sdf_from_mesh) {
+  const auto& s = o.size_m;
+  switch (o.kind) {
+    case ObjectKind::kBottle:
+      *sdf_from_mesh = Rigid3(Quat::Identity(), Vec3(0, 0, -(s[1] + 0.85 * s[2]) / 2));
+      return skeleton::CylinderSdf(s[0], (s[1] + 0.85 * s[2]) / 2);
+    case ObjectKind::kCup:
+      *sdf_from_mesh = Rigid3(Quat::Identity(), Vec3(0, 0, -s[1] / 2));
+      return skeleton::CylinderSdf(s[0], s[1] / 2);
+    case ObjectKind::kPen:  // along x, origin on the axis: cylinder axis z <- pen x
+      *sdf_from_mesh = Rigid3(Quat(Eigen::AngleAxisd(-M_PI / 2, Vec3::UnitY())), Vec3::Zero());
+      return skeleton::CylinderSdf(1.25 * s[0], s[1] / 2);
+    case ObjectKind::kBox:
+      *sdf_from_mesh = Rigid3(Quat::Identity(), Vec3(0, 0, -s[2] / 2));
+      return skeleton::BoxSdf(Vec3(s[0] / 2, s[1] / 2, s[2] / 2));
+  }
+  return skeleton::SphereSdf(0.03);
+}
+
+constexpr double kTableHeightM = 0.95;  // the scene's floor is a table top this high above the ground
+
+}  // namespace
+
+Status ResolveActor(Scene* scene) {
+  if (scene->actor.skeleton.empty()) return Status::Ok();
+  if (scene->actor.marker_set.empty()) return InvalidArgument("actor.skeleton needs actor.marker_set");
+  auto ms = skeleton::LoadMarkerSet(Resolve(*scene, scene->actor.marker_set).string());
+  if (!ms.ok()) return ms.status().WithContext("actor.marker_set");
+  auto sk = skeleton::LoadSkeleton(Resolve(*scene, scene->actor.skeleton).string());
+  if (!sk.ok()) return sk.status().WithContext("actor.skeleton");
+  CLOSECAP_RETURN_IF_ERROR(skeleton::BindMarkerSet(*sk, &*ms).WithContext("actor.marker_set"));
+  scene->actor.rig.clear();
+  for (const auto& p : ms->sensors) scene->actor.rig[p.station] = p.name;
+  return Status::Ok();
+}
+
 Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& take,
                                       const std::map<std::string, Mesh>& meshes,
                                       const std::map<std::string, Rigid3>& object_from_marker) {
   TakeMotion m;
+  if (!scene.actor.skeleton.empty() && !take.objects.empty()) {
+    auto st = std::make_shared<ActorState>();
+    CLOSECAP_ASSIGN_OR_RETURN(st->skeleton, skeleton::LoadSkeleton(Resolve(scene, scene.actor.skeleton).string()));
+    CLOSECAP_ASSIGN_OR_RETURN(st->marker_set, skeleton::LoadMarkerSet(Resolve(scene, scene.actor.marker_set).string()));
+    CLOSECAP_RETURN_IF_ERROR(skeleton::BindMarkerSet(st->skeleton, &st->marker_set));
+    const TakeObject& to = take.objects[0];
+    const ObjectOptions& o = *scene.FindObject(to.id);
+    st->object = to.id;
+    skeleton::GraspObject g;
+    g.name = o.id;
+    g.signed_distance = ObjectSdf(o, &st->sdf_from_mesh);
+    Rigid3 world_from_mesh = RestPose(meshes.at(o.id), scene.floor.center_m.z(), to.rest_xy_yaw);
+    g.world_from_object = world_from_mesh * st->sdf_from_mesh.Inverse();
+    g.grasp_center = o.kind == ObjectKind::kBottle ? Vec3(0, 0, -0.15 * o.size_m[1]) : Vec3::Zero();
+    const double side = to.hand == "right" ? 1.0 : -1.0;  // actor faces -x: its right is +y
+    Vec3 c = g.world_from_object.translation;
+    // The actor steps where the object is in reach; a few deterministic
+    // stances are tried when the generator finds the grasp out of reach.
+    const double back[] = {0.32, 0.27, 0.37, 0.30, 0.24};
+    const double lateral[] = {0.12, 0.10, 0.14, 0.06, 0.16};
+    Result<skeleton::Motion> motion = Internal("no stance tried");
+    for (int attempt = 0; attempt < 5; ++attempt) {
+      Vec3 stand(c.x() + back[attempt], c.y() - side * lateral[attempt], scene.floor.center_m.z() - kTableHeightM);
+      Rigid3 root = skeleton::StandingRootPose(st->skeleton, stand, -Vec3::UnitX(), Vec3::UnitZ());
+      skeleton::MotionOptions mo;
+      mo.seed = StreamKey(scene.seed, "actor/" + take.id, attempt);
+      mo.hand = to.hand == "right" ? "Right" : "Left";
+      mo.full_body = scene.actor.kind == "full_body";
+      // Fit the nominal ~8.2 s of phases (+-15 % jitter) into the take.
+      double scale = take.duration_s / 8.6;
+      for (double* d : {&mo.idle_s, &mo.reach_s, &mo.approach_s, &mo.grasp_s, &mo.lift_s, &mo.manipulate_s, &mo.place_s,
+                        &mo.release_s, &mo.retreat_s, &mo.return_s, &mo.end_idle_s})
+        *d *= scale;
+      motion = skeleton::GenerateGraspMotion(st->skeleton, root, g, mo);
+      if (motion.ok()) break;
+    }
+    if (!motion.ok()) return motion.status().WithContext("take " + take.id + ": actor motion (5 stances tried)");
+    st->motion = std::move(*motion);
+    m.actor_ = st;
+  }
   m.scene_ = &scene;
   m.take_ = take;
   m.object_from_marker_ = object_from_marker;
@@ -125,6 +221,10 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
     m.hands_.push_back(h);
   }
   for (const auto& to : take.objects) {
+    if (m.actor_) {
+      if (to.id != m.actor_->object) m.object_rest_[to.id] = RestPose(meshes.at(to.id), scene.floor.center_m.z(), to.rest_xy_yaw);
+      continue;
+    }
     bool held = false;
     for (const auto& h : m.hands_) held |= h.object == to.id;
     if (!held) m.object_rest_[to.id] = RestPose(meshes.at(to.id), scene.floor.center_m.z(), to.rest_xy_yaw);
@@ -170,6 +270,29 @@ Rigid3 TakeMotion::HandAt(const HandPlan& h, double u, double* aperture, Rigid3*
 
 MotionSample TakeMotion::At(double t) const {
   MotionSample s;
+  if (actor_) {
+    const auto& fr = actor_->motion.frames;
+    double fi = std::clamp(t * actor_->motion.rate_hz, 0.0, static_cast<double>(fr.size() - 1));
+    size_t i0 = static_cast<size_t>(fi), i1 = std::min(i0 + 1, fr.size() - 1);
+    double a = fi - i0;
+    skeleton::JointAngles angles = fr[i0].angles;
+    for (size_t j = 0; j < angles.size(); ++j) angles[j] = (1 - a) * fr[i0].angles[j] + a * fr[i1].angles[j];
+    Rigid3 root = Interpolate(fr[i0].world_from_root, fr[i1].world_from_root, a);
+    auto joints = skeleton::ForwardKinematics(actor_->skeleton, root, angles);
+    auto poses = skeleton::SensorPoses(actor_->marker_set, joints);
+    for (size_t k = 0; k < poses.size(); ++k) s.world_from_sensor[actor_->marker_set.sensors[k].station] = poses[k];
+    s.world_from_object[actor_->object] =
+        Interpolate(fr[i0].world_from_object, fr[i1].world_from_object, a) * actor_->sdf_from_mesh;
+    const auto& sk = actor_->skeleton;
+    for (size_t j = 0; j < sk.joints.size(); ++j)
+      for (int ax = 0; ax < 3; ++ax)
+        if (sk.joints[j].IsFree(ax)) s.joints[sk.joints[j].name + "_" + "xyz"[ax]] = angles[j][ax];
+    for (const auto& to : take_.objects)
+      if (to.id != actor_->object) s.world_from_object[to.id] = object_rest_.at(to.id);
+    for (const auto& [id, pose] : s.world_from_object)
+      s.world_from_sensor[scene_->FindObject(id)->station] = pose * object_from_marker_.at(id);
+    return s;
+  }
   const double u = t / take_.duration_s;
   std::map<std::string, Rigid3> hand_pose;
   std::map<std::string, double> aperture;

@@ -1,6 +1,12 @@
 // Motion of a take: the true pose of every rig sensor and every object at any
 // time of the take.
 //
+// With an actor (scene actor.skeleton + actor.marker_set), the take is driven by
+// the skeleton motion generator (pipeline/skeleton/motion.h): the take's first
+// object is grasped by its hand (reach, grasp, lift/rotate/tilt, place, release,
+// return), sensors follow the skeleton by forward kinematics and the marker
+// set, joint angles are ground truth. Other objects stay where they rest.
+//
 // Scripted motion (used until/unless a skeleton-driven actor is plugged in):
 // each object is manipulated by one hand in the phases reach, grasp,
 // manipulate (lift, tilt, move), place, release, retract; sensors on the hand
@@ -13,6 +19,7 @@
 #pragma once
 
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -37,6 +44,11 @@ class TakeMotion {
                                    const std::map<std::string, Rigid3>& object_from_marker);
   MotionSample At(double t) const;  // seconds from the take's start
 
+  struct ActorState;
+  bool HasActor() const { return actor_ != nullptr; }
+  // "actor" or "scripted".
+  std::string Kind() const { return actor_ ? "actor" : "scripted"; }
+
   struct HandPlan {
     std::string side;        // left | right
     std::string object;      // empty = idle hand
@@ -55,7 +67,12 @@ class TakeMotion {
   std::map<std::string, Rigid3> object_from_marker_;
   std::map<std::string, Rigid3> object_rest_;  // objects nobody holds
   Rigid3 world_from_pelvis_;
+  std::shared_ptr<const ActorState> actor_;
 };
+
+// Loads actor.skeleton / actor.marker_set (paths relative to the scene file)
+// and fills scene->actor.rig from the marker set. No-op without a skeleton.
+Status ResolveActor(Scene* scene);
 
 // Where the actor stands: world_from_pelvis at rest (facing -x, towards the
 // transmitter side of the floor).

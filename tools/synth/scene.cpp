@@ -1,5 +1,7 @@
 #include "tools/synth/scene.h"
 
+#include "tools/synth/motion.h"
+
 #include <yaml-cpp/yaml.h>
 
 #include <set>
@@ -479,6 +481,7 @@ Result<Scene> LoadScene(const std::filesystem::path& file) {
     return InvalidArgument(file.string() + ": " + e.what());
   }
   s.file = file;
+  if (Status a = ResolveActor(&s); !a.ok()) return InvalidArgument(file.string() + ": " + a.message());
   Status st = s.Check();
   if (!st.ok()) return InvalidArgument(file.string() + ": " + st.message());
   return s;

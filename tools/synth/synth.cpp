@@ -51,12 +51,12 @@ std::string Fmt(const char* f, double v) {
   return b;
 }
 // Full precision (1 um, 1e-7) for static truth; per-frame take truth uses
-// 10 um and 1e-6 (still 10x finer than the device prints) to keep gt small.
+// 10 um and 1e-5 (the device prints 10 um and 1e-5) to keep gt small.
 std::string PoseCsv(const Rigid3& p, bool compact = false) {
   Quat q = p.rotation.normalized();
   if (q.w() < 0) q.coeffs() *= -1;
   const char* fp = compact ? "%.5f" : "%.6f";
-  const char* fq = compact ? "%.6f" : "%.7f";
+  const char* fq = compact ? "%.5f" : "%.7f";
   return Fmt(fp, p.translation.x()) + "," + Fmt(fp, p.translation.y()) + "," + Fmt(fp, p.translation.z()) +
          "," + Fmt(fq, q.w()) + "," + Fmt(fq, q.x()) + "," + Fmt(fq, q.y()) + "," + Fmt(fq, q.z());
 }
@@ -466,7 +466,7 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
   auto at = [&](int64_t host_ns) { return motion.At((host_ns - t0) * 1e-9); };
 
   std::string sensors = "frame,station,x,y,z,qw,qx,qy,qz\n", objects = "frame,object,x,y,z,qw,qx,qy,qz\n";
-  std::string joints;
+  std::vector<std::map<std::string, double>> joint_rows;
   TrackerOut tr = SimulateTracker(take.id, t0, take.duration_s, stations, [&](int64_t host_ns, size_t) {
     MotionSample m = at(host_ns);
     std::map<int, Rigid3> truth;
@@ -478,13 +478,22 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
     std::string fc = std::to_string(f.frame_count);
     for (int st : stations) sensors += fc + "," + std::to_string(st) + "," + PoseCsv(TxFromWorld() * m.world_from_sensor.at(st), true) + "\n";
     for (const auto& [id, p] : m.world_from_object) objects += fc + "," + id + "," + PoseCsv(p, true) + "\n";
-    if (joints.empty()) {
-      joints = "frame";
-      for (const auto& [name, v] : m.joints) joints += "," + name;
-      joints += "\n";
+    joint_rows.push_back(std::move(m.joints));
+  }
+  // Joint angles: only the (joint, axis) columns that move; absent columns are 0 all take.
+  std::vector<std::string> cols;
+  if (!joint_rows.empty())
+    for (const auto& [name, v0] : joint_rows[0]) {
+      bool moves = false;
+      for (const auto& r : joint_rows) moves |= std::abs(r.at(name)) > 1e-7;
+      if (moves) cols.push_back(name);
     }
-    joints += fc;
-    for (const auto& [name, v] : m.joints) joints += "," + Fmt("%.6f", v);
+  std::string joints = "frame";
+  for (const auto& c : cols) joints += "," + c;
+  joints += "\n";
+  for (size_t i = 0; i < joint_rows.size(); ++i) {
+    joints += std::to_string(tr.frames[i].frame_count);
+    for (const auto& c : cols) joints += "," + Fmt("%.4f", joint_rows[i].at(c));
     joints += "\n";
   }
   int64_t offered = 0;
@@ -510,7 +519,7 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
   for (const auto& [st, role] : scene_.actor.rig) rig[std::to_string(st)] = role;
   json info = {{"kind", "take"}, {"duration_s", take.duration_s}, {"kinect_s", take.kinect_s}, {"action", take.action},
                {"objects", ofm_json.size()}, {"object_from_marker", ofm_json}, {"rig", rig},
-               {"motion", "scripted"}, {"camera_world_from_camera", PoseJson(LookAt(take.camera.eye, take.camera.target))}};
+               {"motion", motion.Kind()}, {"camera_world_from_camera", PoseJson(LookAt(take.camera.eye, take.camera.target))}};
   CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + take.id + "/info.json", info.dump(2) + "\n"));
   *t = tr.stop_host_ns + static_cast<int64_t>(scene_.gap_s * 1e9);
   return Status::Ok();
@@ -546,13 +555,21 @@ Status Simulator::SceneGt() {
                          {"position_rms_m", scene_.liberty.position_rms_m}, {"orientation_rms_deg", scene_.liberty.orientation_rms_deg}}},
             {"actor", {{"kind", scene_.actor.kind}, {"height_m", scene_.actor.height_m}, {"world_from_pelvis_rest", PoseJson(ActorPelvis(scene_))}}}};
   CLOSECAP_RETURN_IF_ERROR(WriteGt("scene.json", j.dump(2) + "\n"));
-  // The distortion field on a grid over the work volume (world, 0.1 m).
+  // The actor's dimensions and sensor placements, verbatim.
+  for (const auto& [key, name] : {std::pair<std::string, std::string>{scene_.actor.skeleton, "skeleton.yaml"},
+                                  {scene_.actor.marker_set, "marker_set.yaml"}}) {
+    if (key.empty()) continue;
+    fs::path p = fs::path(key).is_absolute() ? fs::path(key) : scene_.file.parent_path() / key;
+    CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(p));
+    CLOSECAP_RETURN_IF_ERROR(WriteGt(name, text));
+  }
+  // The distortion field on a grid over the work volume (world, 0.15 m).
   std::string csv = "world_x,world_y,world_z,x,y,z,dx,dy,dz,rx,ry,rz,position_error_mm,rotation_error_deg\n";
   const Vec3 c = scene_.floor.center_m;
-  for (int ix = 0; ix <= 16; ++ix)
-    for (int iy = 0; iy <= 14; ++iy)
-      for (int iz = 0; iz <= 10; ++iz) {
-        Vec3 w(c.x() - 0.6 + 0.1 * ix, c.y() - 0.7 + 0.1 * iy, c.z() + 0.1 * iz);
+  for (int ix = 0; ix <= 10; ++ix)
+    for (int iy = 0; iy <= 10; ++iy)
+      for (int iz = 0; iz <= 7; ++iz) {
+        Vec3 w(c.x() - 0.6 + 0.15 * ix, c.y() - 0.75 + 0.15 * iy, c.z() + 0.15 * iz);
         Vec3 p = TxFromWorld() * w;
         Vec3 e = field_.PositionError(p), r = field_.RotationError(p);
         char b[320];

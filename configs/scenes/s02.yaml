@@ -1,0 +1,110 @@
+# Sample session s02: full-body sensor set (right hand, head, torso, left forearm and hand, feet), a pen and a box.
+# In each take the first object is grasped and manipulated by its hand (actor motion generator);
+# the second stays on the table.
+# Schema: docs/synth_scene.md. Regenerate with scripts/make_sample_sessions.sh.
+seed: 202
+session_id: s02
+host_start_ns: 7200000000000
+wall_start_ns: 1797138000000000000
+gap_s: 2.0
+floor:
+  center_m: [0.5, 0.0, 0.0]
+  size_m: [2.4, 2.4]
+  color_rgb: [150, 140, 125]
+  dictionary: DICT_4X4_50
+  marker_size_m: 0.12
+  paper_margin_m: 0.02
+  markers:
+    - {id: 4, center_m: [0.2, -0.3, 0.0], yaw_deg: 15}
+    - {id: 5, center_m: [0.8, -0.3, 0.0], yaw_deg: 0}
+    - {id: 6, center_m: [0.8, 0.3, 0.0], yaw_deg: -30}
+    - {id: 7, center_m: [0.2, 0.3, 0.0], yaw_deg: 180}
+transmitter:
+  position_m: [-0.2, 0.1, 0.02]
+  rotation_zyx_deg: [0, 0, 180]     # x along world x, z pointing down (mounted upside down)
+distortion:
+  position_near_m: 0.002
+  position_ref_m: 0.016
+  rotation_near_deg: 0.3
+  rotation_ref_deg: 1.6
+  ref_distance_m: 1.0
+  exponent: 2.0
+  wavelength_m: 1.5
+  metal_center_m: [0.9, -0.6, 0.3]
+  metal_radius_m: 0.25
+  metal_position_m: 0.012
+  metal_rotation_deg: 1.5
+liberty:
+  stations: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14]
+  clock_ppm: 35
+  latency_s: 0.0035
+kinect:
+  clock_ppm: -60
+objects:
+  - id: pen
+    kind: pen
+    size_m: [0.0055, 0.14, 0.045]
+    color_rgb: [40, 60, 170]
+    cap_color_rgb: [20, 20, 25]
+    station: 13
+    object_from_marker: {position_m: [-0.03, 0.0, 0.0075], rotation_zyx_deg: [0, 0, 0]}
+  - id: box
+    kind: box
+    size_m: [0.09, 0.06, 0.12]
+    color_rgb: [210, 160, 60]
+    station: 14
+    object_from_marker: {position_m: [0.0, 0.0, 0.124], rotation_zyx_deg: [30, 0, 0]}
+actor:
+  kind: full_body
+  skeleton: ../skeletons/adult.yaml               # relative to this file
+  marker_set: ../marker_sets/full_body.yaml  # fills the rig: stations 1-12
+field_calibration:
+  stations: [1, 2, 3, 4, 5]
+  pole_spacing_m: 0.18
+  base_height_m: 0.05
+  grid_origin_m: [0.0, -0.5]
+  grid_spacing_m: 0.25
+  grid_size: 5
+  duration_s: 0.3
+landmarks:
+  duration_s: 1.0
+  sensors:
+    - {station: 1, marker: 0, corner: 0}
+    - {station: 2, marker: 0, corner: 2}
+    - {station: 3, marker: 1, corner: 0}
+    - {station: 4, marker: 1, corner: 2}
+    - {station: 5, marker: 2, corner: 0}
+    - {station: 6, marker: 2, corner: 2}
+    - {station: 7, marker: 3, corner: 0}
+    - {station: 8, marker: 3, corner: 2}
+world_scan:
+  views:
+    - {eye_m: [-0.2, -0.5, 0.9], target_m: [0.5, 0.0, 0.0]}
+    - {eye_m: [-0.2, 0.5, 0.9], target_m: [0.5, 0.0, 0.0]}
+    - {eye_m: [0.5, -0.9, 0.8], target_m: [0.5, 0.0, 0.0]}
+    - {eye_m: [0.5, 0.9, 0.8], target_m: [0.5, 0.0, 0.0]}
+object_scans:
+  - {object: pen, label: scan_pen, views: 20, radius_m: 0.5, height_m: 0.5, rest_xy_yaw: [0.5, 0.0, 20.0]}
+  - {object: box, label: scan_box, views: 20, radius_m: 0.6, height_m: 0.55, rest_xy_yaw: [0.5, 0.0, 0.0]}
+takes:
+  - id: t01
+    duration_s: 5.0
+    kinect_s: 0.4
+    camera: {eye_m: [-0.3, 0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
+    objects:
+      - {id: box, rest_xy_yaw: [0.5, -0.1, 0.0], hand: right}
+      - {id: pen, rest_xy_yaw: [0.45, 0.15, 60.0], hand: left}
+  - id: t02
+    duration_s: 5.0
+    kinect_s: 0.4
+    camera: {eye_m: [-0.3, -0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
+    objects:
+      - {id: box, rest_xy_yaw: [0.55, 0.05, 35.0], hand: right}
+      - {id: pen, rest_xy_yaw: [0.4, -0.15, -20.0], hand: left}
+  - id: t03
+    duration_s: 5.0
+    kinect_s: 0.4
+    camera: {eye_m: [-0.35, 0.0, 0.85], target_m: [0.55, 0.0, 0.05]}
+    objects:
+      - {id: pen, rest_xy_yaw: [0.55, -0.05, 80.0], hand: right}
+      - {id: box, rest_xy_yaw: [0.4, 0.12, 10.0], hand: left}
