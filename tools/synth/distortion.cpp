@@ -38,7 +38,7 @@ Vec3 DistortionField::PositionError(const Vec3& p) const {
 
 Vec3 DistortionField::RotationError(const Vec3& p) const {
   double d = p.norm();
-  double a2 = std::sin(k_[2].dot(p) + phase_[2]) * M_PI;
+  double a2 = 0.9 * std::sin(k_[2].dot(p) + phase_[2]);
   double a3 = 0.8 * std::sin(k_[3].dot(p) + phase_[3]);
   Vec3 axis = Eigen::AngleAxisd(a2, Vec3::UnitZ()) * (Eigen::AngleAxisd(a3, Vec3::UnitY()) * Vec3::UnitX());
   const double deg = M_PI / 180.0;

@@ -1,0 +1,16 @@
+if(NOT CLOSECAP_WITH_HEAVY)
+  return()
+endif()
+closecap_add_gtest(synth_physics_test
+  SOURCES render_test.cpp distortion_test.cpp
+  LIBS closecap_synth opencv_core opencv_imgproc opencv_aruco
+  LABEL unit)
+closecap_add_gtest(synth_session_test
+  SOURCES session_test.cpp
+  LIBS closecap_synth closecap_liberty closecap_session
+  LABEL integration)
+closecap_add_gtest(synth_samples_test
+  SOURCES samples_test.cpp
+  LIBS closecap_core
+  LABEL e2e)
+add_dependencies(synth_samples_test closecap-synth)
