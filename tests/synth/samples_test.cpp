@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 
+#include "pipeline/config.h"
 #include "pipeline/fs.h"
 #include "pipeline/hash.h"
 
@@ -50,6 +51,28 @@ TEST(SampleSessions, RegeneratedBytesEqualTheCommittedOnes) {
     EXPECT_LT(b_bytes, 25 * 1000 * 1000) << s << " exceeds 25 MB";
   }
   fs::remove_all(tmp);
+}
+
+TEST(SampleSessions, SampleDatabaseConfigDescribesBothSessions) {
+  auto db = LoadDatabaseConfig(fs::path(CLOSECAP_SOURCE_DIR) / "configs/sample.yaml");
+  ASSERT_TRUE(db.ok()) << db.status().message();
+  ASSERT_EQ(db->sessions.size(), 2u);
+  for (const auto& s : db->sessions) {
+    ASSERT_TRUE(s.field_calibration.has_value()) << s.id;
+    EXPECT_EQ(s.field_calibration->positions.size(), 25u) << s.id;
+    for (const auto& p : s.field_calibration->positions) {
+      ASSERT_TRUE(p.base_m.has_value());
+      // Every labelled recording exists in the session.
+      EXPECT_TRUE(fs::exists(s.path / "liberty" / (p.recording + ".txt"))) << p.recording;
+    }
+    ASSERT_TRUE(s.landmarks.has_value());
+    EXPECT_EQ(s.landmarks->stations.size(), 8u);
+    EXPECT_EQ(s.objects.size(), 2u);
+    for (const auto& o : s.objects) EXPECT_TRUE(fs::exists(s.path / "kinect" / o.scan / "frames.csv")) << o.scan;
+    EXPECT_EQ(s.takes.size(), 3u);
+    EXPECT_EQ(s.rig.size(), 14u);
+    EXPECT_FALSE(s.world_scan.empty());
+  }
 }
 
 }  // namespace
