@@ -255,6 +255,91 @@ TEST(Motion, FullBodyLeansToReachFurther) {
   for (const MotionFrame& f : m.frames) ASSERT_EQ(MaxLimitViolation(s.sk, f.angles), 0.0);
 }
 
+TEST(Motion, GraspsAcrossTheWorkspace) {
+  // Near the midline and close to the chest the seeded side-grasp direction is
+  // beyond the wrist's limits; the generator turns the approach instead.
+  Scene s = CylinderScene();
+  s.object.world_from_object.translation = Vec3(0.0, 0.25, 1.1);
+  Motion near = Generate(s);
+  for (const FingerContact& c : near.contacts) EXPECT_TRUE(c.touching) << c.tip;
+  // Full body: a 2 x 2 x 2 grid from 25 to 55 cm ahead, 0 to 30 cm to the
+  // right and 0.9 to 1.2 m high, every placement grasped with all five tips.
+  MotionOptions opt;
+  opt.full_body = true;
+  int planned = 0;
+  for (double x : {0.0, 0.3})
+    for (double y : {0.25, 0.55})
+      for (double z : {0.9, 1.2}) {
+        s.object.world_from_object.translation = Vec3(x, y, z);
+        auto m = GenerateGraspMotion(s.sk, s.world_from_root, s.object, opt);
+        ASSERT_TRUE(m.ok()) << m.status().ToString();
+        ++planned;
+        for (const FingerContact& c : m->contacts) EXPECT_TRUE(c.touching) << c.tip << " at " << x << " " << y << " " << z;
+      }
+  EXPECT_EQ(planned, 8);
+}
+
+TEST(Motion, SensorTrajectoriesFollowTheFingertips) {
+  Scene s = CylinderScene();
+  Motion m = Generate(s);
+  auto ms = LoadMarkerSet(testing::ConfigPath("marker_sets/intricate_two_hand.yaml"));
+  ASSERT_TRUE(ms.ok());
+  ASSERT_TRUE(BindMarkerSet(s.sk, &*ms).ok());
+  auto tracks = SensorTrajectories(s.sk, *ms, m);
+  ASSERT_EQ(tracks.size(), m.frames.size());
+  ASSERT_EQ(tracks[0].size(), 12u);
+  // The right index nail sensor stays within 2 cm of its fingertip in every frame
+  // (it sits 55 % along a 2 cm distal phalanx, 9 mm above the bone).
+  const int idx = ms->FindStation(2);
+  const int tip = s.sk.Find("RightHandIndexTip");
+  double worst = 0;
+  for (size_t i = 0; i < m.frames.size(); ++i) {
+    const Vec3 t = ForwardKinematics(s.sk, m.frames[i].world_from_root, m.frames[i].angles)[tip].translation;
+    worst = std::max(worst, (tracks[i][idx].translation - t).norm());
+  }
+  EXPECT_NEAR(worst, std::hypot(0.45 * 0.020, 0.009), 1e-6);
+}
+
+TEST(Motion, FullBodyStepsTowardsAFarObject) {
+  // 1 m ahead on a 0.8 m table: out of reach even leaning, reachable after a 40 cm step.
+  Scene s = CylinderScene();
+  s.object.world_from_object.translation = Vec3(0.15, 1.0, 0.88);
+  MotionOptions opt;
+  opt.full_body = true;
+  EXPECT_FALSE(GenerateGraspMotion(s.sk, s.world_from_root, s.object, opt).ok());
+  opt.step_length_m = 0.4;
+  Motion m = Generate(s, opt);
+  for (const FingerContact& c : m.contacts) EXPECT_TRUE(c.touching) << c.tip;
+  const int lfoot = s.sk.Find("LeftFoot"), rfoot = s.sk.Find("RightFoot");
+  const auto fk0 = ForwardKinematics(s.sk, m.frames[0].world_from_root, m.frames[0].angles);
+  double stance_slip = 0, lowest_toe = 1e9, max_step = 0, max_lift = 0;
+  bool stepped = false;
+  for (size_t i = 0; i < m.frames.size(); ++i) {
+    const MotionFrame& f = m.frames[i];
+    stepped |= f.phase == MotionPhase::kStep;
+    auto fk = ForwardKinematics(s.sk, f.world_from_root, f.angles);
+    stance_slip = std::max(stance_slip, (fk[lfoot].translation - fk0[lfoot].translation).norm());
+    for (const char* toe : {"LeftToeEnd", "RightToeEnd"}) lowest_toe = std::min(lowest_toe, fk[s.sk.Find(toe)].translation.z());
+    max_lift = std::max(max_lift, fk[rfoot].translation.z() - fk0[rfoot].translation.z());
+    ASSERT_EQ(MaxLimitViolation(s.sk, f.angles), 0.0);
+    if (i > 0)
+      for (size_t j = 0; j < f.angles.size(); ++j)
+      {
+        const double st = (f.angles[j] - m.frames[i - 1].angles[j]).cwiseAbs().maxCoeff();
+        max_step = std::max(max_step, st);
+      }
+  }
+  const auto fk_end = ForwardKinematics(s.sk, m.frames.back().world_from_root, m.frames.back().angles);
+  std::printf("step: stance foot slip %.3f mm, lowest toe %.1f mm, foot lift %.1f mm, max step %.4f rad/frame\n",
+              stance_slip * 1000, lowest_toe * 1000, max_lift * 1000, max_step);
+  EXPECT_TRUE(stepped);
+  EXPECT_LT(stance_slip, 0.001);
+  EXPECT_GT(lowest_toe, -0.002);  // feet never sink into the floor
+  EXPECT_NEAR(max_lift, 0.05, 0.005);
+  EXPECT_NEAR((fk_end[rfoot].translation - fk0[rfoot].translation).dot(Vec3::UnitY()), 0.4, 0.002);
+  EXPECT_LT(max_step, 0.03);
+}
+
 TEST(Motion, RejectsBadInput) {
   Scene s = CylinderScene();
   MotionOptions bad;
