@@ -11,6 +11,6 @@ closecap_add_gtest(synth_session_test
   LABEL integration)
 closecap_add_gtest(synth_samples_test
   SOURCES samples_test.cpp
-  LIBS closecap_core
+  LIBS closecap_core closecap_skeleton
   LABEL e2e)
 add_dependencies(synth_samples_test closecap-synth)

@@ -9,6 +9,11 @@
 #include "pipeline/config.h"
 #include "pipeline/fs.h"
 #include "pipeline/hash.h"
+#include "pipeline/skeleton/marker_set.h"
+#include "pipeline/skeleton/skeleton.h"
+
+#include <nlohmann/json.hpp>
+#include <sstream>
 
 namespace closecap {
 namespace {
@@ -51,6 +56,72 @@ TEST(SampleSessions, RegeneratedBytesEqualTheCommittedOnes) {
     EXPECT_LT(b_bytes, 25 * 1000 * 1000) << s << " exceeds 25 MB";
   }
   fs::remove_all(tmp);
+}
+
+std::vector<std::vector<std::string>> ReadCsv(const fs::path& p) {
+  std::vector<std::vector<std::string>> rows;
+  std::istringstream in(*ReadFile(p));
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> r;
+    std::istringstream ls(line);
+    std::string f;
+    while (std::getline(ls, f, ',')) r.push_back(f);
+    rows.push_back(r);
+  }
+  return rows;
+}
+
+// The ground truth is self-consistent: forward kinematics of gt/skeleton.yaml
+// with the angles and root of joints.csv, through gt/marker_set.yaml, lands on
+// the sensor poses of sensors.csv (world = world_from_transmitter * sensors).
+TEST(SampleSessions, GroundTruthSensorsAreForwardKinematicsOfTheJoints) {
+  for (const char* sid : {"s01", "s02"}) {
+    const fs::path gt = fs::path(CLOSECAP_SOURCE_DIR) / "sample_sessions" / sid / "gt";
+    auto sk = skeleton::LoadSkeleton((gt / "skeleton.yaml").string());
+    ASSERT_TRUE(sk.ok()) << sk.status().message();
+    auto ms = skeleton::LoadMarkerSet((gt / "marker_set.yaml").string());
+    ASSERT_TRUE(ms.ok()) << ms.status().message();
+    ASSERT_TRUE(skeleton::BindMarkerSet(*sk, &*ms).ok());
+    auto scene = nlohmann::json::parse(*ReadFile(gt / "scene.json"));
+    auto& wt = scene["world_from_transmitter"];
+    Rigid3 world_from_tx(Quat(wt["quaternion_wxyz"][0], wt["quaternion_wxyz"][1], wt["quaternion_wxyz"][2], wt["quaternion_wxyz"][3]),
+                         Vec3(wt["position_m"][0], wt["position_m"][1], wt["position_m"][2]));
+    auto joints = ReadCsv(gt / "recordings/t01/joints.csv");
+    auto sensors = ReadCsv(gt / "recordings/t01/sensors.csv");
+    const auto& head = joints[0];
+    std::map<std::string, Rigid3> truth;  // "frame/station"
+    for (size_t i = 1; i < sensors.size(); ++i)
+      truth[sensors[i][0] + "/" + sensors[i][1]] =
+          world_from_tx * Rigid3(Quat(std::stod(sensors[i][5]), std::stod(sensors[i][6]), std::stod(sensors[i][7]), std::stod(sensors[i][8])),
+                                 Vec3(std::stod(sensors[i][2]), std::stod(sensors[i][3]), std::stod(sensors[i][4])));
+    double worst = 0;
+    int checked = 0;
+    for (size_t r = 1; r < joints.size(); r += 97) {
+      skeleton::JointAngles angles = sk->ZeroAngles();
+      std::map<std::string, double> root;
+      for (size_t c = 1; c < head.size(); ++c) {
+        double v = std::stod(joints[r][c]);
+        if (head[c].rfind("root_", 0) == 0) { root[head[c].substr(5)] = v; continue; }
+        size_t us = head[c].rfind('_');
+        int j = sk->Find(head[c].substr(0, us));
+        ASSERT_GE(j, 0) << head[c];
+        angles[j][head[c][us + 1] - 'x'] = v;
+      }
+      Rigid3 world_from_root(Quat(root["qw"], root["qx"], root["qy"], root["qz"]), Vec3(root["x"], root["y"], root["z"]));
+      auto poses = skeleton::SensorPoses(*ms, skeleton::ForwardKinematics(*sk, world_from_root, angles));
+      for (size_t k = 0; k < poses.size(); ++k) {
+        const Rigid3& t = truth.at(joints[r][0] + "/" + std::to_string(ms->sensors[k].station));
+        double e = (poses[k].translation - t.translation).norm();
+        worst = std::max(worst, e);
+        ++checked;
+        EXPECT_LT(e, 0.0005) << sid << " frame " << joints[r][0] << " station " << ms->sensors[k].station;
+        EXPECT_LT(RotationErrorDeg(poses[k].rotation, t.rotation), 0.1);
+      }
+    }
+    std::printf("%s: FK of joints.csv vs sensors.csv: worst %.3f mm over %d sensor poses\n", sid, worst * 1e3, checked);
+    EXPECT_GT(checked, 100);
+  }
 }
 
 TEST(SampleSessions, SampleDatabaseConfigDescribesBothSessions) {

@@ -108,7 +108,7 @@ TEST_F(SynthSession, RefusesToOverwriteAFolderThatIsNotASession) {
 }
 
 TEST_F(SynthSession, SessionFilesParseWithTheSessionLibrary) {
-  auto s = session::ReadSessionYaml(dir_ / "a" / "session.yaml");
+  auto s = session::OpenSession(dir_ / "a");  // also checks every listed file exists
   ASSERT_TRUE(s.ok()) << s.status().message();
   // 4 field-calibration cells, landmarks, world scan, object scan, take.
   ASSERT_EQ(s->recordings.size(), 8u);

@@ -278,6 +278,8 @@ MotionSample TakeMotion::At(double t) const {
     skeleton::JointAngles angles = fr[i0].angles;
     for (size_t j = 0; j < angles.size(); ++j) angles[j] = (1 - a) * fr[i0].angles[j] + a * fr[i1].angles[j];
     Rigid3 root = Interpolate(fr[i0].world_from_root, fr[i1].world_from_root, a);
+    s.has_root = true;
+    s.world_from_root = root;
     auto joints = skeleton::ForwardKinematics(actor_->skeleton, root, angles);
     auto poses = skeleton::SensorPoses(actor_->marker_set, joints);
     for (size_t k = 0; k < poses.size(); ++k) s.world_from_sensor[actor_->marker_set.sensors[k].station] = poses[k];

@@ -34,6 +34,8 @@ struct MotionSample {
   std::map<int, Rigid3> world_from_sensor;          // station -> pose (rig sensors and object sensors)
   std::map<std::string, Rigid3> world_from_object;  // object id -> pose
   std::map<std::string, double> joints;             // named joint angles (radians), when the model has them
+  bool has_root = false;
+  Rigid3 world_from_root;                           // skeleton root (Hips) pose, with an actor
 };
 
 class TakeMotion {

@@ -478,6 +478,13 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
     std::string fc = std::to_string(f.frame_count);
     for (int st : stations) sensors += fc + "," + std::to_string(st) + "," + PoseCsv(TxFromWorld() * m.world_from_sensor.at(st), true) + "\n";
     for (const auto& [id, p] : m.world_from_object) objects += fc + "," + id + "," + PoseCsv(p, true) + "\n";
+    if (m.has_root) {  // root pose as joint columns, so FK needs nothing else
+      Quat q = m.world_from_root.rotation.normalized();
+      if (q.w() < 0) q.coeffs() *= -1;
+      const Vec3& t = m.world_from_root.translation;
+      m.joints["root_x"] = t.x(), m.joints["root_y"] = t.y(), m.joints["root_z"] = t.z();
+      m.joints["root_qw"] = q.w(), m.joints["root_qx"] = q.x(), m.joints["root_qy"] = q.y(), m.joints["root_qz"] = q.z();
+    }
     joint_rows.push_back(std::move(m.joints));
   }
   // Joint angles: only the (joint, axis) columns that move; absent columns are 0 all take.
@@ -493,7 +500,7 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
   joints += "\n";
   for (size_t i = 0; i < joint_rows.size(); ++i) {
     joints += std::to_string(tr.frames[i].frame_count);
-    for (const auto& c : cols) joints += "," + Fmt("%.4f", joint_rows[i].at(c));
+    for (const auto& c : cols) joints += "," + Fmt(c.rfind("root_", 0) == 0 ? "%.6f" : "%.4f", joint_rows[i].at(c));
     joints += "\n";
   }
   int64_t offered = 0;
