@@ -424,12 +424,10 @@ Status Simulator::ObjectScan(const ObjectScanOptions& s, int64_t* t) {
   int64_t offered = 0;
   auto shots = KinectSchedule(s.label, *t, *t + static_cast<int64_t>(duration * 1e9), stride, &offered);
   shots.resize(std::min<size_t>(shots.size(), s.views));
-  const Vec3 centre = world_from_object * Vec3(0, 0, 0.5 * (mesh.MinZ() + 0.0)) ;
   double zmax = -1e9;
   for (const auto& v : mesh.vertices) zmax = std::max(zmax, (world_from_object * v).z());
   const Vec3 target(world_from_object.translation.x(), world_from_object.translation.y(),
                     0.5 * (scene_.floor.center_m.z() + zmax));
-  (void)centre;
   std::vector<session::FrameRow> rows;
   CLOSECAP_RETURN_IF_ERROR(RenderShots(s.label, shots,
       [&](const KinectShot&, size_t i) {
