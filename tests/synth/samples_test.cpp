@@ -1,0 +1,150 @@
+// The committed sample sessions are exactly what scripts/make_sample_sessions.sh
+// generates from configs/scenes/ (same bytes), and each stays under 25 MB.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+
+#include "pipeline/config.h"
+#include "pipeline/fs.h"
+#include "pipeline/hash.h"
+#include "pipeline/skeleton/marker_set.h"
+#include "pipeline/skeleton/skeleton.h"
+
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+namespace closecap {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::map<std::string, std::string> Digests(const fs::path& root, int64_t* bytes) {
+  std::map<std::string, std::string> out;
+  *bytes = 0;
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file()) {
+      out[fs::relative(e.path(), root).string()] = *Sha256File(e.path());
+      *bytes += static_cast<int64_t>(e.file_size());
+    }
+  return out;
+}
+
+TEST(SampleSessions, RegeneratedBytesEqualTheCommittedOnes) {
+  const fs::path src(CLOSECAP_SOURCE_DIR);
+  const fs::path committed = src / "sample_sessions";
+  ASSERT_TRUE(fs::is_directory(committed / "s01")) << committed << " is missing: run scripts/make_sample_sessions.sh";
+  const fs::path tmp = fs::temp_directory_path() / ("cc_samples_" + std::to_string(::getpid()));
+  fs::remove_all(tmp);
+  std::string cmd = "CLOSECAP_SYNTH='" + std::string(CLOSECAP_BIN_DIR) + "/closecap-synth' '" +
+                    (src / "scripts/make_sample_sessions.sh").string() + "' '" + tmp.string() + "' > /dev/null";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  for (const char* s : {"s01", "s02"}) {
+    int64_t a_bytes = 0, b_bytes = 0;
+    auto a = Digests(committed / s, &a_bytes), b = Digests(tmp / s, &b_bytes);
+    EXPECT_EQ(a.size(), b.size()) << s;
+    for (const auto& [path, digest] : b) {
+      auto it = a.find(path);
+      if (it == a.end()) {
+        ADD_FAILURE() << s << "/" << path << " is generated but not committed";
+        continue;
+      }
+      EXPECT_EQ(it->second, digest) << s << "/" << path << " differs from the committed file";
+    }
+    std::printf("%s: %zu files, %.2f MB\n", s, b.size(), b_bytes / 1e6);
+    EXPECT_LT(b_bytes, 25 * 1000 * 1000) << s << " exceeds 25 MB";
+  }
+  fs::remove_all(tmp);
+}
+
+std::vector<std::vector<std::string>> ReadCsv(const fs::path& p) {
+  std::vector<std::vector<std::string>> rows;
+  std::istringstream in(*ReadFile(p));
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> r;
+    std::istringstream ls(line);
+    std::string f;
+    while (std::getline(ls, f, ',')) r.push_back(f);
+    rows.push_back(r);
+  }
+  return rows;
+}
+
+// The ground truth is self-consistent: forward kinematics of gt/skeleton.yaml
+// with the angles and root of joints.csv, through gt/marker_set.yaml, lands on
+// the sensor poses of sensors.csv (world = world_from_transmitter * sensors).
+TEST(SampleSessions, GroundTruthSensorsAreForwardKinematicsOfTheJoints) {
+  for (const char* sid : {"s01", "s02"}) {
+    const fs::path gt = fs::path(CLOSECAP_SOURCE_DIR) / "sample_sessions" / sid / "gt";
+    auto sk = skeleton::LoadSkeleton((gt / "skeleton.yaml").string());
+    ASSERT_TRUE(sk.ok()) << sk.status().message();
+    auto ms = skeleton::LoadMarkerSet((gt / "marker_set.yaml").string());
+    ASSERT_TRUE(ms.ok()) << ms.status().message();
+    ASSERT_TRUE(skeleton::BindMarkerSet(*sk, &*ms).ok());
+    auto scene = nlohmann::json::parse(*ReadFile(gt / "scene.json"));
+    auto& wt = scene["world_from_transmitter"];
+    Rigid3 world_from_tx(Quat(wt["quaternion_wxyz"][0], wt["quaternion_wxyz"][1], wt["quaternion_wxyz"][2], wt["quaternion_wxyz"][3]),
+                         Vec3(wt["position_m"][0], wt["position_m"][1], wt["position_m"][2]));
+    auto joints = ReadCsv(gt / "recordings/t01/joints.csv");
+    auto sensors = ReadCsv(gt / "recordings/t01/sensors.csv");
+    const auto& head = joints[0];
+    std::map<std::string, Rigid3> truth;  // "frame/station"
+    for (size_t i = 1; i < sensors.size(); ++i)
+      truth[sensors[i][0] + "/" + sensors[i][1]] =
+          world_from_tx * Rigid3(Quat(std::stod(sensors[i][5]), std::stod(sensors[i][6]), std::stod(sensors[i][7]), std::stod(sensors[i][8])),
+                                 Vec3(std::stod(sensors[i][2]), std::stod(sensors[i][3]), std::stod(sensors[i][4])));
+    double worst = 0;
+    int checked = 0;
+    for (size_t r = 1; r < joints.size(); r += 97) {
+      skeleton::JointAngles angles = sk->ZeroAngles();
+      std::map<std::string, double> root;
+      for (size_t c = 1; c < head.size(); ++c) {
+        double v = std::stod(joints[r][c]);
+        if (head[c].rfind("root_", 0) == 0) { root[head[c].substr(5)] = v; continue; }
+        size_t us = head[c].rfind('_');
+        int j = sk->Find(head[c].substr(0, us));
+        ASSERT_GE(j, 0) << head[c];
+        angles[j][head[c][us + 1] - 'x'] = v;
+      }
+      Rigid3 world_from_root(Quat(root["qw"], root["qx"], root["qy"], root["qz"]), Vec3(root["x"], root["y"], root["z"]));
+      auto poses = skeleton::SensorPoses(*ms, skeleton::ForwardKinematics(*sk, world_from_root, angles));
+      for (size_t k = 0; k < poses.size(); ++k) {
+        const Rigid3& t = truth.at(joints[r][0] + "/" + std::to_string(ms->sensors[k].station));
+        double e = (poses[k].translation - t.translation).norm();
+        worst = std::max(worst, e);
+        ++checked;
+        EXPECT_LT(e, 0.0005) << sid << " frame " << joints[r][0] << " station " << ms->sensors[k].station;
+        EXPECT_LT(RotationErrorDeg(poses[k].rotation, t.rotation), 0.1);
+      }
+    }
+    std::printf("%s: FK of joints.csv vs sensors.csv: worst %.3f mm over %d sensor poses\n", sid, worst * 1e3, checked);
+    EXPECT_GT(checked, 100);
+  }
+}
+
+TEST(SampleSessions, SampleDatabaseConfigDescribesBothSessions) {
+  auto db = LoadDatabaseConfig(fs::path(CLOSECAP_SOURCE_DIR) / "configs/sample.yaml");
+  ASSERT_TRUE(db.ok()) << db.status().message();
+  ASSERT_EQ(db->sessions.size(), 2u);
+  for (const auto& s : db->sessions) {
+    ASSERT_TRUE(s.field_calibration.has_value()) << s.id;
+    EXPECT_EQ(s.field_calibration->positions.size(), 25u) << s.id;
+    for (const auto& p : s.field_calibration->positions) {
+      ASSERT_TRUE(p.base_m.has_value());
+      // Every labelled recording exists in the session.
+      EXPECT_TRUE(fs::exists(s.path / "liberty" / (p.recording + ".txt"))) << p.recording;
+    }
+    ASSERT_TRUE(s.landmarks.has_value());
+    EXPECT_EQ(s.landmarks->stations.size(), 8u);
+    EXPECT_EQ(s.objects.size(), 2u);
+    for (const auto& o : s.objects) EXPECT_TRUE(fs::exists(s.path / "kinect" / o.scan / "frames.csv")) << o.scan;
+    EXPECT_EQ(s.takes.size(), 3u);
+    EXPECT_EQ(s.rig.size(), 14u);
+    EXPECT_FALSE(s.world_scan.empty());
+  }
+}
+
+}  // namespace
+}  // namespace closecap
