@@ -1,0 +1,16 @@
+# Template alignment (issue 6): object template -> scene pose with PCL.
+# PCL stays PRIVATE: the public header uses Eigen/std types only.
+if(NOT CLOSECAP_WITH_HEAVY)
+  return()
+endif()
+add_library(closecap_template_alignment STATIC
+  template_alignment.cpp
+  cloud_io.cpp
+  pose_file.cpp)
+target_include_directories(closecap_template_alignment PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(closecap_template_alignment PRIVATE ${PCL_DEFINITIONS})
+target_link_libraries(closecap_template_alignment PUBLIC closecap_core PRIVATE ${PCL_LIBRARIES})
+
+closecap_add_plugin(closecap_align_command
+  SOURCES align_command.cpp
+  LIBS closecap_template_alignment)

@@ -1,0 +1,167 @@
+// Options checking, method names and pose files (no PCL here).
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "stages/template_alignment/template_alignment.h"
+
+namespace closecap {
+
+const char* AlignmentMethodName(AlignmentMethod m) {
+  switch (m) {
+    case AlignmentMethod::kAuto: return "auto";
+    case AlignmentMethod::kSacIa: return "sac_ia";
+    case AlignmentMethod::kPrerejective: return "prerejective";
+    case AlignmentMethod::kIcp: return "icp";
+  }
+  return "?";
+}
+
+Result<AlignmentMethod> ParseAlignmentMethod(const std::string& name) {
+  for (AlignmentMethod m : {AlignmentMethod::kAuto, AlignmentMethod::kSacIa,
+                            AlignmentMethod::kPrerejective, AlignmentMethod::kIcp}) {
+    if (name == AlignmentMethodName(m)) return m;
+  }
+  return InvalidArgument("unknown alignment method '" + name +
+                         "' (expected auto, sac_ia, prerejective or icp)");
+}
+
+const char* AlignmentSourceName(AlignmentSource s) {
+  switch (s) {
+    case AlignmentSource::kNone: return "none";
+    case AlignmentSource::kManual: return "manual";
+    case AlignmentSource::kPriorIcp: return "prior_icp";
+    case AlignmentSource::kSacIa: return "sac_ia";
+    case AlignmentSource::kPrerejective: return "prerejective";
+  }
+  return "?";
+}
+
+Status TemplateAlignmentOptions::Check() const {
+  auto positive = [](double v, const char* name) -> Status {
+    if (!(v > 0.0) || !std::isfinite(v)) {
+      return InvalidArgument(std::string("template_alignment.") + name + " must be > 0 (got " +
+                             std::to_string(v) + ")");
+    }
+    return Status::Ok();
+  };
+  CLOSECAP_RETURN_IF_ERROR(positive(voxel_size, "voxel_size"));
+  CLOSECAP_RETURN_IF_ERROR(positive(normal_radius, "normal_radius"));
+  CLOSECAP_RETURN_IF_ERROR(positive(global_voxel_size, "global_voxel_size"));
+  CLOSECAP_RETURN_IF_ERROR(positive(global_normal_radius, "global_normal_radius"));
+  CLOSECAP_RETURN_IF_ERROR(positive(global_feature_radius, "global_feature_radius"));
+  CLOSECAP_RETURN_IF_ERROR(positive(inlier_distance, "inlier_distance"));
+  CLOSECAP_RETURN_IF_ERROR(positive(max_inlier_rmse, "max_inlier_rmse"));
+  CLOSECAP_RETURN_IF_ERROR(positive(sac_ia_min_sample_distance, "sac_ia_min_sample_distance"));
+  CLOSECAP_RETURN_IF_ERROR(positive(sac_ia_inlier_distance, "sac_ia_inlier_distance"));
+  CLOSECAP_RETURN_IF_ERROR(positive(prerejective_inlier_distance, "prerejective_inlier_distance"));
+  CLOSECAP_RETURN_IF_ERROR(positive(prior_crop_margin, "prior_crop_margin"));
+  if (normal_radius < voxel_size) {
+    return InvalidArgument("template_alignment.normal_radius (" + std::to_string(normal_radius) +
+                           ") must be >= voxel_size (" + std::to_string(voxel_size) + ")");
+  }
+  if (global_normal_radius < global_voxel_size) {
+    return InvalidArgument("template_alignment.global_normal_radius must be >= global_voxel_size");
+  }
+  if (global_feature_radius <= global_normal_radius) {
+    return InvalidArgument("template_alignment.global_feature_radius must be > global_normal_radius "
+                           "(FPFH needs a wider neighbourhood than the normals)");
+  }
+  if (!(min_fitness >= 0.0 && min_fitness <= 1.0)) {
+    return InvalidArgument("template_alignment.min_fitness must be in [0, 1]");
+  }
+  if (!(prerejective_inlier_fraction >= 0.0 && prerejective_inlier_fraction <= 1.0)) {
+    return InvalidArgument("template_alignment.prerejective_inlier_fraction must be in [0, 1]");
+  }
+  if (!(prerejective_similarity >= 0.0 && prerejective_similarity < 1.0)) {
+    return InvalidArgument("template_alignment.prerejective_similarity must be in [0, 1)");
+  }
+  if (sac_ia_max_iterations < 1 || prerejective_max_iterations < 1 ||
+      sac_ia_iterations_per_round < 1 || prerejective_iterations_per_round < 1) {
+    return InvalidArgument("template_alignment.*_max_iterations and *_iterations_per_round must be >= 1");
+  }
+  if (sac_ia_samples < 3 || prerejective_samples < 3) {
+    return InvalidArgument("template_alignment.*_samples must be >= 3 (a rigid pose needs 3 points)");
+  }
+  if (sac_ia_correspondence_randomness < 1 || prerejective_correspondence_randomness < 1) {
+    return InvalidArgument("template_alignment.*_correspondence_randomness must be >= 1");
+  }
+  if (icp_max_correspondence_distances.empty()) {
+    return InvalidArgument("template_alignment.icp_max_correspondence_distances must not be empty");
+  }
+  for (size_t i = 0; i < icp_max_correspondence_distances.size(); ++i) {
+    double d = icp_max_correspondence_distances[i];
+    if (!(d > 0.0)) {
+      return InvalidArgument("template_alignment.icp_max_correspondence_distances[" +
+                             std::to_string(i) + "] must be > 0");
+    }
+    if (i > 0 && d > icp_max_correspondence_distances[i - 1]) {
+      return InvalidArgument("template_alignment.icp_max_correspondence_distances must be "
+                             "coarse to fine (non-increasing)");
+    }
+  }
+  if (icp_max_iterations_per_level < 1) {
+    return InvalidArgument("template_alignment.icp_max_iterations_per_level must be >= 1");
+  }
+  return Status::Ok();
+}
+
+std::string FormatPoseFile(const AlignmentResult& result) {
+  std::string out;
+  char buf[64];
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) {
+      std::snprintf(buf, sizeof(buf), "%.17g", result.scene_from_template(r, c));
+      out += buf;
+      out += c < 3 ? " " : "\n";
+    }
+  }
+  std::snprintf(buf, sizeof(buf), "fitness %.17g\n", result.fitness);
+  out += buf;
+  std::snprintf(buf, sizeof(buf), "inlier_rmse %.17g\n", result.inlier_rmse);
+  out += buf;
+  out += std::string("method ") + AlignmentSourceName(result.source) + "\n";
+  out += std::string("confident ") + (result.confident ? "1" : "0") + "\n";
+  return out;
+}
+
+Status WritePoseFile(const fs::path& path, const AlignmentResult& result) {
+  return WriteFileAtomic(path, FormatPoseFile(result));
+}
+
+Result<Mat4> ReadPoseFile(const fs::path& path) {
+  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(path));
+  std::istringstream in(text);
+  Mat4 m;
+  std::string line;
+  for (int r = 0; r < 4; ++r) {
+    if (!std::getline(in, line)) {
+      return DataLoss(path.string() + ": line " + std::to_string(r + 1) +
+                      ": expected 4 numbers of the 4x4 pose matrix, found end of file");
+    }
+    std::istringstream ls(line);
+    for (int c = 0; c < 4; ++c) {
+      if (!(ls >> m(r, c)) || !std::isfinite(m(r, c))) {
+        return DataLoss(path.string() + ": line " + std::to_string(r + 1) +
+                        ": expected 4 numbers of the 4x4 pose matrix (row-major)");
+      }
+    }
+    std::string extra;
+    if (ls >> extra) {
+      return DataLoss(path.string() + ": line " + std::to_string(r + 1) +
+                      ": more than 4 values ('" + extra + "')");
+    }
+  }
+  if ((m.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff() > 1e-9) {
+    return DataLoss(path.string() + ": last row of the pose must be 0 0 0 1");
+  }
+  const Mat3 r = m.block<3, 3>(0, 0);
+  const double ortho = (r.transpose() * r - Mat3::Identity()).cwiseAbs().maxCoeff();
+  if (ortho > 1e-3 || r.determinant() < 0.0) {
+    return DataLoss(path.string() + ": the 3x3 block is not a rotation (|R^T R - I| = " +
+                    std::to_string(ortho) + ", det " + std::to_string(r.determinant()) + ")");
+  }
+  return m;
+}
+
+}  // namespace closecap

@@ -1,0 +1,470 @@
+// Template alignment with PCL: preprocessing, SAC-IA / SampleConsensusPrerejective
+// global search, point-to-plane ICP refinement and scoring. See the header for
+// the method order and the determinism contract.
+#include <pcl/features/fpfh.h>
+#include <pcl/features/normal_3d.h>
+#include <pcl/kdtree/kdtree_flann.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/registration/ia_ransac.h>
+#include <pcl/registration/icp.h>
+#include <pcl/registration/sample_consensus_prerejective.h>
+#include <pcl/search/kdtree.h>
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <limits>
+#include <numeric>
+
+#include "stages/template_alignment/template_alignment.h"
+
+namespace closecap {
+
+namespace {
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+using PointT = pcl::PointNormal;
+using FeatureT = pcl::FPFHSignature33;
+using Cloud = pcl::PointCloud<PointT>;
+
+// A cloud ready for matching: voxel centroids with unit normals, plus FPFH when computed.
+struct Prepared {
+  Cloud::Ptr points{new Cloud};
+  pcl::PointCloud<FeatureT>::Ptr features;  // same size as `points` once computed
+};
+
+std::string Fmt(const char* fmt, double a, double b) {
+  char buf[160];
+  std::snprintf(buf, sizeof(buf), fmt, a, b);
+  return buf;
+}
+
+// Deterministic voxel grid: points sorted by voxel index, one centroid per voxel
+// (normals averaged and renormalised when the input has them).
+std::vector<CloudPoint> VoxelDownsample(const std::vector<const CloudPoint*>& pts, double voxel,
+                                        bool with_normals) {
+  struct Keyed {
+    std::array<int64_t, 3> key;
+    uint32_t index;
+  };
+  std::vector<Keyed> keyed(pts.size());
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const Eigen::Vector3f& p = pts[i]->position;
+    keyed[i].key = {static_cast<int64_t>(std::floor(p.x() / voxel)),
+                    static_cast<int64_t>(std::floor(p.y() / voxel)),
+                    static_cast<int64_t>(std::floor(p.z() / voxel))};
+    keyed[i].index = static_cast<uint32_t>(i);
+  }
+  std::sort(keyed.begin(), keyed.end(), [](const Keyed& a, const Keyed& b) {
+    return a.key != b.key ? a.key < b.key : a.index < b.index;
+  });
+  std::vector<CloudPoint> out;
+  for (size_t i = 0; i < keyed.size();) {
+    size_t j = i;
+    Eigen::Vector3d pos = Eigen::Vector3d::Zero(), nrm = Eigen::Vector3d::Zero();
+    Eigen::Vector3d col = Eigen::Vector3d::Zero();
+    while (j < keyed.size() && keyed[j].key == keyed[i].key) {
+      const CloudPoint& p = *pts[keyed[j].index];
+      pos += p.position.cast<double>();
+      nrm += p.normal.cast<double>();
+      col += p.colour.cast<double>();
+      ++j;
+    }
+    const double n = static_cast<double>(j - i);
+    CloudPoint c;
+    c.position = (pos / n).cast<float>();
+    c.colour = (col / n).cast<float>();
+    if (with_normals && nrm.norm() > 1e-6) c.normal = nrm.normalized().cast<float>();
+    out.push_back(c);
+    i = j;
+  }
+  return out;
+}
+
+// Downsamples `subset` of `cloud` and gives every centroid a unit normal: the
+// input's own (averaged) normals, or PCA over the full-resolution neighbours
+// within normal_radius, oriented towards the cloud's viewpoint. Points without
+// a usable normal are dropped.
+struct Resolution {
+  double voxel;
+  double normal_radius;
+};
+
+Result<Prepared> Prepare(const PointCloudData& cloud, const std::vector<const CloudPoint*>& subset,
+                         const Resolution& res, const TemplateAlignmentOptions& o, const char* what) {
+  const bool use_given = cloud.has_normals && !o.reestimate_normals;
+  std::vector<CloudPoint> down = VoxelDownsample(subset, res.voxel, use_given);
+  Prepared prep;
+  if (use_given) {
+    for (const CloudPoint& c : down) {
+      if (c.normal.squaredNorm() < 0.5f) continue;
+      PointT p;
+      p.getVector3fMap() = c.position;
+      p.getNormalVector3fMap() = c.normal;
+      p.curvature = 0.f;
+      prep.points->push_back(p);
+    }
+  } else {
+    pcl::PointCloud<pcl::PointXYZ>::Ptr surface(new pcl::PointCloud<pcl::PointXYZ>);
+    pcl::PointCloud<pcl::PointXYZ>::Ptr centres(new pcl::PointCloud<pcl::PointXYZ>);
+    surface->reserve(subset.size());
+    for (const CloudPoint* p : subset) {
+      surface->push_back(pcl::PointXYZ(p->position.x(), p->position.y(), p->position.z()));
+    }
+    for (const CloudPoint& c : down) {
+      centres->push_back(pcl::PointXYZ(c.position.x(), c.position.y(), c.position.z()));
+    }
+    pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
+    ne.setInputCloud(centres);
+    ne.setSearchSurface(surface);
+    ne.setSearchMethod(pcl::search::KdTree<pcl::PointXYZ>::Ptr(new pcl::search::KdTree<pcl::PointXYZ>));
+    ne.setRadiusSearch(res.normal_radius);
+    ne.setViewPoint(static_cast<float>(cloud.viewpoint.x()), static_cast<float>(cloud.viewpoint.y()),
+                    static_cast<float>(cloud.viewpoint.z()));
+    pcl::PointCloud<pcl::Normal> normals;
+    ne.compute(normals);
+    for (size_t i = 0; i < centres->size(); ++i) {
+      const pcl::Normal& n = normals[i];
+      if (!std::isfinite(n.normal_x) || !std::isfinite(n.normal_y) || !std::isfinite(n.normal_z)) {
+        continue;
+      }
+      PointT p;
+      p.getVector3fMap() = down[i].position;
+      p.getNormalVector3fMap() = Eigen::Vector3f(n.normal_x, n.normal_y, n.normal_z).normalized();
+      p.curvature = n.curvature;
+      prep.points->push_back(p);
+    }
+  }
+  if (prep.points->size() < 10) {
+    return FailedPrecondition(std::string(what) + ": only " + std::to_string(prep.points->size()) +
+                              " points with normals after downsampling at " +
+                              std::to_string(res.voxel) + " m (need >= 10)");
+  }
+  return prep;
+}
+
+// Computes FPFH on the prepared points and drops points whose feature is not finite.
+Status ComputeFeatures(Prepared* prep, const TemplateAlignmentOptions& o, const char* what) {
+  if (prep->features) return Status::Ok();
+  pcl::FPFHEstimation<PointT, PointT, FeatureT> fe;
+  fe.setInputCloud(prep->points);
+  fe.setInputNormals(prep->points);
+  fe.setSearchMethod(pcl::search::KdTree<PointT>::Ptr(new pcl::search::KdTree<PointT>));
+  fe.setRadiusSearch(o.global_feature_radius);
+  pcl::PointCloud<FeatureT> features;
+  fe.compute(features);
+  Cloud::Ptr kept(new Cloud);
+  pcl::PointCloud<FeatureT>::Ptr kept_features(new pcl::PointCloud<FeatureT>);
+  for (size_t i = 0; i < features.size(); ++i) {
+    const float* h = features[i].histogram;
+    if (!std::all_of(h, h + FeatureT::descriptorSize(), [](float v) { return std::isfinite(v); })) {
+      continue;
+    }
+    kept->push_back((*prep->points)[i]);
+    kept_features->push_back(features[i]);
+  }
+  if (kept->size() < 10) {
+    return FailedPrecondition(std::string(what) + ": only " + std::to_string(kept->size()) +
+                              " points with finite FPFH features");
+  }
+  prep->points = kept;
+  prep->features = kept_features;
+  return Status::Ok();
+}
+
+struct Score {
+  double fitness = 0.0;
+  double rmse = 0.0;
+};
+
+// Inlier fraction and RMSE of the downsampled template against the scene's
+// full-resolution points (cropped to the posed template's box, so a full frame
+// costs one linear pass).
+Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scene_from_template,
+                double inlier_distance) {
+  const Eigen::Matrix4f m = scene_from_template.cast<float>();
+  std::vector<Eigen::Vector3f> posed(tmpl.size());
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
+  Eigen::Vector3f hi = -lo;
+  for (size_t i = 0; i < tmpl.size(); ++i) {
+    posed[i] = m.block<3, 3>(0, 0) * tmpl[i].getVector3fMap() + m.block<3, 1>(0, 3);
+    lo = lo.cwiseMin(posed[i]);
+    hi = hi.cwiseMax(posed[i]);
+  }
+  const float margin = static_cast<float>(inlier_distance);
+  lo.array() -= margin;
+  hi.array() += margin;
+  pcl::PointCloud<pcl::PointXYZ>::Ptr crop(new pcl::PointCloud<pcl::PointXYZ>);
+  for (const CloudPoint& p : scene.points) {
+    if ((p.position.array() >= lo.array()).all() && (p.position.array() <= hi.array()).all()) {
+      crop->push_back(pcl::PointXYZ(p.position.x(), p.position.y(), p.position.z()));
+    }
+  }
+  Score s;
+  if (crop->empty() || tmpl.empty()) return s;
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+  tree.setInputCloud(crop);
+  std::vector<int> idx(1);
+  std::vector<float> d2(1);
+  const double max_d2 = inlier_distance * inlier_distance;
+  size_t inliers = 0;
+  double sum = 0.0;
+  for (const Eigen::Vector3f& q : posed) {
+    if (tree.nearestKSearch(pcl::PointXYZ(q.x(), q.y(), q.z()), 1, idx, d2) == 1 && d2[0] <= max_d2) {
+      ++inliers;
+      sum += d2[0];
+    }
+  }
+  s.fitness = static_cast<double>(inliers) / static_cast<double>(tmpl.size());
+  s.rmse = inliers > 0 ? std::sqrt(sum / static_cast<double>(inliers)) : 0.0;
+  return s;
+}
+
+// Point-to-plane ICP, coarse to fine over the configured correspondence distances.
+Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Mat4& initial,
+               const TemplateAlignmentOptions& o) {
+  pcl::IterativeClosestPointWithNormals<PointT, PointT> icp;
+  icp.setInputSource(tmpl);
+  icp.setInputTarget(scene);
+  icp.setMaximumIterations(o.icp_max_iterations_per_level);
+  // Stop a level once a step moves less than ~1e-5 m and ~0.01 deg.
+  icp.setTransformationEpsilon(1e-10);
+  icp.setTransformationRotationEpsilon(1.0 - 1e-8);
+  icp.setEuclideanFitnessEpsilon(1e-12);
+  Eigen::Matrix4f pose = initial.cast<float>();
+  Cloud aligned;
+  for (double d : o.icp_max_correspondence_distances) {
+    icp.setMaxCorrespondenceDistance(d);
+    icp.align(aligned, pose);
+    const Eigen::Matrix4f next = icp.getFinalTransformation();
+    if (next.allFinite()) pose = next;
+  }
+  return pose.cast<double>();
+}
+
+bool Accept(const Score& s, const TemplateAlignmentOptions& o) {
+  return s.fitness >= o.min_fitness && s.rmse <= o.max_inlier_rmse;
+}
+
+std::string Describe(const char* name, const Score& s, bool accepted) {
+  return std::string(name) + Fmt(": fitness %.3f rmse %.2f mm", s.fitness, s.rmse * 1000.0) +
+         (accepted ? " accepted" : " rejected");
+}
+
+struct Candidate {
+  Mat4 pose = Mat4::Identity();
+  Score score;
+  AlignmentSource source = AlignmentSource::kNone;
+  bool confident = false;
+};
+
+// Keeps the best candidate: confident ones first, then by fitness.
+void Keep(const Candidate& c, std::optional<Candidate>* best) {
+  if (!*best || (c.confident && !(*best)->confident) ||
+      (c.confident == (*best)->confident && c.score.fitness > (*best)->score.fitness)) {
+    *best = c;
+  }
+}
+
+std::vector<const CloudPoint*> All(const PointCloudData& c) {
+  std::vector<const CloudPoint*> v(c.points.size());
+  for (size_t i = 0; i < c.points.size(); ++i) v[i] = &c.points[i];
+  return v;
+}
+
+// The template at both resolutions, with its centre and radius (for crops).
+struct TemplateData {
+  Prepared fine;    // ICP and scoring
+  Prepared coarse;  // global search (FPFH)
+  Eigen::Vector3f centre = Eigen::Vector3f::Zero();
+  float radius = 0.f;
+};
+
+// ICP from `initial` against the scene points in a ball around where `initial`
+// puts the template (so a full frame is never preprocessed at the fine
+// resolution), then scores the result against the full-resolution scene.
+Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const Mat4& initial,
+                     AlignmentSource source, const TemplateAlignmentOptions& o, std::string* note) {
+  const Eigen::Vector3f posed_centre =
+      initial.block<3, 3>(0, 0).cast<float>() * t.centre + initial.block<3, 1>(0, 3).cast<float>();
+  const float r = t.radius + static_cast<float>(o.prior_crop_margin + o.icp_max_correspondence_distances[0]);
+  std::vector<const CloudPoint*> near;
+  for (const CloudPoint& p : scene.points) {
+    if ((p.position - posed_centre).squaredNorm() <= r * r) near.push_back(&p);
+  }
+  Candidate c;
+  c.pose = initial;
+  c.source = source;
+  Result<Prepared> crop = near.size() >= 10
+                              ? Prepare(scene, near, {o.voxel_size, o.normal_radius}, o, "scene near the pose")
+                              : Result<Prepared>(FailedPrecondition("no scene points near the pose"));
+  if (!crop.ok()) {
+    *note = crop.status().message();
+    return c;
+  }
+  c.pose = RefineIcp(t.fine.points, crop->points, initial, o);
+  c.score = ScorePose(*t.fine.points, scene, c.pose, o.inlier_distance);
+  c.confident = Accept(c.score, o);
+  return c;
+}
+
+// One bounded round of a global search; false when no hypothesis passed.
+bool GlobalRound(AlignmentSource method, int iterations, const Prepared& tmpl, const Prepared& scene,
+                 const TemplateAlignmentOptions& o, Eigen::Matrix4f* coarse) {
+  Cloud unused;
+  if (method == AlignmentSource::kPrerejective) {
+    pcl::SampleConsensusPrerejective<PointT, PointT, FeatureT> pr;
+    pr.setInputSource(tmpl.points);
+    pr.setSourceFeatures(tmpl.features);
+    pr.setInputTarget(scene.points);
+    pr.setTargetFeatures(scene.features);
+    pr.setMaximumIterations(iterations);
+    pr.setNumberOfSamples(o.prerejective_samples);
+    pr.setCorrespondenceRandomness(o.prerejective_correspondence_randomness);
+    pr.setSimilarityThreshold(static_cast<float>(o.prerejective_similarity));
+    pr.setMaxCorrespondenceDistance(o.prerejective_inlier_distance);
+    pr.setInlierFraction(static_cast<float>(o.prerejective_inlier_fraction));
+    pr.align(unused);
+    *coarse = pr.getFinalTransformation();
+    return pr.hasConverged() && coarse->allFinite();
+  }
+  pcl::SampleConsensusInitialAlignment<PointT, PointT, FeatureT> sac;
+  sac.setInputSource(tmpl.points);
+  sac.setSourceFeatures(tmpl.features);
+  sac.setInputTarget(scene.points);
+  sac.setTargetFeatures(scene.features);
+  sac.setMaximumIterations(iterations);
+  sac.setNumberOfSamples(o.sac_ia_samples);
+  sac.setMinSampleDistance(static_cast<float>(o.sac_ia_min_sample_distance));
+  sac.setCorrespondenceRandomness(o.sac_ia_correspondence_randomness);
+  // SAC-IA's truncated error compares squared distances with this threshold.
+  sac.setMaxCorrespondenceDistance(o.sac_ia_inlier_distance * o.sac_ia_inlier_distance);
+  sac.align(unused);
+  *coarse = sac.getFinalTransformation();
+  return sac.hasConverged() && coarse->allFinite();
+}
+
+Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const PointCloudData& scene,
+                                  const AlignmentPriors& priors, const TemplateAlignmentOptions& o) {
+  CLOSECAP_RETURN_IF_ERROR(o.Check());
+  if (template_cloud.points.empty()) return InvalidArgument("template cloud is empty");
+  if (scene.points.empty()) return InvalidArgument("scene cloud is empty");
+
+  AlignmentResult result;
+  const auto t0 = std::chrono::steady_clock::now();
+  TemplateData t;
+  CLOSECAP_ASSIGN_OR_RETURN(t.fine, Prepare(template_cloud, All(template_cloud),
+                                            {o.voxel_size, o.normal_radius}, o, "template"));
+  result.template_points = static_cast<int>(t.fine.points->size());
+  for (const PointT& p : *t.fine.points) t.centre += p.getVector3fMap();
+  t.centre /= static_cast<float>(t.fine.points->size());
+  for (const PointT& p : *t.fine.points) t.radius = std::max(t.radius, (p.getVector3fMap() - t.centre).norm());
+  spdlog::debug("template_alignment: template {} -> {} points in {:.3f} s", template_cloud.points.size(),
+                t.fine.points->size(), SecondsSince(t0));
+
+  auto finish = [&](const Candidate& c) {
+    result.scene_from_template = c.pose;
+    result.fitness = c.score.fitness;
+    result.inlier_rmse = c.score.rmse;
+    result.source = c.source;
+    result.confident = c.confident;
+    return result;
+  };
+
+  if (priors.manual_scene_from_template) {
+    Candidate c;
+    c.pose = *priors.manual_scene_from_template;
+    c.score = ScorePose(*t.fine.points, scene, c.pose, o.inlier_distance);
+    c.source = AlignmentSource::kManual;
+    c.confident = true;
+    result.attempts.push_back(Describe("manual", c.score, true) + " (manual pose wins)");
+    return finish(c);
+  }
+
+  std::optional<Candidate> best;
+  const bool try_prior = o.method == AlignmentMethod::kIcp ||
+                         (o.method == AlignmentMethod::kAuto && priors.prior_scene_from_template);
+  if (try_prior) {
+    std::string note;
+    Candidate c = RefineNear(t, scene, priors.prior_scene_from_template.value_or(Mat4::Identity()),
+                             AlignmentSource::kPriorIcp, o, &note);
+    result.attempts.push_back(note.empty() ? Describe("prior_icp", c.score, c.confident) : "prior_icp: " + note);
+    spdlog::debug("template_alignment: prior ICP done, {:.3f} s", SecondsSince(t0));
+    Keep(c, &best);
+    if (c.confident || o.method == AlignmentMethod::kIcp) return finish(*best);
+  }
+
+  // Global search over the whole scene, at the coarse resolution.
+  const Resolution coarse_res{o.global_voxel_size, o.global_normal_radius};
+  CLOSECAP_ASSIGN_OR_RETURN(t.coarse, Prepare(template_cloud, All(template_cloud), coarse_res, o, "template"));
+  CLOSECAP_ASSIGN_OR_RETURN(Prepared full, Prepare(scene, All(scene), coarse_res, o, "scene"));
+  result.scene_points = static_cast<int>(full.points->size());
+  CLOSECAP_RETURN_IF_ERROR(ComputeFeatures(&t.coarse, o, "template"));
+  CLOSECAP_RETURN_IF_ERROR(ComputeFeatures(&full, o, "scene"));
+  spdlog::debug("template_alignment: global features: template {} scene {} points, {:.3f} s",
+                t.coarse.points->size(), full.points->size(), SecondsSince(t0));
+
+  std::vector<AlignmentSource> order;
+  if (o.method == AlignmentMethod::kAuto) order = {AlignmentSource::kPrerejective, AlignmentSource::kSacIa};
+  if (o.method == AlignmentMethod::kPrerejective) order = {AlignmentSource::kPrerejective};
+  if (o.method == AlignmentMethod::kSacIa) order = {AlignmentSource::kSacIa};
+
+  for (AlignmentSource method : order) {
+    const bool pr = method == AlignmentSource::kPrerejective;
+    const int total = pr ? o.prerejective_max_iterations : o.sac_ia_max_iterations;
+    const int per_round = pr ? o.prerejective_iterations_per_round : o.sac_ia_iterations_per_round;
+    const char* name = AlignmentSourceName(method);
+    bool confident = false;
+    int done = 0;
+    for (int round = 0; done < total && !confident; ++round) {
+      const int n = std::min(per_round, total - done);
+      done += n;
+      // PCL draws its samples with rand(): seed it right before each round, so
+      // every round is reproducible on its own.
+      std::srand(o.seed + static_cast<uint32_t>(round));
+      Eigen::Matrix4f coarse;
+      if (!GlobalRound(method, n, t.coarse, full, o, &coarse)) continue;
+      std::string note;
+      Candidate c = RefineNear(t, scene, coarse.cast<double>(), method, o, &note);
+      result.attempts.push_back(note.empty() ? Describe(name, c.score, c.confident) + " after " +
+                                                   std::to_string(done) + " iterations"
+                                             : std::string(name) + ": " + note);
+      spdlog::debug("template_alignment: {} round {} refined, {:.3f} s", name, round, SecondsSince(t0));
+      Keep(c, &best);
+      confident = c.confident;
+    }
+    if (confident) break;
+    if (!best || best->source != method) {
+      result.attempts.push_back(std::string(name) + ": no confident pose in " + std::to_string(done) +
+                                " iterations");
+    }
+  }
+  if (!best) {
+    result.attempts.push_back("no method produced a pose");
+    return finish(Candidate());
+  }
+  return finish(*best);
+}
+
+}  // namespace
+
+Result<AlignmentResult> AlignTemplate(const PointCloudData& template_cloud, const PointCloudData& scene,
+                                      const AlignmentPriors& priors, const TemplateAlignmentOptions& options) {
+  try {
+    return AlignImpl(template_cloud, scene, priors, options);
+  } catch (const std::exception& e) {
+    return Internal(std::string("template alignment failed inside PCL: ") + e.what());
+  }
+}
+
+}  // namespace closecap

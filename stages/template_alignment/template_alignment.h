@@ -1,0 +1,170 @@
+// Template alignment: finds the rigid pose of an object template (a scan or
+// mesh samples of the object, in object coordinates) inside a scene cloud (one
+// Kinect view, in camera coordinates).
+//
+// Why several methods: the seed paper aligns with PCL's SAC-IA on FPFH features.
+// That is slow and seed-dependent, and every FPFH method fails on symmetric
+// objects and on partial views of a full model (FIELD_NOTES.md, "Global
+// registration"). In closecap a pose prior is usually available (the object's
+// magnetic sensor and the previous take's marker-to-object offset), so the
+// default path (`kAuto`) is:
+//   1. a manual pose, when given, wins over everything (it is only scored);
+//   2. point-to-plane ICP from the prior, coarse-to-fine; accepted when its
+//      fitness and inlier RMSE pass the thresholds below;
+//   3. otherwise global: SampleConsensusPrerejective, then SAC-IA if that is not
+//      confident either; each candidate is refined with the same ICP and the best
+//      by fitness is returned.
+// Determinism: PCL samples with the C library's rand(); AlignTemplate calls
+// srand(options.seed) right before each global search and runs single-threaded,
+// so the same inputs and seed give bit-identical poses. rand() is process
+// global: do not call AlignTemplate from two threads at once when a global
+// method may run.
+//
+// PCL stays inside the .cpp files; this header uses Eigen/std types only.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipeline/fs.h"
+#include "pipeline/geometry.h"
+#include "pipeline/status.h"
+
+namespace closecap {
+
+// One point. Normals are unit vectors, or zero when unknown.
+struct CloudPoint {
+  Eigen::Vector3f position = Eigen::Vector3f::Zero();  // metres
+  Eigen::Vector3f normal = Eigen::Vector3f::Zero();
+  Eigen::Vector3f colour = Eigen::Vector3f::Zero();    // RGB in [0, 1]
+};
+
+struct PointCloudData {
+  std::vector<CloudPoint> points;  // finite positions only
+  bool has_normals = false;        // every point has a unit normal
+  bool has_colour = false;
+  // Sensor position in the cloud's own frame; estimated normals are oriented
+  // towards it. PCD files carry it (VIEWPOINT); PLY files give the origin.
+  Vec3 viewpoint = Vec3::Zero();
+};
+
+// Reads a .ply or .pcd file (ASCII or binary, with or without normals/colour).
+// Points with non-finite coordinates (Kinect holes) are dropped; normals that are
+// missing or not unit length make has_normals false. Errors name the file.
+Result<PointCloudData> ReadPointCloud(const fs::path& path);
+
+// b_from_a applied to every point, normal and the viewpoint.
+PointCloudData TransformPointCloud(const PointCloudData& cloud, const Mat4& b_from_a);
+
+enum class AlignmentMethod {
+  kAuto,          // manual > prior ICP > prerejective > SAC-IA (see top of file)
+  kSacIa,         // global SAC-IA only (the seed paper), then ICP refinement
+  kPrerejective,  // global SampleConsensusPrerejective only, then ICP refinement
+  kIcp,           // ICP from the prior (identity when there is none), no fallback
+};
+const char* AlignmentMethodName(AlignmentMethod m);  // "auto", "sac_ia", ...
+Result<AlignmentMethod> ParseAlignmentMethod(const std::string& name);
+
+// Which step produced the returned pose.
+enum class AlignmentSource { kNone, kManual, kPriorIcp, kSacIa, kPrerejective };
+const char* AlignmentSourceName(AlignmentSource s);  // "none", "manual", "prior_icp", ...
+
+struct TemplateAlignmentOptions {
+  AlignmentMethod method = AlignmentMethod::kAuto;
+  // Seed for srand() before each global search (the stage derives it from the node key).
+  uint32_t seed = 1;
+
+  // --- fine resolution: ICP refinement and scoring (template and scene alike) ---
+  // Voxel grid leaf for ICP and scoring.
+  double voxel_size = 0.005;
+  // Radius for normal estimation (PCA over the full-resolution points around each voxel).
+  double normal_radius = 0.01;
+  // Re-estimate normals even when the input has them (orientation: towards the viewpoint).
+  bool reestimate_normals = false;
+
+  // --- coarse resolution: global search (FPFH), Open3D's recipe: radii 2x and 5x the voxel ---
+  // Coarser than the ICP voxel: a Kinect frame at 5 mm has ~60k points and made
+  // prerejective take minutes; at 10 mm FPFH and the search are several times cheaper.
+  double global_voxel_size = 0.01;
+  double global_normal_radius = 0.02;
+  double global_feature_radius = 0.05;
+
+  // --- scoring ---
+  // A template point is an inlier when a full-resolution scene point lies within this.
+  double inlier_distance = 0.0075;
+  // Accept a pose when fitness (inlier fraction of the downsampled template) >= this ...
+  double min_fitness = 0.3;
+  // ... and the inlier RMSE (metres) <= this.
+  double max_inlier_rmse = 0.004;
+
+  // --- global searches run in rounds: after each round the best hypothesis is
+  // refined and scored, and the search stops at the first confident pose (PCL's
+  // own loops never stop early). Round k is seeded with srand(seed + k).
+  // --- SAC-IA (pcl::SampleConsensusInitialAlignment) ---
+  int sac_ia_max_iterations = 1000;          // bounds the time (each scores the whole template)
+  int sac_ia_iterations_per_round = 250;
+  int sac_ia_samples = 3;                    // correspondences per hypothesis
+  double sac_ia_min_sample_distance = 0.03;  // metres between samples
+  int sac_ia_correspondence_randomness = 10; // pick among this many nearest features
+  double sac_ia_inlier_distance = 0.015;     // truncated error distance (squared for PCL)
+
+  // --- SampleConsensusPrerejective ---
+  int prerejective_max_iterations = 20000;   // bounds the time
+  int prerejective_iterations_per_round = 2000;
+  int prerejective_samples = 3;
+  int prerejective_correspondence_randomness = 2;
+  double prerejective_similarity = 0.6;       // edge-length ratio for prerejection
+  double prerejective_inlier_distance = 0.015;  // 1.5 x global voxel
+  double prerejective_inlier_fraction = 0.25;
+
+  // --- ICP refinement (point-to-plane, pcl::IterativeClosestPointWithNormals) ---
+  // Max correspondence distance per level, coarse to fine; the first level must
+  // cover the prior's error (10 mm + 8 deg on a 15 cm object is ~25 mm).
+  std::vector<double> icp_max_correspondence_distances = {0.03, 0.015, 0.0075};
+  int icp_max_iterations_per_level = 30;
+  // ICP only uses scene points within template radius + this + the first ICP
+  // distance of where the start pose puts the template centre (keeps a full
+  // frame cheap: the prior path never preprocesses the whole scene).
+  double prior_crop_margin = 0.05;
+
+  Status Check() const;
+};
+
+struct AlignmentPriors {
+  // A user-entered pose (config takes[].manual_pose): returned as is, only scored.
+  std::optional<Mat4> manual_scene_from_template;
+  // Prior from the magnetic sensor and the previous take's offset: ICP starts here.
+  std::optional<Mat4> prior_scene_from_template;
+};
+
+struct AlignmentResult {
+  Mat4 scene_from_template = Mat4::Identity();
+  double fitness = 0.0;  // inlier fraction of the downsampled template, [0, 1]
+  double inlier_rmse = 0.0;  // metres, over the inliers
+  AlignmentSource source = AlignmentSource::kNone;
+  bool confident = false;  // fitness and RMSE pass the thresholds (always true for manual)
+  // One line per attempt, e.g. "prior_icp: fitness 0.912 rmse 1.31 mm accepted".
+  std::vector<std::string> attempts;
+  int template_points = 0;  // after downsampling
+  int scene_points = 0;     // after downsampling (0 when only the prior crop was used)
+};
+
+// Aligns the template into the scene. Errors (bad options, empty or degenerate
+// clouds) come back as a Status; a search that finds no acceptable pose is not
+// an error: the best pose found comes back with confident == false.
+Result<AlignmentResult> AlignTemplate(const PointCloudData& template_cloud,
+                                      const PointCloudData& scene,
+                                      const AlignmentPriors& priors,
+                                      const TemplateAlignmentOptions& options);
+
+// Pose files: 4 lines of 4 numbers (scene_from_template, row-major), then
+// "fitness <value>", "inlier_rmse <metres>", "method <name>", "confident 0|1".
+std::string FormatPoseFile(const AlignmentResult& result);
+Status WritePoseFile(const fs::path& path, const AlignmentResult& result);
+// Reads the 4x4 matrix of a pose file (extra key-value lines are ignored). The
+// rotation must be orthonormal (within 1e-3) and the last row 0 0 0 1.
+Result<Mat4> ReadPoseFile(const fs::path& path);
+
+}  // namespace closecap
