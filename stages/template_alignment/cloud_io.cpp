@@ -8,7 +8,10 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstring>
 #include <exception>
+#include <map>
+#include <sstream>
 
 #include "stages/template_alignment/template_alignment.h"
 
@@ -19,6 +22,87 @@ namespace {
 bool HasField(const pcl::PCLPointCloud2& blob, const std::string& name) {
   return std::any_of(blob.fields.begin(), blob.fields.end(),
                      [&](const pcl::PCLPointField& f) { return f.name == name; });
+}
+
+// PCL's PCD reader trusts the header (a garbage or truncated file crashes it),
+// so the header and the payload size are checked here first.
+Status CheckPcdFile(const fs::path& path) {
+  const std::string where = path.string();
+  CLOSECAP_ASSIGN_OR_RETURN(std::string bytes, ReadFile(path));
+  size_t pos = 0;
+  std::map<std::string, std::vector<std::string>> header;
+  std::string data_kind;
+  int line_no = 0;
+  while (pos < bytes.size() && data_kind.empty()) {
+    size_t end = bytes.find('\n', pos);
+    if (end == std::string::npos) end = bytes.size();
+    std::string line = bytes.substr(pos, end - pos);
+    pos = end + 1;
+    ++line_no;
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    std::string key;
+    ls >> key;
+    std::vector<std::string> values;
+    for (std::string v; ls >> v;) values.push_back(v);
+    static const char* kKeys[] = {"VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT",
+                                  "POINTS", "DATA"};
+    if (std::find(std::begin(kKeys), std::end(kKeys), key) == std::end(kKeys)) {
+      return DataLoss(where + ": line " + std::to_string(line_no) + ": not a PCD header line ('" +
+                      line.substr(0, 40) + "')");
+    }
+    if (key == "DATA") data_kind = values.empty() ? "?" : values[0];
+    header[key] = values;
+  }
+  for (const char* k : {"FIELDS", "SIZE", "TYPE", "WIDTH", "HEIGHT", "POINTS", "DATA"}) {
+    if (!header.count(k)) return DataLoss(where + ": PCD header has no " + std::string(k) + " line");
+  }
+  const size_t nfields = header["FIELDS"].size();
+  std::vector<std::string> counts = header.count("COUNT") ? header["COUNT"] : std::vector<std::string>(nfields, "1");
+  if (nfields == 0 || header["SIZE"].size() != nfields || header["TYPE"].size() != nfields ||
+      counts.size() != nfields) {
+    return DataLoss(where + ": PCD header FIELDS/SIZE/TYPE/COUNT disagree in length");
+  }
+  uint64_t point_size = 0;
+  try {
+    for (size_t i = 0; i < nfields; ++i) point_size += std::stoull(header["SIZE"][i]) * std::stoull(counts[i]);
+  } catch (const std::exception&) {
+    return DataLoss(where + ": PCD header SIZE/COUNT are not numbers");
+  }
+  uint64_t points = 0;
+  try {
+    points = header["POINTS"].empty() ? 0 : std::stoull(header["POINTS"][0]);
+  } catch (const std::exception&) {
+    return DataLoss(where + ": PCD header POINTS is not a number");
+  }
+  if (points == 0) return DataLoss(where + ": PCD file has no points");
+  const uint64_t payload = pos <= bytes.size() ? bytes.size() - pos : 0;
+  if (data_kind == "binary") {
+    if (payload < points * point_size) {
+      return DataLoss(where + ": truncated binary PCD: " + std::to_string(payload) + " bytes of data, expected " +
+                      std::to_string(points * point_size));
+    }
+  } else if (data_kind == "binary_compressed") {
+    if (payload < 8) return DataLoss(where + ": truncated binary_compressed PCD (no size words)");
+    uint32_t sizes[2];
+    std::memcpy(sizes, bytes.data() + pos, 8);
+    if (payload < 8 + static_cast<uint64_t>(sizes[0]) || sizes[1] != points * point_size) {
+      return DataLoss(where + ": truncated or inconsistent binary_compressed PCD (compressed " +
+                      std::to_string(sizes[0]) + " bytes, " + std::to_string(payload - 8) + " present)");
+    }
+  } else if (data_kind != "ascii") {
+    return DataLoss(where + ": unknown PCD DATA kind '" + data_kind + "'");
+  }
+  return Status::Ok();
+}
+
+Status CheckPlyFile(const fs::path& path) {
+  CLOSECAP_ASSIGN_OR_RETURN(std::string bytes, ReadFile(path));
+  if (bytes.compare(0, 3, "ply") != 0 || bytes.find("end_header") == std::string::npos ||
+      bytes.find("element vertex") == std::string::npos) {
+    return DataLoss(path.string() + ": not a PLY file (needs 'ply', 'element vertex' and 'end_header')");
+  }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -37,9 +121,11 @@ Result<PointCloudData> ReadPointCloud(const fs::path& path) {
   int rc = -1;
   try {
     if (ext == ".pcd") {
+      CLOSECAP_RETURN_IF_ERROR(CheckPcdFile(path));
       pcl::PCDReader reader;
       rc = reader.read(where, blob, origin, orientation, version);
     } else if (ext == ".ply") {
+      CLOSECAP_RETURN_IF_ERROR(CheckPlyFile(path));
       pcl::PLYReader reader;
       rc = reader.read(where, blob, origin, orientation, version);
     } else {

@@ -189,19 +189,30 @@ struct Score {
 
 // Inlier fraction and RMSE of the downsampled template against the scene's
 // full-resolution points (cropped to the posed template's box, so a full frame
-// costs one linear pass).
+// costs one linear pass). With facing_only, only template points whose posed
+// normal faces the scene's sensor count: one view never sees the object's back.
 Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scene_from_template,
-                double inlier_distance) {
+                const TemplateAlignmentOptions& o) {
   const Eigen::Matrix4f m = scene_from_template.cast<float>();
-  std::vector<Eigen::Vector3f> posed(tmpl.size());
+  const Eigen::Vector3f eye = scene.viewpoint.cast<float>();
+  std::vector<Eigen::Vector3f> posed;
+  posed.reserve(tmpl.size());
   Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
   Eigen::Vector3f hi = -lo;
-  for (size_t i = 0; i < tmpl.size(); ++i) {
-    posed[i] = m.block<3, 3>(0, 0) * tmpl[i].getVector3fMap() + m.block<3, 1>(0, 3);
-    lo = lo.cwiseMin(posed[i]);
-    hi = hi.cwiseMax(posed[i]);
+  for (const PointT& p : tmpl) {
+    const Eigen::Vector3f q = m.block<3, 3>(0, 0) * p.getVector3fMap() + m.block<3, 1>(0, 3);
+    if (o.fitness_facing_only) {
+      const Eigen::Vector3f n = m.block<3, 3>(0, 0) * p.getNormalVector3fMap();
+      if (n.dot(eye - q) <= 0.f) continue;
+    }
+    posed.push_back(q);
+    lo = lo.cwiseMin(q);
+    hi = hi.cwiseMax(q);
   }
-  const float margin = static_cast<float>(inlier_distance);
+  Score s;
+  // Too few visible points to judge (e.g. the object seen edge-on or from behind).
+  if (posed.size() < std::max<size_t>(10, tmpl.size() / 20)) return s;
+  const float margin = static_cast<float>(o.inlier_distance);
   lo.array() -= margin;
   hi.array() += margin;
   pcl::PointCloud<pcl::PointXYZ>::Ptr crop(new pcl::PointCloud<pcl::PointXYZ>);
@@ -210,13 +221,12 @@ Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scen
       crop->push_back(pcl::PointXYZ(p.position.x(), p.position.y(), p.position.z()));
     }
   }
-  Score s;
-  if (crop->empty() || tmpl.empty()) return s;
+  if (crop->empty()) return s;
   pcl::KdTreeFLANN<pcl::PointXYZ> tree;
   tree.setInputCloud(crop);
   std::vector<int> idx(1);
   std::vector<float> d2(1);
-  const double max_d2 = inlier_distance * inlier_distance;
+  const double max_d2 = o.inlier_distance * o.inlier_distance;
   size_t inliers = 0;
   double sum = 0.0;
   for (const Eigen::Vector3f& q : posed) {
@@ -225,7 +235,7 @@ Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scen
       sum += d2[0];
     }
   }
-  s.fitness = static_cast<double>(inliers) / static_cast<double>(tmpl.size());
+  s.fitness = static_cast<double>(inliers) / static_cast<double>(posed.size());
   s.rmse = inliers > 0 ? std::sqrt(sum / static_cast<double>(inliers)) : 0.0;
   return s;
 }
@@ -313,7 +323,7 @@ Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const M
     return c;
   }
   c.pose = RefineIcp(t.fine.points, crop->points, initial, o);
-  c.score = ScorePose(*t.fine.points, scene, c.pose, o.inlier_distance);
+  c.score = ScorePose(*t.fine.points, scene, c.pose, o);
   c.confident = Accept(c.score, o);
   return c;
 }
@@ -384,7 +394,7 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
   if (priors.manual_scene_from_template) {
     Candidate c;
     c.pose = *priors.manual_scene_from_template;
-    c.score = ScorePose(*t.fine.points, scene, c.pose, o.inlier_distance);
+    c.score = ScorePose(*t.fine.points, scene, c.pose, o);
     c.source = AlignmentSource::kManual;
     c.confident = true;
     result.attempts.push_back(Describe("manual", c.score, true) + " (manual pose wins)");

@@ -94,8 +94,12 @@ struct TemplateAlignmentOptions {
   // --- scoring ---
   // A template point is an inlier when a full-resolution scene point lies within this.
   double inlier_distance = 0.0075;
+  // Fitness counts only template points whose posed normal faces the scene's
+  // viewpoint (a single view never sees the back of the object), so a correct
+  // pose of a full model in one Kinect view still scores near 1.
+  bool fitness_facing_only = true;
   // Accept a pose when fitness (inlier fraction of the downsampled template) >= this ...
-  double min_fitness = 0.3;
+  double min_fitness = 0.6;
   // ... and the inlier RMSE (metres) <= this.
   double max_inlier_rmse = 0.004;
 
@@ -141,7 +145,7 @@ struct AlignmentPriors {
 
 struct AlignmentResult {
   Mat4 scene_from_template = Mat4::Identity();
-  double fitness = 0.0;  // inlier fraction of the downsampled template, [0, 1]
+  double fitness = 0.0;  // inlier fraction of the downsampled (facing) template points, [0, 1]
   double inlier_rmse = 0.0;  // metres, over the inliers
   AlignmentSource source = AlignmentSource::kNone;
   bool confident = false;  // fitness and RMSE pass the thresholds (always true for manual)

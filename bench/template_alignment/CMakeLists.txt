@@ -1,0 +1,6 @@
+if(NOT CLOSECAP_WITH_HEAVY)
+  return()
+endif()
+add_executable(bench_template_alignment bench_template_alignment.cpp)
+target_link_libraries(bench_template_alignment PRIVATE closecap_template_alignment benchmark::benchmark)
+target_compile_definitions(bench_template_alignment PRIVATE CLOSECAP_SHARED_DATA="${CLOSECAP_SHARED_DATA}")

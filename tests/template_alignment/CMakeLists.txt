@@ -1,0 +1,9 @@
+if(NOT CLOSECAP_WITH_HEAVY)
+  return()
+endif()
+closecap_add_gtest(template_alignment_test
+  SOURCES template_alignment_test.cpp
+  LIBS closecap_template_alignment
+  LABEL integration)
+# The command-line test runs build/bin/closecap align.
+add_dependencies(template_alignment_test closecap)

@@ -1,0 +1,327 @@
+// Template alignment on real scans: PCL's Kinect milk scene and the Stanford
+// bunny range scans (../shared/data, see SOURCES.md). Errors are measured against
+// ground truth: the rotation angle, and the translation error at the template's
+// centroid (so a large rotation does not inflate it through a far origin).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "stages/template_alignment/template_alignment.h"
+
+namespace closecap {
+namespace {
+
+const fs::path kData = CLOSECAP_SHARED_DATA;
+const fs::path kMilk = kData / "kinect_scans" / "milk.pcd";
+const fs::path kScene = kData / "kinect_scans" / "milk_cartoon_all_small_clorox.pcd";
+const fs::path kBunny = kData / "bunny_scans";
+
+#define REQUIRE_FILE(p)                                                                      \
+  if (!fs::exists(p)) {                                                                      \
+    GTEST_SKIP() << "SKIPPED: shared test data missing: " << (p)                             \
+                 << " (expected ../shared/data from the project root, see SOURCES.md)";      \
+  }
+
+Mat4 Pose(const Vec3& axis, double angle_deg, const Vec3& t) {
+  Mat4 m = Mat4::Identity();
+  m.block<3, 3>(0, 0) = Eigen::AngleAxisd(angle_deg * M_PI / 180.0, axis.normalized()).toRotationMatrix();
+  m.block<3, 1>(0, 3) = t;
+  return m;
+}
+
+Vec3 Centroid(const PointCloudData& c) {
+  Vec3 s = Vec3::Zero();
+  for (const auto& p : c.points) s += p.position.cast<double>();
+  return s / static_cast<double>(c.points.size());
+}
+
+struct PoseError {
+  double rot_deg;
+  double trans_m;
+};
+
+PoseError Error(const Mat4& est, const Mat4& truth, const Vec3& template_centre) {
+  const Mat3 r = est.block<3, 3>(0, 0).transpose() * truth.block<3, 3>(0, 0);
+  const double c = std::clamp((r.trace() - 1.0) / 2.0, -1.0, 1.0);
+  const Vec3 a = est.block<3, 3>(0, 0) * template_centre + est.block<3, 1>(0, 3);
+  const Vec3 b = truth.block<3, 3>(0, 0) * template_centre + truth.block<3, 1>(0, 3);
+  return {std::acos(c) * 180.0 / M_PI, (a - b).norm()};
+}
+
+const PointCloudData& Milk() {
+  static PointCloudData c = ReadPointCloud(kMilk).value();
+  return c;
+}
+const PointCloudData& Scene() {
+  static PointCloudData c = ReadPointCloud(kScene).value();
+  return c;
+}
+
+// Known motions of the milk model away from its true place (object_moved_from_object).
+std::vector<Mat4> MilkMotions() {
+  return {Pose({0, 0, 1}, 30, {0.05, 0.0, 0.0}), Pose({1, 0, 0}, 90, {0.0, 0.1, 0.0}),
+          Pose({0, 1, 0}, 180, {0.0, 0.0, 0.3}), Pose({1, 1, 1}, 135, {-0.2, 0.1, 0.05})};
+}
+
+void ExpectRecovered(const AlignmentResult& r, const Mat4& truth, const Vec3& centre, const std::string& what) {
+  const PoseError e = Error(r.scene_from_template, truth, centre);
+  std::printf("[measured] %s: %s rot %.3f deg trans %.2f mm fitness %.3f rmse %.2f mm\n", what.c_str(),
+              AlignmentSourceName(r.source), e.rot_deg, e.trans_m * 1000, r.fitness, r.inlier_rmse * 1000);
+  for (const auto& a : r.attempts) std::printf("           %s\n", a.c_str());
+  EXPECT_TRUE(r.confident) << what;
+  EXPECT_LT(e.rot_deg, 2.0) << what;
+  EXPECT_LT(e.trans_m, 0.005) << what;
+}
+
+// Runs `count` of the motions, starting at `first` (each test stays well under 60 s).
+void MilkGlobal(AlignmentMethod method, AlignmentSource expected, size_t first, size_t count) {
+  TemplateAlignmentOptions o;
+  o.method = method;
+  auto motions = MilkMotions();
+  for (size_t i = first; i < first + count && i < motions.size(); ++i) {
+    const Mat4& moved_from_object = motions[i];
+    PointCloudData tmpl = TransformPointCloud(Milk(), moved_from_object);
+    Result<AlignmentResult> r = AlignTemplate(tmpl, Scene(), {}, o);
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    ExpectRecovered(*r, moved_from_object.inverse(), Centroid(tmpl),
+                    std::string("milk motion ") + std::to_string(i) + " " + AlignmentMethodName(method));
+    EXPECT_EQ(r->source, expected);
+  }
+}
+
+TEST(TemplateAlignmentMilk, PrerejectiveRecoversKnownMotions) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  MilkGlobal(AlignmentMethod::kPrerejective, AlignmentSource::kPrerejective, 0, 3);
+}
+
+TEST(TemplateAlignmentMilk, SacIaRecoversKnownMotions) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  MilkGlobal(AlignmentMethod::kSacIa, AlignmentSource::kSacIa, 1, 3);
+}
+
+// The prior is the truth moved by 10 mm and 8 deg about the template centroid.
+Mat4 Perturbed(const Mat4& truth, const Vec3& centre, double deg, const Vec3& offset) {
+  Mat4 to = Mat4::Identity(), from = Mat4::Identity();
+  to.block<3, 1>(0, 3) = centre;
+  from.block<3, 1>(0, 3) = -centre;
+  return truth * to * Pose({1, 2, 0.5}, deg, offset) * from;
+}
+
+TEST(TemplateAlignmentMilk, PriorSeededIcpConverges) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  for (size_t i : {1u, 3u}) {
+    const Mat4 moved_from_object = MilkMotions()[i];
+    PointCloudData tmpl = TransformPointCloud(Milk(), moved_from_object);
+    const Mat4 truth = moved_from_object.inverse();
+    const Vec3 c = Centroid(tmpl);
+    AlignmentPriors priors;
+    priors.prior_scene_from_template = Perturbed(truth, c, 8.0, {0.006, -0.006, 0.0052});  // 10 mm
+    const PoseError start = Error(*priors.prior_scene_from_template, truth, c);
+    EXPECT_NEAR(start.rot_deg, 8.0, 1e-6);
+    EXPECT_NEAR(start.trans_m, 0.010, 1e-4);
+    Result<AlignmentResult> r = AlignTemplate(tmpl, Scene(), priors, {});
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    ExpectRecovered(*r, truth, c, "milk prior-seeded ICP, motion " + std::to_string(i));
+    EXPECT_EQ(r->source, AlignmentSource::kPriorIcp);
+  }
+}
+
+TEST(TemplateAlignmentMilk, WrongPriorFallsBackToGlobal) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  const Mat4 moved_from_object = MilkMotions()[1];
+  PointCloudData tmpl = TransformPointCloud(Milk(), moved_from_object);
+  const Mat4 truth = moved_from_object.inverse();
+  const Vec3 c = Centroid(tmpl);
+  AlignmentPriors priors;
+  priors.prior_scene_from_template = Perturbed(truth, c, 90.0, {0.1, 0.0, 0.05});
+  Result<AlignmentResult> r = AlignTemplate(tmpl, Scene(), priors, {});
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  ExpectRecovered(*r, truth, c, "milk wrong prior");
+  EXPECT_NE(r->source, AlignmentSource::kPriorIcp);
+  ASSERT_FALSE(r->attempts.empty());
+  EXPECT_NE(r->attempts[0].find("prior_icp"), std::string::npos);
+  EXPECT_NE(r->attempts[0].find("rejected"), std::string::npos);
+}
+
+TEST(TemplateAlignmentMilk, ManualPoseWins) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  const Mat4 moved_from_object = MilkMotions()[0];
+  PointCloudData tmpl = TransformPointCloud(Milk(), moved_from_object);
+  const Mat4 truth = moved_from_object.inverse();
+  AlignmentPriors priors;
+  priors.prior_scene_from_template = truth;  // a perfect prior must not override the manual pose
+  priors.manual_scene_from_template = Perturbed(truth, Centroid(tmpl), 20.0, {0.02, 0, 0});
+  Result<AlignmentResult> r = AlignTemplate(tmpl, Scene(), priors, {});
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  EXPECT_EQ(r->source, AlignmentSource::kManual);
+  EXPECT_TRUE(r->confident);
+  EXPECT_EQ(r->scene_from_template, *priors.manual_scene_from_template);
+  // Scored honestly: a pose 20 deg / 20 mm off does not fit well.
+  EXPECT_LT(r->fitness, 0.5);
+}
+
+TEST(TemplateAlignmentMilk, SameSeedGivesBitIdenticalPoses) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  PointCloudData tmpl = TransformPointCloud(Milk(), MilkMotions()[3]);
+  for (AlignmentMethod m : {AlignmentMethod::kPrerejective, AlignmentMethod::kSacIa}) {
+    TemplateAlignmentOptions o;
+    o.method = m;
+    o.seed = 12345;
+    Result<AlignmentResult> a = AlignTemplate(tmpl, Scene(), {}, o);
+    Result<AlignmentResult> b = AlignTemplate(tmpl, Scene(), {}, o);
+    ASSERT_TRUE(a.ok() && b.ok());
+    EXPECT_EQ(0, std::memcmp(a->scene_from_template.data(), b->scene_from_template.data(), sizeof(Mat4)))
+        << AlignmentMethodName(m);
+    EXPECT_EQ(FormatPoseFile(*a), FormatPoseFile(*b)) << AlignmentMethodName(m);
+    EXPECT_EQ(a->attempts, b->attempts) << AlignmentMethodName(m);
+  }
+}
+
+// bun.conf: "bmesh FILE tx ty tz qx qy qz qw", p_common = R(q)^T p_scan + t (CONF_CONVENTION.txt).
+std::map<std::string, Mat4> ReadBunConf() {
+  std::map<std::string, Mat4> out;
+  std::ifstream in(kBunny / "bun.conf");
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream ls(line);
+    std::string tag, file;
+    double tx, ty, tz, qx, qy, qz, qw;
+    if (!(ls >> tag >> file >> tx >> ty >> tz >> qx >> qy >> qz >> qw) || tag != "bmesh") continue;
+    Mat4 m = Mat4::Identity();
+    m.block<3, 3>(0, 0) = Quat(qw, qx, qy, qz).normalized().toRotationMatrix().transpose();
+    m.block<3, 1>(0, 3) = Vec3(tx, ty, tz);
+    out[file] = m;
+  }
+  return out;
+}
+
+PointCloudData Bunny(const std::string& file) {
+  PointCloudData c = ReadPointCloud(kBunny / file).value();
+  // Range scans: the scanner looks along the scan's z axis. Any viewpoint on
+  // that axis gives consistently oriented normals in every scan.
+  c.viewpoint = Vec3(0, 0, 1);
+  return c;
+}
+
+TEST(TemplateAlignmentBunny, ScanPairsMatchBunConf) {
+  REQUIRE_FILE(kBunny / "bun.conf");
+  auto conf = ReadBunConf();
+  ASSERT_EQ(conf.count("bun045.ply"), 1u);
+  const std::vector<std::pair<std::string, std::string>> pairs = {
+      {"bun045.ply", "bun000.ply"}, {"bun090.ply", "bun045.ply"}, {"bun000.ply", "bun090.ply"}};
+  for (const auto& [tmpl_file, scene_file] : pairs) {
+    REQUIRE_FILE(kBunny / tmpl_file);
+    REQUIRE_FILE(kBunny / scene_file);
+    PointCloudData tmpl = Bunny(tmpl_file), scene = Bunny(scene_file);
+    const Mat4 truth = conf[scene_file].inverse() * conf[tmpl_file];
+    TemplateAlignmentOptions o;
+    Result<AlignmentResult> r = AlignTemplate(tmpl, scene, {}, o);
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    ExpectRecovered(*r, truth, Centroid(tmpl), tmpl_file + " -> " + scene_file);
+  }
+}
+
+TEST(TemplateAlignmentIo, ReadErrorsNameTheFile) {
+  Result<PointCloudData> missing = ReadPointCloud("/nonexistent/dir/cloud.pcd");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_EQ(missing.status().code(), StatusCode::kNotFound);
+  EXPECT_NE(missing.status().message().find("/nonexistent/dir/cloud.pcd"), std::string::npos);
+
+  const fs::path dir = fs::temp_directory_path() / ("closecap_ta_test_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  for (const char* name : {"garbage.pcd", "garbage.ply"}) {
+    ASSERT_TRUE(WriteFileAtomic(dir / name, "this is not a point cloud\n\x01\x02").ok());
+    Result<PointCloudData> bad = ReadPointCloud(dir / name);
+    ASSERT_FALSE(bad.ok()) << name;
+    EXPECT_EQ(bad.status().code(), StatusCode::kDataLoss) << name;
+    EXPECT_NE(bad.status().message().find(name), std::string::npos) << bad.status().message();
+  }
+  ASSERT_TRUE(WriteFileAtomic(dir / "cloud.xyz", "0 0 0\n").ok());
+  Result<PointCloudData> ext = ReadPointCloud(dir / "cloud.xyz");
+  ASSERT_FALSE(ext.ok());
+  EXPECT_EQ(ext.status().code(), StatusCode::kInvalidArgument);
+
+  // Pose files: exact round trip, and errors with the line number.
+  AlignmentResult r;
+  r.scene_from_template = Pose({0.3, -1, 2}, 77.7, {0.123456789012345, -2.5, 1e-7});
+  r.fitness = 0.875;
+  ASSERT_TRUE(WritePoseFile(dir / "pose.txt", r).ok());
+  Result<Mat4> back = ReadPoseFile(dir / "pose.txt");
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(*back, r.scene_from_template);
+  EXPECT_NE(FormatPoseFile(r).find("\nfitness 0.875\n"), std::string::npos);
+  ASSERT_TRUE(WriteFileAtomic(dir / "bad.txt", "1 0 0 0\n0 1 0 0\n0 0 1\n0 0 0 1\n").ok());
+  Result<Mat4> bad = ReadPoseFile(dir / "bad.txt");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("line 3"), std::string::npos) << bad.status().message();
+  ASSERT_TRUE(WriteFileAtomic(dir / "scaled.txt", "2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").ok());
+  EXPECT_FALSE(ReadPoseFile(dir / "scaled.txt").ok());
+  fs::remove_all(dir);
+}
+
+TEST(TemplateAlignmentOptionsTest, CheckRejectsBadValues) {
+  TemplateAlignmentOptions o;
+  EXPECT_TRUE(o.Check().ok()) << o.Check().ToString();
+  o.voxel_size = 0;
+  EXPECT_FALSE(o.Check().ok());
+  o = {};
+  o.icp_max_correspondence_distances = {0.01, 0.02};
+  EXPECT_NE(o.Check().message().find("coarse to fine"), std::string::npos);
+  o = {};
+  o.min_fitness = 1.5;
+  EXPECT_FALSE(o.Check().ok());
+  o = {};
+  o.global_feature_radius = o.global_normal_radius;
+  EXPECT_FALSE(o.Check().ok());
+  EXPECT_FALSE(ParseAlignmentMethod("ransac").ok());
+  EXPECT_EQ(ParseAlignmentMethod("prerejective").value(), AlignmentMethod::kPrerejective);
+}
+
+// closecap align end to end: prior-seeded, and a clear error for an unreadable file.
+TEST(TemplateAlignmentCli, AlignWritesPoseFile) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  const fs::path bin = fs::path(CLOSECAP_BIN_DIR) / "closecap";
+  ASSERT_TRUE(fs::exists(bin)) << bin;
+  const fs::path dir = fs::temp_directory_path() / ("closecap_ta_cli_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  // milk.pcd's true pose in the scene is the identity; start 8 deg / 10 mm off.
+  AlignmentResult init;
+  init.scene_from_template = Perturbed(Mat4::Identity(), Centroid(Milk()), 8.0, {0.006, -0.006, 0.0052});
+  ASSERT_TRUE(WritePoseFile(dir / "init.txt", init).ok());
+  const std::string cmd = bin.string() + " align " + kMilk.string() + " " + kScene.string() + " -o " +
+                          (dir / "pose.txt").string() + " --init " + (dir / "init.txt").string() +
+                          " --method auto 2> " + (dir / "err.txt").string();
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  Result<Mat4> pose = ReadPoseFile(dir / "pose.txt");
+  ASSERT_TRUE(pose.ok()) << pose.status().ToString();
+  const PoseError e = Error(*pose, Mat4::Identity(), Centroid(Milk()));
+  std::printf("[measured] cli prior-seeded: rot %.3f deg trans %.2f mm\n", e.rot_deg, e.trans_m * 1000);
+  EXPECT_LT(e.rot_deg, 2.0);
+  EXPECT_LT(e.trans_m, 0.005);
+  std::string text = ReadFile(dir / "pose.txt").value();
+  EXPECT_NE(text.find("\nfitness "), std::string::npos);
+  EXPECT_NE(text.find("method prior_icp"), std::string::npos);
+
+  const std::string bad = bin.string() + " align " + (dir / "missing.ply").string() + " " + kScene.string() +
+                          " -o " + (dir / "pose2.txt").string() + " 2> " + (dir / "err2.txt").string();
+  EXPECT_NE(std::system(bad.c_str()), 0);
+  std::string err = ReadFile(dir / "err2.txt").value();
+  EXPECT_NE(err.find("missing.ply"), std::string::npos) << err;
+  EXPECT_FALSE(fs::exists(dir / "pose2.txt"));
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace closecap
