@@ -8,6 +8,9 @@
 #include <benchmark/benchmark.h>
 
 #include <chrono>
+#include <fstream>
+#include <sstream>
+#include <ctime>
 #include <cstdio>
 #include <map>
 #include <random>
@@ -28,11 +31,19 @@ struct Trial {
 
 struct Tally {
   int runs = 0, successes = 0;
-  double seconds = 0.0, worst_seconds = 0.0, sum_rot = 0.0, sum_trans = 0.0;
+  double seconds = 0.0, worst_seconds = 0.0, cpu_seconds = 0.0, sum_rot = 0.0, sum_trans = 0.0;
 };
 std::map<std::string, Tally>& Tallies() {
   static std::map<std::string, Tally> t;
   return t;
+}
+
+// CPU time of this process: the benchmark machine is shared, so wall time
+// overstates the cost; everything here is single-threaded.
+double CpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
 const PointCloudData* Scene() {
@@ -72,25 +83,87 @@ const std::vector<Trial>& Trials() {
   return trials;
 }
 
-void Run(benchmark::State& state, AlignmentMethod method, bool with_prior, const std::string& name) {
-  const auto& trials = Trials();
-  const PointCloudData* scene = Scene();
-  if (trials.empty() || !scene) {
-    state.SkipWithError("shared data missing (../shared/data/kinect_scans)");
+// Stanford bunny scans: every ordered pair of bun000/045/090, truth from bun.conf
+// (p_common = R(q)^T p_scan + t). The scene differs per trial, so it is stored.
+struct PairTrial {
+  Trial t;
+  PointCloudData scene;
+};
+const std::vector<PairTrial>& BunnyTrials() {
+  static std::vector<PairTrial> trials = [] {
+    std::vector<PairTrial> out;
+    std::map<std::string, Mat4> conf;
+    std::ifstream in(kData / "bunny_scans" / "bun.conf");
+    for (std::string line; std::getline(in, line);) {
+      std::istringstream ls(line);
+      std::string tag, file;
+      double tx, ty, tz, qx, qy, qz, qw;
+      if (!(ls >> tag >> file >> tx >> ty >> tz >> qx >> qy >> qz >> qw) || tag != "bmesh") continue;
+      Mat4 m = Mat4::Identity();
+      m.block<3, 3>(0, 0) = Quat(qw, qx, qy, qz).normalized().toRotationMatrix().transpose();
+      m.block<3, 1>(0, 3) = Vec3(tx, ty, tz);
+      conf[file] = m;
+    }
+    const std::vector<std::string> files = {"bun000.ply", "bun045.ply", "bun090.ply"};
+    std::map<std::string, PointCloudData> clouds;
+    for (const auto& f : files) {
+      Result<PointCloudData> c = ReadPointCloud(kData / "bunny_scans" / f);
+      if (!c.ok() || !conf.count(f)) return out;
+      c->viewpoint = Vec3(0, 0, 1);  // the scanner looks along each scan's z axis
+      clouds[f] = *c;
+    }
+    for (const auto& a : files) {
+      for (const auto& b : files) {
+        if (a == b) continue;
+        PairTrial p;
+        p.t.tmpl = clouds[a];
+        p.scene = clouds[b];
+        p.t.truth = conf[b].inverse() * conf[a];
+        p.t.centre = Vec3::Zero();
+        for (const auto& q : p.t.tmpl.points) p.t.centre += q.position.cast<double>();
+        p.t.centre /= static_cast<double>(p.t.tmpl.points.size());
+        out.push_back(std::move(p));
+      }
+    }
+    return out;
+  }();
+  return trials;
+}
+
+void Run(benchmark::State& state, AlignmentMethod method, bool with_prior, const std::string& name,
+         bool bunny = false) {
+  std::vector<const Trial*> trials;
+  std::vector<const PointCloudData*> scenes;
+  if (bunny) {
+    for (const auto& p : BunnyTrials()) {
+      trials.push_back(&p.t);
+      scenes.push_back(&p.scene);
+    }
+  } else if (Scene()) {
+    for (const auto& t : Trials()) {
+      trials.push_back(&t);
+      scenes.push_back(Scene());
+    }
+  }
+  if (trials.empty()) {
+    state.SkipWithError("shared data missing (../shared/data)");
     return;
   }
   Tally& tally = Tallies()[name];
   size_t i = 0;
   for (auto _ : state) {
-    const Trial& t = trials[i % trials.size()];
+    const Trial& t = *trials[i % trials.size()];
+    const PointCloudData* scene = scenes[i % trials.size()];
     TemplateAlignmentOptions o;
     o.method = method;
     o.seed = static_cast<uint32_t>(1 + i);
     AlignmentPriors priors;
     if (with_prior) priors.prior_scene_from_template = t.prior;
     const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = CpuSeconds();
     Result<AlignmentResult> r = AlignTemplate(t.tmpl, *scene, priors, o);
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    tally.cpu_seconds += CpuSeconds() - c0;
     ++i;
     tally.runs++;
     tally.seconds += s;
@@ -115,12 +188,19 @@ void BM_SacIa(benchmark::State& s) { Run(s, AlignmentMethod::kSacIa, false, "sac
 void BM_Prerejective(benchmark::State& s) { Run(s, AlignmentMethod::kPrerejective, false, "prerejective"); }
 void BM_PriorSeededIcp(benchmark::State& s) { Run(s, AlignmentMethod::kAuto, true, "prior_icp (auto+prior)"); }
 void BM_AutoNoPrior(benchmark::State& s) { Run(s, AlignmentMethod::kAuto, false, "auto (no prior)"); }
+void BM_BunnySacIa(benchmark::State& s) { Run(s, AlignmentMethod::kSacIa, false, "bunny sac_ia", true); }
+void BM_BunnyPrerejective(benchmark::State& s) {
+  Run(s, AlignmentMethod::kPrerejective, false, "bunny prerejective", true);
+}
 
 // One pass over the 8 trials each: alignments take seconds, so no repetitions.
 BENCHMARK(BM_SacIa)->Iterations(8)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Prerejective)->Iterations(8)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_PriorSeededIcp)->Iterations(8)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_AutoNoPrior)->Iterations(8)->Unit(benchmark::kMillisecond)->UseRealTime();
+// The 6 ordered bunny scan pairs (partial overlaps, no prior).
+BENCHMARK(BM_BunnySacIa)->Iterations(6)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_BunnyPrerejective)->Iterations(6)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace closecap
@@ -132,14 +212,16 @@ int main(int argc, char** argv) {
   using closecap::Tallies;
   const auto base = Tallies().find("sac_ia");
   const double base_s = base != Tallies().end() && base->second.runs ? base->second.seconds / base->second.runs : 0.0;
-  std::printf("\n%-24s %10s %10s %9s %12s %12s %14s\n", "method", "mean_s", "worst_s", "success",
-              "mean_rot_deg", "mean_mm", "time_vs_sac_ia");
+  const double base_cpu = base_s > 0 ? base->second.cpu_seconds / base->second.runs : 0.0;
+  std::printf("\n%-24s %8s %8s %8s %9s %12s %8s %12s\n", "method", "wall_s", "worst_s", "cpu_s", "success",
+              "mean_rot_deg", "mean_mm", "cpu_vs_sac_ia");
   for (const auto& [name, t] : Tallies()) {
     if (!t.runs) continue;
     const double mean = t.seconds / t.runs;
-    std::printf("%-24s %10.3f %10.3f %4d/%-4d %12.3f %12.2f %14.2f\n", name.c_str(), mean, t.worst_seconds,
+    const double cpu = t.cpu_seconds / t.runs;
+    std::printf("%-24s %8.3f %8.3f %8.3f %4d/%-4d %12.3f %8.2f %12.2f\n", name.c_str(), mean, t.worst_seconds, cpu,
                 t.successes, t.runs, t.successes ? t.sum_rot / t.successes : 0.0,
-                t.successes ? 1000.0 * t.sum_trans / t.successes : 0.0, base_s > 0 ? mean / base_s : 0.0);
+                t.successes ? 1000.0 * t.sum_trans / t.successes : 0.0, base_cpu > 0 ? cpu / base_cpu : 0.0);
   }
   return 0;
 }
