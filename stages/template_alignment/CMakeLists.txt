@@ -6,7 +6,8 @@ endif()
 add_library(closecap_template_alignment STATIC
   template_alignment.cpp
   cloud_io.cpp
-  pose_file.cpp)
+  pose_file.cpp
+  options_json.cpp)
 target_include_directories(closecap_template_alignment PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(closecap_template_alignment PRIVATE ${PCL_DEFINITIONS})
 target_link_libraries(closecap_template_alignment PUBLIC closecap_core PRIVATE ${PCL_LIBRARIES})

@@ -136,6 +136,11 @@ struct TemplateAlignmentOptions {
   Status Check() const;
 };
 
+// Options as a JSON object text (all fields, "method" by name) and back; unknown
+// keys, wrong types and Check() failures are errors naming the key.
+std::string TemplateAlignmentOptionsToJson(const TemplateAlignmentOptions& options);
+Result<TemplateAlignmentOptions> TemplateAlignmentOptionsFromJson(const std::string& json_text);
+
 struct AlignmentPriors {
   // A user-entered pose (config takes[].manual_pose): returned as is, only scored.
   std::optional<Mat4> manual_scene_from_template;

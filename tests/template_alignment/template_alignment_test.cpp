@@ -285,6 +285,24 @@ TEST(TemplateAlignmentOptionsTest, CheckRejectsBadValues) {
   o.global_feature_radius = o.global_normal_radius;
   EXPECT_FALSE(o.Check().ok());
   EXPECT_FALSE(ParseAlignmentMethod("ransac").ok());
+
+  // JSON round trip, unknown keys and bad values.
+  TemplateAlignmentOptions custom;
+  custom.method = AlignmentMethod::kSacIa;
+  custom.icp_max_correspondence_distances = {0.02, 0.01};
+  custom.seed = 99;
+  Result<TemplateAlignmentOptions> back = TemplateAlignmentOptionsFromJson(TemplateAlignmentOptionsToJson(custom));
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  EXPECT_EQ(back->method, AlignmentMethod::kSacIa);
+  EXPECT_EQ(back->seed, 99u);
+  EXPECT_EQ(back->icp_max_correspondence_distances, custom.icp_max_correspondence_distances);
+  EXPECT_EQ(TemplateAlignmentOptionsToJson(*back), TemplateAlignmentOptionsToJson(custom));
+  Result<TemplateAlignmentOptions> unknown = TemplateAlignmentOptionsFromJson(R"({"voxel": 0.01})");
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_NE(unknown.status().message().find("'voxel'"), std::string::npos);
+  EXPECT_FALSE(TemplateAlignmentOptionsFromJson(R"({"voxel_size": "big"})").ok());
+  EXPECT_FALSE(TemplateAlignmentOptionsFromJson(R"({"min_fitness": 2.0})").ok());
+  EXPECT_TRUE(TemplateAlignmentOptionsFromJson("{}").ok());
   EXPECT_EQ(ParseAlignmentMethod("prerejective").value(), AlignmentMethod::kPrerejective);
 }
 
