@@ -175,6 +175,11 @@ void Run(benchmark::State& state, AlignmentMethod method, bool with_prior, const
     const double trans = ((e.block<3, 3>(0, 0) * t.centre + e.block<3, 1>(0, 3)) -
                           (t.truth.block<3, 3>(0, 0) * t.centre + t.truth.block<3, 1>(0, 3))).norm();
     const bool ok = rot < 2.0 && trans < 0.005;
+    if (!ok) {
+      std::fprintf(stderr, "%s trial %zu (seed %u): FAILED rot %.2f deg trans %.1f mm, %s fitness %.3f %s\n",
+                   name.c_str(), (i - 1) % trials.size(), o.seed, rot, trans * 1000, AlignmentSourceName(r->source),
+                   r->fitness, r->confident ? "confident (false positive)" : "not confident");
+    }
     tally.successes += ok;
     if (ok) {
       tally.sum_rot += rot;
@@ -210,15 +215,18 @@ int main(int argc, char** argv) {
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   using closecap::Tallies;
-  const auto base = Tallies().find("sac_ia");
-  const double base_s = base != Tallies().end() && base->second.runs ? base->second.seconds / base->second.runs : 0.0;
-  const double base_cpu = base_s > 0 ? base->second.cpu_seconds / base->second.runs : 0.0;
+  // Baseline per data set: SAC-IA on the same trials.
+  auto base_cpu_for = [](const std::string& name) {
+    const auto b = Tallies().find(name.rfind("bunny", 0) == 0 ? "bunny sac_ia" : "sac_ia");
+    return b != Tallies().end() && b->second.runs ? b->second.cpu_seconds / b->second.runs : 0.0;
+  };
   std::printf("\n%-24s %8s %8s %8s %9s %12s %8s %12s\n", "method", "wall_s", "worst_s", "cpu_s", "success",
               "mean_rot_deg", "mean_mm", "cpu_vs_sac_ia");
   for (const auto& [name, t] : Tallies()) {
     if (!t.runs) continue;
     const double mean = t.seconds / t.runs;
     const double cpu = t.cpu_seconds / t.runs;
+    const double base_cpu = base_cpu_for(name);
     std::printf("%-24s %8.3f %8.3f %8.3f %4d/%-4d %12.3f %8.2f %12.2f\n", name.c_str(), mean, t.worst_seconds, cpu,
                 t.successes, t.runs, t.successes ? t.sum_rot / t.successes : 0.0,
                 t.successes ? 1000.0 * t.sum_trans / t.successes : 0.0, base_cpu > 0 ? cpu / base_cpu : 0.0);

@@ -1,6 +1,7 @@
 // `closecap align TEMPLATE SCENE -o pose.txt [--init pose.txt] [--manual pose.txt] [--method ...]`
 #include <cstdio>
 #include <memory>
+#include <vector>
 
 #include "pipeline/cli.h"
 #include "stages/template_alignment/template_alignment.h"
@@ -13,6 +14,7 @@ struct AlignArgs {
   std::string template_path, scene_path, output, init, manual, method = "auto";
   uint32_t seed = 1;
   double voxel = 0.005;
+  std::vector<double> template_viewpoint, scene_viewpoint;  // empty: from the file
 };
 
 [[noreturn]] void Fail(const Status& st) {
@@ -57,6 +59,8 @@ void RunAlign(const AlignArgs& a) {
   Result<PointCloudData> scene = ReadPointCloud(a.scene_path);
   if (!scene.ok()) Fail(scene.status().WithContext("scene"));
 
+  if (a.template_viewpoint.size() == 3) tmpl->viewpoint = Vec3(a.template_viewpoint.data());
+  if (a.scene_viewpoint.size() == 3) scene->viewpoint = Vec3(a.scene_viewpoint.data());
   Result<AlignmentResult> r = AlignTemplate(*tmpl, *scene, priors, opt);
   if (!r.ok()) Fail(r.status());
   for (const std::string& line : r->attempts) std::fprintf(stderr, "  %s\n", line.c_str());
@@ -90,6 +94,12 @@ void AddAlignCommand(CLI::App& app) {
   cmd->add_option("--seed", args->seed, "seed for the global search (srand)");
   cmd->add_option("--voxel", args->voxel, "ICP voxel in metres (default 0.005); every other distance scales with it")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--template-viewpoint", args->template_viewpoint,
+                  "sensor position in template coordinates (orients estimated normals); default: from the file")
+      ->expected(3);
+  cmd->add_option("--scene-viewpoint", args->scene_viewpoint,
+                  "sensor position in scene coordinates; default: from the file (PCD VIEWPOINT, else origin)")
+      ->expected(3);
   cmd->callback([args] { RunAlign(*args); });
 }
 

@@ -18,6 +18,7 @@ void ForEachField(TemplateAlignmentOptions& o, Fn&& fn) {
   fn("global_normal_radius", o.global_normal_radius);
   fn("global_feature_radius", o.global_feature_radius);
   fn("fitness_facing_only", o.fitness_facing_only);
+  fn("min_facing_fraction", o.min_facing_fraction);
   fn("inlier_distance", o.inlier_distance);
   fn("min_fitness", o.min_fitness);
   fn("max_inlier_rmse", o.max_inlier_rmse);

@@ -70,6 +70,9 @@ Status TemplateAlignmentOptions::Check() const {
   if (!(min_fitness >= 0.0 && min_fitness <= 1.0)) {
     return InvalidArgument("template_alignment.min_fitness must be in [0, 1]");
   }
+  if (!(min_facing_fraction >= 0.0 && min_facing_fraction <= 1.0)) {
+    return InvalidArgument("template_alignment.min_facing_fraction must be in [0, 1]");
+  }
   if (!(prerejective_inlier_fraction >= 0.0 && prerejective_inlier_fraction <= 1.0)) {
     return InvalidArgument("template_alignment.prerejective_inlier_fraction must be in [0, 1]");
   }

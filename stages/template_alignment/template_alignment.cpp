@@ -185,6 +185,7 @@ Status ComputeFeatures(Prepared* prep, const TemplateAlignmentOptions& o, const 
 struct Score {
   double fitness = 0.0;
   double rmse = 0.0;
+  double facing = 0.0;  // fraction of template points that face the scene's sensor
 };
 
 // Inlier fraction and RMSE of the downsampled template against the scene's
@@ -210,8 +211,8 @@ Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scen
     hi = hi.cwiseMax(q);
   }
   Score s;
-  // Too few visible points to judge (e.g. the object seen edge-on or from behind).
-  if (posed.size() < std::max<size_t>(10, tmpl.size() / 20)) return s;
+  s.facing = static_cast<double>(posed.size()) / static_cast<double>(std::max<size_t>(1, tmpl.size()));
+  if (posed.size() < 10) return s;
   const float margin = static_cast<float>(o.inlier_distance);
   lo.array() -= margin;
   hi.array() += margin;
@@ -235,7 +236,10 @@ Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scen
       sum += d2[0];
     }
   }
-  s.fitness = static_cast<double>(inliers) / static_cast<double>(posed.size());
+  // A pose that turns most of the template away from the sensor is judged on
+  // few points: count at least min_facing_fraction of the template.
+  const double counted = std::max(static_cast<double>(posed.size()), o.min_facing_fraction * tmpl.size());
+  s.fitness = static_cast<double>(inliers) / counted;
   s.rmse = inliers > 0 ? std::sqrt(sum / static_cast<double>(inliers)) : 0.0;
   return s;
 }
@@ -266,9 +270,15 @@ bool Accept(const Score& s, const TemplateAlignmentOptions& o) {
   return s.fitness >= o.min_fitness && s.rmse <= o.max_inlier_rmse;
 }
 
+std::string FacingNote(double facing) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), " facing %.2f", facing);
+  return buf;
+}
+
 std::string Describe(const char* name, const Score& s, bool accepted) {
   return std::string(name) + Fmt(": fitness %.3f rmse %.2f mm", s.fitness, s.rmse * 1000.0) +
-         (accepted ? " accepted" : " rejected");
+         FacingNote(s.facing) + (accepted ? " accepted" : " rejected");
 }
 
 struct Candidate {

@@ -98,10 +98,17 @@ struct TemplateAlignmentOptions {
   // viewpoint (a single view never sees the back of the object), so a correct
   // pose of a full model in one Kinect view still scores near 1.
   bool fitness_facing_only = true;
+  // ... but never fewer than this fraction of the template is counted, so a
+  // pose that turns most of the template away cannot score on a few points.
+  double min_facing_fraction = 0.0;
   // Accept a pose when fitness (inlier fraction of the downsampled template) >= this ...
-  double min_fitness = 0.6;
+  // Measured: correct poses 0.91-1.0 with RMSE 0.8-1.5 mm (milk in clutter, bunny
+  // scan pairs); wrong ones 0.45/3.1 mm (milk ICP from a wrong prior) and
+  // 0.76/3.1 mm (a 166 deg bunny flip). Retune on real closecap takes (Kinect
+  // noise grows with depth: ~2 mm at 1 m, 6 mm at 2 m).
+  double min_fitness = 0.8;
   // ... and the inlier RMSE (metres) <= this.
-  double max_inlier_rmse = 0.004;
+  double max_inlier_rmse = 0.003;
 
   // --- global searches run in rounds: after each round the best hypothesis is
   // refined and scored, and the search stops at the first confident pose (PCL's
