@@ -207,7 +207,7 @@ std::map<int, std::string> ReadStationMap(Reader* r, const YAML::Node& n, const 
 
 void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const fs::path& base,
                  SessionConfig* s) {
-  if (!r->Map(n, path, {"id", "path", "rig", "marker_set", "skeleton", "field_calibration",
+  if (!r->Map(n, path, {"id", "path", "rig", "marker_set", "skeleton", "marker_layout", "field_calibration",
                         "landmarks", "world_scan", "objects", "takes", "options"}))
     return;
   s->where = r->Where(n, path);
@@ -239,6 +239,7 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
   }
   s->marker_set = r->File(n, "marker_set", path, base, true);
   s->skeleton = r->File(n, "skeleton", path, base, true);
+  s->marker_layout = r->File(n, "marker_layout", path, base, true);
 
   if (YAML::Node fc = n["field_calibration"]; fc.IsDefined()) {
     std::string p = path + ".field_calibration";

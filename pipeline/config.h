@@ -72,6 +72,9 @@ struct SessionConfig {
   std::filesystem::path path;  // absolute raw session folder (read-only)
   std::map<int, std::string> rig;  // station -> sensor role
   std::filesystem::path rig_file, marker_set, skeleton;  // resolved paths, may be empty
+  // ArUco marker layout on the floor (dictionary, size, world pose of each marker;
+  // format: docs/world_frame.md); defines the world frame. May be empty.
+  std::filesystem::path marker_layout;
   std::optional<FieldCalibrationConfig> field_calibration;
   std::optional<LandmarkConfig> landmarks;
   std::string world_scan;  // recording label, may be empty

@@ -27,7 +27,8 @@ nlohmann::json ObjectJson(const ObjectConfig& o) {
 nlohmann::json SessionBaseJson(const SessionConfig& s) {
   nlohmann::json rig = nlohmann::json::object();
   for (const auto& [st, role] : s.rig) rig[std::to_string(st)] = role;
-  return {{"id", s.id}, {"rig", rig}, {"marker_set", FileRef(s.marker_set)}, {"skeleton", FileRef(s.skeleton)}};
+  return {{"id", s.id}, {"rig", rig}, {"marker_set", FileRef(s.marker_set)}, {"skeleton", FileRef(s.skeleton)},
+          {"marker_layout", FileRef(s.marker_layout)}};
 }
 }  // namespace
 
