@@ -10,9 +10,15 @@ function(closecap_add_plugin name)
   set_property(GLOBAL APPEND PROPERTY CLOSECAP_PLUGINS ${name})
 endfunction()
 
-# closecap_add_gtest(NAME SOURCES ... LIBS ... LABEL unit|integration|e2e)
+# closecap_add_gtest(NAME SOURCES ... LIBS ... LABEL unit|integration|e2e [SERIAL])
+# SERIAL: real-time tests (device pacing, recorder throughput) run alone, so a
+# parallel ctest does not starve them of CPU.
 function(closecap_add_gtest name)
-  cmake_parse_arguments(T "" "LABEL" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "SERIAL" "LABEL" "SOURCES;LIBS" ${ARGN})
+  set(_serial FALSE)
+  if(T_SERIAL)
+    set(_serial TRUE)
+  endif()
   if(NOT T_LABEL)
     set(T_LABEL unit)
   endif()
@@ -23,7 +29,7 @@ function(closecap_add_gtest name)
     CLOSECAP_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
     CLOSECAP_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
-  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} RUN_SERIAL ${_serial} DISCOVERY_TIMEOUT 60)
 endfunction()
 
 # Adds every immediate subfolder that has a CMakeLists.txt, in sorted order.

@@ -30,6 +30,7 @@
 #include "pipeline/liberty/liberty_format.h"
 #include "pipeline/liberty/liberty_parser.h"
 #include "pipeline/session/session.h"
+#include "tests/common/child_process.h"
 #include "recorder/liberty_sim/scripted_motion.h"
 
 #include <random>
@@ -42,80 +43,11 @@ namespace {
 
 const std::string kBin = CLOSECAP_BIN_DIR;
 
-int64_t MonoNs() {
-  timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return int64_t(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
-
-struct Child {
-  pid_t pid = -1;
-  fs::path out, err;
-  int status = 0;
-  rusage usage{};
-  double wall_s = 0;
-  int64_t start_ns = 0;
-
-  int ExitCode() const { return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status); }
-  std::string Stderr() const {
-    auto s = closecap::ReadFile(err);
-    return s.ok() ? *s : "";
-  }
-  double CpuSeconds() const {
-    return usage.ru_utime.tv_sec + usage.ru_utime.tv_usec * 1e-6 + usage.ru_stime.tv_sec + usage.ru_stime.tv_usec * 1e-6;
-  }
-};
-
-Child Spawn(const std::vector<std::string>& args, const fs::path& log_stem,
-            const std::string& stdin_path = "/dev/null") {
-  Child c;
-  c.out = log_stem.string() + ".out";
-  c.err = log_stem.string() + ".err";
-  c.start_ns = MonoNs();
-  c.pid = fork();
-  if (c.pid == 0) {
-    int in = open(stdin_path.c_str(), O_RDWR);
-    int o = open(c.out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    int e = open(c.err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(in, 0);
-    dup2(o, 1);
-    dup2(e, 2);
-    std::vector<char*> argv;
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  return c;
-}
-
-void Wait(Child* c) {
-  if (c->pid <= 0) return;
-  wait4(c->pid, &c->status, 0, &c->usage);
-  c->wall_s = (MonoNs() - c->start_ns) * 1e-9;
-  c->pid = -1;
-}
-
-// Waits for `c` at most `seconds`; kills it (and fails) when it hangs.
-bool WaitFor(Child* c, double seconds) {
-  const int64_t end = MonoNs() + static_cast<int64_t>(seconds * 1e9);
-  while (MonoNs() < end) {
-    int st;
-    rusage ru;
-    pid_t r = wait4(c->pid, &st, WNOHANG, &ru);
-    if (r == c->pid) {
-      c->status = st;
-      c->usage = ru;
-      c->wall_s = (MonoNs() - c->start_ns) * 1e-9;
-      c->pid = -1;
-      return true;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  kill(c->pid, SIGKILL);
-  Wait(c);
-  return false;
-}
+using closecap::testing::Child;
+using closecap::testing::MonoNs;
+using closecap::testing::Spawn;
+using closecap::testing::Wait;
+using closecap::testing::WaitFor;
 
 class Simulator {
  public:
