@@ -102,7 +102,7 @@ class RatioReporter : public benchmark::ConsoleReporter {
 
 int main(int argc, char** argv) {
   benchmark::RegisterBenchmark("PassThrough", BM_PassThrough);
-  for (const char* m : {"linear", "rbf", "poly"})
+  for (const char* m : {"linear", "rbf", "poly", "auto"})
     benchmark::RegisterBenchmark((std::string("Apply/") + m).c_str(), [m](benchmark::State& st) { BM_Apply(st, m); });
   benchmark::Initialize(&argc, argv);
   RatioReporter reporter;

@@ -14,7 +14,7 @@
 //      so the score measures interpolation between poles, not noise fitting),
 //      and keeps the best one unless the options name a model,
 //   3. applies the fitted correction to any tracker sample
-//      (FieldCorrection::Apply, about a microsecond per sample or less),
+//      (FieldCorrection::Apply, 0.1-0.5 us per sample, see bench/field_calibration),
 //   4. serialises it to deterministic JSON and draws a QA plot (SVG).
 //
 // Error model. Both position and orientation errors are fields over the
@@ -56,6 +56,7 @@
 // so the correction stays continuous and bounded instead of diverging.
 #pragma once
 
+#include <cmath>
 #include <cstddef>
 #include <memory>
 #include <string>
