@@ -1,0 +1,441 @@
+#include "stages/eval_command/eval_report.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <set>
+#include <sstream>
+
+#include "pipeline/eval/metrics.h"
+#include "pipeline/fs.h"
+#include "pipeline/ply/ply.h"
+#include "stages/tracker_import/tracker_import.h"
+
+namespace closecap::evalreport {
+
+using field_calibration::CalibrationPoint;
+using field_calibration::FieldCorrection;
+using nlohmann::json;
+using ojson = nlohmann::ordered_json;
+
+namespace {
+
+std::vector<std::string> Split(const std::string& line) {
+  std::vector<std::string> out;
+  std::string cell;
+  std::stringstream ss(line);
+  while (std::getline(ss, cell, ',')) out.push_back(cell);
+  if (!line.empty() && line.back() == ',') out.push_back("");
+  return out;
+}
+
+// A CSV with a header: rows as column-name -> number.
+Result<std::vector<std::map<std::string, double>>> ReadNumericCsv(const fs::path& path,
+                                                                  const std::vector<std::string>& required) {
+  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(path));
+  std::stringstream ss(text);
+  std::string line;
+  if (!std::getline(ss, line)) return DataLoss(path.string() + ": empty file (expected a header)");
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  std::vector<std::string> header = Split(line);
+  for (const auto& r : required)
+    if (std::find(header.begin(), header.end(), r) == header.end())
+      return DataLoss(path.string() + ": header lacks column \"" + r + "\"");
+  std::vector<std::map<std::string, double>> rows;
+  int line_no = 1;
+  while (std::getline(ss, line)) {
+    ++line_no;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) continue;
+    std::vector<std::string> cells = Split(line);
+    if (cells.size() != header.size())
+      return DataLoss(path.string() + ":" + std::to_string(line_no) + ": " + std::to_string(cells.size()) +
+                      " cells, header has " + std::to_string(header.size()));
+    std::map<std::string, double> row;
+    for (size_t i = 0; i < cells.size(); ++i) {
+      char* end = nullptr;
+      double v = std::strtod(cells[i].c_str(), &end);
+      if (end == cells[i].c_str() || *end != '\0' || !std::isfinite(v))
+        return DataLoss(path.string() + ":" + std::to_string(line_no) + ": column " + header[i] +
+                        ": not a finite number: \"" + cells[i] + "\"");
+      row[header[i]] = v;
+    }
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+Result<json> ReadJson(const fs::path& path) {
+  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(path));
+  try {
+    return json::parse(text);
+  } catch (const std::exception& e) {
+    return DataLoss(path.string() + ": not valid JSON: " + e.what());
+  }
+}
+
+// {"position_m": [...], "quaternion_wxyz": [...]} (gt convention).
+Result<Rigid3> GtPose(const json& j, const std::string& where) {
+  try {
+    auto p = j.at("position_m");
+    auto q = j.at("quaternion_wxyz");
+    return Rigid3(Quat(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(), q.at(3).get<double>()),
+                  Vec3(p.at(0).get<double>(), p.at(1).get<double>(), p.at(2).get<double>()));
+  } catch (const std::exception& e) {
+    return DataLoss(where + ": bad pose: " + e.what());
+  }
+}
+
+Vec3 RotationVector(const Quat& q_in) {
+  Quat q = q_in.normalized();
+  if (q.w() < 0) q.coeffs() *= -1.0;
+  Eigen::AngleAxisd aa(q);
+  return aa.axis() * aa.angle();
+}
+
+double Rms(double sum_sq, int n) { return n > 0 ? std::sqrt(sum_sq / n) : 0.0; }
+
+eval::TriangleMesh ToEvalMesh(const TriangleMesh& m, const Rigid3& world_from_mesh) {
+  eval::TriangleMesh out;
+  out.vertices.reserve(m.vertices.size());
+  for (const auto& v : m.vertices) out.vertices.push_back(world_from_mesh.rotation * v + world_from_mesh.translation);
+  out.faces = m.faces;
+  return out;
+}
+
+bool Exists(const fs::path& p) {
+  std::error_code ec;
+  return fs::exists(p, ec);
+}
+
+// Field calibration of one session.
+Result<FieldCalibrationEval> EvalFieldCalibration(const fs::path& stage_dir, const fs::path& gt_dir) {
+  FieldCalibrationEval out;
+  const fs::path corr_path = stage_dir / "correction.json";
+  if (!Exists(corr_path)) return out;  // stage output missing: every figure null
+  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(corr_path));
+  CLOSECAP_ASSIGN_OR_RETURN(FieldCorrection corr, FieldCorrection::FromJson(text, corr_path.string()));
+  out.model = corr.model_name();
+  CLOSECAP_ASSIGN_OR_RETURN(auto samples, ReadDistortionGrid(gt_dir / "distortion_grid.csv"));
+  CLOSECAP_ASSIGN_OR_RETURN(FieldErrors e, MeasureCorrection(corr, samples));
+  out.num_points = e.count;
+  out.num_outside = e.outside;
+  out.position_rms_mm_raw = e.position_rms_m_raw * 1e3;
+  out.position_rms_mm_corrected = e.position_rms_m_corrected * 1e3;
+  out.orientation_rms_deg_raw = e.orientation_rms_deg_raw;
+  out.orientation_rms_deg_corrected = e.orientation_rms_deg_corrected;
+
+  // The LOPO figure of the stage's own linear fit, for the table.
+  if (Exists(stage_dir / "qa.json")) {
+    auto qa = ReadJson(stage_dir / "qa.json");
+    if (qa.ok() && qa->contains("models"))
+      for (const auto& m : (*qa)["models"])
+        if (m.value("name", "") == "linear" && m.value("ok", false) && m.contains("lopo_position_rms_mm"))
+          out.linear_lopo_position_rms_mm = m["lopo_position_rms_mm"].get<double>();
+  }
+
+  // Linear baseline: refit on the same calibration points, measure on the same grid points.
+  auto points = RebuildCalibrationPoints(gt_dir);
+  if (points.ok()) {
+    field_calibration::FieldCorrectionOptions o;
+    o.model = "linear";
+    auto lin = FieldCorrection::Fit(*points, o);
+    if (lin.ok()) {
+      CLOSECAP_ASSIGN_OR_RETURN(FieldErrors le, MeasureCorrection(*lin, samples, &corr));
+      out.linear_baseline_position_rms_mm = le.position_rms_m_corrected * 1e3;
+      out.baseline_source = "linear model refitted on the rebuilt calibration points, same grid points";
+    } else {
+      out.baseline_source = "linear refit failed: " + lin.status().ToString();
+    }
+  } else {
+    out.baseline_source = "calibration points not rebuilt: " + points.status().ToString();
+  }
+  if (!out.linear_baseline_position_rms_mm && out.linear_lopo_position_rms_mm) {
+    out.linear_baseline_position_rms_mm = out.linear_lopo_position_rms_mm;
+    out.baseline_source += "; using qa.json's LOPO figure of the linear model instead";
+  }
+  return out;
+}
+
+Result<WorldAlignmentEval> EvalWorldAlignment(const fs::path& stage_dir, const fs::path& gt_dir) {
+  WorldAlignmentEval out;
+  const fs::path path = stage_dir / "world.json";
+  if (!Exists(path)) return out;
+  CLOSECAP_ASSIGN_OR_RETURN(json j, ReadJson(path));
+  CLOSECAP_ASSIGN_OR_RETURN(json scene, ReadJson(gt_dir / "scene.json"));
+  if (!scene.contains("world_from_transmitter"))
+    return DataLoss((gt_dir / "scene.json").string() + ": no world_from_transmitter");
+  CLOSECAP_ASSIGN_OR_RETURN(Rigid3 truth, GtPose(scene["world_from_transmitter"], (gt_dir / "scene.json").string()));
+  Quat q;
+  Vec3 t;
+  try {
+    const json& w = j.at("world_from_magnetic");
+    const json& r = w.contains("rotation") ? w.at("rotation") : w.at("rotation_wxyz");
+    q = Quat(r.at(0).get<double>(), r.at(1).get<double>(), r.at(2).get<double>(), r.at(3).get<double>());
+    const json& tr = w.at("translation");
+    t = Vec3(tr.at(0).get<double>(), tr.at(1).get<double>(), tr.at(2).get<double>());
+  } catch (const std::exception& e) {
+    return DataLoss(path.string() + ": expected world_from_magnetic {scale, rotation [w,x,y,z], translation}: " +
+                    e.what());
+  }
+  out.translation_error_mm = (t - truth.translation).norm() * 1e3;
+  out.rotation_error_deg = RotationErrorDeg(q, truth.rotation);
+  return out;
+}
+
+Result<ObjectEval> EvalObject(const fs::path& object_dir, const fs::path& gt_dir, const std::string& id,
+                              const json& scene) {
+  ObjectEval out;
+  const fs::path cloud_path = object_dir / "scan_fusion" / "cloud.ply";
+  const fs::path mesh_path = object_dir / "poisson_mesh" / "mesh.ply";
+  const bool have_cloud = Exists(cloud_path), have_mesh = Exists(mesh_path);
+  if (!have_cloud && !have_mesh) return out;
+  // The true mesh placed where it stood during its scan (the clouds are in the world frame).
+  std::string mesh_rel = "objects/" + id + ".ply";
+  if (scene.contains("objects"))
+    for (const auto& o : scene["objects"])
+      if (o.value("id", "") == id) mesh_rel = o.value("mesh", mesh_rel);
+  std::optional<Rigid3> world_from_object;
+  std::error_code ec;
+  for (const auto& d : fs::directory_iterator(gt_dir / "recordings", ec)) {
+    if (!Exists(d.path() / "info.json")) continue;
+    CLOSECAP_ASSIGN_OR_RETURN(json info, ReadJson(d.path() / "info.json"));
+    if (info.value("kind", "") == "object_scan" && info.value("object", "") == id && info.contains("world_from_object")) {
+      CLOSECAP_ASSIGN_OR_RETURN(Rigid3 p, GtPose(info["world_from_object"], (d.path() / "info.json").string()));
+      world_from_object = p;
+      break;
+    }
+  }
+  if (!world_from_object)
+    return NotFound(gt_dir.string() + ": no object_scan recording of object \"" + id + "\" with world_from_object");
+  CLOSECAP_ASSIGN_OR_RETURN(TriangleMesh truth_ply, ReadPlyMesh(gt_dir / mesh_rel));
+  eval::TriangleMesh truth = ToEvalMesh(truth_ply, *world_from_object);
+  if (have_cloud) {
+    CLOSECAP_ASSIGN_OR_RETURN(PointCloud cloud, ReadPlyPointCloud(cloud_path));
+    if (cloud.points.empty()) return DataLoss(cloud_path.string() + ": empty point cloud");
+    CLOSECAP_ASSIGN_OR_RETURN(eval::DistanceStats d, eval::CloudToMesh(cloud.points, truth));
+    out.cloud_median_mm = d.median * 1e3;
+    out.cloud_p95_mm = d.p95 * 1e3;
+    CLOSECAP_ASSIGN_OR_RETURN(double c, eval::Completeness(truth, cloud.points));
+    out.cloud_completeness = c;
+  }
+  if (have_mesh) {
+    CLOSECAP_ASSIGN_OR_RETURN(TriangleMesh mesh_ply, ReadPlyMesh(mesh_path));
+    if (mesh_ply.faces.empty()) return DataLoss(mesh_path.string() + ": mesh without faces");
+    eval::TriangleMesh mesh = ToEvalMesh(mesh_ply, Rigid3());
+    CLOSECAP_ASSIGN_OR_RETURN(eval::MeshDistance md, eval::CompareMeshes(mesh, truth));
+    out.mesh_chamfer_mm = md.chamfer * 1e3;
+    out.mesh_hausdorff_mm = md.hausdorff * 1e3;
+    out.watertight = eval::CheckWatertight(mesh).watertight();
+  }
+  return out;
+}
+
+ojson Fig(const Figure& f) { return f ? ojson(*f) : ojson(nullptr); }
+
+std::string Cell(const Figure& f, int decimals) {
+  if (!f) return "missing";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, *f);
+  return buf;
+}
+
+}  // namespace
+
+Result<std::vector<FieldTruthSample>> ReadDistortionGrid(const fs::path& csv) {
+  CLOSECAP_ASSIGN_OR_RETURN(auto rows, ReadNumericCsv(csv, {"x", "y", "z", "dx", "dy", "dz", "rx", "ry", "rz"}));
+  if (rows.empty()) return DataLoss(csv.string() + ": no grid points");
+  std::vector<FieldTruthSample> out;
+  out.reserve(rows.size());
+  for (const auto& r : rows) {
+    Vec3 p(r.at("x"), r.at("y"), r.at("z"));
+    Vec3 d(r.at("dx"), r.at("dy"), r.at("dz"));
+    Vec3 w(r.at("rx"), r.at("ry"), r.at("rz"));
+    Quat err = w.norm() > 0 ? Quat(Eigen::AngleAxisd(w.norm(), w.normalized())) : Quat::Identity();
+    FieldTruthSample s;
+    s.true_pose = Rigid3(Quat::Identity(), p);
+    s.distorted_pose = Rigid3(err, p + d);  // reported = exp(r) * true
+    out.push_back(s);
+  }
+  return out;
+}
+
+Result<FieldErrors> MeasureCorrection(const FieldCorrection& correction, const std::vector<FieldTruthSample>& samples,
+                                      const FieldCorrection* volume_of) {
+  if (!correction.valid()) return InvalidArgument("MeasureCorrection: empty correction");
+  const FieldCorrection& vol = volume_of ? *volume_of : correction;
+  FieldErrors e;
+  double sp_raw = 0, sp_cor = 0, so_raw = 0, so_cor = 0;
+  for (const auto& s : samples) {
+    if (!vol.Inside(s.distorted_pose.translation)) {
+      ++e.outside;
+      continue;
+    }
+    Rigid3 c = correction.Apply(s.distorted_pose).pose;
+    ++e.count;
+    sp_raw += (s.distorted_pose.translation - s.true_pose.translation).squaredNorm();
+    sp_cor += (c.translation - s.true_pose.translation).squaredNorm();
+    so_raw += std::pow(RotationErrorDeg(s.distorted_pose.rotation, s.true_pose.rotation), 2);
+    so_cor += std::pow(RotationErrorDeg(c.rotation, s.true_pose.rotation), 2);
+  }
+  if (e.count == 0)
+    return FailedPrecondition("no ground-truth sample lies inside the calibrated volume (" +
+                              std::to_string(e.outside) + " outside)");
+  e.position_rms_m_raw = Rms(sp_raw, e.count);
+  e.position_rms_m_corrected = Rms(sp_cor, e.count);
+  e.orientation_rms_deg_raw = Rms(so_raw, e.count);
+  e.orientation_rms_deg_corrected = Rms(so_cor, e.count);
+  return e;
+}
+
+Result<std::vector<CalibrationPoint>> RebuildCalibrationPoints(const fs::path& gt_dir) {
+  const fs::path session_dir = gt_dir.parent_path();
+  std::vector<std::string> labels;
+  std::error_code ec;
+  for (const auto& d : fs::directory_iterator(gt_dir / "recordings", ec)) {
+    std::string name = d.path().filename().string();
+    if (name.rfind("fieldcal_", 0) == 0 && Exists(d.path() / "sensors_static.csv")) labels.push_back(name);
+  }
+  if (ec) return IoError((gt_dir / "recordings").string() + ": " + ec.message());
+  if (labels.empty()) return NotFound((gt_dir / "recordings").string() + ": no fieldcal_* recordings");
+  std::sort(labels.begin(), labels.end());
+  std::vector<CalibrationPoint> points;
+  for (const auto& label : labels) {
+    const fs::path truth_csv = gt_dir / "recordings" / label / "sensors_static.csv";
+    CLOSECAP_ASSIGN_OR_RETURN(auto rows, ReadNumericCsv(truth_csv, {"station", "x", "y", "z", "qw", "qx", "qy", "qz"}));
+    std::vector<tracker::TrackerSample> samples;
+    tracker::ImportReport rep;
+    CLOSECAP_RETURN_IF_ERROR(tracker::ImportRecording(session_dir, label, tracker::ImportOptions{}, &samples, &rep)
+                                 .WithContext("rebuilding calibration points, recording " + label));
+    std::sort(rows.begin(), rows.end(), [](const auto& a, const auto& b) { return a.at("station") < b.at("station"); });
+    int k = 0;
+    for (const auto& r : rows) {
+      const int st = static_cast<int>(r.at("station"));
+      std::vector<Rigid3> poses;
+      for (const auto& s : samples)
+        if (s.station == st) poses.push_back(Rigid3(s.orientation, s.position_m));
+      auto avg = field_calibration::AveragePoses(poses);
+      if (!avg.ok()) return avg.status().WithContext("recording " + label + ", station " + std::to_string(st));
+      CalibrationPoint cp;
+      cp.position = label;
+      cp.sensor = k++;
+      cp.true_pose = Rigid3(Quat(r.at("qw"), r.at("qx"), r.at("qy"), r.at("qz")), Vec3(r.at("x"), r.at("y"), r.at("z")));
+      cp.measured_pose = avg->pose;
+      points.push_back(cp);
+    }
+  }
+  return points;
+}
+
+Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& gt_dir, const std::string& session) {
+  SessionEval s;
+  s.id = session;
+  const fs::path db = output_dir / "database" / session;
+  CLOSECAP_ASSIGN_OR_RETURN(s.field_calibration, EvalFieldCalibration(db / "field_calibration", gt_dir));
+  CLOSECAP_ASSIGN_OR_RETURN(s.world_alignment, EvalWorldAlignment(db / "world_alignment", gt_dir));
+  CLOSECAP_ASSIGN_OR_RETURN(json scene, ReadJson(gt_dir / "scene.json"));
+  std::set<std::string> objects;
+  if (scene.contains("objects"))
+    for (const auto& o : scene["objects"]) objects.insert(o.value("id", ""));
+  std::error_code ec;
+  for (const auto& d : fs::directory_iterator(db / "objects", ec)) objects.insert(d.path().filename().string());
+  objects.erase("");
+  for (const auto& o : objects) {
+    auto r = EvalObject(db / "objects" / o, gt_dir, o, scene);
+    if (!r.ok()) return r.status().WithContext("session " + session + ", object " + o);
+    s.objects[o] = *r;
+  }
+  // Takes: no IK / template stage exists yet, so every take figure is missing.
+  for (const auto& d : fs::directory_iterator(gt_dir / "recordings", ec)) {
+    if (!Exists(d.path() / "info.json")) continue;
+    auto info = ReadJson(d.path() / "info.json");
+    if (!info.ok()) return info.status();
+    if (info->value("kind", "") == "take") s.takes[d.path().filename().string()] = TakeEval{};
+  }
+  return s;
+}
+
+std::string ToJson(const std::vector<SessionEval>& sessions) {
+  ojson root;
+  root["sessions"] = ojson::object();
+  for (const auto& s : sessions) {
+    ojson j;
+    const auto& f = s.field_calibration;
+    j["field_calibration"] = {{"position_rms_mm_raw", Fig(f.position_rms_mm_raw)},
+                              {"position_rms_mm_corrected", Fig(f.position_rms_mm_corrected)},
+                              {"linear_baseline_position_rms_mm", Fig(f.linear_baseline_position_rms_mm)},
+                              {"orientation_rms_deg_raw", Fig(f.orientation_rms_deg_raw)},
+                              {"orientation_rms_deg_corrected", Fig(f.orientation_rms_deg_corrected)}};
+    j["world_alignment"] = {{"translation_error_mm", Fig(s.world_alignment.translation_error_mm)},
+                            {"rotation_error_deg", Fig(s.world_alignment.rotation_error_deg)}};
+    j["objects"] = ojson::object();
+    for (const auto& [id, o] : s.objects)
+      j["objects"][id] = {{"cloud_median_mm", Fig(o.cloud_median_mm)},
+                          {"cloud_p95_mm", Fig(o.cloud_p95_mm)},
+                          {"cloud_completeness", Fig(o.cloud_completeness)},
+                          {"mesh_chamfer_mm", Fig(o.mesh_chamfer_mm)},
+                          {"mesh_hausdorff_mm", Fig(o.mesh_hausdorff_mm)},
+                          {"watertight", o.watertight ? ojson(*o.watertight) : ojson(nullptr)}};
+    j["takes"] = ojson::object();
+    for (const auto& [id, t] : s.takes)
+      j["takes"][id] = {{"object_translation_error_mm", Fig(t.object_translation_error_mm)},
+                        {"object_rotation_error_deg", Fig(t.object_rotation_error_deg)},
+                        {"offset_error_mm", Fig(t.offset_error_mm)},
+                        {"fingertip_rms_mm", Fig(t.fingertip_rms_mm)},
+                        {"joint_position_rms_mm", Fig(t.joint_position_rms_mm)},
+                        {"joint_angle_rms_deg", Fig(t.joint_angle_rms_deg)},
+                        {"max_penetration_mm", Fig(t.max_penetration_mm)}};
+    root["sessions"][s.id] = std::move(j);
+  }
+  return root.dump(2) + "\n";
+}
+
+std::string FormatTable(const std::vector<SessionEval>& sessions) {
+  std::ostringstream os;
+  char line[256];
+  auto row = [&](const std::string& sess, const std::string& item, const std::string& metric, const std::string& v) {
+    std::snprintf(line, sizeof line, "%-8s %-26s %-32s %12s\n", sess.c_str(), item.c_str(), metric.c_str(), v.c_str());
+    os << line;
+  };
+  row("session", "item", "metric", "value");
+  for (const auto& s : sessions) {
+    const auto& f = s.field_calibration;
+    std::string fc = "field_calibration";
+    if (!f.model.empty()) fc += " (" + f.model + ")";
+    row(s.id, fc, "position_rms_mm_raw", Cell(f.position_rms_mm_raw, 3));
+    row(s.id, fc, "position_rms_mm_corrected", Cell(f.position_rms_mm_corrected, 3));
+    row(s.id, fc, "linear_baseline_position_rms_mm", Cell(f.linear_baseline_position_rms_mm, 3));
+    row(s.id, fc, "linear_lopo_position_rms_mm", Cell(f.linear_lopo_position_rms_mm, 3));
+    row(s.id, fc, "orientation_rms_deg_raw", Cell(f.orientation_rms_deg_raw, 3));
+    row(s.id, fc, "orientation_rms_deg_corrected", Cell(f.orientation_rms_deg_corrected, 3));
+    if (f.position_rms_mm_raw)
+      os << "         (" << f.num_points << " grid points inside the calibrated volume, " << f.num_outside
+         << " outside; baseline: " << f.baseline_source << ")\n";
+    row(s.id, "world_alignment", "translation_error_mm", Cell(s.world_alignment.translation_error_mm, 3));
+    row(s.id, "world_alignment", "rotation_error_deg", Cell(s.world_alignment.rotation_error_deg, 3));
+    for (const auto& [id, o] : s.objects) {
+      std::string item = "object " + id;
+      row(s.id, item, "cloud_median_mm", Cell(o.cloud_median_mm, 3));
+      row(s.id, item, "cloud_p95_mm", Cell(o.cloud_p95_mm, 3));
+      row(s.id, item, "cloud_completeness", Cell(o.cloud_completeness, 3));
+      row(s.id, item, "mesh_chamfer_mm", Cell(o.mesh_chamfer_mm, 3));
+      row(s.id, item, "mesh_hausdorff_mm", Cell(o.mesh_hausdorff_mm, 3));
+      row(s.id, item, "watertight", o.watertight ? (*o.watertight ? "yes" : "no") : "missing");
+    }
+    for (const auto& [id, t] : s.takes) {
+      std::string item = "take " + id;
+      row(s.id, item, "object_translation_error_mm", Cell(t.object_translation_error_mm, 3));
+      row(s.id, item, "object_rotation_error_deg", Cell(t.object_rotation_error_deg, 3));
+      row(s.id, item, "offset_error_mm", Cell(t.offset_error_mm, 3));
+      row(s.id, item, "fingertip_rms_mm", Cell(t.fingertip_rms_mm, 3));
+      row(s.id, item, "joint_position_rms_mm", Cell(t.joint_position_rms_mm, 3));
+      row(s.id, item, "joint_angle_rms_deg", Cell(t.joint_angle_rms_deg, 3));
+      row(s.id, item, "max_penetration_mm", Cell(t.max_penetration_mm, 3));
+    }
+  }
+  return os.str();
+}
+
+}  // namespace closecap::evalreport

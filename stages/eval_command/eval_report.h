@@ -1,0 +1,103 @@
+// Evaluation of a processed database against a simulated session's ground
+// truth (docs/ground_truth.md): `closecap eval`.
+//
+// Every figure is optional: a figure whose stage output does not exist is
+// "missing" (JSON null), never 0, so a report cannot pass for a stage that
+// never ran.
+//
+// Field calibration is measured on the simulator's distortion grid
+// (gt/distortion_grid.csv: exact field values at 0.15 m spacing, positions the
+// pole calibration did not use), restricted to grid points whose distorted
+// position lies inside the calibrated volume (FieldCorrection::Inside). The
+// true orientation there is taken as the identity: the simulated error
+// rotation does not depend on the sensor's orientation (reported = exp(r) *
+// true), and neither does the correction model. The linear baseline is the
+// library's "linear" model refitted on the same calibration points as the
+// stage (the session's raw pole recordings imported and averaged with the
+// stage's defaults, true poses from gt sensors_static.csv) and measured on the
+// same grid points.
+#pragma once
+
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "pipeline/geometry.h"
+#include "pipeline/status.h"
+#include "stages/field_calibration/field_calibration.h"
+
+namespace closecap::evalreport {
+
+namespace fs = std::filesystem;
+using Figure = std::optional<double>;
+
+struct FieldCalibrationEval {
+  Figure position_rms_mm_raw, position_rms_mm_corrected, linear_baseline_position_rms_mm;
+  Figure orientation_rms_deg_raw, orientation_rms_deg_corrected;
+  int num_points = 0;          // grid points measured (inside the calibrated volume)
+  int num_outside = 0;         // grid points skipped (outside)
+  std::string model;           // the stage's chosen model
+  std::string baseline_source; // how the linear baseline was obtained
+  Figure linear_lopo_position_rms_mm;  // qa.json's LOPO figure of the linear model (for the table)
+};
+
+struct WorldAlignmentEval {
+  Figure translation_error_mm, rotation_error_deg;
+};
+
+struct ObjectEval {
+  Figure cloud_median_mm, cloud_p95_mm, cloud_completeness, mesh_chamfer_mm, mesh_hausdorff_mm;
+  std::optional<bool> watertight;
+};
+
+struct TakeEval {
+  Figure object_translation_error_mm, object_rotation_error_deg, offset_error_mm, fingertip_rms_mm,
+      joint_position_rms_mm, joint_angle_rms_deg, max_penetration_mm;
+};
+
+struct SessionEval {
+  std::string id;
+  FieldCalibrationEval field_calibration;
+  WorldAlignmentEval world_alignment;
+  std::map<std::string, ObjectEval> objects;
+  std::map<std::string, TakeEval> takes;
+};
+
+// One truth sample of the distortion field: true and distorted (reported,
+// before noise) transmitter_from_sensor.
+struct FieldTruthSample {
+  Rigid3 true_pose;
+  Rigid3 distorted_pose;
+};
+
+// gt/distortion_grid.csv -> samples (identity true orientation).
+Result<std::vector<FieldTruthSample>> ReadDistortionGrid(const fs::path& csv);
+
+struct FieldErrors {
+  int count = 0, outside = 0;
+  double position_rms_m_raw = 0, position_rms_m_corrected = 0;
+  double orientation_rms_deg_raw = 0, orientation_rms_deg_corrected = 0;
+};
+// Applies `correction` to the distorted poses lying inside `volume_of`'s
+// calibrated volume (the correction itself when null) and compares with the
+// true poses. FailedPrecondition when no sample lies inside.
+Result<FieldErrors> MeasureCorrection(const field_calibration::FieldCorrection& correction,
+                                      const std::vector<FieldTruthSample>& samples,
+                                      const field_calibration::FieldCorrection* volume_of = nullptr);
+
+// The stage's calibration points rebuilt from the raw session (SESSION_DIR =
+// the gt dir's parent): each gt/recordings/fieldcal_* recording's liberty file
+// imported and averaged per station; true poses from its sensors_static.csv.
+Result<std::vector<field_calibration::CalibrationPoint>> RebuildCalibrationPoints(const fs::path& gt_dir);
+
+// Evaluates one session of OUTPUT_DIR/database/<session>/ against GT_DIR.
+Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& gt_dir, const std::string& session);
+
+// {"sessions": {...}} exactly as issue 4 specifies (nulls for missing figures).
+std::string ToJson(const std::vector<SessionEval>& sessions);
+// Human-readable table, "missing" for absent figures.
+std::string FormatTable(const std::vector<SessionEval>& sessions);
+
+}  // namespace closecap::evalreport
