@@ -353,9 +353,13 @@ class Runner {
     }
     int jobs = opt_.jobs > 0 ? opt_.jobs : tbb::info::default_concurrency();
     tbb::task_arena arena(jobs);
+    // The initial ready set is fixed before anything runs: once tasks start,
+    // they bring dependents to zero themselves and spawn them.
+    std::vector<int> ready;
+    for (int i : dag_.topo_order)
+      if (selected_[i] && remaining_[i].load() == 0) ready.push_back(i);
     arena.execute([&] {
-      for (int i : dag_.topo_order)
-        if (selected_[i] && remaining_[i].load() == 0) group_.run([this, i] { Process(i); });
+      for (int i : ready) group_.run([this, i] { Process(i); });
       group_.wait();
     });
     std::signal(SIGINT, old_int);
