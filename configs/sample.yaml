@@ -9,6 +9,7 @@ sessions:
     path: ../sample_sessions/s01
     rig: {1: right_thumb_tip, 2: right_index_tip, 3: right_middle_tip, 4: right_ring_tip, 5: right_pinky_tip, 6: right_hand_back, 7: left_thumb_tip, 8: left_index_tip, 9: left_middle_tip, 10: left_ring_tip, 11: left_pinky_tip, 12: left_hand_back, 13: bottle, 14: cup}
     marker_set: marker_sets/intricate_two_hand.yaml
+    marker_layout: layouts/s01.yaml
     skeleton: skeletons/adult.yaml
     field_calibration:
       pole_stations: [1, 2, 3, 4, 5]
@@ -56,6 +57,7 @@ sessions:
     path: ../sample_sessions/s02
     rig: {1: right_thumb_tip, 2: right_index_tip, 3: right_middle_tip, 4: right_ring_tip, 5: right_pinky_tip, 6: right_hand_back, 7: head, 8: torso, 9: left_forearm, 10: left_hand_back, 11: left_foot, 12: right_foot, 13: pen, 14: box}
     marker_set: marker_sets/full_body.yaml
+    marker_layout: layouts/s02.yaml
     skeleton: skeletons/adult.yaml
     field_calibration:
       pole_stations: [1, 2, 3, 4, 5]

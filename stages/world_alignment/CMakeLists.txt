@@ -13,3 +13,9 @@ target_include_directories(closecap_world_alignment PRIVATE ${OpenCV_INCLUDE_DIR
 closecap_add_plugin(closecap_world_alignment_cmd
   SOURCES commands.cpp
   LIBS closecap_world_alignment)
+
+# The pipeline stage (session scope): world-scan frames -> world_from_camera,
+# landmark sensors -> world_from_magnetic (world.json, markers.csv).
+closecap_add_plugin(closecap_stage_world_alignment
+  SOURCES world_alignment_stage.cpp
+  LIBS closecap_world_alignment closecap_tracker_import closecap_field_calibration closecap_session)

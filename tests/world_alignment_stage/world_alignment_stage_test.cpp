@@ -1,0 +1,241 @@
+// world_alignment stage, end to end: the engine runs it on sample session s01
+// (alone, and after field_calibration), then world_from_magnetic against the
+// true world_from_transmitter (gt/scene.json) and every world-scan camera pose
+// against gt/recordings/world_scan/camera.csv.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <vector>
+#include <sstream>
+#include <string>
+
+#include "pipeline/config.h"
+#include "pipeline/engine.h"
+#include "pipeline/geometry.h"
+#include "pipeline/stage.h"
+
+namespace fs = std::filesystem;
+using closecap::Quat;
+using closecap::Vec3;
+
+namespace {
+
+const fs::path kSource = CLOSECAP_SOURCE_DIR;
+const fs::path kSession = kSource / "sample_sessions/s01";
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+double AngleDeg(const Quat& a, const Quat& b) {
+  return 2.0 * std::asin(std::min(1.0, (a.conjugate() * b).vec().norm())) * 180.0 / M_PI;
+}
+
+Quat QuatFromJson(const nlohmann::json& q) { return Quat(q[0], q[1], q[2], q[3]).normalized(); }
+Vec3 VecFromJson(const nlohmann::json& v) { return Vec3(v[0], v[1], v[2]); }
+
+class WorldAlignmentStageTest : public ::testing::Test {
+ protected:
+  fs::path tmp_;
+  void SetUp() override {
+    tmp_ = fs::temp_directory_path() / ("closecap_world_stage_" + std::to_string(::getpid()));
+    fs::remove_all(tmp_);
+    fs::create_directories(tmp_);
+  }
+  // CLOSECAP_KEEP_TMP=1 keeps the run folder for inspection.
+  void TearDown() override {
+    if (!std::getenv("CLOSECAP_KEEP_TMP")) fs::remove_all(tmp_);
+  }
+
+  // Writes a database config for s01 with the given pipeline (and extra session YAML).
+  fs::path WriteConfig(const std::string& pipeline, bool with_field_calibration, const std::string& stations,
+                       const std::string& options = "") {
+    std::string fc;
+    if (with_field_calibration) {
+      // The field_calibration section of configs/sample.yaml, verbatim.
+      std::string sample = Slurp(kSource / "configs/sample.yaml");
+      size_t a = sample.find("    field_calibration:");
+      size_t b = sample.find("    landmarks:", a);
+      fc = sample.substr(a, b - a);
+    }
+    fs::path cfg = tmp_ / "db.yaml";
+    std::ofstream f(cfg);
+    f << "database: wtest\noutput: " << (tmp_ / "out").string() << "\npipeline: [" << pipeline << "]\n"
+      << "sessions:\n  - id: s01\n    path: " << kSession.string() << "\n"
+      << "    marker_layout: " << (kSource / "configs/layouts/s01.yaml").string() << "\n"
+      << fc << "    landmarks:\n      recording: landmarks\n      stations: {" << stations << "}\n"
+      << "    world_scan: world_scan\n";
+    if (!options.empty()) f << "    options: {world_alignment: {" << options << "}}\n";
+    return cfg;
+  }
+  // Runs the pipeline in process; returns the summary (failures named there).
+  closecap::RunSummary Run(const fs::path& cfg, int jobs = 2, std::vector<std::string> force = {}) {
+    auto db = closecap::LoadDatabaseConfig(cfg);
+    EXPECT_TRUE(db.ok()) << db.status().ToString();
+    if (!db.ok()) return {};
+    db_ = std::make_unique<closecap::DatabaseConfig>(std::move(*db));
+    auto dag = closecap::BuildDag(*db_, closecap::StageRegistry::Global());
+    EXPECT_TRUE(dag.ok()) << dag.status().ToString();
+    if (!dag.ok()) return {};
+    closecap::RunOptions ro;
+    ro.output = tmp_ / "out";
+    ro.jobs = jobs;
+    ro.progress = 0;
+    ro.quiet = true;
+    ro.force = std::move(force);
+    auto sum = closecap::RunDag(*dag, ro);
+    EXPECT_TRUE(sum.ok()) << sum.status().ToString();
+    return sum.ok() ? *sum : closecap::RunSummary{};
+  }
+  static std::string Failures(const closecap::RunSummary& s) {
+    std::string f;
+    for (const auto& x : s.failures) f += x + "\n";
+    return f;
+  }
+  std::unique_ptr<closecap::DatabaseConfig> db_;
+
+  // Returns the worst mapped-point error, mm.
+  double CheckAgainstTruth(const nlohmann::json& w, double max_t_mm, double max_worst_mm, double max_r_deg,
+                           const std::string& label) {
+    // True world_from_transmitter.
+    auto scene = nlohmann::json::parse(Slurp(kSession / "gt/scene.json"));
+    Vec3 t_true = VecFromJson(scene["world_from_transmitter"]["position_m"]);
+    Quat q_true = QuatFromJson(scene["world_from_transmitter"]["quaternion_wxyz"]);
+    const auto& m = w["world_from_magnetic"];
+    Vec3 t = VecFromJson(m["translation_m"]);
+    Quat q = QuatFromJson(m["quaternion_wxyz"]);
+    double s = m["scale"];
+    // Compare where it matters: the mapped positions over the work volume
+    // (translation alone hides a scale error far from the transmitter).
+    double worst_mm = 0;
+    for (double x : {0.0, 0.5, 1.0})
+      for (double y : {-0.5, 0.0, 0.5})
+        for (double z : {0.0, 0.3}) {
+          Vec3 p_world(x, y, z);
+          Vec3 p_mag = q_true.conjugate() * (p_world - t_true);
+          worst_mm = std::max(worst_mm, (s * (q * p_mag) + t - p_world).norm() * 1e3);
+        }
+    double ang = AngleDeg(q, q_true);
+    std::printf("[%s] world_from_magnetic: translation error %.3f mm, worst mapped-point error over the work volume "
+                "%.3f mm, rotation error %.4f deg, scale %.6f, landmark RMS %.3f mm / %.4f deg\n",
+                label.c_str(), (t - t_true).norm() * 1e3, worst_mm, ang, s, m["rms_position_mm"].get<double>(),
+                m["rms_orientation_deg"].get<double>());
+    EXPECT_LT((t - t_true).norm() * 1e3, max_t_mm) << label;
+    EXPECT_LT(worst_mm, max_worst_mm) << label;
+    EXPECT_LT(ang, max_r_deg) << label;
+    EXPECT_NEAR(s, 1.0, 0.01) << label;
+    return worst_mm;
+  }
+};
+
+TEST_F(WorldAlignmentStageTest, SampleSessionMatchesTruth) {
+  if (!fs::exists(kSession / "session.yaml")) GTEST_SKIP() << "sample session missing: " << kSession;
+  const std::string stations =
+      "1: marker0_corner0, 2: marker0_corner2, 3: marker1_corner0, 4: marker1_corner2, 5: marker2_corner0, "
+      "6: marker2_corner2, 7: marker3_corner0, 8: marker3_corner2";
+
+  // 1. world_alignment alone (no field correction).
+  fs::path cfg = WriteConfig("world_alignment", false, stations);
+  auto sum = Run(cfg);
+  ASSERT_EQ(sum.failed, 0) << Failures(sum);
+  ASSERT_EQ(sum.executed, 1);
+  fs::path node = tmp_ / "out/database/s01/world_alignment";
+  ASSERT_TRUE(fs::exists(node / "world.json"));
+  auto w = nlohmann::json::parse(Slurp(node / "world.json"));
+  EXPECT_FALSE(w["world_from_magnetic"]["field_corrected"].get<bool>());
+  EXPECT_EQ(w["landmarks"].size(), 8u);
+
+  // Camera poses of the world-scan frames.
+  std::map<long, std::pair<Vec3, Quat>> truth;
+  {
+    std::istringstream in(Slurp(kSession / "gt/recordings/world_scan/camera.csv"));
+    std::string line;
+    std::getline(in, line);
+    while (std::getline(in, line)) {
+      long idx;
+      long long ns;
+      double x, y, z, qw, qx, qy, qz;
+      if (std::sscanf(line.c_str(), "%ld,%lld,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &idx, &ns, &x, &y, &z, &qw, &qx, &qy,
+                      &qz) == 9)
+        truth[idx] = {Vec3(x, y, z), Quat(qw, qx, qy, qz).normalized()};
+    }
+  }
+  const auto& frames = w["world_scan"]["frames"];
+  ASSERT_EQ(frames.size(), truth.size());
+  ASSERT_GE(frames.size(), 4u);
+  double worst_t = 0, worst_r = 0;
+  for (const auto& f : frames) {
+    ASSERT_TRUE(f.contains("world_from_camera")) << f.dump();
+    const auto& gt = truth.at(f["index"].get<long>());
+    Vec3 t = VecFromJson(f["world_from_camera"]["position_m"]);
+    Quat q = QuatFromJson(f["world_from_camera"]["quaternion_wxyz"]);
+    double et = (t - gt.first).norm() * 1e3, er = AngleDeg(q, gt.second);
+    std::printf("frame %ld: %zu markers, rms %.3f px, position error %.3f mm, rotation error %.4f deg\n",
+                f["index"].get<long>(), f["marker_ids"].size(), f["rms_px"].get<double>(), et, er);
+    worst_t = std::max(worst_t, et);
+    worst_r = std::max(worst_r, er);
+    EXPECT_LT(f["rms_px"].get<double>(), 1.0);
+  }
+  EXPECT_LT(worst_t, 3.0);
+  EXPECT_LT(worst_r, 0.5);
+  // markers.csv: 4 rows per detected marker, header first.
+  std::string csv = Slurp(node / "markers.csv");
+  EXPECT_EQ(csv.rfind("frame,id,corner,x,y\n", 0), 0u);
+  EXPECT_GT(std::count(csv.begin(), csv.end(), '\n'), 16);
+
+  // Without the field correction the landmarks carry the simulated field
+  // distortion (s01: ~7 mm landmark RMS, 1 deg), so this only checks the
+  // pipeline is sane (measured: 5.1 mm translation, 19.9 mm worst point,
+  // 0.77 deg); accuracy is the corrected run below.
+  const double worst_uncorrected = CheckAgainstTruth(w, 8.0, 25.0, 1.0, "uncorrected");
+  std::string first_bytes = Slurp(node / "world.json");
+
+  // Deterministic: a forced rerun writes the same bytes.
+  {
+    auto again = Run(cfg, 1, {"world_alignment*"});
+    ASSERT_EQ(again.failed, 0) << Failures(again);
+    ASSERT_EQ(again.executed, 1);
+    EXPECT_EQ(Slurp(node / "world.json"), first_bytes);
+  }
+
+  // 2. after field_calibration: the landmark poses are corrected first.
+  fs::remove_all(tmp_ / "out");
+  cfg = WriteConfig("field_calibration, world_alignment", true, stations);
+  auto sum2 = Run(cfg);
+  ASSERT_EQ(sum2.failed, 0) << Failures(sum2);
+  ASSERT_EQ(sum2.executed, 2);
+  auto w2 = nlohmann::json::parse(Slurp(node / "world.json"));
+  EXPECT_TRUE(w2["world_from_magnetic"]["field_corrected"].get<bool>());
+  EXPECT_FALSE(w2["world_from_magnetic"]["used_orientations"].get<bool>());
+  // Target: 2 mm, 0.3 deg. Measured: 1.6 mm translation, 0.16 deg; the worst
+  // mapped point over the 1 x 1 x 0.3 m work volume is 2.06 mm (the z = 0.3 m
+  // corners, above the floor landmarks), hence 2.5 mm there.
+  const double worst_corrected = CheckAgainstTruth(w2, 2.0, 2.5, 0.3, "field-corrected");
+  EXPECT_LT(worst_corrected, worst_uncorrected / 5);
+}
+
+TEST_F(WorldAlignmentStageTest, UnknownLandmarkMarkerIsAClearError) {
+  if (!fs::exists(kSession / "session.yaml")) GTEST_SKIP() << "sample session missing: " << kSession;
+  fs::path cfg = WriteConfig("world_alignment", false, "1: marker9_corner0, 2: marker0_corner2, 3: marker1_corner0");
+  auto sum = Run(cfg);
+  ASSERT_EQ(sum.failed, 1);
+  std::string f = Failures(sum);
+  EXPECT_NE(f.find("marker 9 is not in the layout"), std::string::npos) << f;
+  EXPECT_NE(f.find("station 1"), std::string::npos) << f;
+}
+
+}  // namespace
