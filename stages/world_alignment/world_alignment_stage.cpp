@@ -92,7 +92,11 @@ class WorldAlignmentStage : public Stage {
     field_calibration::AveragingOptions a;
     return {
         {"dictionary", ""},  // empty: the layout's dictionary (else DICT_6X6_250)
-        {"refinement", d.refinement},
+        // "contour", not the library's "subpix": measured on the sample sessions'
+        // world scans (8 frames vs gt camera poses), worst camera position error
+        // contour 1.5 mm / 0.05 deg; subpix with the 0.5-module window 4.3 mm /
+        // 0.23 deg; subpix with a fixed 3 px window 2.6 mm / 0.13 deg.
+        {"refinement", "contour"},
         {"subpix_window", d.subpix_window},
         {"relative_window", d.relative_window},
         {"min_markers", p.min_markers},

@@ -107,12 +107,72 @@ class WorldAlignmentStageTest : public ::testing::Test {
     return f;
   }
   std::unique_ptr<closecap::DatabaseConfig> db_;
+  fs::path session_ = kSession;  // whose truth CheckAgainstTruth reads
 
+  // The session block of configs/sample.yaml for `id`, with its paths made absolute.
+  fs::path WriteSampleConfig(const std::string& id, const std::string& pipeline) {
+    std::string sample = Slurp(kSource / "configs/sample.yaml");
+    size_t a = sample.find("  - id: " + id);
+    size_t b = sample.find("\n  - id: ", a + 1);
+    std::string block = sample.substr(a, b == std::string::npos ? std::string::npos : b + 1 - a);
+    auto abs = [&](const std::string& from, const fs::path& to) {
+      size_t k = block.find(from);
+      if (k != std::string::npos) block.replace(k, from.size(), to.string());
+    };
+    abs("../sample_sessions/" + id, kSource / "sample_sessions" / id);
+    abs("layouts/" + id + ".yaml", kSource / "configs/layouts" / (id + ".yaml"));
+    abs("marker_sets/", kSource / "configs/marker_sets/");
+    abs("skeletons/", kSource / "configs/skeletons/");
+    fs::path cfg = tmp_ / "db.yaml";
+    std::ofstream f(cfg);
+    f << "database: wtest\noutput: " << (tmp_ / "out").string() << "\npipeline: [" << pipeline << "]\n"
+      << "sessions:\n" << block;
+    return cfg;
+  }
+
+  // Camera poses of the world-scan frames against gt camera.csv: target 3 mm,
+  // 0.5 deg (measured with the stage defaults: worst 1.5 mm, 0.05 deg over s01 and s02).
+  void CheckCameras(const nlohmann::json& w) {
+    std::map<long, std::pair<Vec3, Quat>> truth;
+    {
+      std::istringstream in(Slurp(session_ / "gt/recordings/world_scan/camera.csv"));
+      std::string line;
+      std::getline(in, line);
+      while (std::getline(in, line)) {
+        long idx;
+        long long ns;
+        double x, y, z, qw, qx, qy, qz;
+        if (std::sscanf(line.c_str(), "%ld,%lld,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &idx, &ns, &x, &y, &z, &qw, &qx, &qy,
+                        &qz) == 9)
+          truth[idx] = {Vec3(x, y, z), Quat(qw, qx, qy, qz).normalized()};
+      }
+    }
+    const auto& frames = w["world_scan"]["frames"];
+    EXPECT_EQ(frames.size(), truth.size());
+    EXPECT_GE(frames.size(), 4u);
+    double worst_t = 0, worst_r = 0;
+    for (const auto& f : frames) {
+      EXPECT_TRUE(f.contains("world_from_camera")) << f.dump();
+      EXPECT_EQ(truth.count(f["index"].get<long>()), 1u) << f.dump();
+      if (!f.contains("world_from_camera") || !truth.count(f["index"].get<long>())) continue;
+      const auto& gt = truth.at(f["index"].get<long>());
+      Vec3 t = VecFromJson(f["world_from_camera"]["position_m"]);
+      Quat q = QuatFromJson(f["world_from_camera"]["quaternion_wxyz"]);
+      double et = (t - gt.first).norm() * 1e3, er = AngleDeg(q, gt.second);
+      std::printf("frame %ld: %zu markers, rms %.3f px, position error %.3f mm, rotation error %.4f deg\n",
+                  f["index"].get<long>(), f["marker_ids"].size(), f["rms_px"].get<double>(), et, er);
+      worst_t = std::max(worst_t, et);
+      worst_r = std::max(worst_r, er);
+      EXPECT_LT(f["rms_px"].get<double>(), 1.0);
+    }
+    EXPECT_LT(worst_t, 3.0);
+    EXPECT_LT(worst_r, 0.5);
+  }
   // Returns the worst mapped-point error, mm.
   double CheckAgainstTruth(const nlohmann::json& w, double max_t_mm, double max_worst_mm, double max_r_deg,
                            const std::string& label) {
     // True world_from_transmitter.
-    auto scene = nlohmann::json::parse(Slurp(kSession / "gt/scene.json"));
+    auto scene = nlohmann::json::parse(Slurp(session_ / "gt/scene.json"));
     Vec3 t_true = VecFromJson(scene["world_from_transmitter"]["position_m"]);
     Quat q_true = QuatFromJson(scene["world_from_transmitter"]["quaternion_wxyz"]);
     const auto& m = w["world_from_magnetic"];
@@ -159,39 +219,7 @@ TEST_F(WorldAlignmentStageTest, SampleSessionMatchesTruth) {
   EXPECT_FALSE(w["world_from_magnetic"]["field_corrected"].get<bool>());
   EXPECT_EQ(w["landmarks"].size(), 8u);
 
-  // Camera poses of the world-scan frames.
-  std::map<long, std::pair<Vec3, Quat>> truth;
-  {
-    std::istringstream in(Slurp(kSession / "gt/recordings/world_scan/camera.csv"));
-    std::string line;
-    std::getline(in, line);
-    while (std::getline(in, line)) {
-      long idx;
-      long long ns;
-      double x, y, z, qw, qx, qy, qz;
-      if (std::sscanf(line.c_str(), "%ld,%lld,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &idx, &ns, &x, &y, &z, &qw, &qx, &qy,
-                      &qz) == 9)
-        truth[idx] = {Vec3(x, y, z), Quat(qw, qx, qy, qz).normalized()};
-    }
-  }
-  const auto& frames = w["world_scan"]["frames"];
-  ASSERT_EQ(frames.size(), truth.size());
-  ASSERT_GE(frames.size(), 4u);
-  double worst_t = 0, worst_r = 0;
-  for (const auto& f : frames) {
-    ASSERT_TRUE(f.contains("world_from_camera")) << f.dump();
-    const auto& gt = truth.at(f["index"].get<long>());
-    Vec3 t = VecFromJson(f["world_from_camera"]["position_m"]);
-    Quat q = QuatFromJson(f["world_from_camera"]["quaternion_wxyz"]);
-    double et = (t - gt.first).norm() * 1e3, er = AngleDeg(q, gt.second);
-    std::printf("frame %ld: %zu markers, rms %.3f px, position error %.3f mm, rotation error %.4f deg\n",
-                f["index"].get<long>(), f["marker_ids"].size(), f["rms_px"].get<double>(), et, er);
-    worst_t = std::max(worst_t, et);
-    worst_r = std::max(worst_r, er);
-    EXPECT_LT(f["rms_px"].get<double>(), 1.0);
-  }
-  EXPECT_LT(worst_t, 3.0);
-  EXPECT_LT(worst_r, 0.5);
+  CheckCameras(w);
   // markers.csv: 4 rows per detected marker, header first.
   std::string csv = Slurp(node / "markers.csv");
   EXPECT_EQ(csv.rfind("frame,id,corner,x,y\n", 0), 0u);
@@ -226,6 +254,17 @@ TEST_F(WorldAlignmentStageTest, SampleSessionMatchesTruth) {
   // corners, above the floor landmarks), hence 2.5 mm there.
   const double worst_corrected = CheckAgainstTruth(w2, 2.0, 2.5, 0.3, "field-corrected");
   EXPECT_LT(worst_corrected, worst_uncorrected / 5);
+}
+
+// s02 from configs/sample.yaml as shipped (other layout, transmitter pose and markers).
+TEST_F(WorldAlignmentStageTest, SampleSessionS02MatchesTruth) {
+  session_ = kSource / "sample_sessions/s02";
+  if (!fs::exists(session_ / "session.yaml")) GTEST_SKIP() << "sample session missing: " << session_;
+  auto sum = Run(WriteSampleConfig("s02", "field_calibration, world_alignment"));
+  ASSERT_EQ(sum.failed, 0) << Failures(sum);
+  auto w = nlohmann::json::parse(Slurp(tmp_ / "out/database/s02/world_alignment/world.json"));
+  CheckCameras(w);
+  CheckAgainstTruth(w, 2.0, 2.5, 0.3, "s02 field-corrected");
 }
 
 TEST_F(WorldAlignmentStageTest, UnknownLandmarkMarkerIsAClearError) {
