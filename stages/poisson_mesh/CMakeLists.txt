@@ -4,3 +4,8 @@ target_link_libraries(closecap_poisson_mesh PUBLIC closecap_core closecap_ply PR
 
 # `closecap mesh POINTS.ply -o MESH.ply [--faces N] [--no-trim]`
 closecap_add_plugin(closecap_mesh_command SOURCES mesh_command.cpp LIBS closecap_poisson_mesh)
+
+# The pipeline stage (object scope): scan_fusion/cloud.ply -> mesh.ply, report.json.
+closecap_add_plugin(closecap_stage_poisson_mesh
+  SOURCES poisson_mesh_stage.cpp
+  LIBS closecap_poisson_mesh closecap_ply)

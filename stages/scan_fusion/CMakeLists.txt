@@ -8,3 +8,8 @@ target_compile_definitions(closecap_scan_fusion PRIVATE ${PCL_DEFINITIONS})
 
 # `closecap fuse FRAMES_DIR --trajectory trajectory.log --intrinsics fx,fy,cx,cy -o cloud.ply`
 closecap_add_plugin(closecap_fuse_command SOURCES fuse_command.cpp LIBS closecap_scan_fusion)
+
+# The pipeline stage (object scope): marker poses + fusion -> cloud.ply, qa.json.
+closecap_add_plugin(closecap_stage_scan_fusion
+  SOURCES scan_fusion_stage.cpp
+  LIBS closecap_scan_fusion closecap_world_alignment closecap_ply)
