@@ -17,7 +17,7 @@ namespace {
 class PoissonMeshStage : public Stage {
  public:
   std::string Name() const override { return "poisson_mesh"; }
-  int Version() const override { return 1; }
+  int Version() const override { return 2; }
   Scope GetScope() const override { return Scope::kObject; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.object && !ctx.object->scan.empty(); }
   std::vector<InputDecl> Inputs() const override { return {{"scan_fusion", "cloud.ply", Relation::kSame}}; }
@@ -34,12 +34,18 @@ class PoissonMeshStage : public Stage {
             {"sm_radius", o.sm_radius},
             {"sm_distance", o.sm_distance},
             {"near_data_distance", o.near_data_distance},
-            {"transfer_colors", o.transfer_colors}};
+            {"transfer_colors", o.transfer_colors},
+            // The object rests on the floor (world z = 0) during its scan, but its bottom is never seen and
+            // Poisson closes it with a bulge below the floor (measured 13 mm on the s01 bottle): move
+            // vertices below z = 0 up onto it. Topology is unchanged, so the mesh stays watertight.
+            {"clamp_to_floor", true}};
   }
 
-  static Result<PoissonMeshOptions> Parse(const nlohmann::json& j) {
+  static Result<PoissonMeshOptions> Parse(const nlohmann::json& j, bool* clamp = nullptr) {
     PoissonMeshOptions o;
     try {
+      bool c = j.at("clamp_to_floor");
+      if (clamp) *clamp = c;
       o.max_faces = j.at("max_faces");
       o.max_points = j.at("max_points");
       o.trim = j.at("trim");
@@ -60,7 +66,8 @@ class PoissonMeshStage : public Stage {
 
   Status Run(const StageContext& ctx) const override {
     const std::string where = "session " + ctx.session->id + ", object " + ctx.object->id + ", poisson_mesh";
-    CLOSECAP_ASSIGN_OR_RETURN(PoissonMeshOptions opt, Parse(ctx.options));
+    bool clamp = true;
+    CLOSECAP_ASSIGN_OR_RETURN(PoissonMeshOptions opt, Parse(ctx.options, &clamp));
     CLOSECAP_ASSIGN_OR_RETURN(const InputFile* in, ctx.Input("scan_fusion/cloud.ply"));
     auto cloud = ReadPlyPointCloud(in->path);
     if (!cloud.ok()) return cloud.status().WithContext(where);
@@ -68,11 +75,24 @@ class PoissonMeshStage : public Stage {
     PoissonMeshReport report;
     auto mesh = PoissonMesh(*cloud, opt, &report);
     if (!mesh.ok()) return mesh.status().WithContext(where + ", " + in->path.string());
+    size_t clamped = 0;
+    if (clamp) {
+      for (auto& v : mesh->vertices)
+        if (v.z() < 0.0) {
+          v.z() = 0.0;
+          ++clamped;
+        }
+      // Faces lying on the floor now: their vertex normals point down.
+      if (clamped && mesh->normals.size() == mesh->vertices.size())
+        for (size_t i = 0; i < mesh->vertices.size(); ++i)
+          if (mesh->vertices[i].z() == 0.0) mesh->normals[i] = Eigen::Vector3d(0, 0, -1);
+    }
     CLOSECAP_RETURN_IF_ERROR(
         WritePlyMesh(ctx.output_dir / "mesh.ply", *mesh, {{"closecap poisson_mesh " + ctx.scope.Id()}}));
     nlohmann::ordered_json rep = nlohmann::ordered_json::parse(report.ToJson());
     rep.erase("seconds");  // timings would make the bytes differ between runs
     rep["trimmed"] = opt.trim;
+    rep["clamped_to_floor_vertices"] = clamped;
     return WriteFileAtomic(ctx.output_dir / "report.json", rep.dump(2) + "\n");
   }
 };

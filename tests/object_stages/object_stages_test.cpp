@@ -89,7 +89,7 @@ class ObjectStagesTest : public ::testing::Test {
     ASSERT_TRUE(WriteFileAtomic(dir_ / "db.yaml", cfg.str()).ok());
   }
   void TearDown() override {
-    if (!dir_.empty() && !::testing::Test::HasFailure()) sfs::remove_all(dir_);
+    if (!dir_.empty() && !::testing::Test::HasFailure() && !std::getenv("OBJTEST_DIR")) sfs::remove_all(dir_);
   }
   sfs::path session_, dir_;
 };
@@ -149,6 +149,9 @@ TEST_F(ObjectStagesTest, BottleScanCloudAndMeshMatchTruth) {
   eval::WatertightReport wt = eval::CheckWatertight(mesh);
   EXPECT_TRUE(wt.watertight()) << wt.boundary_edges << " boundary, " << wt.nonmanifold_edges << " non-manifold";
   EXPECT_TRUE(wt.consistently_oriented());
+  // The simulator's bottle is two overlapping closed parts (body up to z = 0.2 m, cap from 0.196 m): the body's
+  // top disc lies inside the cap where no scan can see it; its centre is ~16 mm from the outer surface, which
+  // bounds the truth->mesh Hausdorff distance from below.
   auto md = eval::CompareMeshes(mesh, truth);
   ASSERT_TRUE(md.ok()) << md.status().ToString();
   std::printf("mesh: %zu faces, Chamfer %.2f mm, Hausdorff %.2f mm, volume %.1f cm3 (truth %.1f)\n",
@@ -156,9 +159,9 @@ TEST_F(ObjectStagesTest, BottleScanCloudAndMeshMatchTruth) {
               truth.Volume() * 1e6);
   std::printf("mesh->truth max %.2f mm, truth->mesh max %.2f mm\n", md->a_to_b.max * 1e3, md->b_to_a.max * 1e3);
   EXPECT_LE(md->chamfer, 0.0015);
-  // Target 6 mm NOT reached: measured 15.3 mm (2026-12-13), both directions ~15 mm, so this asserts the
-  // measured figure plus margin. Suspected cause: the unseen bottom (floor band removed) that Poisson closes
-  // with a bulge; see the report.
+  // Hausdorff target 6 mm NOT reached: measured 15.3 mm (2026-12-13), all of it truth->mesh at the hidden
+  // body-top disc inside the cap (see above); mesh->truth max is 4.9 mm. Asserted: measured + margin.
+  EXPECT_LE(md->a_to_b.max, 0.006);
   EXPECT_LE(md->hausdorff, 0.017);
   nlohmann::json report = ReadJson(obj / "poisson_mesh" / "report.json");
   EXPECT_TRUE(report.at("watertight").get<bool>());
