@@ -171,9 +171,8 @@ TEST_F(ObjectStagesTest, BottleScanCloudAndMeshMatchTruth) {
   ASSERT_TRUE(again.ok());
   EXPECT_EQ(again->executed, 0);
   EXPECT_EQ(again->failed, 0);
-  // >= rather than ==: the engine sometimes schedules poisson_mesh twice when its producer is a cache hit
-  // (seen as "[3/2] cached poisson_mesh", cached = 3; reported to the lead, engine_run.cpp is not ours).
-  EXPECT_GE(again->cached, 2);
+  // Exactly 2: each node is scheduled once (a race that could schedule a dependent twice is fixed).
+  EXPECT_EQ(again->cached, 2);
 }
 
 }  // namespace
