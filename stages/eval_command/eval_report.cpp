@@ -172,9 +172,12 @@ Result<WorldAlignmentEval> EvalWorldAlignment(const fs::path& stage_dir, const f
   Vec3 t;
   try {
     const json& w = j.at("world_from_magnetic");
-    const json& r = w.contains("rotation") ? w.at("rotation") : w.at("rotation_wxyz");
+    // The world_alignment stage writes quaternion_wxyz / translation_m.
+    const json& r = w.contains("quaternion_wxyz") ? w.at("quaternion_wxyz")
+                    : w.contains("rotation")      ? w.at("rotation")
+                                                  : w.at("rotation_wxyz");
     q = Quat(r.at(0).get<double>(), r.at(1).get<double>(), r.at(2).get<double>(), r.at(3).get<double>());
-    const json& tr = w.at("translation");
+    const json& tr = w.contains("translation_m") ? w.at("translation_m") : w.at("translation");
     t = Vec3(tr.at(0).get<double>(), tr.at(1).get<double>(), tr.at(2).get<double>());
   } catch (const std::exception& e) {
     return DataLoss(path.string() + ": expected world_from_magnetic {scale, rotation [w,x,y,z], translation}: " +

@@ -47,7 +47,7 @@ std::string S01Config(const fs::path& gt) {
   YAML::Node s01;
   for (const auto& s : root["sessions"])
     if (s["id"].as<std::string>() == "s01") s01 = YAML::Clone(s);
-  for (const char* key : {"path", "marker_set", "skeleton"})
+  for (const char* key : {"path", "marker_set", "skeleton", "marker_layout"})
     if (s01[key]) s01[key] = ((kSrc / "configs") / s01[key].as<std::string>()).lexically_normal().string();
   YAML::Node fc = s01["field_calibration"];
   bool has_yaw = false;
