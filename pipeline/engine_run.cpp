@@ -200,7 +200,6 @@ class Reporter {
     else {
       running_.erase(n.id);
       ++done_;
-      if (ev == "executed") exec_seconds_ += seconds, ++executed_;
     }
     std::string line = ev + " " + n.id;
     if (ev == "executed") line += " (" + Fixed(seconds) + " s)";
@@ -263,8 +262,7 @@ class Reporter {
   Clock::time_point start_;
   std::mutex mu_;
   std::set<std::string> running_;
-  int done_ = 0, executed_ = 0;
-  double exec_seconds_ = 0;
+  int done_ = 0;
   std::ofstream log_, json_;
   std::thread thread_;
   std::atomic<bool> stop_{false};

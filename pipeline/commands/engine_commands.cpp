@@ -40,6 +40,16 @@ std::unique_ptr<Loaded> LoadOrExit(const std::string& file) {
   return l;
 }
 
+// Node states for plan/status, or exits 1 with the error.
+Result<std::vector<NodeState>> PlanOrExit(const Loaded& l, const fs::path& output) {
+  auto states = PlanDag(l.dag, output);
+  if (!states.ok()) {
+    std::fprintf(stderr, "%s\n", states.status().message().c_str());
+    ExitWith(1);
+  }
+  return states;
+}
+
 fs::path OutputOf(const Loaded& l, const std::string& flag) {
   return flag.empty() ? DefaultOutput(l.config) : fs::absolute(flag).lexically_normal();
 }
@@ -87,11 +97,7 @@ void AddPlan(CLI::App& app) {
   cmd->callback([=] {
     auto l = LoadOrExit(*file);
     fs::path output = OutputOf(*l, *out);
-    auto states = PlanDag(l->dag, output);
-    if (!states.ok()) {
-      std::fprintf(stderr, "%s\n", states.status().message().c_str());
-      ExitWith(1);
-    }
+    auto states = PlanOrExit(*l, output);
     int cached = 0, stale = 0, blocked = 0;
     nlohmann::json j = nlohmann::json::array();
     std::string text;
@@ -175,11 +181,7 @@ void AddStatus(CLI::App& app) {
   cmd->callback([=] {
     auto l = LoadOrExit(*file);
     fs::path output = OutputOf(*l, *out);
-    auto states = PlanDag(l->dag, output);
-    if (!states.ok()) {
-      std::fprintf(stderr, "%s\n", states.status().message().c_str());
-      ExitWith(1);
-    }
+    auto states = PlanOrExit(*l, output);
     nlohmann::json last;
     try {
       std::ifstream in(output / "logs" / "last_run.json");
