@@ -249,8 +249,28 @@ Result<Dag> BuildDag(const DatabaseConfig& db, const StageRegistry& registry) {
           case Relation::kAll:
             match = true;
             break;
+          case Relation::kPreviousTake:
+            break;  // resolved below: it picks one node, not a set
         }
         if (match) producers.push_back(pi);
+      }
+      if (in.relation == Relation::kPreviousTake && n.scope.scope == Scope::kTake) {
+        const SessionConfig* sess = db.FindSession(n.scope.session);
+        std::map<std::string, int> take_node;
+        for (int pi : nodes_of_stage[in.stage]) {
+          const ScopeRef& ps = dag.nodes[pi].scope;
+          if (ps.scope == Scope::kTake && ps.session == n.scope.session) take_node[ps.take] = pi;
+        }
+        int self = -1;
+        for (size_t k = 0; k < sess->takes.size(); ++k)
+          if (sess->takes[k].id == n.scope.take) self = static_cast<int>(k);
+        for (int k = self - 1; k >= 0; --k) {
+          auto it = take_node.find(sess->takes[static_cast<size_t>(k)].id);
+          if (it != take_node.end()) {
+            producers.push_back(it->second);
+            break;
+          }
+        }
       }
       bool needs_one = in.relation == Relation::kSame || in.relation == Relation::kSession;
       if (needs_one && producers.empty() && !in.optional)

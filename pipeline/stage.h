@@ -35,6 +35,9 @@ enum class Relation {
   kObjectsOfTake,// each object used in the consumer take (take -> objects of that session)
   kAllInSession, // every instance of the producer's scope within the consumer's session
   kAll,          // every instance in the database
+  kPreviousTake, // take -> the nearest earlier take of the same session (config order) that has a node of the
+                 // producer; none for the first take. Lets a take stage carry state forward, e.g. the
+                 // previous take's marker-to-object offset, and may name the consumer's own stage.
 };
 
 struct InputDecl {

@@ -125,6 +125,25 @@ TEST_F(EngineTest, BuildsNodesAndEdgesForEveryScope) {
     for (int dep : x.deps) EXPECT_LT(pos[dep], pos[x.index]) << x.id;
 }
 
+TEST_F(EngineTest, PreviousTakeChainsTakesInConfigOrder) {
+  auto l = Load(WriteConfig("[t_ingest, t_chain]"));
+  const Dag& d = l->dag;
+  auto deps_of = [&](const std::string& id) {
+    std::vector<std::string> deps;
+    for (int i : d.nodes[d.by_id.at(id)].deps) deps.push_back(d.nodes[i].id);
+    std::sort(deps.begin(), deps.end());
+    return deps;
+  };
+  EXPECT_EQ(deps_of("t_chain@s01/t01"), (std::vector<std::string>{"t_ingest@s01/t01"}));
+  EXPECT_EQ(deps_of("t_chain@s01/t03"), (std::vector<std::string>{"t_chain@s01/t02", "t_ingest@s01/t03"}));
+  EXPECT_EQ(deps_of("t_chain@s02/t02"), (std::vector<std::string>{"t_chain@s02/t01", "t_ingest@s02/t02"}));
+  RunSummary r = Run(root_ / "db.yaml");
+  EXPECT_EQ(r.failed, 0);
+  auto text = ReadFile(root_ / "out/database/s02/takes/t03/t_chain/chain.txt");
+  ASSERT_TRUE(text.ok()) << text.status().message();
+  EXPECT_EQ(*text, "t01,t02,t03");
+}
+
 TEST_F(EngineTest, DagErrorsAreConfigErrors) {
   auto cfg = LoadDatabaseConfig(WriteConfig("[t_session_sum]"));
   ASSERT_TRUE(cfg.ok());

@@ -203,6 +203,28 @@ class TrivialSession : public Stage {
   }
 };
 
+// take: a running count along the session's takes, carried forward through
+// its own previous-take output (Relation::kPreviousTake).
+class Chain : public Stage {
+ public:
+  std::string Name() const override { return "t_chain"; }
+  int Version() const override { return 1; }
+  Scope GetScope() const override { return Scope::kTake; }
+  std::vector<InputDecl> Inputs() const override {
+    return {{"t_ingest", "data.txt", Relation::kSame}, {"t_chain", "chain.txt", Relation::kPreviousTake, true}};
+  }
+  std::vector<std::string> Outputs() const override { return {"chain.txt"}; }
+  Status Run(const StageContext& ctx) const override {
+    std::string prev;
+    for (const InputFile* in : ctx.Inputs("t_chain/chain.txt")) {
+      CLOSECAP_ASSIGN_OR_RETURN(prev, ReadFile(in->path));
+      prev += ",";
+    }
+    return WriteFileAtomic(ctx.output_dir / "chain.txt", prev + ctx.scope.take);
+  }
+};
+
+CLOSECAP_REGISTER_STAGE(Chain);
 CLOSECAP_REGISTER_STAGE(TrivialSession);
 CLOSECAP_REGISTER_STAGE(Ingest);
 CLOSECAP_REGISTER_STAGE(ObjectShape);
