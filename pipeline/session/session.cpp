@@ -70,16 +70,18 @@ const char* RecordingKindName(RecordingKind kind) {
     case RecordingKind::kWorldScan: return "world_scan";
     case RecordingKind::kObjectScan: return "object_scan";
     case RecordingKind::kTake: return "take";
+    case RecordingKind::kCameraCalibration: return "camera_calibration";
   }
   return "take";
 }
 
 Result<RecordingKind> ParseRecordingKind(std::string_view name) {
   for (RecordingKind k : {RecordingKind::kFieldCalibration, RecordingKind::kLandmarks,
-                          RecordingKind::kWorldScan, RecordingKind::kObjectScan, RecordingKind::kTake})
+                          RecordingKind::kWorldScan, RecordingKind::kObjectScan, RecordingKind::kTake,
+                          RecordingKind::kCameraCalibration})
     if (name == RecordingKindName(k)) return k;
   return InvalidArgument("unknown recording kind '" + std::string(name) +
-                         "' (expected field_calibration, landmarks, world_scan, object_scan or take)");
+                         "' (expected field_calibration, landmarks, world_scan, object_scan, take or camera_calibration)");
 }
 
 const Recording* Session::FindRecording(std::string_view label) const {

@@ -35,9 +35,10 @@ namespace fs = std::filesystem;
 // Version written as `format_version` in session.yaml; readers refuse newer ones.
 inline constexpr int kSessionFormatVersion = 1;
 
-enum class RecordingKind { kFieldCalibration, kLandmarks, kWorldScan, kObjectScan, kTake };
+enum class RecordingKind { kFieldCalibration, kLandmarks, kWorldScan, kObjectScan, kTake, kCameraCalibration };
 
-// "field_calibration", "landmarks", "world_scan", "object_scan", "take".
+// "field_calibration", "landmarks", "world_scan", "object_scan", "take",
+// "camera_calibration" (Kinect colour frames of a ChArUco board).
 const char* RecordingKindName(RecordingKind kind);
 Result<RecordingKind> ParseRecordingKind(std::string_view name);
 

@@ -3,6 +3,7 @@
 add_library(closecap_world_alignment STATIC
   aruco.cpp
   camera.cpp
+  qa_image.cpp
   magnetic_alignment.cpp
 )
 target_link_libraries(closecap_world_alignment

@@ -5,6 +5,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <utility>
 
@@ -107,6 +108,96 @@ void RefineCornersSubPix(const cv::Mat& grey, int marker_bits, const MarkerDetec
   }
 }
 
+namespace {
+
+// Bilinear sample of an 8-bit image; false outside.
+bool SampleBilinear(const cv::Mat& g, double x, double y, double* v) {
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  if (x0 < 0 || y0 < 0 || x0 + 1 >= g.cols || y0 + 1 >= g.rows) return false;
+  const double fx = x - x0, fy = y - y0;
+  const uint8_t* r0 = g.ptr<uint8_t>(y0);
+  const uint8_t* r1 = g.ptr<uint8_t>(y0 + 1);
+  *v = (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x0 + 1]) + fy * ((1 - fx) * r1[x0] + fx * r1[x0 + 1]);
+  return true;
+}
+
+}  // namespace
+
+bool RefineCornersByEdgeLines(const cv::Mat& grey, int marker_bits, const MarkerDetectorOptions& options,
+                              std::vector<cv::Point2f>* corners) {
+  auto& c = *corners;
+  const double module_px = cv::arcLength(c, true) / 4.0 / (marker_bits + 2);
+  // Search the edge within +-R of the contour: inside that the marker's black
+  // border (1 module) and outside its white quiet zone, so no other edge.
+  const double R = std::clamp(options.edge_search_modules * module_px, 1.5, 6.0);
+  const double step = 0.25;
+  const int m = static_cast<int>(R / step);
+  cv::Point2d centre(0, 0);
+  for (const auto& p : c) centre += 0.25 * cv::Point2d(p);
+  cv::Vec3d lines[4];
+  std::vector<double> v(2 * m + 1);
+  for (int k = 0; k < 4; ++k) {
+    const cv::Point2d a = c[k], b = c[(k + 1) % 4];
+    cv::Point2d d = b - a;
+    const double len = std::hypot(d.x, d.y);
+    if (len < 4) return false;
+    d *= 1.0 / len;
+    cv::Point2d n(-d.y, d.x);
+    if ((a - centre).dot(n) < 0) n = -n;  // outward: dark border inside, white outside
+    std::vector<cv::Point2f> pts;
+    // Skip the ends: near a corner the profile crosses the other edge too.
+    const double t0 = options.edge_skip_fraction * len;
+    for (double t = t0; t <= len - t0; t += 0.5) {
+      const cv::Point2d p = a + t * d;
+      bool inside = true;
+      for (int i = -m; i <= m && inside; ++i) inside = SampleBilinear(grey, p.x + n.x * i * step, p.y + n.y * i * step, &v[i + m]);
+      if (!inside) continue;
+      // Strongest dark -> bright step along the outward normal; parabolic peak.
+      int best = -1;
+      double best_g = 0;
+      for (int i = 1; i + 1 < static_cast<int>(v.size()); ++i) {
+        const double gr = v[i + 1] - v[i - 1];
+        if (gr > best_g) {
+          best_g = gr;
+          best = i;
+        }
+      }
+      if (best < 2 || best + 2 >= static_cast<int>(v.size())) continue;
+      const double gm = v[best] - v[best - 2], g0 = v[best + 1] - v[best - 1], gp = v[best + 2] - v[best];
+      const double den = gm - 2 * g0 + gp;
+      const double off = den != 0 ? 0.5 * (gm - gp) / den : 0;
+      if (std::abs(off) > 1) continue;
+      const cv::Point2d e = p + n * ((best - m + off) * step);
+      pts.emplace_back(static_cast<float>(e.x), static_cast<float>(e.y));
+    }
+    if (pts.size() < 4) return false;
+    // Total least squares line, refitted once without points > 0.5 px off.
+    for (int pass = 0; pass < 2; ++pass) {
+      cv::Vec4f lf;
+      cv::fitLine(pts, lf, cv::DIST_L2, 0, 0.01, 0.01);
+      const cv::Point2d dir(lf[0], lf[1]), p0(lf[2], lf[3]), nn(-dir.y, dir.x);
+      lines[k] = cv::Vec3d(nn.x, nn.y, -nn.dot(p0));
+      if (pass == 0) {
+        std::vector<cv::Point2f> keep;
+        for (const auto& q : pts)
+          if (std::abs(nn.dot(cv::Point2d(q) - p0)) < 0.5) keep.push_back(q);
+        if (keep.size() < 4) break;
+        pts.swap(keep);
+      }
+    }
+  }
+  std::vector<cv::Point2f> out(4);
+  for (int k = 0; k < 4; ++k) {
+    const cv::Vec3d x = lines[(k + 3) % 4].cross(lines[k]);
+    if (std::abs(x[2]) < 1e-9) return false;
+    out[k] = cv::Point2f(static_cast<float>(x[0] / x[2]), static_cast<float>(x[1] / x[2]));
+    // A corner far from the contour's means a bad line (occlusion, clutter).
+    if (cv::norm(out[k] - c[k]) > std::max(1.5, options.edge_max_move_modules * module_px)) return false;
+  }
+  c = out;
+  return true;
+}
+
 }  // namespace internal
 
 Status MarkerDetectorOptions::Check() const {
@@ -116,9 +207,14 @@ Status MarkerDetectorOptions::Check() const {
   if (subpix_window < 1 || subpix_window > 50) {
     return InvalidArgument("marker detector: subpix_window must be in [1, 50], got " + std::to_string(subpix_window));
   }
-  if (refinement != "subpix" && refinement != "contour" && refinement != "none") {
-    return InvalidArgument("marker detector: refinement must be subpix, contour or none, got \"" + refinement + "\"");
+  if (refinement != "subpix" && refinement != "contour" && refinement != "none" && refinement != "lines") {
+    return InvalidArgument("marker detector: refinement must be subpix, lines, contour or none, got \"" + refinement +
+                           "\"");
   }
+  if (!(edge_search_modules > 0)) return InvalidArgument("marker detector: edge_search_modules must be > 0");
+  if (!(edge_skip_fraction >= 0 && edge_skip_fraction < 0.4))
+    return InvalidArgument("marker detector: edge_skip_fraction must be in [0, 0.4)");
+  if (!(edge_max_move_modules > 0)) return InvalidArgument("marker detector: edge_max_move_modules must be > 0");
   if (!(relative_window >= 0)) return InvalidArgument("marker detector: relative_window must be >= 0");
   if (subpix_max_iterations < 1) return InvalidArgument("marker detector: subpix_max_iterations must be >= 1");
   if (!(subpix_min_accuracy > 0)) return InvalidArgument("marker detector: subpix_min_accuracy must be > 0");
@@ -165,10 +261,17 @@ Result<std::vector<MarkerDetection>> DetectMarkers(const GrayImage& image, const
     const cv::Mat grey = internal::AsMat(image);
     auto params = internal::MakeDetectorParameters(options);
     const bool own_subpix = options.refinement == "subpix" && options.relative_window > 0;
-    if (own_subpix || options.refinement == "none") params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
+    const bool lines = options.refinement == "lines";
+    if (own_subpix || lines || options.refinement == "none")
+      params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_NONE;
     if (options.refinement == "contour") params->cornerRefinementMethod = cv::aruco::CORNER_REFINE_CONTOUR;
     cv::aruco::detectMarkers(grey, dict, corners, ids, params, rejected);
     if (own_subpix) internal::RefineCornersSubPix(grey, dict->markerSize, options, &corners);
+    if (lines) {
+      // A marker whose edges do not fit (partly occluded, clutter at its
+      // border) keeps its contour corners rather than a bad line intersection.
+      for (auto& c : corners) internal::RefineCornersByEdgeLines(grey, dict->markerSize, options, &c);
+    }
   } catch (const cv::Exception& e) {
     return Internal(std::string("aruco detectMarkers failed: ") + e.what());
   }

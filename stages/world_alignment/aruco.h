@@ -2,10 +2,10 @@
 //
 // Corners come back in OpenCV's order: 0 top-left, 1 top-right, 2 bottom-right,
 // 3 bottom-left of the marker as printed (clockwise in the image when the marker
-// faces the camera), refined to sub-pixel accuracy with cornerSubPix exactly as
-// CORNER_REFINE_SUBPIX does, but with a per-marker window (see
-// MarkerDetectorOptions::relative_window): the default refinement (NONE) is off
-// by up to a pixel, which at 1.5 m and 525 px focal length is ~3 mm on the floor.
+// faces the camera), refined to sub-pixel accuracy by fitting a line to each
+// side's edge and intersecting them (MarkerDetectorOptions::refinement): OpenCV's
+// default refinement (NONE) is off by up to a pixel (3 px on blurred acute
+// corners), which at 1.5 m and 525 px focal length is ~3 mm on the floor.
 #pragma once
 
 #include <Eigen/Core>
@@ -43,11 +43,17 @@ struct MarkerDetectorOptions {
   // Custom dictionary in OpenCV's readDictionary YAML format (nmarkers, markersize,
   // optional maxCorrectionBits [default 0], marker_<i>: bit string). Empty: use `dictionary`.
   std::string dictionary_file;
-  // Corner refinement: "subpix" (cornerSubPix, default: best for pose work on
-  // sharp images), "contour" (OpenCV CORNER_REFINE_CONTOUR, line fits to the
-  // contour) or "none" (integer contour corners, OpenCV's default; what the
-  // opencv_contrib gold corners of aruco_photos/ were made with).
-  std::string refinement = "subpix";
+  // Corner refinement: "lines" (default: sub-pixel edge-line fit per side,
+  // corners = line intersections, internal::RefineCornersByEdgeLines),
+  // "subpix" (cornerSubPix with a per-marker window), "contour" (OpenCV
+  // CORNER_REFINE_CONTOUR, line fits to the contour) or "none" (integer contour
+  // corners, OpenCV's default; what the opencv_contrib gold corners of
+  // aruco_photos/ were made with). Measured corner error vs truth on synthetic
+  // renders (tests/world_alignment, 192 corners, blur 0.6-1.2 px): lines RMS
+  // 0.17 / max 0.89 px, subpix 0.37 / 2.05, contour 0.76 / 1.26, none 0.96 /
+  // 3.04; flat-board homography RMS on gboriginal.png: lines 0.42 px, contour
+  // 0.46, subpix 0.57, none 0.69 (the gold corners themselves 0.72).
+  std::string refinement = "lines";
   // Largest half-size of the cornerSubPix window, pixels (OpenCV default 5).
   int subpix_window = 5;
   // Per-marker window = this x the marker's module (bit cell) size in pixels,
@@ -64,6 +70,14 @@ struct MarkerDetectorOptions {
   int subpix_max_iterations = 30;
   // ... or when a corner moves less than this, pixels.
   double subpix_min_accuracy = 0.01;
+  // "lines": edge search half-width across each side, in modules (clamped to 1.5-6 px) ...
+  double edge_search_modules = 0.7;
+  // ... skipping this fraction of the side at each end (the corners' own blur) ...
+  double edge_skip_fraction = 0.1;
+  // ... and keeping the contour corners when a fitted corner moves further
+  // than this many modules from them (at least 1.5 px): the contour corner of a
+  // blurred acute corner can be 3 px off on a 10 px module, so not a pixel bound.
+  double edge_max_move_modules = 0.5;
   Status Check() const;
 };
 

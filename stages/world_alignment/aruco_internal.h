@@ -23,6 +23,17 @@ cv::Ptr<cv::aruco::DetectorParameters> MakeDetectorParameters(const MarkerDetect
 void RefineCornersSubPix(const cv::Mat& grey, int marker_bits, const MarkerDetectorOptions& options,
                          std::vector<std::vector<cv::Point2f>>* corners);
 
+// Edge-line refinement ("lines"): along each side of the marker, the sub-pixel
+// position of the strongest dark-to-bright step across the edge (parabolic
+// peak of the gradient, bilinear samples every 0.25 px within
+// edge_search_modules of the contour), a total-least-squares line through
+// those, and each corner as the intersection of its two side lines. Uses only
+// the marker's own edges, so a neighbouring marker cannot pull it (as it pulls
+// cornerSubPix's window on a tight grid board). false (corners unchanged) when
+// a side has too few edge points or a corner would move > edge_max_move_modules.
+bool RefineCornersByEdgeLines(const cv::Mat& grey, int marker_bits, const MarkerDetectorOptions& options,
+                              std::vector<cv::Point2f>* corners);
+
 inline cv::Mat AsMat(const GrayImage& image) {
   return cv::Mat(image.height, image.width, CV_8UC1, const_cast<std::uint8_t*>(image.pixels.data()));
 }

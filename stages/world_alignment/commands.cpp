@@ -23,7 +23,7 @@ struct MarkersArgs {
   std::vector<std::string> images;
   std::string dict = "DICT_6X6_250";
   std::string dict_file;
-  std::string refine = "subpix";
+  std::string refine = "lines";
   std::string output;
 };
 
@@ -35,7 +35,7 @@ void AddMarkersCommand(CLI::App& app) {
   cmd->add_option("--dict", args->dict, "predefined dictionary, e.g. DICT_4X4_50, DICT_6X6_250, DICT_ARUCO_ORIGINAL")
       ->capture_default_str();
   cmd->add_option("--dict-file", args->dict_file, "custom dictionary YAML (OpenCV readDictionary format)");
-  cmd->add_option("--refine", args->refine, "corner refinement: subpix, contour or none")->capture_default_str();
+  cmd->add_option("--refine", args->refine, "corner refinement: subpix, lines, contour or none")->capture_default_str();
   cmd->add_option("-o,--output", args->output, "output CSV (written atomically)")->required();
   cmd->callback([args]() {
     world::MarkerDetectorOptions opt;

@@ -7,8 +7,13 @@
 //     (x: corner 0 -> 1, y: corner 3 -> 0, z out of the floor), its averaged
 //     measured pose (field-corrected when the session has a field_calibration
 //     node) against that known world pose (EstimateWorldFromMagnetic).
-// Outputs: world.json (both results, markers seen) and markers.csv
-// (frame,id,corner,x,y: every detected corner of every world-scan frame).
+// Outputs: world.json (both results, markers seen), markers.csv
+// (frame,id,corner,x,y: every detected corner of every world-scan frame),
+// qa.png (contact sheet, one tile per world-scan frame: detections, the layout
+// reprojected with the final pose, the reprojection error) and qa.json (per
+// frame and per marker reprojection errors).
+// Intrinsics: the session's camera_intrinsics node (ChArUco calibration) when
+// there is one, else kinect/intrinsics.yaml.
 #include <cmath>
 #include <cstdio>
 #include <regex>
@@ -21,6 +26,7 @@
 #include "stages/world_alignment/aruco.h"
 #include "stages/world_alignment/camera.h"
 #include "stages/world_alignment/magnetic_alignment.h"
+#include "stages/world_alignment/qa_image.h"
 
 namespace closecap::world {
 namespace {
@@ -48,6 +54,10 @@ struct StageOptions {
   // which would pull the corrected positions' fit (measured: 0.41 deg rotation
   // error with them, 0.16 deg without).
   bool correct_orientations = false;
+  // QA contact sheet: tiles per row, tile scale (0 = by frame count: 1 up to
+  // 4 frames, 0.5 up to 16, else 0.25).
+  int qa_columns = 2;
+  double qa_tile_scale = 0;
 };
 
 // The layout's dictionary wins unless the options name one.
@@ -69,21 +79,24 @@ StageOptions FromJson(const nlohmann::json& o) {
   s.latency_ms = o.at("latency_ms").get<double>();
   s.require_all_frames = o.at("require_all_frames").get<bool>();
   s.correct_orientations = o.at("correct_orientations").get<bool>();
+  s.qa_columns = o.at("qa_columns").get<int>();
+  s.qa_tile_scale = o.at("qa_tile_scale").get<double>();
   return s;
 }
 
 class WorldAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "world_alignment"; }
-  int Version() const override { return 1; }
+  int Version() const override { return 2; }
   Scope GetScope() const override { return Scope::kSession; }
   bool AppliesTo(const StageContext& ctx) const override {
     return !ctx.session->marker_layout.empty() && ctx.session->landmarks.has_value();
   }
   std::vector<InputDecl> Inputs() const override {
-    return {{"field_calibration", "correction.json", Relation::kSame, /*optional=*/true}};
+    return {{"field_calibration", "correction.json", Relation::kSame, /*optional=*/true},
+            {"camera_intrinsics", "intrinsics.yaml", Relation::kSame, /*optional=*/true}};
   }
-  std::vector<std::string> Outputs() const override { return {"world.json", "markers.csv"}; }
+  std::vector<std::string> Outputs() const override { return {"world.json", "markers.csv", "qa.png", "qa.json"}; }
 
   nlohmann::json DefaultOptions() const override {
     MarkerDetectorOptions d;
@@ -92,11 +105,11 @@ class WorldAlignmentStage : public Stage {
     field_calibration::AveragingOptions a;
     return {
         {"dictionary", ""},  // empty: the layout's dictionary (else DICT_6X6_250)
-        // "contour", not the library's "subpix": measured on the sample sessions'
-        // world scans (8 frames vs gt camera poses), worst camera position error
-        // contour 1.5 mm / 0.05 deg; subpix with the 0.5-module window 4.3 mm /
-        // 0.23 deg; subpix with a fixed 3 px window 2.6 mm / 0.13 deg.
-        {"refinement", "contour"},
+        // Measured on the sample sessions' world scans (8 frames vs gt camera
+        // poses): worst camera position error lines 0.83 mm / 0.034 deg,
+        // reprojection RMS 0.09-0.34 px; contour (the previous default)
+        // 1.5 mm / 0.05 deg, RMS 0.64-0.70 px; subpix 4.3 mm / 0.23 deg.
+        {"refinement", "lines"},
         {"subpix_window", d.subpix_window},
         {"relative_window", d.relative_window},
         {"min_markers", p.min_markers},
@@ -111,6 +124,8 @@ class WorldAlignmentStage : public Stage {
         {"latency_ms", 3.5},
         {"require_all_frames", false},
         {"correct_orientations", false},
+        {"qa_columns", 2},
+        {"qa_tile_scale", 0.0},
     };
   }
   Status CheckOptions(const nlohmann::json& o) const override {
@@ -120,6 +135,9 @@ class WorldAlignmentStage : public Stage {
     CLOSECAP_RETURN_IF_ERROR(s.magnetic.Check());
     CLOSECAP_RETURN_IF_ERROR(s.averaging.Check());
     if (!(s.latency_ms >= 0)) return InvalidArgument("latency_ms must be >= 0");
+    if (s.qa_columns < 1 || s.qa_columns > 16) return InvalidArgument("qa_columns must be in [1, 16]");
+    if (!(s.qa_tile_scale == 0 || (s.qa_tile_scale >= 0.25 && s.qa_tile_scale <= 2)))
+      return InvalidArgument("qa_tile_scale must be 0 (automatic) or in [0.25, 2]");
     return Status::Ok();
   }
 
@@ -154,9 +172,22 @@ class WorldAlignmentStage : public Stage {
     std::string csv = "frame,id,corner,x,y\n";
     nlohmann::json frames = nlohmann::json::array();
     std::map<int, int> seen;  // marker id -> frames it was detected in
+    std::vector<FrameQaInput> qa_frames;
+    nlohmann::json qa = {{"frames", nlohmann::json::array()}};
+    std::optional<CameraIntrinsics> used_intrinsics;
     if (!s.world_scan.empty()) {
-      auto intr = ReadIntrinsicsYaml(s.path / "kinect/intrinsics.yaml");
+      // A ChArUco calibration of this session wins over the nominal file.
+      std::filesystem::path intr_path = s.path / "kinect/intrinsics.yaml";
+      std::string intr_source = "kinect/intrinsics.yaml";
+      for (const InputFile* in : ctx.Inputs("camera_intrinsics/intrinsics.yaml")) {
+        intr_path = in->path;
+        intr_source = "camera_intrinsics/intrinsics.yaml";
+      }
+      auto intr = ReadIntrinsicsYaml(intr_path);
       if (!intr.ok()) return intr.status().WithContext(where);
+      used_intrinsics = *intr;
+      out["intrinsics"] = {{"source", intr_source}, {"fx", intr->fx}, {"fy", intr->fy}, {"cx", intr->cx},
+                           {"cy", intr->cy}, {"distortion", intr->distortion}};
       const std::string dir = "kinect/" + s.world_scan;
       auto rows = session::ReadFramesCsv(s.path / dir / "frames.csv");
       if (!rows.ok()) return rows.status().WithContext(where);
@@ -168,7 +199,7 @@ class WorldAlignmentStage : public Stage {
         if (!img.ok()) return img.status().WithContext(fw);
         if (img->width != intr->width || img->height != intr->height)
           return InvalidArgument(fw + ": image is " + std::to_string(img->width) + "x" + std::to_string(img->height) +
-                                 " but kinect/intrinsics.yaml is for " + std::to_string(intr->width) + "x" +
+                                 " but " + intr_source + " is for " + std::to_string(intr->width) + "x" +
                                  std::to_string(intr->height));
         auto det = DetectMarkers(*img, opt.detector);
         if (!det.ok()) return det.status().WithContext(fw);
@@ -183,10 +214,25 @@ class WorldAlignmentStage : public Stage {
         }
         nlohmann::json f = {{"index", r.index}, {"color_file", r.color_file}, {"markers_detected", det->size()}};
         auto pose = EstimateCameraPose(*det, *layout, *intr, opt.pose);
+        FrameQaInput qf;
+        qf.title = "frame " + std::to_string(r.index) + " (" + r.color_file + ")";
+        qf.image = std::move(*img);
+        qf.detections = *det;
+        nlohmann::json qj = {{"index", r.index}, {"color_file", r.color_file}, {"markers_detected", det->size()}};
         if (!pose.ok()) {
           if (opt.require_all_frames) return pose.status().WithContext(fw);
           f["error"] = pose.status().message();
+          qf.error = pose.status().message();
+          qj["error"] = qf.error;
         } else {
+          qf.pose = *pose;
+          qj["rms_px"] = pose->rms_px;
+          qj["max_px"] = pose->max_px;
+          qj["rejected_ids"] = pose->rejected_ids;
+          nlohmann::json pm = nlohmann::json::array();
+          for (const auto& m : ReprojectionPerMarker(qf, *layout, *intr))
+            pm.push_back({{"id", m.id}, {"rms_px", m.rms_px}, {"max_px", m.max_px}});
+          qj["markers"] = pm;
           ++ok_frames;
           f["world_from_camera"] = PoseJson(pose->world_from_camera.translation, pose->world_from_camera.rotation);
           f["rms_px"] = pose->rms_px;
@@ -196,6 +242,8 @@ class WorldAlignmentStage : public Stage {
           f["rejected_ids"] = pose->rejected_ids;
         }
         frames.push_back(f);
+        qa["frames"].push_back(qj);
+        qa_frames.push_back(std::move(qf));
       }
       if (!rows->empty() && ok_frames == 0)
         return FailedPrecondition(where + ": no camera pose in any of the " + std::to_string(rows->size()) +
@@ -289,6 +337,30 @@ class WorldAlignmentStage : public Stage {
                                   {"orientations_corrected", correction.has_value() && opt.correct_orientations}};
     out["landmarks"] = lm_j;
     out["layout"] = s.marker_layout.filename().string();
+    // QA: with no world scan, a one-tile sheet saying so (declared outputs must exist).
+    qa["intrinsics_source"] = out.contains("intrinsics") ? out["intrinsics"]["source"] : nlohmann::json();
+    if (qa_frames.empty()) {
+      FrameQaInput none;
+      none.title = "session " + s.id + ": no world-scan frames";
+      none.error = s.world_scan.empty() ? "no world_scan recording in the config" : "world scan has no frames";
+      qa_frames.push_back(std::move(none));
+    }
+    if (!used_intrinsics) {
+      used_intrinsics = CameraIntrinsics{};
+      used_intrinsics->fx = used_intrinsics->fy = 525;
+      used_intrinsics->width = 640;
+      used_intrinsics->height = 480;
+      used_intrinsics->cx = 319.5;
+      used_intrinsics->cy = 239.5;
+    }
+    ContactSheetOptions sheet;
+    sheet.columns = opt.qa_columns;
+    const size_t nf = qa_frames.size();
+    sheet.tile_scale = opt.qa_tile_scale > 0 ? opt.qa_tile_scale : nf <= 4 ? 1.0 : nf <= 16 ? 0.5 : 0.25;
+    auto png = RenderContactSheetPng(qa_frames, *layout, *used_intrinsics, sheet);
+    if (!png.ok()) return png.status().WithContext(where);
+    CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "qa.png", *png));
+    CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "qa.json", qa.dump(2) + "\n"));
     CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "markers.csv", csv));
     return WriteFileAtomic(ctx.output_dir / "world.json", out.dump(2) + "\n");
   }

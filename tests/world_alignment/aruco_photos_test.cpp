@@ -142,6 +142,21 @@ TEST_P(ArucoPhotos, SubpixCornersFindEveryGoldMarker) {
   CheckAgainstGold(GetParam(), "subpix", 2.0, 0.8);
 }
 
+// The edge-line refinement against the gold. Measured per coordinate: max
+// 0.96 px (singlemarkers), 1.53 px (gboriginal), mean 0.61 / 0.74 px, and on
+// gboriginal the difference is systematic: 0.54 px outwards along the corner
+// bisector on average, i.e. the gold (unrefined: outermost dark pixel,
+// rounded to integers) sits inside the true edge corner, and the gold corners
+// fit the flat board with 0.72 px RMS against 0.42 px for these (test below),
+// so the gold cannot check refined corners to 1 px; the 1 px check against
+// true corners is CameraPose.EveryRefinedCornerWithin1pxOfTruth.
+TEST_P(ArucoPhotos, LinesCornersFindEveryGoldMarker) {
+  if (!fs::exists(kData / "gt_corners.txt")) {
+    GTEST_SKIP() << "shared data missing: " << kData << " (see ../shared/data/SOURCES.md)";
+  }
+  CheckAgainstGold(GetParam(), "lines", 1.6, 0.8);
+}
+
 // Accuracy on a real photo without exact ground truth: the 35 markers of
 // gboriginal.png are a flat 5 x 7 grid board, so after undistortion (the
 // tutorial's camera parameters) all 140 corners must fit one homography of the
@@ -180,7 +195,7 @@ TEST(ArucoPhotos, SubpixCornersFitTheFlatBoardBetterThanUnrefined) {
   closecap::world::MarkerDetectorOptions opt;
   opt.dictionary_file = (kData / "tutorial_dict.yml").string();
   std::map<std::string, double> rms;
-  for (const std::string refine : {"none", "subpix", "contour"}) {
+  for (const std::string refine : {"none", "subpix", "contour", "lines"}) {
     opt.refinement = refine;
     auto m = closecap::world::DetectMarkersInFile(kData / "gboriginal.png", opt);
     ASSERT_TRUE(m.ok()) << m.status().ToString();
@@ -192,6 +207,18 @@ TEST(ArucoPhotos, SubpixCornersFitTheFlatBoardBetterThanUnrefined) {
   }
   EXPECT_LT(rms["subpix"], rms["none"]);
   EXPECT_LT(rms["subpix"], 0.7);
+  // Measured 0.417 px: the neighbours 6 px away cap cornerSubPix's window at
+  // 1-2 px on this board; the edge lines use the whole side.
+  EXPECT_LT(rms["lines"], 0.45);
+  EXPECT_LT(rms["lines"], rms["contour"]);
+  EXPECT_LT(rms["lines"], rms["subpix"]);
+  // The gold corners themselves, for scale (not a bound on ours).
+  std::vector<closecap::world::MarkerDetection> gold_m;
+  auto gold = ReadGold();  // a named map: the loop must not iterate a temporary's member
+  for (const auto& [id, c] : gold["gboriginal.png"].corners) gold_m.push_back({id, c});
+  double ratio = 0;
+  std::printf("[ measured ] gboriginal.png gold corners: board homography RMS %.3f px\n",
+              BoardHomographyRms(gold_m, &ratio));
 }
 
 INSTANTIATE_TEST_SUITE_P(Photos, ArucoPhotos, ::testing::Values("singlemarkersoriginal.jpg", "gboriginal.png"),

@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
 #include <sstream>
 
@@ -124,6 +125,63 @@ TEST(CameraPose, SyntheticFloorMarkersWithin3mmAndHalfDegree) {
     }
   }
   std::printf("[ measured ] worst: %.2f mm, %.3f deg\n", worst_mm, worst_deg);
+}
+
+// Every corner against its exact projection, per refinement, over 12 renders
+// (1.2-2 m, elevations 35-70 deg: markers 25-70 px, blur 0.6-1.2 px, noise 2).
+// This is the "within 1 px" check with true corners: the photos' gold corners
+// are integer, unrefined and themselves ~0.7 px RMS off (aruco_photos_test).
+TEST(CameraPose, EveryRefinedCornerWithin1pxOfTruth) {
+  const MarkerLayout layout = FloorLayout();
+  std::map<std::string, double> worst, sum;
+  int n = 0;
+  uint32_t seed = 500;
+  for (double distance : {1.2, 2.0}) {
+    for (double elevation : {35.0, 70.0}) {
+      for (double azimuth : {-100.0, 20.0, 150.0}) {
+        std::mt19937 rng(seed++);
+        const CameraIntrinsics k = Kinect();
+        const Rigid3 world_from_camera = CameraAt(distance, elevation, azimuth);
+        cv::Mat img = test::Background(k, rng);
+        auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_4X4_50);
+        for (int id = 0; id < 4; ++id)
+          test::RenderMarker(*dict, id, layout.corners_world.at(id), k, world_from_camera, &img);
+        const double blur = distance < 1.5 ? 1.2 : 0.6;
+        const GrayImage g = Finish(img, blur, 2.0, rng);
+        for (const std::string refine : {"none", "subpix", "lines", "contour"}) {
+          MarkerDetectorOptions det;
+          det.dictionary = "DICT_4X4_50";
+          det.refinement = refine;
+          auto markers = DetectMarkers(g, det);
+          ASSERT_TRUE(markers.ok()) << markers.status().ToString();
+          EXPECT_EQ(markers->size(), 4u) << refine;
+          for (const auto& m : *markers) {
+            for (int c = 0; c < 4; ++c) {
+              Eigen::Vector2d p;
+              ASSERT_TRUE(ProjectPoint(k, world_from_camera, layout.corners_world.at(m.id)[c], &p));
+              const double e = (m.corners[c] - p).norm();
+              worst[refine] = std::max(worst[refine], e);
+              sum[refine] += e * e;
+              if (refine == "lines") ++n;
+            }
+          }
+        }
+      }
+    }
+  }
+  for (const auto& [refine, w] : worst)
+    std::printf("[ measured ] refine %-7s: corner error vs truth RMS %.3f px, max %.3f px (%d corners)\n",
+                refine.c_str(), std::sqrt(sum[refine] / n), w, n);
+  EXPECT_EQ(n, 12 * 16);
+  // Measured: lines RMS 0.174 / max 0.892 px; subpix 0.370 / 2.05 px (its
+  // window is capped at 0.5 module, too few edge pixels under 1.2 px blur);
+  // contour 0.761 / 1.26 px; none 0.961 / 3.04 px (contour corners are the
+  // outermost dark pixels, and approxPolyDP cuts blurred acute corners).
+  EXPECT_LT(worst["lines"], 1.0);
+  EXPECT_LT(std::sqrt(sum["lines"] / n), 0.25);
+  EXPECT_LT(std::sqrt(sum["lines"] / n), std::sqrt(sum["subpix"] / n));
+  EXPECT_LT(worst["lines"], worst["subpix"]);
+  EXPECT_LT(worst["lines"], worst["contour"]);
 }
 
 TEST(CameraPose, ErrorVersusMarkersSeen) {
@@ -378,73 +436,16 @@ TEST(Intrinsics, YamlRoundTrip) {
 
 // --- ChArUco calibration on synthetic renders with known intrinsics -------------
 
-// Texture of a ChArUco board drawn from the board's own object points (so the
-// test does not depend on the library's drawing axes), `ppm` texels per metre.
-cv::Mat CharucoTexture(const cv::aruco::CharucoBoard& board, double ppm) {
-  const cv::Size2f size = board.getChessboardSize();
-  const float sq = board.getSquareLength();
-  const int w = static_cast<int>(std::lround(size.width * sq * ppm));
-  const int h = static_cast<int>(std::lround(size.height * sq * ppm));
-  cv::Mat tex(h, w, CV_8U, cv::Scalar(255));
-  // A square is white iff a marker centre lies in it.
-  std::vector<std::vector<bool>> has_marker(size.height, std::vector<bool>(size.width, false));
-  for (const auto& c : board.objPoints) {
-    const cv::Point3f m = 0.25f * (c[0] + c[1] + c[2] + c[3]);
-    has_marker[static_cast<int>(m.y / sq)][static_cast<int>(m.x / sq)] = true;
-  }
-  const int sq_px = static_cast<int>(std::lround(sq * ppm));
-  for (int y = 0; y < size.height; ++y)
-    for (int x = 0; x < size.width; ++x)
-      if (!has_marker[y][x]) tex(cv::Rect(x * sq_px, y * sq_px, sq_px, sq_px)).setTo(0);
-  const int bits = board.dictionary->markerSize + 2;
-  for (size_t i = 0; i < board.ids.size(); ++i) {
-    cv::Mat marker;
-    board.dictionary->drawMarker(board.ids[i], bits * 20, marker, 1);
-    const float s = static_cast<float>(bits * 20);
-    std::vector<cv::Point2f> src = {{-0.5f, -0.5f}, {s - 0.5f, -0.5f}, {s - 0.5f, s - 0.5f}, {-0.5f, s - 0.5f}};
-    std::vector<cv::Point2f> dst;
-    for (const auto& c : board.objPoints[i]) dst.emplace_back(c.x * ppm - 0.5f, c.y * ppm - 0.5f);
-    cv::warpPerspective(marker, tex, cv::getPerspectiveTransform(src, dst), tex.size(), cv::INTER_NEAREST,
-                        cv::BORDER_TRANSPARENT);
-  }
-  return tex;
-}
-
 TEST(Charuco, CalibrationRecoversFocalLengthWithin1Percent) {
   CharucoBoardSpec spec;  // 5 x 7 squares, 40 mm squares, 20 mm markers, DICT_6X6_250
   spec.square_length_m = 0.04;
   spec.marker_length_m = 0.028;
-  auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_6X6_250);
-  auto board = cv::aruco::CharucoBoard::create(spec.squares_x, spec.squares_y, spec.square_length_m,
-                                               spec.marker_length_m, dict);
-  const double ppm = 5000;
-  cv::Mat tex8 = CharucoTexture(*board, ppm), tex;
-  tex8.convertTo(tex, CV_32F, (230.0 - 25.0) / 255.0, 25.0);
-  // Board plane: texel (u, v) at board point ((u+0.5)/ppm, (v+0.5)/ppm, 0). The
-  // printed side faces the normal of marker 0's corner order.
-  const auto& c = board->objPoints[0];
-  const Vec3 e1(c[1].x - c[0].x, c[1].y - c[0].y, 0), e3(c[3].x - c[0].x, c[3].y - c[0].y, 0);
-  const Vec3 face = e3.cross(e1).normalized();
-  const Vec3 centre(0.5 * spec.squares_x * spec.square_length_m, 0.5 * spec.squares_y * spec.square_length_m, 0);
-
   CameraIntrinsics truth = Kinect();
   truth.fx = 531.0;
   truth.fy = 528.0;
   truth.cx = 322.0;
   truth.cy = 236.0;
-  std::mt19937 rng(42);
-  std::vector<GrayImage> frames;
-  for (int i = 0; i < 12; ++i) {
-    const double tilt = (25 + 4 * (i % 4)) * M_PI / 180, turn = i * 2 * M_PI / 12;
-    const Vec3 dir = (std::cos(tilt) * face + std::sin(tilt) * Vec3(std::cos(turn), std::sin(turn), 0)).normalized();
-    const Vec3 eye = centre + (0.45 + 0.03 * (i % 3)) * dir;
-    const Vec3 offset(0.02 * std::sin(1.7 * i), 0.02 * std::cos(1.3 * i), 0);
-    const Rigid3 world_from_camera = LookAt(eye, centre + offset, Vec3(0, -1, 0));
-    cv::Mat img = test::Background(truth, rng);
-    test::RenderPlanarTexture(tex, Vec3::Zero(), Vec3(1.0 / ppm, 0, 0), Vec3(0, 1.0 / ppm, 0), truth,
-                              world_from_camera, &img);
-    frames.push_back(Finish(img, 0.6, 2.0, rng));
-  }
+  const std::vector<GrayImage> frames = test::CharucoFrames(spec, truth, 42);
   CharucoCalibrationOptions opt;
   auto cal = CalibrateFromCharuco(frames, spec, opt);
   ASSERT_TRUE(cal.ok()) << cal.status().ToString();
@@ -469,7 +470,7 @@ TEST(Charuco, CalibrationRecoversFocalLengthWithin1Percent) {
   std::string cmd = std::string(CLOSECAP_BIN_DIR) + "/closecap calibrate-charuco";
   for (size_t i = 0; i < frames.size(); ++i) {
     const fs::path f = dir / ("frame" + std::to_string(i) + ".png");
-    cv::Mat m(frames[i].height, frames[i].width, CV_8U, frames[i].pixels.data());
+    cv::Mat m(frames[i].height, frames[i].width, CV_8U, const_cast<uint8_t*>(frames[i].pixels.data()));
     ASSERT_TRUE(cv::imwrite(f.string(), m));
     cmd += " " + f.string();
   }

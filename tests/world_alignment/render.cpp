@@ -110,4 +110,66 @@ GrayImage Finish(const cv::Mat& image, double blur_sigma, double noise_sigma, st
   return out;
 }
 
+// Texture of a ChArUco board drawn from the board's own object points (so the
+// test does not depend on the library's drawing axes), `ppm` texels per metre.
+cv::Mat CharucoTexture(const cv::aruco::CharucoBoard& board, double ppm) {
+  const cv::Size2f size = board.getChessboardSize();
+  const float sq = board.getSquareLength();
+  const int w = static_cast<int>(std::lround(size.width * sq * ppm));
+  const int h = static_cast<int>(std::lround(size.height * sq * ppm));
+  cv::Mat tex(h, w, CV_8U, cv::Scalar(255));
+  // A square is white iff a marker centre lies in it.
+  std::vector<std::vector<bool>> has_marker(size.height, std::vector<bool>(size.width, false));
+  for (const auto& c : board.objPoints) {
+    const cv::Point3f m = 0.25f * (c[0] + c[1] + c[2] + c[3]);
+    has_marker[static_cast<int>(m.y / sq)][static_cast<int>(m.x / sq)] = true;
+  }
+  const int sq_px = static_cast<int>(std::lround(sq * ppm));
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x)
+      if (!has_marker[y][x]) tex(cv::Rect(x * sq_px, y * sq_px, sq_px, sq_px)).setTo(0);
+  const int bits = board.dictionary->markerSize + 2;
+  for (size_t i = 0; i < board.ids.size(); ++i) {
+    cv::Mat marker;
+    board.dictionary->drawMarker(board.ids[i], bits * 20, marker, 1);
+    const float s = static_cast<float>(bits * 20);
+    std::vector<cv::Point2f> src = {{-0.5f, -0.5f}, {s - 0.5f, -0.5f}, {s - 0.5f, s - 0.5f}, {-0.5f, s - 0.5f}};
+    std::vector<cv::Point2f> dst;
+    for (const auto& c : board.objPoints[i]) dst.emplace_back(c.x * ppm - 0.5f, c.y * ppm - 0.5f);
+    cv::warpPerspective(marker, tex, cv::getPerspectiveTransform(src, dst), tex.size(), cv::INTER_NEAREST,
+                        cv::BORDER_TRANSPARENT);
+  }
+  return tex;
+}
+
+std::vector<GrayImage> CharucoFrames(const CharucoBoardSpec& spec, const CameraIntrinsics& truth, uint32_t seed,
+                                     int count) {
+  auto dict = cv::aruco::getPredefinedDictionary(cv::aruco::DICT_6X6_250);
+  auto board = cv::aruco::CharucoBoard::create(spec.squares_x, spec.squares_y, static_cast<float>(spec.square_length_m),
+                                               static_cast<float>(spec.marker_length_m), dict);
+  const double ppm = 5000;
+  cv::Mat tex8 = CharucoTexture(*board, ppm), tex;
+  tex8.convertTo(tex, CV_32F, (230.0 - 25.0) / 255.0, 25.0);
+  // Board plane: texel (u, v) at board point ((u+0.5)/ppm, (v+0.5)/ppm, 0). The
+  // printed side faces the normal of marker 0's corner order.
+  const auto& c = board->objPoints[0];
+  const Vec3 e1(c[1].x - c[0].x, c[1].y - c[0].y, 0), e3(c[3].x - c[0].x, c[3].y - c[0].y, 0);
+  const Vec3 face = e3.cross(e1).normalized();
+  const Vec3 centre(0.5 * spec.squares_x * spec.square_length_m, 0.5 * spec.squares_y * spec.square_length_m, 0);
+  std::mt19937 rng(seed);
+  std::vector<GrayImage> frames;
+  for (int i = 0; i < count; ++i) {
+    const double tilt = (25 + 4 * (i % 4)) * M_PI / 180, turn = i * 2 * M_PI / 12;
+    const Vec3 dir = (std::cos(tilt) * face + std::sin(tilt) * Vec3(std::cos(turn), std::sin(turn), 0)).normalized();
+    const Vec3 eye = centre + (0.45 + 0.03 * (i % 3)) * dir;
+    const Vec3 offset(0.02 * std::sin(1.7 * i), 0.02 * std::cos(1.3 * i), 0);
+    const Rigid3 world_from_camera = LookAt(eye, centre + offset, Vec3(0, -1, 0));
+    cv::Mat img = Background(truth, rng);
+    RenderPlanarTexture(tex, Vec3::Zero(), Vec3(1.0 / ppm, 0, 0), Vec3(0, 1.0 / ppm, 0), truth, world_from_camera,
+                        &img);
+    frames.push_back(Finish(img, 0.6, 2.0, rng));
+  }
+  return frames;
+}
+
 }  // namespace closecap::world::test

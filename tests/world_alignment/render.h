@@ -3,10 +3,12 @@
 #pragma once
 
 #include <opencv2/aruco.hpp>
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/core.hpp>
 
 #include <array>
 #include <random>
+#include <vector>
 
 #include "stages/world_alignment/aruco.h"
 #include "stages/world_alignment/camera.h"
@@ -33,5 +35,16 @@ void RenderMarker(const cv::aruco::Dictionary& dict, int id, const std::array<Ve
 
 // Blur (Gaussian sigma) + Gaussian noise (sigma, grey levels), then to GrayImage.
 GrayImage Finish(const cv::Mat& image, double blur_sigma, double noise_sigma, std::mt19937& rng);
+
+// Texture of a ChArUco board (CV_8U, 255 white / 0 black), `ppm` texels per
+// metre, drawn from the board's own object points; texel (u, v) is the board
+// point ((u + 0.5) / ppm, (v + 0.5) / ppm, 0).
+cv::Mat CharucoTexture(const cv::aruco::CharucoBoard& board, double ppm);
+
+// 12 renders of a ChArUco board (spec: CharucoBoardSpec fields) seen by a
+// camera with intrinsics `truth` from 0.45-0.51 m at 25-37 deg tilt, blur 0.6
+// px, noise 2 grey levels: the frames of the calibration tests.
+std::vector<GrayImage> CharucoFrames(const CharucoBoardSpec& spec, const CameraIntrinsics& truth, uint32_t seed,
+                                     int count = 12);
 
 }  // namespace closecap::world::test

@@ -131,7 +131,7 @@ class WorldAlignmentStageTest : public ::testing::Test {
   }
 
   // Camera poses of the world-scan frames against gt camera.csv: target 3 mm,
-  // 0.5 deg (measured with the stage defaults: worst 1.5 mm, 0.05 deg over s01 and s02).
+  // 0.5 deg (measured with the stage defaults, refinement lines: worst 0.83 mm, 0.034 deg over s01 and s02).
   void CheckCameras(const nlohmann::json& w) {
     std::map<long, std::pair<Vec3, Quat>> truth;
     {
