@@ -75,6 +75,7 @@ struct RunSummary {
   int executed = 0, cached = 0, failed = 0, skipped = 0;
   bool interrupted = false;
   std::vector<std::string> failures;         // "node: message"
+  std::vector<std::string> warnings;         // "node (session, take, stage): message", executed and cached nodes
   std::filesystem::path log_file;
 };
 

@@ -37,6 +37,9 @@ KeyParts MakeKeyParts(const Node& n, const std::vector<std::pair<std::string, st
 // Beside manifest.json in every cache entry: "<sha256>  <file>" per output, so
 // `sha256sum -c outputs.sha256` verifies an entry and the engine reads hashes fast.
 inline constexpr const char* kOutputsFile = "outputs.sha256";
+// A node's ctx.Warn() messages, one per line, next to its manifest (which also
+// lists them): a cached node's warnings cost one stat, not a JSON parse.
+inline constexpr const char* kWarningsFile = "warnings.txt";
 
 // Reads cache/<key>/manifest.json's outputs (file -> sha256).
 Result<std::map<std::string, std::string>> ReadManifestOutputs(const std::filesystem::path& entry);

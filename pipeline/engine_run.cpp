@@ -154,7 +154,20 @@ struct NodeResult {
   std::map<std::string, std::string> outputs;  // file -> sha256
   std::string message;
   double seconds = 0;
+  std::vector<std::string> warnings;
 };
+
+std::vector<std::string> SplitLines(const std::string& text) {
+  std::vector<std::string> out;
+  size_t start = 0;
+  while (start < text.size()) {
+    size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    if (end > start) out.push_back(text.substr(start, end - start));
+    start = end + 1;
+  }
+  return out;
+}
 
 std::string Describe(const Node& n) {
   std::string s = "stage " + n.stage->Name();
@@ -375,6 +388,10 @@ class Runner {
     for (const Node& n : dag_.nodes)
       if (results_[n.index].status == NodeStatus::kFailed) failures[n.id] = results_[n.index].message;
     last["failures"] = failures;
+    nlohmann::json warnings = nlohmann::json::object();
+    for (const Node& n : dag_.nodes)
+      if (!results_[n.index].warnings.empty()) warnings[n.id] = results_[n.index].warnings;
+    last["warnings"] = warnings;
     Status ls = WriteFileAtomic(opt_.output / "logs" / "last_run.json", last.dump(2) + "\n");
     if (!ls.ok()) spdlog::warn("{}", ls.message());
 
@@ -388,6 +405,8 @@ class Runner {
     for (const Node& n : dag_.nodes)
       if (results_[n.index].status == NodeStatus::kFailed)
         out.failures.push_back(n.id + " (" + Describe(n) + "): " + results_[n.index].message);
+    for (const Node& n : dag_.nodes)
+      for (const auto& w : results_[n.index].warnings) out.warnings.push_back(n.id + " (" + Describe(n) + "): " + w);
     return out;
   }
 
@@ -471,6 +490,10 @@ class Runner {
       if (outs.ok()) {
         r->outputs = *outs;
         r->status = NodeStatus::kCached;
+        if (fs::exists(entry / internal::kWarningsFile)) {
+          auto w = ReadFile(entry / internal::kWarningsFile);
+          if (w.ok()) r->warnings = SplitLines(*w);
+        }
         CLOSECAP_RETURN_IF_ERROR(Link(n, r->key));
         ++summary_.cached;
         reporter_->Event(n, "cached", "", 0);
@@ -491,6 +514,8 @@ class Runner {
     ctx.output_dir = tmp;
     ctx.seed = SeedFromKey(r->key);
     ctx.cancel = &g_cancel;
+    StageContext::WarningSink warnings;
+    ctx.warnings = &warnings;
     Status st;
     try {
       st = n.stage->Run(ctx);
@@ -542,7 +567,17 @@ class Runner {
         {"started", started},
         {"finished", internal::NowIso8601()},
         {"seconds", r->seconds},
+        {"warnings", warnings.messages},
     };
+    r->warnings = warnings.messages;
+    for (auto& w : r->warnings)
+      for (char& c : w)
+        if (c == '\n' || c == '\r') c = ' ';  // one line per warning in warnings.txt
+    if (!r->warnings.empty()) {
+      std::string text;
+      for (const auto& w : r->warnings) text += w + "\n";
+      CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(tmp / internal::kWarningsFile, text));
+    }
     std::string sums;
     for (const auto& [file, sha] : r->outputs) sums += sha + "  " + file + "\n";
     CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(tmp / internal::kOutputsFile, sums));

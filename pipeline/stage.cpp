@@ -1,5 +1,7 @@
 #include "pipeline/stage.h"
 
+#include <spdlog/spdlog.h>
+
 #include <stdexcept>
 
 namespace closecap {
@@ -29,6 +31,13 @@ std::vector<const InputFile*> StageContext::Inputs(const std::string& name) cons
   for (const auto& f : inputs)
     if (f.name == name) out.push_back(&f);
   return out;
+}
+
+void StageContext::Warn(const std::string& message) const {
+  spdlog::warn("{}: {}", scope.Id(), message);
+  if (!warnings) return;
+  std::lock_guard<std::mutex> lock(warnings->mu);
+  warnings->messages.push_back(message);
 }
 
 Result<const InputFile*> StageContext::Input(const std::string& name) const {

@@ -16,6 +16,7 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -75,12 +76,22 @@ struct StageContext {
   std::filesystem::path output_dir;           // write declared outputs here
   uint64_t seed = 0;                          // derived from the node key
   const std::atomic<bool>* cancel = nullptr;  // set on Ctrl-C: return Interrupted soon
+  // Where Warn() goes; set by the engine (null in unit tests: Warn() only logs).
+  struct WarningSink {
+    std::mutex mu;
+    std::vector<std::string> messages;
+  };
+  WarningSink* warnings = nullptr;
 
   // All inputs with this name ("<stage>/<artifact>" or "raw:<path>").
   std::vector<const InputFile*> Inputs(const std::string& name) const;
   // The single input with this name, or NotFound.
   Result<const InputFile*> Input(const std::string& name) const;
   bool Cancelled() const { return cancel && cancel->load(); }
+  // A result worth a person's look that is not a failure (e.g. a low-confidence
+  // alignment). Stored with the node and listed in every run's summary, cached
+  // or not, so a night's run ends with the list of takes to check. Thread-safe.
+  void Warn(const std::string& message) const;
 };
 
 class Stage {

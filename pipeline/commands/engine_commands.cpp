@@ -163,8 +163,12 @@ void AddRun(CLI::App& app) {
       std::fprintf(stderr, "failed nodes:\n");
       for (const auto& f : sum->failures) std::fprintf(stderr, "  %s\n", f.c_str());
     }
-    std::printf("summary: executed %d, cached %d, failed %d, skipped %d\n", sum->executed, sum->cached, sum->failed,
-                sum->skipped);
+    if (!sum->warnings.empty()) {
+      std::fprintf(stderr, "%zu warning%s (look at these):\n", sum->warnings.size(), sum->warnings.size() == 1 ? "" : "s");
+      for (const auto& w : sum->warnings) std::fprintf(stderr, "  %s\n", w.c_str());
+    }
+    std::printf("summary: executed %d, cached %d, failed %d, skipped %d, warnings %zu\n", sum->executed, sum->cached,
+                sum->failed, sum->skipped, sum->warnings.size());
     std::printf("outputs: %s\nlogs: %s\n", (ro.output / "database").string().c_str(), sum->log_file.string().c_str());
     std::fflush(stdout);
     if (sum->interrupted) ExitWith(130);

@@ -10,6 +10,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "pipeline/engine.h"
@@ -142,6 +143,28 @@ TEST_F(EngineTest, PreviousTakeChainsTakesInConfigOrder) {
   auto text = ReadFile(root_ / "out/database/s02/takes/t03/t_chain/chain.txt");
   ASSERT_TRUE(text.ok()) << text.status().message();
   EXPECT_EQ(*text, "t01,t02,t03");
+}
+
+TEST_F(EngineTest, WarningsAreListedOnEveryRunCachedOrNot) {
+  WriteRaw("s02", "takes/t02.txt", "s02 take 2 DUBIOUS");
+  fs::path cfg = WriteConfig("[t_ingest]");
+  const std::string expected = "t_ingest@s02/t02 (stage t_ingest, session s02, take t02): looks DUBIOUS second line";
+  RunSummary first = Run(cfg);
+  EXPECT_EQ(first.executed, 6);
+  ASSERT_EQ(first.warnings, std::vector<std::string>{expected});
+  RunSummary again = Run(cfg);
+  EXPECT_EQ(again.cached, 6);
+  EXPECT_EQ(again.warnings, std::vector<std::string>{expected});
+  auto last = ReadFile(root_ / "out/logs/last_run.json");
+  ASSERT_TRUE(last.ok());
+  EXPECT_EQ(nlohmann::json::parse(*last)["warnings"]["t_ingest@s02/t02"][0], "looks DUBIOUS second line");
+  auto manifest = ReadFile(root_ / "out/database/s02/takes/t02/t_ingest/manifest.json");
+  ASSERT_TRUE(manifest.ok());
+  EXPECT_EQ(nlohmann::json::parse(*manifest)["warnings"].size(), 1u);
+  auto [code, out] = Sh(Bin() + " run " + cfg.string() + " --no-progress -q");
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("1 warning (look at these):\n  " + expected), std::string::npos) << out;
+  EXPECT_NE(out.find("warnings 1"), std::string::npos) << out;
 }
 
 TEST_F(EngineTest, DagErrorsAreConfigErrors) {

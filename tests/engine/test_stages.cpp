@@ -33,7 +33,7 @@ class Ingest : public Stage {
   Scope GetScope() const override { return Scope::kTake; }
   std::vector<std::string> Outputs() const override { return {"data.txt"}; }
   nlohmann::json DefaultOptions() const override {
-    return {{"suffix", ""}, {"sleep_ms", 0}, {"fail_on", "CORRUPT"}};
+    return {{"suffix", ""}, {"sleep_ms", 0}, {"fail_on", "CORRUPT"}, {"warn_on", "DUBIOUS"}};
   }
   Status CheckOptions(const nlohmann::json& o) const override {
     if (o["sleep_ms"].get<int>() < 0) return InvalidArgument("sleep_ms must be >= 0");
@@ -49,6 +49,8 @@ class Ingest : public Stage {
     std::string bad = ctx.options["fail_on"];
     if (!bad.empty() && text.find(bad) != std::string::npos)
       return DataLoss(in->path.string() + ": corrupt recording (contains " + bad + ")");
+    std::string dubious = ctx.options["warn_on"];
+    if (!dubious.empty() && text.find(dubious) != std::string::npos) ctx.Warn("looks " + dubious + "\nsecond line");
     for (char& c : text) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
     return WriteFileAtomic(ctx.output_dir / "data.txt", text + ctx.options["suffix"].get<std::string>());
   }
