@@ -3,6 +3,8 @@
 #include <set>
 
 #include "pipeline/engine.h"
+
+#include <spdlog/spdlog.h>
 #include "pipeline/engine_internal.h"
 #include "pipeline/fs.h"
 #include "pipeline/hash.h"
@@ -138,6 +140,14 @@ Result<std::vector<NodeState>> PlanDag(const Dag& dag, const fs::path& output) {
     }
     s.kind = NodeState::kStale;
     s.reason = StaleReason(output, n, kp);
+  }
+  // Keep what was hashed, so repeated plan/status calls after a raw file changed
+  // do not rehash it each time. Only into an existing output (plan never creates
+  // one); the file is replaced atomically, so a concurrent run loses nothing but
+  // a few cached hashes.
+  if (fs::is_directory(output / "state")) {
+    Status saved = hashes.Save(output / "state" / "raw_hashes.txt");
+    if (!saved.ok()) spdlog::warn("{}", saved.message());
   }
   return states;
 }

@@ -280,6 +280,12 @@ TEST_F(EngineTest, ChangedRawFileRerunsWhatReadsIt) {
   EXPECT_NE(s.reason.find("raw file changed: takes/t03.txt"), std::string::npos) << s.reason;
   EXPECT_EQ((*states)[l->dag.by_id.at("t_session_sum@s02")].kind, NodeState::kBlocked);
   EXPECT_EQ((*states)[l->dag.by_id.at("t_session_sum@s01")].kind, NodeState::kCached);
+  // plan kept the new hash, so the next plan or status does not rehash the file.
+  auto hashes = ReadFile(root_ / "out" / "state" / "raw_hashes.txt");
+  ASSERT_TRUE(hashes.ok());
+  auto sha = Sha256File(root_ / "s02" / "takes" / "t03.txt");
+  ASSERT_TRUE(sha.ok());
+  EXPECT_NE(hashes->find(*sha + " " + (root_ / "s02" / "takes" / "t03.txt").string()), std::string::npos) << *hashes;
 }
 
 TEST_F(EngineTest, PlanExplainsOptionChanges) {
