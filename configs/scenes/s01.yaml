@@ -1,6 +1,6 @@
 # Sample session s01: intricate two-hand sensor set (12 sensors on both hands), a bottle and a cup.
-# In each take the first object is grasped and manipulated by its hand (actor motion generator);
-# the second stays on the table.
+# In t01 and t03 the first object is grasped and manipulated by its hand (actor motion generator)
+# and the second stays on the table; t02 is a two-hand take: each hand grasps its own object.
 # Schema: docs/synth_scene.md. Regenerate with scripts/make_sample_sessions.sh.
 seed: 101
 session_id: s01
@@ -90,6 +90,7 @@ takes:
   - id: t01
     duration_s: 5.0
     kinect_s: 0.4
+    kinect_start_s: 1.1              # approach and grasp: the fingers close on the resting object
     camera: {eye_m: [-0.3, 0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
     objects:
       - {id: bottle, rest_xy_yaw: [0.5, -0.1, 0.0], hand: right}
@@ -97,13 +98,16 @@ takes:
   - id: t02
     duration_s: 5.0
     kinect_s: 0.4
+    kinect_start_s: 1.2              # approach and grasp: the fingers close on the resting object
+    two_hand: true
     camera: {eye_m: [-0.3, -0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
     objects:
-      - {id: bottle, rest_xy_yaw: [0.45, 0.1, 30.0], hand: left}
-      - {id: cup, rest_xy_yaw: [0.55, -0.12, -60.0], hand: right}
+      - {id: bottle, rest_xy_yaw: [0.45, 0.1, 30.0], hand: right}
+      - {id: cup, rest_xy_yaw: [0.55, -0.12, -60.0], hand: left}
   - id: t03
     duration_s: 5.0
     kinect_s: 0.4
+    kinect_start_s: 1.2              # approach and grasp: the fingers close on the resting object
     camera: {eye_m: [-0.35, 0.0, 0.85], target_m: [0.55, 0.0, 0.05]}
     objects:
       - {id: bottle, rest_xy_yaw: [0.58, -0.06, 45.0], hand: right}

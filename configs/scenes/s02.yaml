@@ -1,6 +1,6 @@
 # Sample session s02: full-body sensor set (right hand, head, torso, left forearm and hand, feet), a pen and a box.
 # In each take the first object is grasped and manipulated by its hand (actor motion generator);
-# the second stays on the table.
+# the second stays on the table. The Kinect part of each take (kinect_start_s) shows the approach and grasp.
 # Schema: docs/synth_scene.md. Regenerate with scripts/make_sample_sessions.sh.
 seed: 202
 session_id: s02
@@ -90,6 +90,7 @@ takes:
   - id: t01
     duration_s: 5.0
     kinect_s: 0.4
+    kinect_start_s: 1.15             # approach and grasp: the fingers close on the resting object
     camera: {eye_m: [-0.3, 0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
     objects:
       - {id: box, rest_xy_yaw: [0.5, -0.1, 0.0], hand: right}
@@ -97,6 +98,7 @@ takes:
   - id: t02
     duration_s: 5.0
     kinect_s: 0.4
+    kinect_start_s: 1.25             # approach and grasp: the fingers close on the resting object
     camera: {eye_m: [-0.3, -0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
     objects:
       - {id: box, rest_xy_yaw: [0.55, 0.05, 35.0], hand: right}
@@ -104,6 +106,7 @@ takes:
   - id: t03
     duration_s: 5.0
     kinect_s: 0.4
+    kinect_start_s: 1.2             # approach and grasp: the fingers close on the resting object
     camera: {eye_m: [-0.35, 0.0, 0.85], target_m: [0.55, 0.0, 0.05]}
     objects:
       - {id: pen, rest_xy_yaw: [0.55, -0.05, 80.0], hand: right}

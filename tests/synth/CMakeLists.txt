@@ -14,3 +14,7 @@ closecap_add_gtest(synth_samples_test
   LIBS closecap_core closecap_skeleton
   LABEL e2e)
 add_dependencies(synth_samples_test closecap-synth)
+closecap_add_gtest(synth_actor_render_test
+  SOURCES actor_render_test.cpp
+  LIBS closecap_synth closecap_skeleton
+  LABEL integration)

@@ -87,8 +87,9 @@ TEST(SampleSessions, GroundTruthSensorsAreForwardKinematicsOfTheJoints) {
     auto& wt = scene["world_from_transmitter"];
     Rigid3 world_from_tx(Quat(wt["quaternion_wxyz"][0], wt["quaternion_wxyz"][1], wt["quaternion_wxyz"][2], wt["quaternion_wxyz"][3]),
                          Vec3(wt["position_m"][0], wt["position_m"][1], wt["position_m"][2]));
-    auto joints = ReadCsv(gt / "recordings/t01/joints.csv");
-    auto sensors = ReadCsv(gt / "recordings/t01/sensors.csv");
+  for (const char* take : {"t01", "t02"}) {  // s01/t02: the two-hand take
+    auto joints = ReadCsv(gt / "recordings" / take / "joints.csv");
+    auto sensors = ReadCsv(gt / "recordings" / take / "sensors.csv");
     const auto& head = joints[0];
     std::map<std::string, Rigid3> truth;  // "frame/station"
     for (size_t i = 1; i < sensors.size(); ++i)
@@ -115,12 +116,13 @@ TEST(SampleSessions, GroundTruthSensorsAreForwardKinematicsOfTheJoints) {
         double e = (poses[k].translation - t.translation).norm();
         worst = std::max(worst, e);
         ++checked;
-        EXPECT_LT(e, 0.0005) << sid << " frame " << joints[r][0] << " station " << ms->sensors[k].station;
+        EXPECT_LT(e, 0.0005) << sid << "/" << take << " frame " << joints[r][0] << " station " << ms->sensors[k].station;
         EXPECT_LT(RotationErrorDeg(poses[k].rotation, t.rotation), 0.1);
       }
     }
-    std::printf("%s: FK of joints.csv vs sensors.csv: worst %.3f mm over %d sensor poses\n", sid, worst * 1e3, checked);
+    std::printf("%s/%s: FK of joints.csv vs sensors.csv: worst %.3f mm over %d sensor poses\n", sid, take, worst * 1e3, checked);
     EXPECT_GT(checked, 100);
+  }
   }
 }
 

@@ -10,6 +10,7 @@ add_library(closecap_synth STATIC
   mesh.cpp
   render.cpp
   motion.cpp
+  actor_mesh.cpp
   synth.cpp
 )
 target_link_libraries(closecap_synth PUBLIC closecap_core closecap_liberty closecap_session closecap_skeleton

@@ -1,5 +1,7 @@
 #include "tools/synth/motion.h"
 
+#include <algorithm>
+
 #include "pipeline/skeleton/marker_set.h"
 #include "pipeline/skeleton/motion.h"
 #include "pipeline/skeleton/skeleton.h"
@@ -77,9 +79,15 @@ Rigid3 ActorPelvis(const Scene& scene) {
 struct TakeMotion::ActorState {
   skeleton::Skeleton skeleton;
   skeleton::MarkerSet marker_set;
-  skeleton::Motion motion;
-  std::string object;          // the grasped object
-  Rigid3 sdf_from_mesh;        // generator's object frame <- mesh frame
+  bool full_body = false;
+  struct Grasp {
+    std::string object, hand;  // hand: left | right
+    Rigid3 sdf_from_mesh;      // generator's object frame <- mesh frame
+    skeleton::Motion motion;
+    std::vector<int> arm;      // the joints this grasp drives (its shoulder's subtree), for grasps after the first
+  };
+  std::vector<Grasp> grasps;   // the first drives the root and every joint not in a later grasp's arm
+  std::map<std::string, std::pair<skeleton::SignedDistanceFn, Rigid3>> sdf;  // object -> (sdf, sdf_from_mesh)
 };
 
 namespace {
@@ -136,39 +144,85 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
     CLOSECAP_ASSIGN_OR_RETURN(st->skeleton, skeleton::LoadSkeleton(Resolve(scene, scene.actor.skeleton).string()));
     CLOSECAP_ASSIGN_OR_RETURN(st->marker_set, skeleton::LoadMarkerSet(Resolve(scene, scene.actor.marker_set).string()));
     CLOSECAP_RETURN_IF_ERROR(skeleton::BindMarkerSet(st->skeleton, &st->marker_set));
-    const TakeObject& to = take.objects[0];
-    const ObjectOptions& o = *scene.FindObject(to.id);
-    st->object = to.id;
-    skeleton::GraspObject g;
-    g.name = o.id;
-    g.signed_distance = ObjectSdf(o, &st->sdf_from_mesh);
-    Rigid3 world_from_mesh = RestPose(meshes.at(o.id), scene.floor.center_m.z(), to.rest_xy_yaw);
-    g.world_from_object = world_from_mesh * st->sdf_from_mesh.Inverse();
-    g.grasp_center = o.kind == ObjectKind::kBottle ? Vec3(0, 0, -0.15 * o.size_m[1]) : Vec3::Zero();
-    const double side = to.hand == "right" ? 1.0 : -1.0;  // actor faces -x: its right is +y
-    Vec3 c = g.world_from_object.translation;
-    // The actor steps where the object is in reach; a few deterministic
-    // stances are tried when the generator finds the grasp out of reach.
-    const double back[] = {0.32, 0.27, 0.37, 0.30, 0.24};
-    const double lateral[] = {0.12, 0.10, 0.14, 0.06, 0.16};
-    Result<skeleton::Motion> motion = Internal("no stance tried");
-    for (int attempt = 0; attempt < 5; ++attempt) {
-      Vec3 stand(c.x() + back[attempt], c.y() - side * lateral[attempt], scene.floor.center_m.z() - kTableHeightM);
-      Rigid3 root = skeleton::StandingRootPose(st->skeleton, stand, -Vec3::UnitX(), Vec3::UnitZ());
-      skeleton::MotionOptions mo;
-      mo.seed = StreamKey(scene.seed, "actor/" + take.id, attempt);
-      mo.hand = to.hand == "right" ? "Right" : "Left";
-      mo.full_body = scene.actor.kind == "full_body";
-      // Fit the nominal ~8.2 s of phases (+-15 % jitter) into the take.
-      double scale = take.duration_s / 8.6;
-      for (double* d : {&mo.idle_s, &mo.reach_s, &mo.approach_s, &mo.grasp_s, &mo.lift_s, &mo.manipulate_s, &mo.place_s,
-                        &mo.release_s, &mo.retreat_s, &mo.return_s, &mo.end_idle_s})
-        *d *= scale;
-      motion = skeleton::GenerateGraspMotion(st->skeleton, root, g, mo);
-      if (motion.ok()) break;
+    st->full_body = scene.actor.kind == "full_body";
+    if (take.two_hand && st->full_body)
+      return InvalidArgument("take " + take.id + ": two_hand is only supported for a hands actor (the full body leans with one hand)");
+    std::vector<skeleton::GraspObject> objs;
+    for (const auto& to : take.objects) {
+      const ObjectOptions& o = *scene.FindObject(to.id);
+      Rigid3 sdf_from_mesh;
+      skeleton::GraspObject g;
+      g.name = o.id;
+      g.signed_distance = ObjectSdf(o, &sdf_from_mesh);
+      Rigid3 world_from_mesh = RestPose(meshes.at(o.id), scene.floor.center_m.z(), to.rest_xy_yaw);
+      g.world_from_object = world_from_mesh * sdf_from_mesh.Inverse();
+      g.grasp_center = o.kind == ObjectKind::kBottle ? Vec3(0, 0, -0.15 * o.size_m[1]) : Vec3::Zero();
+      st->sdf[o.id] = {g.signed_distance, sdf_from_mesh};
+      objs.push_back(g);
     }
-    if (!motion.ok()) return motion.status().WithContext("take " + take.id + ": actor motion (5 stances tried)");
-    st->motion = std::move(*motion);
+    const size_t n_grasps = take.two_hand ? 2 : 1;
+    // The actor steps where the object is in reach (between both objects for a
+    // two-hand take); a few deterministic stances and seeds are tried when the
+    // generator finds a grasp out of reach or, with two hands, when the hands or
+    // objects would collide.
+    const double back[] = {0.32, 0.27, 0.37, 0.30, 0.24, 0.34, 0.29, 0.26};
+    const double lateral[] = {0.12, 0.10, 0.14, 0.06, 0.16, 0.11, 0.08, 0.13};
+    const int attempts = take.two_hand ? 8 : 5;
+    Status last = Internal("no stance tried");
+    bool done = false;
+    for (int attempt = 0; attempt < attempts && !done; ++attempt) {
+      Vec3 c = objs[0].world_from_object.translation;
+      double lat = 0.0;
+      if (take.two_hand) {
+        c = 0.5 * (objs[0].world_from_object.translation + objs[1].world_from_object.translation);
+      } else {
+        const double side = take.objects[0].hand == "right" ? 1.0 : -1.0;  // actor faces -x: its right is +y
+        lat = -side * lateral[attempt];
+      }
+      Vec3 stand(c.x() + back[attempt], c.y() + lat, scene.floor.center_m.z() - kTableHeightM);
+      Rigid3 root = skeleton::StandingRootPose(st->skeleton, stand, -Vec3::UnitX(), Vec3::UnitZ());
+      st->grasps.clear();
+      Status ok = Status::Ok();
+      for (size_t gi = 0; gi < n_grasps && ok.ok(); ++gi) {
+        const TakeObject& to = take.objects[gi];
+        skeleton::MotionOptions mo;
+        mo.seed = take.two_hand ? StreamKey(scene.seed, "actor/" + take.id + "/" + to.hand, attempt)
+                                : StreamKey(scene.seed, "actor/" + take.id, attempt);
+        mo.hand = to.hand == "right" ? "Right" : "Left";
+        mo.full_body = st->full_body;
+        // The two arms are planned separately: no spine sway, which would move the other hand.
+        if (take.two_hand) mo.idle_sway_deg = 0.0;
+        // Fit the nominal ~8.2 s of phases (+-15 % jitter) into the take.
+        double scale = take.duration_s / 8.6;
+        for (double* d : {&mo.idle_s, &mo.reach_s, &mo.approach_s, &mo.grasp_s, &mo.lift_s, &mo.manipulate_s, &mo.place_s,
+                          &mo.release_s, &mo.retreat_s, &mo.return_s, &mo.end_idle_s})
+          *d *= scale;
+        auto motion = skeleton::GenerateGraspMotion(st->skeleton, root, objs[gi], mo);
+        if (!motion.ok()) {
+          ok = motion.status();
+          break;
+        }
+        ActorState::Grasp g;
+        g.object = to.id;
+        g.hand = to.hand;
+        g.sdf_from_mesh = st->sdf[to.id].second;
+        g.motion = std::move(*motion);
+        if (gi > 0) g.arm = st->skeleton.Subtree(st->skeleton.Find(mo.hand + "Shoulder"));
+        st->grasps.push_back(std::move(g));
+      }
+      if (ok.ok() && take.two_hand) {
+        m.actor_ = st;
+        m.scene_ = &scene;
+        m.take_ = take;
+        m.object_from_marker_ = object_from_marker;
+        ok = m.CheckTwoHandClearance(meshes);
+        m.actor_.reset();
+      }
+      if (ok.ok()) done = true;
+      else last = ok;
+    }
+    if (!done)
+      return last.WithContext("take " + take.id + ": actor motion (" + std::to_string(attempts) + " stances tried)");
     m.actor_ = st;
   }
   m.scene_ = &scene;
@@ -222,7 +276,9 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
   }
   for (const auto& to : take.objects) {
     if (m.actor_) {
-      if (to.id != m.actor_->object) m.object_rest_[to.id] = RestPose(meshes.at(to.id), scene.floor.center_m.z(), to.rest_xy_yaw);
+      bool held = false;
+      for (const auto& g : m.actor_->grasps) held |= g.object == to.id;
+      if (!held) m.object_rest_[to.id] = RestPose(meshes.at(to.id), scene.floor.center_m.z(), to.rest_xy_yaw);
       continue;
     }
     bool held = false;
@@ -271,26 +327,31 @@ Rigid3 TakeMotion::HandAt(const HandPlan& h, double u, double* aperture, Rigid3*
 MotionSample TakeMotion::At(double t) const {
   MotionSample s;
   if (actor_) {
-    const auto& fr = actor_->motion.frames;
-    double fi = std::clamp(t * actor_->motion.rate_hz, 0.0, static_cast<double>(fr.size() - 1));
-    size_t i0 = static_cast<size_t>(fi), i1 = std::min(i0 + 1, fr.size() - 1);
-    double a = fi - i0;
-    skeleton::JointAngles angles = fr[i0].angles;
-    for (size_t j = 0; j < angles.size(); ++j) angles[j] = (1 - a) * fr[i0].angles[j] + a * fr[i1].angles[j];
-    Rigid3 root = Interpolate(fr[i0].world_from_root, fr[i1].world_from_root, a);
-    s.has_root = true;
-    s.world_from_root = root;
-    auto joints = skeleton::ForwardKinematics(actor_->skeleton, root, angles);
-    auto poses = skeleton::SensorPoses(actor_->marker_set, joints);
-    for (size_t k = 0; k < poses.size(); ++k) s.world_from_sensor[actor_->marker_set.sensors[k].station] = poses[k];
-    s.world_from_object[actor_->object] =
-        Interpolate(fr[i0].world_from_object, fr[i1].world_from_object, a) * actor_->sdf_from_mesh;
     const auto& sk = actor_->skeleton;
+    skeleton::JointAngles angles;
+    for (size_t gi = 0; gi < actor_->grasps.size(); ++gi) {
+      const auto& g = actor_->grasps[gi];
+      const auto& fr = g.motion.frames;
+      double fi = std::clamp(t * g.motion.rate_hz, 0.0, static_cast<double>(fr.size() - 1));
+      size_t i0 = static_cast<size_t>(fi), i1 = std::min(i0 + 1, fr.size() - 1);
+      double a = fi - i0;
+      if (gi == 0) {
+        angles = fr[i0].angles;
+        for (size_t j = 0; j < angles.size(); ++j) angles[j] = (1 - a) * fr[i0].angles[j] + a * fr[i1].angles[j];
+        s.world_from_root = Interpolate(fr[i0].world_from_root, fr[i1].world_from_root, a);
+      } else {
+        for (int j : g.arm) angles[j] = (1 - a) * fr[i0].angles[j] + a * fr[i1].angles[j];
+      }
+      s.world_from_object[g.object] = Interpolate(fr[i0].world_from_object, fr[i1].world_from_object, a) * g.sdf_from_mesh;
+    }
+    s.has_root = true;
+    s.world_from_joint = skeleton::ForwardKinematics(sk, s.world_from_root, angles);
+    auto poses = skeleton::SensorPoses(actor_->marker_set, s.world_from_joint);
+    for (size_t k = 0; k < poses.size(); ++k) s.world_from_sensor[actor_->marker_set.sensors[k].station] = poses[k];
     for (size_t j = 0; j < sk.joints.size(); ++j)
       for (int ax = 0; ax < 3; ++ax)
         if (sk.joints[j].IsFree(ax)) s.joints[sk.joints[j].name + "_" + "xyz"[ax]] = angles[j][ax];
-    for (const auto& to : take_.objects)
-      if (to.id != actor_->object) s.world_from_object[to.id] = object_rest_.at(to.id);
+    for (const auto& [id, pose] : object_rest_) s.world_from_object[id] = pose;
     for (const auto& [id, pose] : s.world_from_object)
       s.world_from_sensor[scene_->FindObject(id)->station] = pose * object_from_marker_.at(id);
     return s;
@@ -331,6 +392,83 @@ MotionSample TakeMotion::At(double t) const {
     s.world_from_sensor[o->station] = pose * object_from_marker_.at(id);
   }
   return s;
+}
+
+const skeleton::Skeleton* TakeMotion::ActorSkeleton() const { return actor_ ? &actor_->skeleton : nullptr; }
+
+bool TakeMotion::FullBody() const { return actor_ && actor_->full_body; }
+
+std::vector<GraspReport> TakeMotion::Grasps() const {
+  std::vector<GraspReport> out;
+  if (!actor_) return out;
+  for (const auto& g : actor_->grasps) {
+    GraspReport r;
+    r.hand = g.hand;
+    r.object = g.object;
+    r.manipulation_scale = g.motion.manipulation_scale;
+    skeleton::MotionPhase prev = skeleton::MotionPhase::kStep;
+    for (size_t i = 0; i < g.motion.frames.size(); ++i) {
+      const auto& f = g.motion.frames[i];
+      if (i == 0 || f.phase != prev) r.phases.push_back({skeleton::MotionPhaseName(f.phase), f.time_s});
+      prev = f.phase;
+    }
+    for (const auto& c : g.motion.contacts) r.contacts.push_back({c.tip, c.closure, c.signed_distance_m, c.touching});
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+std::vector<std::function<double(const Vec3&)>> TakeMotion::Obstacles(const MotionSample& s) const {
+  std::vector<std::function<double(const Vec3&)>> out;
+  if (!actor_) return out;
+  for (const auto& [id, pose] : s.world_from_object) {
+    auto it = actor_->sdf.find(id);
+    if (it == actor_->sdf.end()) continue;
+    const Rigid3 object_from_world = (pose * it->second.second.Inverse()).Inverse();
+    const skeleton::SignedDistanceFn f = it->second.first;
+    out.push_back([f, object_from_world](const Vec3& p) { return f(object_from_world * p); });
+  }
+  return out;
+}
+
+Status TakeMotion::CheckTwoHandClearance(const std::map<std::string, Mesh>& meshes) const {
+  const auto& sk = actor_->skeleton;
+  double t_end = 0;
+  for (const auto& g : actor_->grasps) t_end = std::max(t_end, g.motion.frames.back().time_s);
+  t_end = std::min(t_end, take_.duration_s);
+  const int lh = sk.Find("LeftHand"), rh = sk.Find("RightHand");
+  for (double t = 0; t <= t_end; t += 1.0 / 60) {
+    MotionSample s = At(t);
+    auto obstacles = Obstacles(s);
+    std::vector<std::string> ids;
+    for (const auto& [id, p] : s.world_from_object) ids.push_back(id);
+    // Objects apart (every 3rd vertex of each against the other's signed distance).
+    for (size_t a = 0; a < ids.size(); ++a)
+      for (size_t b = 0; b < ids.size(); ++b) {
+        if (a == b || b >= obstacles.size()) continue;
+        const Mesh& ma = meshes.at(ids[a]);
+        const Rigid3& pa = s.world_from_object.at(ids[a]);
+        for (size_t v = 0; v < ma.vertices.size(); v += 3)
+          if (obstacles[b](pa * ma.vertices[v]) < 0.01)
+            return FailedPrecondition("objects " + ids[a] + " and " + ids[b] + " come within 10 mm at t = " +
+                                      std::to_string(t) + " s");
+      }
+    if (lh >= 0 && rh >= 0 && (s.world_from_joint[lh].translation - s.world_from_joint[rh].translation).norm() < 0.15)
+      return FailedPrecondition("the hands come within 150 mm at t = " + std::to_string(t) + " s");
+    // Each hand keeps off the object of the other hand.
+    for (const auto& g : actor_->grasps) {
+      const std::string other_hand = g.hand == "left" ? "Right" : "Left";
+      const int oh = sk.Find(other_hand + "Hand");
+      auto it = std::find(ids.begin(), ids.end(), g.object);
+      if (oh < 0 || it == ids.end()) continue;
+      const auto& f = obstacles[it - ids.begin()];
+      for (int j : sk.Subtree(oh))
+        if (f(s.world_from_joint[j].translation) < 0.03)
+          return FailedPrecondition("the " + other_hand + " hand comes within 30 mm of " + g.object + " at t = " +
+                                    std::to_string(t) + " s");
+    }
+  }
+  return Status::Ok();
 }
 
 }  // namespace closecap::synth

@@ -6,6 +6,10 @@
 // object is grasped by its hand (reach, grasp, lift/rotate/tilt, place, release,
 // return), sensors follow the skeleton by forward kinematics and the marker
 // set, joint angles are ground truth. Other objects stay where they rest.
+// A `two_hand` take (hands actor) grasps both of its objects, each with its own
+// hand: two grasp motions from the same stance, the second hand's arm and
+// fingers taken from the second motion; the stance/seed is retried until the
+// objects, the hands and the other object stay apart all take.
 //
 // Scripted motion (used until/unless a skeleton-driven actor is plugged in):
 // each object is manipulated by one hand in the phases reach, grasp,
@@ -18,6 +22,7 @@
 // thigh/knee, shank/ankle/foot).
 #pragma once
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -28,6 +33,10 @@
 #include "tools/synth/mesh.h"
 #include "tools/synth/scene.h"
 
+namespace closecap::skeleton {
+struct Skeleton;
+}
+
 namespace closecap::synth {
 
 struct MotionSample {
@@ -36,6 +45,21 @@ struct MotionSample {
   std::map<std::string, double> joints;             // named joint angles (radians), when the model has them
   bool has_root = false;
   Rigid3 world_from_root;                           // skeleton root (Hips) pose, with an actor
+  std::vector<Rigid3> world_from_joint;             // forward kinematics of every skeleton joint, with an actor
+};
+
+// What one hand of the actor did in a take (ground truth for gt/.../info.json).
+struct GraspReport {
+  std::string hand;    // left | right
+  std::string object;
+  std::vector<std::pair<std::string, double>> phases;  // phase name, start time (s from the take's start)
+  struct Contact {
+    std::string tip;
+    double closure = 0, signed_distance_m = 0;
+    bool touching = false;
+  };
+  std::vector<Contact> contacts;  // fingertips at the grasp (generator's report)
+  double manipulation_scale = 1.0;
 };
 
 class TakeMotion {
@@ -50,6 +74,12 @@ class TakeMotion {
   bool HasActor() const { return actor_ != nullptr; }
   // "actor" or "scripted".
   std::string Kind() const { return actor_ ? "actor" : "scripted"; }
+  // With an actor: its skeleton, whether it is full body, the grasps of the take.
+  const skeleton::Skeleton* ActorSkeleton() const;
+  bool FullBody() const;
+  std::vector<GraspReport> Grasps() const;
+  // Signed distance functions (world point -> metres) of the take's objects at sample `s`.
+  std::vector<std::function<double(const Vec3&)>> Obstacles(const MotionSample& s) const;
 
   struct HandPlan {
     std::string side;        // left | right
@@ -62,6 +92,8 @@ class TakeMotion {
   };
 
  private:
+  // Two-hand takes: objects, hands and the other hand's object stay apart.
+  Status CheckTwoHandClearance(const std::map<std::string, Mesh>& meshes) const;
   Rigid3 HandAt(const HandPlan& h, double u, double* aperture, Rigid3* world_from_object) const;
   const Scene* scene_ = nullptr;
   TakeOptions take_;

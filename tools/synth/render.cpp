@@ -19,6 +19,7 @@ struct Tri {
   Vec3 normal_cam;    // unit
   Vec3 color;         // 0..255, base colour
   bool floor = false; // colour from the floor texture
+  int item = -1;      // RenderItem index (-1 = floor)
 };
 
 struct RasterOut {
@@ -200,7 +201,8 @@ KinectFrame KinectRenderer::Render(const std::vector<RenderItem>& items, const R
       tris.push_back(tri);
     }
   }
-  for (const auto& it : items) {
+  for (size_t item = 0; item < items.size(); ++item) {
+    const RenderItem& it = items[item];
     const Mesh& m = *it.mesh;
     const Rigid3 camera_from_mesh = camera_from_world * it.world_from_mesh;
     std::vector<Vec3> cam(m.vertices.size());
@@ -211,6 +213,7 @@ KinectFrame KinectRenderer::Render(const std::vector<RenderItem>& items, const R
       Vec3 n = (tri.p[1] - tri.p[0]).cross(tri.p[2] - tri.p[0]);
       if (n.norm() < 1e-14) continue;
       tri.normal_cam = n.normalized();
+      tri.item = static_cast<int>(item);
       tri.color = Vec3::Zero();
       for (int j = 0; j < 3; ++j)
         tri.color += Vec3(m.colors[f[j]][0], m.colors[f[j]][1], m.colors[f[j]][2]) / 3.0;
@@ -228,6 +231,7 @@ KinectFrame KinectRenderer::Render(const std::vector<RenderItem>& items, const R
   RasterOut r1;
   Rasterise(tris, k.fx, k.fy, k.cx, k.cy, w, h, &r1);
   std::vector<double> z(static_cast<size_t>(w) * h, 0.0), theta(z.size(), 0.0);
+  out.item.assign(z.size(), -1);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       size_t i = static_cast<size_t>(y) * w + x;
@@ -236,6 +240,7 @@ KinectFrame KinectRenderer::Render(const std::vector<RenderItem>& items, const R
       Vec3 p = RayPoint(t, x, y, k.fx, k.fy, k.cx, k.cy);
       if (!(p.z() > 0)) continue;
       z[i] = p.z();
+      out.item[i] = static_cast<int16_t>(t.item);
       theta[i] = std::acos(std::min(1.0, std::abs(t.normal_cam.dot(p.normalized()))));
     }
   out.true_depth_m.assign(z.begin(), z.end());

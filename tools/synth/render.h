@@ -25,6 +25,7 @@ namespace closecap::synth {
 struct RenderItem {
   const Mesh* mesh = nullptr;
   Rigid3 world_from_mesh;
+  std::shared_ptr<const Mesh> owned;  // keeps a per-frame mesh (the actor) alive; `mesh` points into it
 };
 
 struct KinectFrame {
@@ -32,6 +33,7 @@ struct KinectFrame {
   std::vector<uint8_t> rgb;         // row-major, 3 bytes per pixel
   std::vector<uint16_t> depth_mm;   // row-major, 0 = no reading
   std::vector<float> true_depth_m;  // noise-free z of the visible surface (0 = none), for tests
+  std::vector<int16_t> item;        // index of the RenderItem seen at the pixel centre (-1 = floor or nothing)
 };
 
 class KinectRenderer {

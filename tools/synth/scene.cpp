@@ -130,8 +130,12 @@ Status Scene::Check() const {
   }
   std::set<std::string> labels;
   for (const auto& t : takes) {
-    if (t.duration_s <= 0.5 || t.kinect_s < 0 || t.kinect_s > t.duration_s)
-      return InvalidArgument("takes." + t.id + ": duration_s > 0.5 and 0 <= kinect_s <= duration_s");
+    if (t.duration_s <= 0.5 || t.kinect_s < 0 || t.kinect_start_s < 0 || t.kinect_start_s + t.kinect_s > t.duration_s)
+      return InvalidArgument("takes." + t.id + ": duration_s > 0.5, kinect_s >= 0, kinect_start_s >= 0 and kinect_start_s + kinect_s <= duration_s");
+    if (t.two_hand) {
+      if (t.objects.size() != 2 || t.objects[0].hand == t.objects[1].hand)
+        return InvalidArgument("takes." + t.id + ": two_hand needs exactly two objects with different hands");
+    }
     for (const auto& o : t.objects)
       if (!FindObject(o.id)) return InvalidArgument("takes." + t.id + ": unknown object '" + o.id + "'");
     if (!labels.insert(t.id).second) return InvalidArgument("takes: duplicate id " + t.id);
@@ -182,6 +186,7 @@ void Opt(const YAML::Node& parent, const std::string& key, const std::string& pa
   if (!n.IsDefined() || n.IsNull()) return;
   if constexpr (std::is_same_v<T, std::string>) *out = As<std::string>(n, Join(path, key), "a string");
   else if constexpr (std::is_floating_point_v<T>) *out = As<double>(n, Join(path, key), "a number");
+  else if constexpr (std::is_same_v<T, bool>) *out = As<bool>(n, Join(path, key), "true or false");
   else *out = As<T>(n, Join(path, key), "an integer");
 }
 
@@ -438,11 +443,13 @@ Scene Parse(const YAML::Node& root) {
   if (YAML::Node ts = root["takes"]; ts.IsDefined()) {
     for (size_t i = 0; ts.IsSequence() && i < ts.size(); ++i) {
       std::string p = "takes[" + std::to_string(i) + "]";
-      Keys(ts[i], p, {"id", "duration_s", "kinect_s", "camera", "objects", "action"});
+      Keys(ts[i], p, {"id", "duration_s", "kinect_s", "kinect_start_s", "two_hand", "camera", "objects", "action"});
       TakeOptions t;
       Req(ts[i], "id", p, &t.id);
       Opt(ts[i], "duration_s", p, &t.duration_s);
       Opt(ts[i], "kinect_s", p, &t.kinect_s);
+      Opt(ts[i], "kinect_start_s", p, &t.kinect_start_s);
+      Opt(ts[i], "two_hand", p, &t.two_hand);
       Opt(ts[i], "action", p, &t.action);
       if (ts[i]["camera"].IsDefined()) t.camera = ReadView(ts[i]["camera"], p + ".camera");
       YAML::Node ob = ts[i]["objects"];

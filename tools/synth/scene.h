@@ -178,6 +178,8 @@ struct TakeOptions {
   std::string id;
   double duration_s = 6.0;
   double kinect_s = 1.0;
+  double kinect_start_s = 0.0;        // the Kinect records [kinect_start_s, kinect_start_s + kinect_s] of the take
+  bool two_hand = false;              // actor: every object of the take is grasped by its own hand (at most one per hand)
   CameraView camera;
   std::vector<TakeObject> objects;
   std::string action = "reach_grasp_manipulate_release";

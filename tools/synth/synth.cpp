@@ -3,13 +3,18 @@
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <map>
+#include <memory>
 #include <functional>
 #include <nlohmann/json.hpp>
 
 #include "pipeline/fs.h"
 #include "pipeline/liberty/liberty_format.h"
 #include "pipeline/session/session.h"
+#include "pipeline/skeleton/skeleton.h"
+#include "tools/synth/actor_mesh.h"
 #include "tools/synth/distortion.h"
 #include "tools/synth/mesh.h"
 #include "tools/synth/motion.h"
@@ -109,7 +114,7 @@ class Simulator {
   Status RenderShots(const std::string& label, const std::vector<KinectShot>& shots,
                      const std::function<Rigid3(const KinectShot&, size_t)>& camera,
                      const std::function<std::vector<RenderItem>(const KinectShot&)>& items,
-                     std::vector<session::FrameRow>* rows);
+                     std::vector<session::FrameRow>* rows, std::vector<int>* item0_pixels = nullptr);
   Status WriteGt(const std::string& rel, const std::string& data) {
     gt_bytes_ += static_cast<int64_t>(data.size());
     return WriteFileAtomic(out_ / "gt" / rel, data);
@@ -246,14 +251,16 @@ std::vector<Simulator::KinectShot> Simulator::KinectSchedule(const std::string& 
 Status Simulator::RenderShots(const std::string& label, const std::vector<KinectShot>& shots,
                               const std::function<Rigid3(const KinectShot&, size_t)>& camera,
                               const std::function<std::vector<RenderItem>(const KinectShot&)>& items,
-                              std::vector<session::FrameRow>* rows) {
+                              std::vector<session::FrameRow>* rows, std::vector<int>* item0_pixels) {
   const fs::path dir = session::KinectDir(out_, label);
   std::vector<Status> status(shots.size());
   std::vector<Rigid3> poses(shots.size());
   for (size_t i = 0; i < shots.size(); ++i) poses[i] = camera(shots[i], i);
+  if (item0_pixels) item0_pixels->assign(shots.size(), 0);
   tbb::parallel_for(size_t(0), shots.size(), [&](size_t i) {
     const KinectShot& s = shots[i];
     KinectFrame f = renderer_->Render(items(s), poses[i], StreamKey(scene_.seed, "kinect_noise/" + label, s.index));
+    if (item0_pixels) (*item0_pixels)[i] = static_cast<int>(std::count(f.item.begin(), f.item.end(), int16_t{0}));
     char name[32];
     std::snprintf(name, sizeof(name), "%06lld.png", static_cast<long long>(s.index));
     auto c = EncodeColorPng(f);
@@ -503,16 +510,31 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
   }
   int64_t offered = 0;
   std::vector<session::FrameRow> rows;
+  // The actor is rendered as item 0 of every take frame (its pixels are counted).
+  std::vector<int> actor_pixels;
+  std::vector<double> penetration;
+  ActorMeshOptions amo;
+  amo.full_body = motion.FullBody();
   if (take.kinect_s > 0) {
-    auto shots = KinectSchedule(take.id, t0, t0 + static_cast<int64_t>(take.kinect_s * 1e9), 1, &offered);
+    const int64_t k0 = t0 + static_cast<int64_t>(take.kinect_start_s * 1e9);
+    auto shots = KinectSchedule(take.id, k0, k0 + static_cast<int64_t>(take.kinect_s * 1e9), 1, &offered);
+    penetration.assign(shots.size(), 0.0);
+    std::map<int64_t, size_t> shot_of;
+    for (size_t i = 0; i < shots.size(); ++i) shot_of[shots[i].index] = i;
     const Rigid3 cam = LookAt(take.camera.eye, take.camera.target);
     CLOSECAP_RETURN_IF_ERROR(RenderShots(take.id, shots, [&](const KinectShot&, size_t) { return cam; },
         [&](const KinectShot& s) {
           MotionSample m = at(s.exposure_ns);
           std::vector<RenderItem> items;
+          if (const skeleton::Skeleton* sk = motion.ActorSkeleton()) {
+            ActorMeshReport rep;
+            auto body = std::make_shared<const Mesh>(BuildActorMesh(*sk, m.world_from_joint, motion.Obstacles(m), amo, &rep));
+            penetration[shot_of.at(s.index)] = rep.max_penetration_m;
+            items.push_back({body.get(), Rigid3(), body});
+          }
           for (const auto& [id, p] : m.world_from_object) items.push_back({&meshes_.at(id), p});
           return items;
-        }, &rows));
+        }, &rows, motion.HasActor() ? &actor_pixels : nullptr));
   }
   CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kTake, take.id, t0, stations, tr, offered, rows, tr.stop_host_ns));
   CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + take.id + "/sensors.csv", sensors));
@@ -524,7 +546,25 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
   for (const auto& [st, role] : scene_.actor.rig) rig[std::to_string(st)] = role;
   json info = {{"kind", "take"}, {"duration_s", take.duration_s}, {"kinect_s", take.kinect_s}, {"action", take.action},
                {"objects", ofm_json.size()}, {"object_from_marker", ofm_json}, {"rig", rig},
-               {"motion", motion.Kind()}, {"camera_world_from_camera", PoseJson(LookAt(take.camera.eye, take.camera.target))}};
+               {"motion", motion.Kind()}, {"camera_world_from_camera", PoseJson(LookAt(take.camera.eye, take.camera.target))},
+               {"kinect_start_s", take.kinect_start_s}, {"two_hand", take.two_hand}};
+  if (motion.HasActor()) {
+    json grasps = json::array();
+    for (const auto& g : motion.Grasps()) {
+      json phases = json::array(), contacts = json::array();
+      for (const auto& [name, t] : g.phases) phases.push_back({{"phase", name}, {"start_s", t}});
+      for (const auto& c : g.contacts)
+        contacts.push_back({{"tip", c.tip}, {"closure", c.closure}, {"signed_distance_m", c.signed_distance_m}, {"touching", c.touching}});
+      grasps.push_back({{"hand", g.hand}, {"object", g.object}, {"phases", phases}, {"contacts", contacts},
+                        {"manipulation_scale", g.manipulation_scale}});
+    }
+    info["grasps"] = grasps;
+    info["actor_rendered"] = !actor_pixels.empty();
+    info["actor_pixels"] = actor_pixels;
+    double worst = 0;
+    for (double p : penetration) worst = std::max(worst, p);
+    info["actor_max_penetration_m"] = worst;
+  }
   CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + take.id + "/info.json", info.dump(2) + "\n"));
   *t = tr.stop_host_ns + static_cast<int64_t>(scene_.gap_s * 1e9);
   return Status::Ok();
