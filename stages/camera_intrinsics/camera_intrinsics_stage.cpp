@@ -174,6 +174,10 @@ class CameraIntrinsicsStage : public Stage {
     } catch (const YAML::Exception& e) {
       return DataLoss(where + ": kinect/intrinsics.yaml: " + e.what());
     }
+    if (!cal->frames_skipped.empty())
+      ctx.Warn(where + ": " + std::to_string(cal->frames_skipped.size()) + " of " + std::to_string(frames->size()) +
+               " frames skipped (fewer than " + std::to_string(opt.calibration.min_corners_per_frame) +
+               " board corners), listed in qa.json");
     nlohmann::json skipped = nlohmann::json::array();
     for (int i : cal->frames_skipped)
       skipped.push_back({{"recording", (*frames)[i].recording}, {"index", (*frames)[i].row.index}});

@@ -223,9 +223,15 @@ class WorldAlignmentStage : public Stage {
           if (opt.require_all_frames) return pose.status().WithContext(fw);
           f["error"] = pose.status().message();
           qf.error = pose.status().message();
+          ctx.Warn(fw + ": no camera pose: " + qf.error);
           qj["error"] = qf.error;
         } else {
           qf.pose = *pose;
+          if (!pose->rejected_ids.empty()) {
+            std::string ids;
+            for (int id : pose->rejected_ids) ids += " " + std::to_string(id);
+            ctx.Warn(fw + ": layout marker(s)" + ids + " inconsistent with the others (moved?), left out");
+          }
           qj["rms_px"] = pose->rms_px;
           qj["max_px"] = pose->max_px;
           qj["rejected_ids"] = pose->rejected_ids;
