@@ -13,6 +13,9 @@ sessions:
     marker_set: marker_sets/intricate_two_hand.yaml
     marker_layout: layouts/s01.yaml
     skeleton: skeletons/adult.yaml
+    # A hands-only rig cannot observe the pelvis: the actor's seated pose (Hips in the world; x, y, z, qw, qx,
+    # qy, qz), surveyed like the pole positions (the simulator's gt joints.csv root).
+    options: {skeleton_ik: {world_from_root: [0.82, -0.22, 0.035, 0.5, 0.5, -0.5, -0.5]}}
     field_calibration:
       pole_stations: [1, 2, 3, 4, 5]
       pole_spacing_m: 0.18

@@ -11,6 +11,7 @@
 #include "pipeline/eval/metrics.h"
 #include "pipeline/fs.h"
 #include "pipeline/ply/ply.h"
+#include "stages/eval_command/eval_actor.h"
 #include "stages/tracker_import/tracker_import.h"
 
 namespace closecap::evalreport {
@@ -332,6 +333,28 @@ Result<std::vector<CalibrationPoint>> RebuildCalibrationPoints(const fs::path& g
   return points;
 }
 
+// The skeleton_ik figures of every take and the field correction along the takes (eval_actor.h).
+static Status FillActorFigures(const fs::path& db, const fs::path& gt_dir, SessionEval* s) {
+  for (auto& [take, t] : s->takes) {
+    auto a = EvalTakeActor(db / "takes" / take, gt_dir, take);
+    if (!a.ok()) return a.status().WithContext("session " + s->id + ", take " + take);
+    t.fingertip_rms_mm = a->fingertip_rms_mm;
+    t.joint_position_rms_mm = a->joint_position_rms_mm;
+    t.joint_angle_rms_deg = a->joint_angle_rms_deg;
+    t.max_penetration_mm = a->max_penetration_mm;
+  }
+  auto f = EvalFieldAlongTakes(db, gt_dir);
+  if (!f.ok()) return f.status().WithContext("session " + s->id + ", field calibration along the takes");
+  auto& fc = s->field_calibration;
+  fc.position_rms_mm_raw_takes = f->position_rms_mm_raw;
+  fc.position_rms_mm_corrected_takes = f->position_rms_mm_corrected;
+  fc.orientation_rms_deg_raw_takes = f->orientation_rms_deg_raw;
+  fc.orientation_rms_deg_corrected_takes = f->orientation_rms_deg_corrected;
+  fc.takes_samples_inside = f->inside;
+  fc.takes_samples_outside = f->outside;
+  return Status::Ok();
+}
+
 Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& gt_dir, const std::string& session) {
   SessionEval s;
   s.id = session;
@@ -357,6 +380,7 @@ Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& 
     if (!info.ok()) return info.status();
     if (info->value("kind", "") == "take") s.takes[d.path().filename().string()] = TakeEval{};
   }
+  CLOSECAP_RETURN_IF_ERROR(FillActorFigures(db, gt_dir, &s));
   return s;
 }
 
@@ -370,7 +394,11 @@ std::string ToJson(const std::vector<SessionEval>& sessions) {
                               {"position_rms_mm_corrected", Fig(f.position_rms_mm_corrected)},
                               {"linear_baseline_position_rms_mm", Fig(f.linear_baseline_position_rms_mm)},
                               {"orientation_rms_deg_raw", Fig(f.orientation_rms_deg_raw)},
-                              {"orientation_rms_deg_corrected", Fig(f.orientation_rms_deg_corrected)}};
+                              {"orientation_rms_deg_corrected", Fig(f.orientation_rms_deg_corrected)},
+                              {"position_rms_mm_raw_takes", Fig(f.position_rms_mm_raw_takes)},
+                              {"position_rms_mm_corrected_takes", Fig(f.position_rms_mm_corrected_takes)},
+                              {"orientation_rms_deg_raw_takes", Fig(f.orientation_rms_deg_raw_takes)},
+                              {"orientation_rms_deg_corrected_takes", Fig(f.orientation_rms_deg_corrected_takes)}};
     j["world_alignment"] = {{"translation_error_mm", Fig(s.world_alignment.translation_error_mm)},
                             {"rotation_error_deg", Fig(s.world_alignment.rotation_error_deg)}};
     j["objects"] = ojson::object();
@@ -416,6 +444,13 @@ std::string FormatTable(const std::vector<SessionEval>& sessions) {
     if (f.position_rms_mm_raw)
       os << "         (" << f.num_points << " grid points inside the calibrated volume, " << f.num_outside
          << " outside; baseline: " << f.baseline_source << ")\n";
+    row(s.id, fc, "position_rms_mm_raw_takes", Cell(f.position_rms_mm_raw_takes, 3));
+    row(s.id, fc, "position_rms_mm_corrected_takes", Cell(f.position_rms_mm_corrected_takes, 3));
+    row(s.id, fc, "orientation_rms_deg_raw_takes", Cell(f.orientation_rms_deg_raw_takes, 3));
+    row(s.id, fc, "orientation_rms_deg_corrected_takes", Cell(f.orientation_rms_deg_corrected_takes, 3));
+    if (f.position_rms_mm_raw_takes)
+      os << "         (take samples: " << f.takes_samples_inside << " inside the calibrated volume, "
+         << f.takes_samples_outside << " outside)\n";
     row(s.id, "world_alignment", "translation_error_mm", Cell(s.world_alignment.translation_error_mm, 3));
     row(s.id, "world_alignment", "rotation_error_deg", Cell(s.world_alignment.rotation_error_deg, 3));
     for (const auto& [id, o] : s.objects) {

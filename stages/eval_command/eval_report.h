@@ -41,6 +41,10 @@ struct FieldCalibrationEval {
   std::string model;           // the stage's chosen model
   std::string baseline_source; // how the linear baseline was obtained
   Figure linear_lopo_position_rms_mm;  // qa.json's LOPO figure of the linear model (for the table)
+  // The same correction measured along the takes (eval_actor.h, EvalFieldAlongTakes).
+  Figure position_rms_mm_raw_takes, position_rms_mm_corrected_takes, orientation_rms_deg_raw_takes,
+      orientation_rms_deg_corrected_takes;
+  long takes_samples_inside = 0, takes_samples_outside = 0;
 };
 
 struct WorldAlignmentEval {

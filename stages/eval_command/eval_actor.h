@@ -1,0 +1,50 @@
+// Take figures of the actor (skeleton_ik) and the field correction measured
+// along the takes, for `closecap eval` (eval_report.h). Kept apart from
+// eval_report.cpp so the object figures and these can change independently.
+//
+// Actor figures (docs/eval.md):
+//   fingertip_rms_mm       every fingertip end site (*Tip) whose distal phalanx carries a sensor in the gt
+//                          marker set: FK of skeleton_ik/joints.csv with the skeleton the stage used
+//                          (skeleton_ik/skeleton.yaml) vs FK of gt joints.csv with gt/skeleton.yaml, world
+//                          frame, over every frame present in both (RMS of 3-D distances).
+//   joint_position_rms_mm  the same over every joint (end sites excluded).
+//   joint_angle_rms_deg    the finger joints the marker set constrains (each fingertip sensor's segment and
+//                          its finger ancestors, every free axis), estimated vs gt angle.
+//   max_penetration_mm     deepest point of the finger bones (5 points per phalanx on the skeleton's bone
+//                          line, tips included) inside any object of the take, the object being the gt mesh
+//                          placed at object_motion's estimated world_from_object (which is in the
+//                          template's frame, the object scan's world: gt mesh -> scan world by the scan's
+//                          gt world_from_object); null without object_motion output.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "pipeline/status.h"
+
+namespace closecap::evalreport {
+
+struct ActorTakeFigures {
+  std::optional<double> fingertip_rms_mm, joint_position_rms_mm, joint_angle_rms_deg, max_penetration_mm;
+  int frames = 0;
+};
+
+// take_dir = OUTPUT/database/<session>/takes/<take>; gt_dir = the session's gt/.
+// Every figure stays null when skeleton_ik's output is absent.
+Result<ActorTakeFigures> EvalTakeActor(const std::filesystem::path& take_dir, const std::filesystem::path& gt_dir,
+                                       const std::string& take);
+
+// Raw vs field-corrected tracker samples of every take against the true
+// transmitter_from_sensor (gt/recordings/<take>/sensors.csv), every station,
+// only samples whose measured position lies inside the calibrated volume.
+struct TakeFieldFigures {
+  std::optional<double> position_rms_mm_raw, position_rms_mm_corrected, orientation_rms_deg_raw,
+      orientation_rms_deg_corrected;
+  long inside = 0, outside = 0;
+};
+// db_session_dir = OUTPUT/database/<session>; null figures without correction.json or tracker.csv.
+Result<TakeFieldFigures> EvalFieldAlongTakes(const std::filesystem::path& db_session_dir,
+                                             const std::filesystem::path& gt_dir);
+
+}  // namespace closecap::evalreport

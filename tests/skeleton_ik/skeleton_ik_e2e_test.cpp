@@ -1,0 +1,232 @@
+// End to end on the sample sessions: `closecap run` (tracker_import,
+// field_calibration, world_alignment, skeleton_ik, object_motion) then
+// `closecap eval`, asserting the actor figures of issue 4 on every take; the
+// object-motion library fed with object_from_marker from the ground truth (a
+// fixture standing in for template_alignment); and a rig station missing from
+// the recording giving a clear error.
+#include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline/fs.h"
+#include "pipeline/geometry.h"
+#include "stages/object_motion/object_motion.h"
+#include "tests/common/child_process.h"
+
+namespace closecap {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::Child;
+using testing::Spawn;
+using testing::WaitFor;
+
+const std::string kBin = CLOSECAP_BIN_DIR;
+const fs::path kSrc = CLOSECAP_SOURCE_DIR;
+
+// The sample config, paths made absolute, the pipeline cut to what the actor needs. `edit` may change a session.
+std::string Config(const std::vector<std::string>& sessions, void (*edit)(YAML::Node*) = nullptr) {
+  YAML::Node root = YAML::LoadFile((kSrc / "configs" / "sample.yaml").string());
+  YAML::Node out;
+  out["database"] = "skeleton_ik_e2e";
+  out["stage_defaults"] = (kSrc / "configs" / "stages").string();
+  out["pipeline"] =
+      std::vector<std::string>{"tracker_import", "field_calibration", "world_alignment", "skeleton_ik", "object_motion"};
+  for (const auto& s : root["sessions"]) {
+    if (std::find(sessions.begin(), sessions.end(), s["id"].as<std::string>()) == sessions.end()) continue;
+    YAML::Node c = YAML::Clone(s);
+    for (const char* key : {"path", "marker_set", "skeleton", "marker_layout"})
+      if (c[key]) c[key] = ((kSrc / "configs") / c[key].as<std::string>()).lexically_normal().string();
+    if (edit) edit(&c);
+    out["sessions"].push_back(c);
+  }
+  YAML::Emitter em;
+  em << out;
+  return std::string(em.c_str()) + "\n";
+}
+
+struct Run {
+  fs::path dir;
+  int exit_code = -1;
+  std::string out, err;
+};
+
+Run RunPipeline(const std::string& name, const std::string& config, const std::vector<std::string>& only) {
+  Run r;
+  r.dir = fs::temp_directory_path() / ("cc_ik_e2e_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(r.dir);
+  fs::create_directories(r.dir);
+  std::ofstream(r.dir / "db.yaml") << config;
+  std::vector<std::string> args = {kBin + "/closecap", "run", (r.dir / "db.yaml").string(), "--output",
+                                   (r.dir / "out").string(), "--no-progress", "--jobs", "2"};
+  for (const auto& o : only) {
+    args.push_back("--only");
+    args.push_back(o);
+  }
+  Child c = Spawn(args, r.dir / "run");
+  if (!WaitFor(&c, 300)) return r;
+  r.exit_code = c.ExitCode();
+  r.out = c.Stdout();
+  r.err = c.Stderr();
+  return r;
+}
+
+bool HaveSamples() { return fs::exists(kSrc / "sample_sessions" / "s01" / "gt" / "scene.json"); }
+
+Result<nlohmann::json> ReadJsonFile(const fs::path& p) {
+  CLOSECAP_ASSIGN_OR_RETURN(std::string t, ReadFile(p));
+  auto j = nlohmann::json::parse(t, nullptr, false);
+  if (j.is_discarded()) return DataLoss(p.string() + ": bad JSON");
+  return j;
+}
+
+Rigid3 GtPose(const nlohmann::json& j) {
+  const auto& p = j.at("position_m");
+  const auto& q = j.at("quaternion_wxyz");
+  return Rigid3(Quat(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>()),
+                Vec3(p[0].get<double>(), p[1].get<double>(), p[2].get<double>()));
+}
+
+TEST(SkeletonIkE2E, SampleSessionsMeetActorTargets) {
+  if (!HaveSamples()) GTEST_SKIP() << "sample sessions missing under " << kSrc / "sample_sessions";
+  Run run = RunPipeline("targets", Config({"s01", "s02"}), {});
+  ASSERT_EQ(run.exit_code, 0) << run.out << run.err;
+  std::cout << run.err.substr(0, 4000);
+  for (const std::string session : {"s01", "s02"}) {
+    const fs::path gt = kSrc / "sample_sessions" / session / "gt";
+    Child ev = Spawn({kBin + "/closecap", "eval", (run.dir / "out").string(), "--gt", gt.string(), "--session",
+                      session, "--json", (run.dir / (session + ".json")).string()},
+                     run.dir / ("eval_" + session));
+    ASSERT_TRUE(WaitFor(&ev, 120)) << "closecap eval hung";
+    ASSERT_EQ(ev.ExitCode(), 0) << ev.Stdout() << ev.Stderr();
+    std::cout << ev.Stdout();
+    auto j = ReadJsonFile(run.dir / (session + ".json"));
+    ASSERT_TRUE(j.ok()) << j.status().message();
+    const auto& takes = (*j)["sessions"][session]["takes"];
+    ASSERT_FALSE(takes.empty());
+    for (auto it = takes.begin(); it != takes.end(); ++it) {
+      const auto& t = it.value();
+      SCOPED_TRACE(session + "/" + it.key());
+      for (const char* k : {"fingertip_rms_mm", "joint_position_rms_mm", "joint_angle_rms_deg"})
+        ASSERT_TRUE(t[k].is_number()) << k << " is " << t[k].dump();
+      // Targets (docs/skeleton_ik.md): the sensors are field-corrected to ~1.5 mm (LIBERTY noise 1.2 mm RMS
+      // in 3-D plus the correction's residual) and each fingertip sits 9-12 mm from its sensor, so the
+      // fingertip error is the sensor error plus ~0.1 mm per 0.5 deg of orientation error: 3 mm.
+      EXPECT_LE(t["fingertip_rms_mm"].get<double>(), 3.0);
+      // The finger angles follow from one sensor 1-3 cm from their joints: 1.2 mm of noise is 2-4 deg.
+      EXPECT_LE(t["joint_angle_rms_deg"].get<double>(), 5.0);
+      // All joints, world: the arms are redundant for hand-back sensors (elbow swivel), and a hands-only rig's
+      // spine is unobserved, so elbows/shoulders carry cm-level errors.
+      EXPECT_LE(t["joint_position_rms_mm"].get<double>(), 40.0);
+      // No object_motion input (no template_alignment in this pipeline): penetration is missing, not 0.
+      EXPECT_TRUE(t["max_penetration_mm"].is_null());
+    }
+    const auto& f = (*j)["sessions"][session]["field_calibration"];
+    ASSERT_TRUE(f["position_rms_mm_corrected_takes"].is_number()) << f.dump();
+    EXPECT_LT(f["position_rms_mm_corrected_takes"].get<double>(), f["position_rms_mm_raw_takes"].get<double>());
+
+    // skeleton_ik's qa.json: every sensor has residuals, limits are respected.
+    auto qa = ReadJsonFile(run.dir / "out" / "database" / session / "takes" / "t01" / "skeleton_ik" / "qa.json");
+    ASSERT_TRUE(qa.ok()) << qa.status().message();
+    EXPECT_EQ((*qa)["sensors"].size(), 12u);
+    EXPECT_EQ((*qa)["max_limit_violation_deg"].get<double>(), 0.0);
+  }
+
+  // Object motion from the run's tracker samples, field correction and world alignment, with object_from_marker
+  // taken from the ground truth in template_alignment's convention (object frame = the object scan's world).
+  const std::string session = "s01", take = "t01";
+  const fs::path gt = kSrc / "sample_sessions" / session / "gt";
+  const fs::path db = run.dir / "out" / "database" / session;
+  auto info = ReadJsonFile(gt / "recordings" / take / "info.json");
+  ASSERT_TRUE(info.ok());
+  std::map<std::string, Rigid3> scan_world_from_object, object_from_marker;
+  std::map<std::string, int> station_of_object = {{"bottle", 13}, {"cup", 14}};
+  for (const auto& [id, st] : station_of_object) {
+    auto scan = ReadJsonFile(gt / "recordings" / ("scan_" + id) / "info.json");
+    ASSERT_TRUE(scan.ok());
+    scan_world_from_object[id] = GtPose((*scan)["world_from_object"]);
+    object_from_marker[id] = scan_world_from_object[id] * GtPose((*info)["object_from_marker"][id]);
+  }
+  auto tracker_text = ReadFile(db / "takes" / take / "tracker_import" / "tracker.csv");
+  ASSERT_TRUE(tracker_text.ok());
+  auto samples = tracker::ParseTrackerCsv(*tracker_text, "tracker.csv");
+  ASSERT_TRUE(samples.ok());
+  auto corr_text = ReadFile(db / "field_calibration" / "correction.json");
+  ASSERT_TRUE(corr_text.ok());
+  auto corr = field_calibration::FieldCorrection::FromJson(*corr_text, "correction.json");
+  ASSERT_TRUE(corr.ok());
+  auto world = ReadJsonFile(db / "world_alignment" / "world.json");
+  ASSERT_TRUE(world.ok());
+  auto w = actor::ParseWorldFromMagnetic(*world, "world.json");
+  ASSERT_TRUE(w.ok());
+  auto tracks = objectmotion::TrackObjects(*samples, station_of_object, object_from_marker, &*corr, *w, true,
+                                           "session s01, take t01");
+  ASSERT_TRUE(tracks.ok()) << tracks.status().message();
+  // gt objects.csv: frame,object,x,y,z,qw,qx,qy,qz (world_from_object in the mesh frame).
+  std::map<std::pair<uint64_t, std::string>, Rigid3> truth;
+  {
+    auto text = ReadFile(gt / "recordings" / take / "objects.csv");
+    ASSERT_TRUE(text.ok());
+    std::stringstream ss(*text);
+    std::string line;
+    std::getline(ss, line);
+    while (std::getline(ss, line)) {
+      std::stringstream ls(line);
+      std::string c;
+      std::vector<std::string> v;
+      while (std::getline(ls, c, ',')) v.push_back(c);
+      if (v.size() != 9) continue;
+      truth[{std::stoull(v[0]), v[1]}] = Rigid3(Quat(std::stod(v[5]), std::stod(v[6]), std::stod(v[7]), std::stod(v[8])),
+                                                Vec3(std::stod(v[2]), std::stod(v[3]), std::stod(v[4])));
+    }
+  }
+  for (const auto& t : *tracks) {
+    double s_pos = 0, worst_rot = 0;
+    int n = 0;
+    for (size_t i = 0; i < t.frames.size(); ++i) {
+      auto it = truth.find({t.frames[i], t.id});
+      if (it == truth.end()) continue;
+      const Rigid3 world_from_mesh = t.world_from_object[i] * scan_world_from_object[t.id];
+      s_pos += (world_from_mesh.translation - it->second.translation).squaredNorm();
+      worst_rot = std::max(worst_rot, RotationErrorDeg(world_from_mesh.rotation, it->second.rotation));
+      ++n;
+    }
+    ASSERT_GT(n, 1000) << t.id;
+    const double rms_mm = std::sqrt(s_pos / n) * 1e3;
+    std::printf("object_motion with gt object_from_marker, %s: translation rms %.2f mm, worst rotation %.2f deg\n",
+                t.id.c_str(), rms_mm, worst_rot);
+    // The sensor's field-corrected pose (~1.5 mm, ~0.3 deg) and the world alignment (~1 mm, 0.2 deg) over a
+    // ~7 cm marker-to-centre lever: a few mm; the rotation error is the sensor's.
+    EXPECT_LT(rms_mm, 4.0) << t.id;
+    EXPECT_LT(worst_rot, 2.0) << t.id;
+  }
+  fs::remove_all(run.dir);
+}
+
+// s01 with the right thumb's sensor moved to station 15, which the recording does not have.
+void MoveThumbToStation15(YAML::Node* s) {
+  YAML::Node rig = (*s)["rig"];
+  rig.remove(1);
+  rig[15] = "right_thumb_tip";
+}
+
+TEST(SkeletonIkE2E, MissingRigStationIsAClearError) {
+  if (!HaveSamples()) GTEST_SKIP() << "sample sessions missing under " << kSrc / "sample_sessions";
+  Run run = RunPipeline("missing", Config({"s01"}, &MoveThumbToStation15), {"skeleton_ik@s01/t01"});
+  ASSERT_NE(run.exit_code, -1) << "closecap run hung";
+  EXPECT_NE(run.exit_code, 0);
+  const std::string all = run.out + run.err;
+  EXPECT_NE(all.find("session s01, take t01"), std::string::npos) << all;
+  EXPECT_NE(all.find("station 15"), std::string::npos) << all;
+  EXPECT_NE(all.find("right_thumb_tip"), std::string::npos) << all;
+  fs::remove_all(run.dir);
+}
+
+}  // namespace
+}  // namespace closecap
