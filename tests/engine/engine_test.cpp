@@ -10,6 +10,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "pipeline/engine.h"
@@ -144,6 +145,28 @@ TEST_F(EngineTest, PreviousTakeChainsTakesInConfigOrder) {
   EXPECT_EQ(*text, "t01,t02,t03");
 }
 
+TEST_F(EngineTest, WarningsAreListedOnEveryRunCachedOrNot) {
+  WriteRaw("s02", "takes/t02.txt", "s02 take 2 DUBIOUS");
+  fs::path cfg = WriteConfig("[t_ingest]");
+  const std::string expected = "t_ingest@s02/t02 (stage t_ingest, session s02, take t02): looks DUBIOUS second line";
+  RunSummary first = Run(cfg);
+  EXPECT_EQ(first.executed, 6);
+  ASSERT_EQ(first.warnings, std::vector<std::string>{expected});
+  RunSummary again = Run(cfg);
+  EXPECT_EQ(again.cached, 6);
+  EXPECT_EQ(again.warnings, std::vector<std::string>{expected});
+  auto last = ReadFile(root_ / "out/logs/last_run.json");
+  ASSERT_TRUE(last.ok());
+  EXPECT_EQ(nlohmann::json::parse(*last)["warnings"]["t_ingest@s02/t02"][0], "looks DUBIOUS second line");
+  auto manifest = ReadFile(root_ / "out/database/s02/takes/t02/t_ingest/manifest.json");
+  ASSERT_TRUE(manifest.ok());
+  EXPECT_EQ(nlohmann::json::parse(*manifest)["warnings"].size(), 1u);
+  auto [code, out] = Sh(Bin() + " run " + cfg.string() + " --no-progress -q");
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("1 warning (look at these):\n  " + expected), std::string::npos) << out;
+  EXPECT_NE(out.find("warnings 1"), std::string::npos) << out;
+}
+
 TEST_F(EngineTest, DagErrorsAreConfigErrors) {
   auto cfg = LoadDatabaseConfig(WriteConfig("[t_session_sum]"));
   ASSERT_TRUE(cfg.ok());
@@ -257,6 +280,12 @@ TEST_F(EngineTest, ChangedRawFileRerunsWhatReadsIt) {
   EXPECT_NE(s.reason.find("raw file changed: takes/t03.txt"), std::string::npos) << s.reason;
   EXPECT_EQ((*states)[l->dag.by_id.at("t_session_sum@s02")].kind, NodeState::kBlocked);
   EXPECT_EQ((*states)[l->dag.by_id.at("t_session_sum@s01")].kind, NodeState::kCached);
+  // plan kept the new hash, so the next plan or status does not rehash the file.
+  auto hashes = ReadFile(root_ / "out" / "state" / "raw_hashes.txt");
+  ASSERT_TRUE(hashes.ok());
+  auto sha = Sha256File(root_ / "s02" / "takes" / "t03.txt");
+  ASSERT_TRUE(sha.ok());
+  EXPECT_NE(hashes->find(*sha + " " + (root_ / "s02" / "takes" / "t03.txt").string()), std::string::npos) << *hashes;
 }
 
 TEST_F(EngineTest, PlanExplainsOptionChanges) {
