@@ -24,6 +24,7 @@ Status ActorIkOptions::Check() const {
     return InvalidArgument("skeleton_ik priors must be >= 0");
   if (!(damping_m_per_rad > 0)) return InvalidArgument("skeleton_ik.damping_m_per_rad must be > 0");
   if (!(step_tolerance_rad > 0)) return InvalidArgument("skeleton_ik.step_tolerance_rad must be > 0");
+  if (!(body_sensor_weight > 0)) return InvalidArgument("skeleton_ik.body_sensor_weight must be > 0");
   if (!(temporal_prior_m_per_rad >= 0)) return InvalidArgument("skeleton_ik.temporal_prior_m_per_rad must be >= 0");
   if (!(recovery_residual_m > 0)) return InvalidArgument("skeleton_ik.recovery_residual_mm must be > 0");
   return Status::Ok();
@@ -101,6 +102,13 @@ Result<ActorSolver> ActorSolver::Create(const Skeleton& sk, const MarkerSet& ms,
   std::vector<char> relevant(n, 0);
   for (size_t s = 0; s < ms.sensors.size(); ++s)
     for (int j = ms.sensors[s].joint; j >= 0; j = sk.joints[j].parent) chain[s][j] = relevant[j] = 1;
+  solver.sensor_weight_.assign(ms.sensors.size(), 1.0);
+  for (size_t s = 0; s < ms.sensors.size(); ++s) {
+    bool in_arm = false;
+    for (int j = ms.sensors[s].joint; j >= 0; j = sk.joints[j].parent)
+      if (sk.joints[j].name.find("Shoulder") != std::string::npos) in_arm = true;
+    if (!in_arm) solver.sensor_weight_[s] = options.body_sensor_weight;
+  }
   if (!fixed_root) {
     // The root is observable only through a sensor outside both arms.
     bool body = false;
@@ -207,8 +215,9 @@ ActorPose ActorSolver::Solve(const std::vector<SensorGoal>& goals, const ActorPo
       const Vec3 ps = fk.pos[s.joint] + R * s.segment_from_sensor.translation;
       const Quat qs(R * s.segment_from_sensor.rotation.toRotationMatrix());
       sensor_pos[g] = ps;
-      res->segment<3>(6 * g) = goals[g].world_from_sensor.translation - ps;
-      res->segment<3>(6 * g + 3) = wr * LogQuat(goals[g].world_from_sensor.rotation * qs.conjugate());
+      const double w = sensor_weight_[goals[g].sensor];
+      res->segment<3>(6 * g) = w * (goals[g].world_from_sensor.translation - ps);
+      res->segment<3>(6 * g + 3) = w * wr * LogQuat(goals[g].world_from_sensor.rotation * qs.conjugate());
     }
     cost = res->squaredNorm();
     for (const Dof& d : dofs_)
@@ -261,11 +270,12 @@ ActorPose ActorSolver::Solve(const std::vector<SensorGoal>& goals, const ActorPo
       }
       for (size_t g = 0; g < goals.size(); ++g) {
         if (!affects_[k][goals[g].sensor]) continue;
+        const double w = sensor_weight_[goals[g].sensor];
         if (translation) {
-          jac.block<3, 1>(6 * g, k) = u;
+          jac.block<3, 1>(6 * g, k) = w * u;
         } else {
-          jac.block<3, 1>(6 * g, k) = u.cross(sensor_pos[g] - o);
-          jac.block<3, 1>(6 * g + 3, k) = wr * u;
+          jac.block<3, 1>(6 * g, k) = w * u.cross(sensor_pos[g] - o);
+          jac.block<3, 1>(6 * g + 3, k) = w * wr * u;
         }
       }
     }
@@ -338,7 +348,8 @@ double ActorSolver::Cost(const std::vector<SensorGoal>& goals, const ActorPose& 
   const double wr = options_.use_orientations ? options_.metres_per_radian : 0.0;
   double cost = 0;
   for (const SensorResidual& r : Residuals(goals, pose))
-    cost += r.position_m * r.position_m + wr * wr * r.orientation_rad * r.orientation_rad;
+    cost += sensor_weight_[r.sensor] * sensor_weight_[r.sensor] *
+            (r.position_m * r.position_m + wr * wr * r.orientation_rad * r.orientation_rad);
   for (const Dof& d : dofs_)
     if (d.joint >= 0) cost += d.prior * d.prior * pose.angles[d.joint][d.axis] * pose.angles[d.joint][d.axis];
   return cost;

@@ -48,13 +48,18 @@ namespace closecap::actor {
 struct ActorIkOptions {
   // Levenberg-Marquardt iterations per frame at most (warm-started frames
   // converge in 2-6).
-  int max_iterations = 20;
+  int max_iterations = 10;
   // Iterations for a cold start (the first frame, from the rest pose).
   int first_frame_iterations = 400;
   // Metres of position residual worth one radian of orientation residual.
   // LIBERTY noise: 0.71 mm and 0.15 deg (2.6 mrad) per axis, ratio 0.27 m/rad;
   // 0.1 leans on the positions, which the field correction repairs better.
   double metres_per_radian = 0.1;
+  // Weight of the sensors outside the arms (head, torso, feet, ...) relative to
+  // the arm and hand sensors: they sit far from the transmitter, often outside
+  // the calibrated volume, so they get residuals of 10+ mm that should not
+  // pull on the hands through the spine.
+  double body_sensor_weight = 1.0;
   // Use the sensors' orientations (false: positions only).
   bool use_orientations = true;
   // Pull of every body angle towards rest, metres per radian.
@@ -140,6 +145,7 @@ class ActorSolver {
   std::optional<Rigid3> fixed_root_;
   ActorIkOptions options_;
   std::vector<Dof> dofs_;
+  std::vector<double> sensor_weight_;  // per marker-set sensor
   // affects_[k][s]: DOF k moves sensor s (its joint is the sensor's segment or an ancestor).
   std::vector<std::vector<char>> affects_;
 };

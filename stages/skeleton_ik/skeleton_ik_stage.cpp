@@ -4,6 +4,7 @@
 // qa.json (per-sensor residuals after IK), qa.svg (residual over time) and
 // skeleton.yaml (the session's skeleton file, verbatim: what the angles mean).
 #include <chrono>
+#include <ctime>
 #include <cmath>
 
 #include "pipeline/fs.h"
@@ -35,6 +36,7 @@ StageOptions FromJson(const nlohmann::json& o) {
   s.ik.first_frame_iterations = o.at("first_frame_iterations").get<int>();
   s.ik.metres_per_radian = o.at("metres_per_radian").get<double>();
   s.ik.use_orientations = o.at("use_orientations").get<bool>();
+  s.ik.body_sensor_weight = o.at("body_sensor_weight").get<double>();
   s.ik.body_prior_m_per_rad = o.at("body_prior_m_per_rad").get<double>();
   s.ik.spine_prior_m_per_rad = o.at("spine_prior_m_per_rad").get<double>();
   s.ik.finger_prior_m_per_rad = o.at("finger_prior_m_per_rad").get<double>();
@@ -70,6 +72,7 @@ class SkeletonIkStage : public Stage {
             {"first_frame_iterations", d.first_frame_iterations},
             {"metres_per_radian", d.metres_per_radian},
             {"use_orientations", d.use_orientations},
+            {"body_sensor_weight", d.body_sensor_weight},
             {"body_prior_m_per_rad", d.body_prior_m_per_rad},
             {"spine_prior_m_per_rad", d.spine_prior_m_per_rad},
             {"finger_prior_m_per_rad", d.finger_prior_m_per_rad},
@@ -121,10 +124,11 @@ class SkeletonIkStage : public Stage {
     auto solver = ActorSolver::Create(sk, ms, fixed_root, opt.ik);
     if (!solver.ok()) return solver.status().WithContext(where);
     const auto t0 = std::chrono::steady_clock::now();
+    const std::clock_t c0 = std::clock();
     std::vector<ActorPose> poses = SolveTake(*solver, frames);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    spdlog::info("skeleton_ik {}: {} frames, {} sensors, solved in {:.2f} s", where, frames.size(),
-                     sensor_of_station.size(), secs);
+    spdlog::info("skeleton_ik {}: {} frames, {} sensors, solved in {:.2f} s ({:.2f} s CPU)", where, frames.size(),
+                 sensor_of_station.size(), secs, static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC);
     if (ctx.Cancelled()) return Interrupted("skeleton_ik interrupted");
 
     std::map<int, int> station_of_sensor;

@@ -133,8 +133,10 @@ TEST(EvaluateSession, MissingStagesAreNullAndShapeIsExact) {
   using V = std::vector<std::string>;
   EXPECT_EQ(keys(js), (V{"field_calibration", "objects", "takes", "world_alignment"}));
   EXPECT_EQ(keys(js["field_calibration"]),
-            (V{"linear_baseline_position_rms_mm", "orientation_rms_deg_corrected", "orientation_rms_deg_raw",
-               "position_rms_mm_corrected", "position_rms_mm_raw"}));
+            (V{"linear_baseline_position_rms_mm", "orientation_rms_deg_corrected",
+               "orientation_rms_deg_corrected_takes", "orientation_rms_deg_raw", "orientation_rms_deg_raw_takes",
+               "position_rms_mm_corrected", "position_rms_mm_corrected_takes", "position_rms_mm_raw",
+               "position_rms_mm_raw_takes"}));
   EXPECT_EQ(keys(js["world_alignment"]), (V{"rotation_error_deg", "translation_error_mm"}));
   EXPECT_EQ(keys(js["objects"]), (V{"bottle", "cup"}));
   EXPECT_EQ(keys(js["objects"]["cup"]), (V{"cloud_completeness", "cloud_median_mm", "cloud_p95_mm",
