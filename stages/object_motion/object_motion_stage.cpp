@@ -46,6 +46,8 @@ class ObjectMotionStage : public Stage {
     if (poses_in.empty()) {
       qa["status"] = "no_template_alignment";
       qa["message"] = "template_alignment/poses.json is not available (stage not in the pipeline): no object motion";
+      ctx.Warn("object_motion " + where + ": no template_alignment/poses.json (template_alignment not in the "
+               "pipeline): objects.csv holds only its header");
       CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "objects.csv", FormatObjectsCsv({})));
       return WriteFileAtomic(ctx.output_dir / "qa.json", qa.dump(2) + "\n");
     }

@@ -21,6 +21,7 @@ struct StageOptions {
   ActorIkOptions ik;
   TakeInputOptions input;
   std::vector<double> world_from_root;  // empty, or x, y, z, qw, qx, qy, qz
+  double warn_residual_m = 0.02;        // warn when a sensor's RMS residual after IK exceeds this
   Status Check() const {
     CLOSECAP_RETURN_IF_ERROR(ik.Check());
     if (!world_from_root.empty() && world_from_root.size() != 7)
@@ -46,6 +47,7 @@ StageOptions FromJson(const nlohmann::json& o) {
   s.ik.recovery_residual_m = o.at("recovery_residual_mm").get<double>() * 1e-3;
   s.input.correct_orientations = o.at("correct_orientations").get<bool>();
   for (const auto& v : o.at("world_from_root")) s.world_from_root.push_back(v.get<double>());
+  s.warn_residual_m = o.at("warn_residual_mm").get<double>() * 1e-3;
   return s;
 }
 
@@ -83,7 +85,9 @@ class SkeletonIkStage : public Stage {
             {"correct_orientations", t.correct_orientations},
             // The actor's pelvis (Hips) pose in the world, [x, y, z, qw, qx, qy, qz]: required when the
             // marker set has no body sensor (a hands-only rig cannot observe it), else [] = solved.
-            {"world_from_root", nlohmann::json::array()}};
+            {"world_from_root", nlohmann::json::array()},
+            // A sensor whose RMS residual after IK exceeds this gets a run warning (mm).
+            {"warn_residual_mm", 20.0}};
   }
   Status CheckOptions(const nlohmann::json& o) const override { return FromJson(o).Check(); }
 
@@ -160,6 +164,10 @@ class SkeletonIkStage : public Stage {
                          {"orientation_rms_deg", Round(q.orientation_rms_rad * 180 / M_PI, 1e4)},
                          {"orientation_max_deg", Round(q.orientation_max_rad * 180 / M_PI, 1e4)}});
       worst_pos = std::max(worst_pos, q.position_max_m);
+      if (q.position_rms_m > opt.warn_residual_m)
+        ctx.Warn("skeleton_ik " + where + ": sensor " + q.name + " (station " + std::to_string(q.station) +
+                 ") fits the skeleton to " + std::to_string(q.position_rms_m * 1e3).substr(0, 5) +
+                 " mm RMS only (outside the calibrated volume, a slipped sensor or a wrong rig?)");
       worst_rot = std::max(worst_rot, q.orientation_max_rad);
     }
     long iterations = 0;
