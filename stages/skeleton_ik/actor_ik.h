@@ -52,9 +52,9 @@ struct ActorIkOptions {
   // Iterations for a cold start (the first frame, from the rest pose).
   int first_frame_iterations = 400;
   // Metres of position residual worth one radian of orientation residual.
-  // LIBERTY noise: 0.71 mm and 0.15 deg (2.6 mrad) per axis, ratio 0.27 m/rad;
-  // 0.1 leans on the positions, which the field correction repairs better.
-  double metres_per_radian = 0.1;
+  // LIBERTY noise: 0.71 mm and 0.15 deg (2.6 mrad) per axis, ratio 0.27 m/rad
+  // (measured on the sample takes: finger angles 4.7 deg RMS at 0.27, 5.0 at 0.1).
+  double metres_per_radian = 0.27;
   // Weight of the sensors outside the arms (head, torso, feet, ...) relative to
   // the arm and hand sensors: they sit far from the transmitter, often outside
   // the calibrated volume, so they get residuals of 10+ mm that should not

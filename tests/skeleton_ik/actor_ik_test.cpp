@@ -160,7 +160,7 @@ TEST(ActorIk, TwoHandRigRecoversFingerAnglesNoiseFree) {
               e.finger_rms_deg, e.finger_max_deg, e.tip_rms_mm, e.sensor_max_mm);
   // Every finger angle is observable (distal sensor pose: 6 numbers for at most 6 angles), so noise-free
   // sensors give the angles back up to the priors' bias (the temporal prior lags a motion of up to 60 deg/s
-  // by ~0.1 deg; measured 0.06 deg rms, 0.32 max); the arms are redundant, so only their sensor (hand back)
+  // by ~0.1 deg; measured 0.06 deg rms, 0.37 max); the arms are redundant, so only their sensor (hand back)
   // is checked, through the residual (measured 0.12 mm at most).
   EXPECT_LT(e.finger_rms_deg, 0.2);
   EXPECT_LT(e.finger_max_deg, 1.0);
@@ -182,7 +182,7 @@ TEST(ActorIk, TwoHandRigWithLibertyNoise) {
               e.finger_max_deg, e.tip_rms_mm);
   // 0.71 mm on a sensor 1-3 cm from the joints it fixes is 1-4 deg of one flexion (the split between the
   // middle and distal flexion, mostly; the orientation pins their sum); the temporal prior averages some of
-  // it out. Measured 2.55 deg rms (worst single angle 18 deg, a thumb), fingertips 1.06 mm rms.
+  // it out. Measured 2.5 deg rms (worst single angle 19 deg, a thumb), fingertips 1.04 mm rms.
   EXPECT_LT(e.finger_rms_deg, 4.0);
   EXPECT_LT(e.tip_rms_mm, 2.0);
   EXPECT_EQ(e.limit_violation, 0.0);

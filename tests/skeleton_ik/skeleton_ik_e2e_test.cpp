@@ -118,9 +118,9 @@ TEST(SkeletonIkE2E, SampleSessionsMeetActorTargets) {
       // Targets (docs/skeleton_ik.md). The fingertip error is the sensors' world error (field-corrected to
       // 1.3 mm RMS inside the calibrated volume, world alignment < 1 mm) plus the IK's: 3 mm for s01. In s02
       // a third of the right-hand samples lie outside the calibrated volume (the correction extrapolates, the
-      // raw error there is 10-15 mm), measured 3.7-4.2 mm: 5 mm. The finger angles follow from one sensor
+      // raw error there is 10-15 mm), measured 3.7-4.2 mm (s01: 1.7-2.3 mm): 5 mm. The finger angles follow from one sensor
       // 1-3 cm from their joints, so 1.3 mm of sensor error is 2-5 deg of the middle/distal flexion split:
-      // measured 4.6-5.2 deg (s01), 8.1-8.4 deg (s02); targets 6 and 10 deg.
+      // measured 4.4-5.2 deg (s01), 7.6-8.3 deg (s02); targets 6 and 10 deg.
       const bool s01 = session == "s01";
       EXPECT_LE(t["fingertip_rms_mm"].get<double>(), s01 ? 3.0 : 5.0);
       EXPECT_LE(t["joint_angle_rms_deg"].get<double>(), s01 ? 6.0 : 10.0);
