@@ -31,7 +31,9 @@ struct ObjectTrack {
   std::vector<Rigid3> world_from_object;
 };
 
-// poses.json "objects.<id>.object_from_marker" {quaternion_wxyz, translation_m}.
+// poses.json "objects.<id>.object_from_marker" {quaternion_wxyz, translation_m}; NotFound when the object
+// or its object_from_marker is absent or null (the stage then skips the object with a warning), DataLoss
+// when it is malformed.
 Result<Rigid3> ParseObjectFromMarker(const nlohmann::json& poses, const std::string& object, const std::string& source);
 
 // One track per object (in the order of `station_of_object`, by id): every

@@ -61,9 +61,15 @@ class ObjectMotionStage : public Stage {
       const ObjectConfig* o = ctx.session->FindObject(id);
       if (!o) return InvalidArgument(where + ": object " + id + " is not an object of the session");
       if (o->station <= 0) return InvalidArgument(where + ": object " + id + " has no sensor station");
-      station_of_object[id] = o->station;
       auto p = ParseObjectFromMarker(poses, id, poses_in[0]->path.string());
+      if (!p.ok() && p.status().code() == StatusCode::kNotFound) {
+        // template_alignment found no pose for this object (and none to carry over): no motion for it.
+        ctx.Warn("object_motion " + where + ": object " + id + " skipped: " + p.status().message());
+        qa["skipped"][id] = p.status().message();
+        continue;
+      }
       if (!p.ok()) return p.status().WithContext(where);
+      station_of_object[id] = o->station;
       object_from_marker[id] = *p;
     }
 

@@ -27,6 +27,13 @@ struct StageOptions {
     if (!world_from_root.empty() && world_from_root.size() != 7)
       return InvalidArgument("skeleton_ik.world_from_root must be [] or [x, y, z, qw, qx, qy, qz] (got " +
                              std::to_string(world_from_root.size()) + " numbers)");
+    if (world_from_root.size() == 7) {
+      double n2 = 0;
+      for (int k = 3; k < 7; ++k) n2 += world_from_root[k] * world_from_root[k];
+      if (!(std::abs(std::sqrt(n2) - 1.0) < 1e-3))
+        return InvalidArgument("skeleton_ik.world_from_root: the quaternion (qw, qx, qy, qz) must have unit norm");
+    }
+    if (!(warn_residual_m > 0)) return InvalidArgument("skeleton_ik.warn_residual_mm must be > 0");
     return Status::Ok();
   }
 };

@@ -1,6 +1,6 @@
 closecap_add_gtest(actor_ik_test
-  SOURCES actor_ik_test.cpp
-  LIBS closecap_actor_ik
+  SOURCES actor_ik_test.cpp object_motion_test.cpp
+  LIBS closecap_actor_ik closecap_object_motion
   LABEL unit)
 
 # Runs build/bin/closecap on the sample sessions (skeleton_ik, object_motion, eval).
