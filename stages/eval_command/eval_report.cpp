@@ -228,7 +228,8 @@ Result<ObjectEval> EvalObject(const fs::path& object_dir, const fs::path& gt_dir
     CLOSECAP_ASSIGN_OR_RETURN(TriangleMesh mesh_ply, ReadPlyMesh(mesh_path));
     if (mesh_ply.faces.empty()) return DataLoss(mesh_path.string() + ": mesh without faces");
     eval::TriangleMesh mesh = ToEvalMesh(mesh_ply, Rigid3());
-    CLOSECAP_ASSIGN_OR_RETURN(eval::MeshDistance md, eval::CompareMeshes(mesh, truth));
+    // Against the truth's outer surface (its hidden inner faces excluded; eval_report.h).
+    CLOSECAP_ASSIGN_OR_RETURN(eval::MeshDistance md, CompareWithOuterSurface(mesh, truth));
     out.mesh_chamfer_mm = md.chamfer * 1e3;
     out.mesh_hausdorff_mm = md.hausdorff * 1e3;
     out.watertight = eval::CheckWatertight(mesh).watertight();
@@ -246,6 +247,86 @@ std::string Cell(const Figure& f, int decimals) {
 }
 
 }  // namespace
+
+namespace {
+
+// Moller-Trumbore: does the ray o + t d (t > tmin) hit triangle (a, b, c)?
+bool RayHits(const Vec3& o, const Vec3& d, const Vec3& a, const Vec3& b, const Vec3& c, double tmin) {
+  const Vec3 e1 = b - a, e2 = c - a;
+  const Vec3 pv = d.cross(e2);
+  const double det = e1.dot(pv);
+  if (std::abs(det) < 1e-18) return false;
+  const double inv = 1.0 / det;
+  const Vec3 tv = o - a;
+  const double u = tv.dot(pv) * inv;
+  if (u < 0 || u > 1) return false;
+  const Vec3 qv = tv.cross(e1);
+  const double v = d.dot(qv) * inv;
+  if (v < 0 || u + v > 1) return false;
+  return e2.dot(qv) * inv > tmin;
+}
+
+}  // namespace
+
+Status OuterSurfaceOptions::Check() const {
+  if (samples < 1) return InvalidArgument("OuterSurfaceOptions.samples must be >= 1");
+  if (rays < 1) return InvalidArgument("OuterSurfaceOptions.rays must be >= 1");
+  return Status::Ok();
+}
+
+std::vector<Vec3> OuterSurfaceSamples(const eval::TriangleMesh& truth, const OuterSurfaceOptions& o, int* hidden) {
+  std::vector<int> face_of;
+  std::vector<Vec3> samples = eval::SampleSurface(truth, o.samples, o.seed + 1, &face_of);
+  // Fixed directions: a Fibonacci sphere (deterministic, even).
+  std::vector<Vec3> dirs;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  for (int i = 0; i < o.rays; ++i) {
+    double z = 1.0 - 2.0 * (i + 0.5) / o.rays, r = std::sqrt(std::max(0.0, 1.0 - z * z));
+    dirs.emplace_back(r * std::cos(golden * i), r * std::sin(golden * i), z);
+  }
+  double scale = 0;
+  for (const auto& v : truth.vertices) scale = std::max(scale, v.cwiseAbs().maxCoeff());
+  const double eps = 1e-7 * std::max(1.0, scale);
+  std::vector<Vec3> out;
+  int dropped = 0;
+  for (size_t s = 0; s < samples.size(); ++s) {
+    const int f = face_of[s];
+    Vec3 n = (truth.Corner(f, 1) - truth.Corner(f, 0)).cross(truth.Corner(f, 2) - truth.Corner(f, 0));
+    n = n.norm() > 0 ? Vec3(n.normalized()) : Vec3::UnitZ();
+    auto escapes = [&](const Vec3& d) {
+      const Vec3 origin = samples[s] + d * eps;
+      for (size_t g = 0; g < truth.faces.size(); ++g) {
+        if (static_cast<int>(g) == f) continue;
+        const auto& t = truth.faces[g];
+        if (RayHits(origin, d, truth.vertices[t[0]], truth.vertices[t[1]], truth.vertices[t[2]], 0.0)) return false;
+      }
+      return true;
+    };
+    bool outer = escapes(n) || escapes(-n);
+    for (size_t k = 0; k < dirs.size() && !outer; ++k) outer = escapes(dirs[k]);
+    if (outer) out.push_back(samples[s]);
+    else ++dropped;
+  }
+  if (hidden) *hidden = dropped;
+  return out;
+}
+
+Result<eval::MeshDistance> CompareWithOuterSurface(const eval::TriangleMesh& mesh, const eval::TriangleMesh& truth,
+                                                   const OuterSurfaceOptions& o) {
+  CLOSECAP_RETURN_IF_ERROR(o.Check());
+  if (mesh.faces.empty() || truth.faces.empty()) return InvalidArgument("CompareWithOuterSurface: empty mesh");
+  eval::TriangleTree mesh_tree(mesh), truth_tree(truth);
+  std::vector<double> a, b;
+  for (const auto& p : eval::SampleSurface(mesh, o.samples, o.seed)) a.push_back(truth_tree.Closest(p).distance);
+  for (const auto& p : OuterSurfaceSamples(truth, o)) b.push_back(mesh_tree.Closest(p).distance);
+  if (b.empty()) return FailedPrecondition("CompareWithOuterSurface: the truth has no outer surface samples");
+  eval::MeshDistance r;
+  r.a_to_b = eval::Summarize(a);
+  r.b_to_a = eval::Summarize(b);
+  r.chamfer = 0.5 * (r.a_to_b.mean + r.b_to_a.mean);
+  r.hausdorff = std::max(r.a_to_b.max, r.b_to_a.max);
+  return r;
+}
 
 Result<std::vector<FieldTruthSample>> ReadDistortionGrid(const fs::path& csv) {
   CLOSECAP_ASSIGN_OR_RETURN(auto rows, ReadNumericCsv(csv, {"x", "y", "z", "dx", "dy", "dz", "rx", "ry", "rz"}));

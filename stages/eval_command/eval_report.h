@@ -26,6 +26,7 @@
 
 #include "pipeline/geometry.h"
 #include "pipeline/status.h"
+#include "pipeline/eval/metrics.h"
 #include "stages/field_calibration/field_calibration.h"
 
 namespace closecap::evalreport {
@@ -71,6 +72,28 @@ struct FieldTruthSample {
   Rigid3 true_pose;
   Rigid3 distorted_pose;
 };
+
+// ---- Object meshes against the truth's outer surface ----
+// The simulator builds some objects from overlapping closed parts (the bottle: body up to
+// z = 0.2 m, cap from 0.196 m), so the truth mesh has faces inside the object that no scan can
+// see (the body's top disc inside the cap, 16 mm from the outer surface). The truth -> mesh
+// direction therefore uses only the OUTER surface: truth surface samples from which at least one
+// of `rays` directions (the face normal both ways, then a Fibonacci sphere) leaves without
+// hitting any truth face. Interior openings stay (a cup's inside is reachable through its
+// mouth); nothing else (the floor, other objects) occludes. mesh -> truth uses the full truth.
+struct OuterSurfaceOptions {
+  int samples = 20000;  // surface samples on each mesh (as eval::MeshDistanceOptions)
+  uint64_t seed = 1;    // mesh samples use seed, truth samples seed + 1
+  int rays = 64;        // visibility directions per truth sample
+  Status Check() const;
+};
+// The outer-surface samples of `truth` (count of dropped hidden samples in *hidden).
+std::vector<Vec3> OuterSurfaceSamples(const eval::TriangleMesh& truth, const OuterSurfaceOptions& options,
+                                      int* hidden = nullptr);
+// Chamfer / Hausdorff of `mesh` against `truth`: a_to_b = mesh samples -> full truth, b_to_a =
+// truth outer-surface samples -> mesh.
+Result<eval::MeshDistance> CompareWithOuterSurface(const eval::TriangleMesh& mesh, const eval::TriangleMesh& truth,
+                                                   const OuterSurfaceOptions& options = {});
 
 // gt/distortion_grid.csv -> samples (identity true orientation).
 Result<std::vector<FieldTruthSample>> ReadDistortionGrid(const fs::path& csv);

@@ -225,7 +225,7 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
     if (!p.allFinite()) return InvalidArgument("poisson_mesh: input has a non-finite point");
   const bool use_given_normals = cloud.has_normals() && !options.force_normal_estimation;
 
-  // 1. Downsample.
+  // 1. Downsample (the floor cap, made at its own spacing, after).
   auto t0 = std::chrono::steady_clock::now();
   PointCloud work;
   if (options.max_points != 0 && cloud.size() > options.max_points) {
@@ -236,6 +236,12 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
   } else {
     work.points = cloud.points;
     if (use_given_normals) work.normals = cloud.normals;
+  }
+  if (options.floor_cap && use_given_normals) {
+    PointCloud cap = FloorCapPoints(cloud, options);
+    report.floor_cap_points = cap.size();
+    work.points.insert(work.points.end(), cap.points.begin(), cap.points.end());
+    work.normals.insert(work.normals.end(), cap.normals.begin(), cap.normals.end());
   }
   report.time_downsample = Seconds(t0);
 

@@ -61,6 +61,22 @@ struct PoissonMeshOptions {
   size_t max_faces = 100000;
   // Give every vertex the colour of its nearest input point (when the input has colours).
   bool transfer_colors = true;
+  // Close the unseen bottom of an object resting on the horizontal floor z = floor_z (the
+  // scanner never sees it, and Poisson alone closes it with a bulge): the input points less
+  // than floor_cap_band above the floor outline the object's base; when their convex hull
+  // (world x, y) is at least floor_cap_min_width wide, a grid of points floor_cap_spacing apart
+  // is added inside it (inset by floor_cap_inset) on the floor with downward normals, for
+  // the reconstruction only (not for component selection or colours). Needs input normals.
+  // A pen lying on its side touches the floor along a line: too narrow, no cap. Only where the
+  // cloud has a point above (within floor_cap_column_radius in x, y): under the open mouth of a
+  // cup the scan saw nothing (its inner bottom is out of view), so no cap claims solid there.
+  bool floor_cap = false;
+  double floor_z = 0.0;                 // metres (world)
+  double floor_cap_band = 0.004;        // metres
+  double floor_cap_min_width = 0.015;   // metres
+  double floor_cap_spacing = 0.003;     // metres
+  double floor_cap_inset = 0.002;       // metres
+  double floor_cap_column_radius = 0.005;  // metres
 
   Status Check() const;
 };
@@ -68,6 +84,7 @@ struct PoissonMeshOptions {
 struct PoissonMeshReport {
   size_t input_points = 0;
   size_t meshed_points = 0;       // after downsampling and dropping unorientable points
+  size_t floor_cap_points = 0;    // added on the floor under the object (floor_cap)
   bool normals_estimated = false;
   size_t unoriented_dropped = 0;  // points mst_orient_normals could not orient
   double spacing = 0.0;           // estimated average spacing of the meshed points, metres
@@ -112,6 +129,10 @@ size_t CountComponents(const TriangleMesh& mesh);
 // rotated to start at its smallest index, faces sorted. Makes the output
 // independent of the order CGAL's internal containers happened to produce.
 void CanonicalizeMesh(TriangleMesh* mesh);
+
+// The floor-cap points of `options` for `cloud` (empty when the base is too narrow or floor_cap
+// is off); normals point down.
+PointCloud FloorCapPoints(const PointCloud& cloud, const PoissonMeshOptions& options);
 
 // Voxel-grid downsample (centroids of occupied voxels; normals averaged and
 // renormalised; colours averaged). Output order: sorted voxel keys.

@@ -17,7 +17,7 @@ namespace {
 class PoissonMeshStage : public Stage {
  public:
   std::string Name() const override { return "poisson_mesh"; }
-  int Version() const override { return 2; }
+  int Version() const override { return 3; }
   Scope GetScope() const override { return Scope::kObject; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.object && !ctx.object->scan.empty(); }
   std::vector<InputDecl> Inputs() const override { return {{"scan_fusion", "cloud.ply", Relation::kSame}}; }
@@ -38,7 +38,13 @@ class PoissonMeshStage : public Stage {
             // The object rests on the floor (world z = 0) during its scan, but its bottom is never seen and
             // Poisson closes it with a bulge below the floor (measured 13 mm on the s01 bottle): move
             // vertices below z = 0 up onto it. Topology is unchanged, so the mesh stays watertight.
-            {"clamp_to_floor", true}};
+            {"clamp_to_floor", true},
+            // ... and give Poisson the bottom it cannot see: points on the floor under the object's base
+            // (PoissonMeshOptions::floor_cap; the floor is world z = 0 here too).
+            {"floor_cap", true},
+            {"floor_cap_band", o.floor_cap_band},
+            {"floor_cap_min_width", o.floor_cap_min_width},
+            {"floor_cap_spacing", o.floor_cap_spacing}};
   }
 
   static Result<PoissonMeshOptions> Parse(const nlohmann::json& j, bool* clamp = nullptr) {
@@ -56,6 +62,10 @@ class PoissonMeshStage : public Stage {
       o.sm_distance = j.at("sm_distance");
       o.near_data_distance = j.at("near_data_distance");
       o.transfer_colors = j.at("transfer_colors");
+      o.floor_cap = j.at("floor_cap");
+      o.floor_cap_band = j.at("floor_cap_band");
+      o.floor_cap_min_width = j.at("floor_cap_min_width");
+      o.floor_cap_spacing = j.at("floor_cap_spacing");
     } catch (const std::exception& e) {
       return InvalidArgument(std::string("poisson_mesh options: ") + e.what());
     }

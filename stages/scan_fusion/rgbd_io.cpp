@@ -45,6 +45,20 @@ Status ScanFusionOptions::Check() const {
   if (!(min_depth > 0 && max_depth > min_depth)) return InvalidArgument("scan_fusion: need 0 < min_depth < max_depth");
   if (pixel_stride < 1) return InvalidArgument("scan_fusion: pixel_stride must be >= 1");
   if (!(depth_edge_ratio > 0)) return InvalidArgument("scan_fusion: depth_edge_ratio must be > 0");
+  if (!(max_incidence_deg > 0 && max_incidence_deg <= 90))
+    return InvalidArgument("scan_fusion: max_incidence_deg must be in (0, 90]");
+  if (depth_normal_step_px < 1 || depth_normal_step_px > 8)
+    return InvalidArgument("scan_fusion: depth_normal_step_px must be in 1..8");
+  if (!(crop_frame_margin >= 0)) return InvalidArgument("scan_fusion: crop_frame_margin must be >= 0");
+  if (segment_object) {
+    if (!remove_floor) return InvalidArgument("scan_fusion: segment_object needs remove_floor (the floor plane)");
+    if (!(object_min_height > 0 && object_cluster_tolerance > 0 && object_footprint_margin >= 0 &&
+          object_floor_link > 0))
+      return InvalidArgument(
+          "scan_fusion: object_min_height > 0, object_cluster_tolerance > 0, object_footprint_margin >= 0, "
+          "object_floor_link > 0 required");
+    if (!object_centre_xy.allFinite()) return InvalidArgument("scan_fusion: object_centre_xy must be finite");
+  }
   if (refine_poses) {
     if (!(icp_voxel > 0)) return InvalidArgument("scan_fusion: icp_voxel must be > 0");
     if (!(icp_max_correspondence > 0)) return InvalidArgument("scan_fusion: icp_max_correspondence must be > 0");
@@ -197,6 +211,8 @@ PointCloud BackProject(const RgbdImage& img, const CameraIntrinsics& k, const Ri
     return Vec3((x - k.cx) * z / k.fx, (y - k.cy) * z / k.fy, z);
   };
   const Mat3 r = world_from_camera.rotation.toRotationMatrix();
+  const double cos_max_incidence = std::cos(o.max_incidence_deg * M_PI / 180.0);
+  const int s = o.depth_normal_step_px;
   for (int y = 1; y + 1 < h; y += o.pixel_stride) {
     for (int x = 1; x + 1 < w; x += o.pixel_stride) {
       double z = z_at(x, y);
@@ -207,10 +223,23 @@ PointCloud BackProject(const RgbdImage& img, const CameraIntrinsics& k, const Ri
           std::abs(zu - z) > tol || std::abs(zd - z) > tol)
         continue;  // depth edge or hole: unreliable point (mixed pixels)
       Vec3 p = cam_point(x, y, z);
-      Vec3 n = (cam_point(x + 1, y, zr) - cam_point(x - 1, y, zl)).cross(cam_point(x, y + 1, zd) - cam_point(x, y - 1, zu));
+      // Normal over +-s pixels where those are valid and continuous (the depth is quantised in
+      // ~2 mm steps at 1 m, so +-1 px differences are mostly quantisation), else +-1 px.
+      int xl = x - 1, xr = x + 1, yu = y - 1, yd = y + 1;
+      if (s > 1 && x - s >= 0 && x + s < w && y - s >= 0 && y + s < h) {
+        const double ts = tol * s;
+        double a = z_at(x - s, y), b = z_at(x + s, y), c = z_at(x, y - s), d = z_at(x, y + s);
+        if (a > 0 && b > 0 && c > 0 && d > 0 && std::abs(a - z) <= ts && std::abs(b - z) <= ts &&
+            std::abs(c - z) <= ts && std::abs(d - z) <= ts) {
+          xl = x - s, xr = x + s, yu = y - s, yd = y + s;
+          zl = a, zr = b, zu = c, zd = d;
+        }
+      }
+      Vec3 n = (cam_point(xr, y, zr) - cam_point(xl, y, zl)).cross(cam_point(x, yd, zd) - cam_point(x, yu, zu));
       if (n.norm() < 1e-12) continue;
       n.normalize();
       if (n.dot(p) > 0) n = -n;  // face the camera (at the origin)
+      if (-n.dot(p) < cos_max_incidence * p.norm()) continue;  // grazing view: noisy depth
       out.points.push_back(world_from_camera * p);
       out.normals.push_back(r * n);
       out.colors.push_back(img.color[static_cast<size_t>(y) * w + x]);
@@ -222,8 +251,13 @@ PointCloud BackProject(const RgbdImage& img, const CameraIntrinsics& k, const Ri
 std::string ScanFusionReport::ToJson() const {
   nlohmann::ordered_json j;
   j["points"] = {{"back_projected", back_projected}, {"after_floor", after_floor}, {"after_crop", after_crop},
-                 {"after_outliers", after_outliers}, {"after_voxel", after_voxel}};
+                 {"after_outliers", after_outliers}, {"after_voxel", after_voxel},
+                 {"after_segmentation", after_segmentation}};
   j["floor_found"] = floor_found;
+  j["object_found"] = object_found;
+  j["object_clusters"] = object_clusters;
+  j["footprint_xy"] = nlohmann::ordered_json::array();
+  for (const auto& q : footprint) j["footprint_xy"].push_back({q.x(), q.y()});
   j["floor_plane"] = {floor_plane[0], floor_plane[1], floor_plane[2], floor_plane[3]};
   auto pose = [](const Rigid3& t) {
     return nlohmann::ordered_json{{"q_wxyz", {t.rotation.w(), t.rotation.x(), t.rotation.y(), t.rotation.z()}},

@@ -2,12 +2,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include <Eigen/Eigenvalues>
 
 #include <pcl/features/normal_3d.h>
 #include <pcl/filters/statistical_outlier_removal.h>
+#include <pcl/segmentation/extract_clusters.h>
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/point_cloud.h>
@@ -161,6 +163,141 @@ bool FitFloor(const Cloud& cloud, const ScanFusionOptions& o, Eigen::Vector4d* p
   return true;
 }
 
+
+// 2-D convex hull (Andrew's monotone chain), counter-clockwise, no repeated end point.
+std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> pts) {
+  std::sort(pts.begin(), pts.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
+  });
+  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
+  if (pts.size() < 3) return pts;
+  auto cross = [](const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+    return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
+  };
+  std::vector<Eigen::Vector2d> hull(2 * pts.size());
+  size_t k = 0;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    while (k >= 2 && cross(hull[k - 2], hull[k - 1], pts[i]) <= 0) --k;
+    hull[k++] = pts[i];
+  }
+  for (size_t i = pts.size() - 1, t = k + 1; i > 0; --i) {
+    while (k >= t && cross(hull[k - 2], hull[k - 1], pts[i - 1]) <= 0) --k;
+    hull[k++] = pts[i - 1];
+  }
+  hull.resize(k - 1);
+  return hull;
+}
+
+// Signed distance of q outside a counter-clockwise convex polygon (<= 0 inside): the largest
+// signed distance to the edges' lines (exact inside and near the edges, which is what we need).
+double OutsideConvex(const std::vector<Eigen::Vector2d>& hull, const Eigen::Vector2d& q) {
+  double worst = -1e30;
+  for (size_t i = 0; i < hull.size(); ++i) {
+    const Eigen::Vector2d& a = hull[i];
+    const Eigen::Vector2d& b = hull[(i + 1) % hull.size()];
+    Eigen::Vector2d e = b - a;
+    double len = e.norm();
+    if (len < 1e-12) continue;
+    // Outward normal of a counter-clockwise edge: (e.y, -e.x).
+    worst = std::max(worst, ((q - a).x() * e.y() - (q - a).y() * e.x()) / len);
+  }
+  return worst;
+}
+
+// Object segmentation (ScanFusionOptions::segment_object). Returns false (cloud untouched) when
+// no cluster qualifies.
+bool SegmentObject(const ScanFusionOptions& o, const Eigen::Vector4d& plane, Cloud::Ptr* cloud,
+                   ScanFusionReport* report) {
+  const Vec3 n = plane.head<3>();
+  auto height = [&](const PointT& p) { return n.dot(Vec3(p.x, p.y, p.z)) + plane[3]; };
+  Cloud::Ptr high(new Cloud);
+  for (const auto& p : **cloud)
+    if (height(p) > o.object_min_height) high->push_back(p);
+  if (high->size() < o.object_min_points) return false;
+  pcl::search::KdTree<PointT>::Ptr tree(new pcl::search::KdTree<PointT>);
+  tree->setInputCloud(high);
+  std::vector<pcl::PointIndices> clusters;
+  pcl::EuclideanClusterExtraction<PointT> ec;
+  ec.setClusterTolerance(o.object_cluster_tolerance);
+  ec.setMinClusterSize(static_cast<int>(o.object_min_points));
+  ec.setMaxClusterSize(std::numeric_limits<int>::max());
+  ec.setSearchMethod(tree);
+  ec.setInputCloud(high);
+  ec.extract(clusters);
+  report->object_clusters = clusters.size();
+  if (clusters.empty()) return false;
+  // The cluster nearest the scan's centre (distance of its nearest point, in the floor plane).
+  size_t best = 0;
+  double best_d = 1e30;
+  for (size_t c = 0; c < clusters.size(); ++c) {
+    double d = 1e30;
+    for (int i : clusters[c].indices) {
+      const PointT& p = (*high)[i];
+      d = std::min(d, (Eigen::Vector2d(p.x, p.y) - o.object_centre_xy).norm());
+    }
+    if (d < best_d - 1e-12) {
+      best_d = d;
+      best = c;
+    }
+  }
+  std::vector<Eigen::Vector2d> xy;
+  for (int i : clusters[best].indices) xy.emplace_back((*high)[i].x, (*high)[i].y);
+  std::vector<Eigen::Vector2d> hull = ConvexHull(xy);
+  if (hull.size() < 3) return false;
+  // Floor: low points facing up, grown from those outside the footprint.
+  const float cos_up = static_cast<float>(std::cos(30.0 * M_PI / 180.0));
+  const Eigen::Vector3f up = n.cast<float>();
+  Cloud::Ptr flat(new Cloud);
+  std::vector<size_t> flat_of;  // index in *cloud
+  std::vector<char> is_floor((*cloud)->size(), 0);
+  for (size_t i = 0; i < (*cloud)->size(); ++i) {
+    const PointT& p = (**cloud)[i];
+    if (height(p) <= o.object_min_height && p.getNormalVector3fMap().dot(up) > cos_up) {
+      flat->push_back(p);
+      flat_of.push_back(i);
+    }
+  }
+  if (!flat->empty()) {
+    pcl::KdTreeFLANN<PointT> ft;
+    ft.setInputCloud(flat);
+    std::vector<char> seen(flat->size(), 0);
+    std::vector<int> queue, idx;
+    std::vector<float> d2;
+    for (size_t k = 0; k < flat->size(); ++k)
+      if (OutsideConvex(hull, Eigen::Vector2d((*flat)[k].x, (*flat)[k].y)) > o.object_footprint_margin) {
+        seen[k] = 1;
+        queue.push_back(static_cast<int>(k));
+      }
+    while (!queue.empty()) {
+      int k = queue.back();
+      queue.pop_back();
+      is_floor[flat_of[k]] = 1;
+      ft.radiusSearch((*flat)[k], o.object_floor_link, idx, d2);
+      for (int j : idx)
+        if (!seen[j]) {
+          seen[j] = 1;
+          queue.push_back(j);
+        }
+    }
+  }
+  // Keep the chosen cluster, and the low points inside its footprint that are not floor.
+  std::vector<char> keep_high(high->size(), 0);
+  for (int i : clusters[best].indices) keep_high[i] = 1;
+  Cloud::Ptr kept(new Cloud);
+  size_t hi = 0;
+  for (size_t i = 0; i < (*cloud)->size(); ++i) {
+    const PointT& p = (**cloud)[i];
+    if (height(p) > o.object_min_height) {
+      if (keep_high[hi++]) kept->push_back(p);
+    } else if (!is_floor[i] && OutsideConvex(hull, Eigen::Vector2d(p.x, p.y)) <= o.object_footprint_margin) {
+      kept->push_back(p);
+    }
+  }
+  report->footprint = hull;
+  *cloud = kept;
+  return true;
+}
+
 }  // namespace
 
 Result<PointCloud> FuseRgbdFrames(const std::vector<RgbdImage>& images, const std::vector<Rigid3>& poses,
@@ -184,6 +321,19 @@ Result<PointCloud> FuseRgbdFrames(const std::vector<RgbdImage>& images, const st
     fr.name = images[i].name;
     fr.world_from_camera_input = poses[i];
     Cloud::Ptr cam = ToPcl(BackProject(images[i], intrinsics, Rigid3(), o));
+    if (o.crop_enabled()) {
+      // Keep what can end up in the workspace box after a small ICP correction.
+      const Vec3 lo = o.crop_min - Vec3::Constant(o.crop_frame_margin);
+      const Vec3 hi = o.crop_max + Vec3::Constant(o.crop_frame_margin);
+      const Mat3 rot = poses[i].rotation.toRotationMatrix();
+      Cloud::Ptr kept(new Cloud);
+      kept->reserve(cam->size());
+      for (const auto& p : *cam) {
+        Vec3 q = rot * Vec3(p.x, p.y, p.z) + poses[i].translation;
+        if ((q.array() >= lo.array()).all() && (q.array() <= hi.array()).all()) kept->push_back(p);
+      }
+      cam = kept;
+    }
     fr.points = cam->size();
     if (cam->empty()) spdlog::warn("scan_fusion: frame {} has no valid depth", fr.name);
     camera_clouds.push_back(cam);
@@ -284,10 +434,16 @@ Result<PointCloud> FuseRgbdFrames(const std::vector<RgbdImage>& images, const st
   if (o.voxel > 0) merged = Voxelize(merged, o.voxel);
   report.after_voxel = merged->size();
 
-  // 7. Normals from the neighbourhood, oriented towards the nearest camera
-  // (the frames of one scan all look at the surface from its visible side);
-  // when the normal is nearly perpendicular to that direction the averaged
-  // camera-facing normal of the voxel decides.
+  // 7. The object alone (before the normals, so the floor does not bend them at its base).
+  if (o.segment_object && report.floor_found)
+    report.object_found = SegmentObject(o, report.floor_plane, &merged, &report);
+  report.after_segmentation = merged->size();
+  if (merged->size() < 10) return FailedPrecondition("scan_fusion: fewer than 10 points left after segmentation");
+
+  // 8. Normals from the neighbourhood, oriented like the voxel's averaged camera-facing normal
+  // (each point was seen from the side its normal faces: right also for the inside of a cup,
+  // which the camera across the opening sees while the nearest camera sees the outside);
+  // when the two are nearly perpendicular the direction to the nearest camera decides.
   if (merged->size() > static_cast<size_t>(o.normal_neighbors)) {
     pcl::NormalEstimation<PointT, pcl::Normal> ne;
     pcl::search::KdTree<PointT>::Ptr tree(new pcl::search::KdTree<PointT>);
@@ -300,13 +456,14 @@ Result<PointCloud> FuseRgbdFrames(const std::vector<RgbdImage>& images, const st
       PointT& p = (*merged)[i];
       Eigen::Vector3f n = normals[i].getNormalVector3fMap();
       if (!n.allFinite() || n.norm() < 1e-6) continue;  // keep the averaged one
-      Vec3 q(p.x, p.y, p.z);
-      const Rigid3* best = &refined[0];
-      for (const auto& c : refined)
-        if ((c.translation - q).squaredNorm() < (best->translation - q).squaredNorm()) best = &c;
-      Eigen::Vector3f to_camera = (best->translation - q).normalized().cast<float>();
-      float along = n.dot(to_camera);
-      if (std::abs(along) < 0.1f) along = n.dot(p.getNormalVector3fMap());
+      float along = n.dot(p.getNormalVector3fMap());
+      if (std::abs(along) < 0.3f) {
+        Vec3 q(p.x, p.y, p.z);
+        const Rigid3* best = &refined[0];
+        for (const auto& c : refined)
+          if ((c.translation - q).squaredNorm() < (best->translation - q).squaredNorm()) best = &c;
+        along = n.dot((best->translation - q).normalized().cast<float>());
+      }
       if (along < 0) n = -n;
       p.normal_x = n.x();
       p.normal_y = n.y();

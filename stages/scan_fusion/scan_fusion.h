@@ -80,6 +80,13 @@ struct ScanFusionOptions {
   int pixel_stride = 1;
   // Skip pixels at depth edges: neighbours differing by more than this fraction of the depth.
   double depth_edge_ratio = 0.03;
+  // Skip pixels seen at a grazing angle: the angle between the viewing ray and the surface
+  // normal (from the depth image, over +-depth_normal_step_px pixels) above this, degrees.
+  // Kinect v1 axial noise grows as theta^2 / (pi/2 - theta)^2 (FIELD_NOTES): ~1.4 mm extra at
+  // 70 deg, ~7 mm at 80 deg; a scan around the object sees those surfaces head-on from another
+  // view, so dropping them costs coverage at the silhouette only. 90 = keep all.
+  double max_incidence_deg = 72.0;
+  int depth_normal_step_px = 2;
 
   // Pose refinement: point-to-plane ICP of each frame against the model.
   bool refine_poses = true;
@@ -100,9 +107,30 @@ struct ScanFusionOptions {
   int ransac_iterations = 300;
   uint32_t seed = 1;                          // RANSAC sampling
 
-  // Workspace crop (world frame); disabled when crop_min >= crop_max in any axis.
+  // Workspace crop (world frame); disabled when crop_min >= crop_max in any axis. Each frame is
+  // cropped right after back-projection to the box grown by crop_frame_margin (with its measured
+  // pose; ICP corrections are at most a few cm), which keeps ICP local and the merged cloud small,
+  // then the merged cloud to the box itself.
   Eigen::Vector3d crop_min = Eigen::Vector3d::Zero();
   Eigen::Vector3d crop_max = Eigen::Vector3d::Zero();
+  double crop_frame_margin = 0.15;            // metres
+
+  // Object segmentation (for object scans on the floor; needs the floor; off for scenes).
+  // After the voxel grid: the points higher than object_min_height above the floor are
+  // clustered (Euclidean, object_cluster_tolerance); the cluster nearest object_centre_xy is
+  // the object. Its footprint is the convex hull of its points projected on the floor; lower
+  // points are kept only inside the footprint grown by object_footprint_margin (the floor
+  // around the object, the other clusters and everything outside the footprint go). Floor that
+  // the footprint covers without being under the object (below a cup's handle) goes too: the low
+  // points facing up (within 30 deg) that connect, object_floor_link apart, to such points outside
+  // the footprint.
+  bool segment_object = false;
+  Eigen::Vector2d object_centre_xy = Eigen::Vector2d::Zero();  // world x, y; the scan's centre
+  double object_min_height = 0.006;           // metres above the floor plane
+  double object_cluster_tolerance = 0.012;    // metres
+  size_t object_min_points = 30;              // smaller clusters are never the object
+  double object_footprint_margin = 0.002;     // metres
+  double object_floor_link = 0.005;           // metres
 
   // Statistical outlier removal (PCL): mean distance to k neighbours beyond
   // mean + sor_stddev * sigma is an outlier.
@@ -141,6 +169,10 @@ struct ScanFusionReport {
   size_t after_crop = 0;
   size_t after_outliers = 0;
   size_t after_voxel = 0;
+  size_t after_segmentation = 0;
+  bool object_found = false;                  // segmentation ran and found the object cluster
+  size_t object_clusters = 0;                 // clusters of high points considered
+  std::vector<Eigen::Vector2d> footprint;     // object footprint (convex hull, world x, y)
   bool floor_found = false;
   Eigen::Vector4d floor_plane = Eigen::Vector4d(0, 0, 1, 0);  // n.x, n.y, n.z, d with n.p + d = 0
   std::vector<FrameFusionReport> frames;

@@ -10,7 +10,9 @@
 // Crop: the object rests on the floor inside the marker layout, so by default
 // the box is centred on the centroid of the layout's marker centres
 // (option crop_center_xy overrides it), +-crop_half_m in x and y, from the
-// floor up to crop_height_m.
+// floor up to crop_height_m. Inside it, segment_object keeps the cluster of
+// points above the floor nearest that centre and the low points within its
+// footprint (ScanFusionOptions): the object alone, whatever its size.
 #include <cmath>
 
 #include "pipeline/fs.h"
@@ -26,7 +28,7 @@ namespace {
 class ScanFusionStage : public Stage {
  public:
   std::string Name() const override { return "scan_fusion"; }
-  int Version() const override { return 1; }
+  int Version() const override { return 2; }
   Scope GetScope() const override { return Scope::kObject; }
   // Objects given as a template mesh have no scan to fuse.
   bool AppliesTo(const StageContext& ctx) const override { return ctx.object && !ctx.object->scan.empty(); }
@@ -48,10 +50,18 @@ class ScanFusionStage : public Stage {
             {"min_frames", 3},                       // fewer posed frames is an error
             {"refine_poses", f.refine_poses},
             {"remove_floor", f.remove_floor},
-            {"floor_distance", f.floor_distance},
+            // With the object segmented out of the floor (below), only a thin band is removed as floor
+            // so a low object (a pen lying on the floor is 11 mm high) keeps its lower half.
+            {"floor_distance", 0.002},
+            {"segment_object", true},                // keep the object nearest the crop centre (scan_fusion.h)
+            {"object_min_height", f.object_min_height},
+            {"object_cluster_tolerance", f.object_cluster_tolerance},
+            {"object_footprint_margin", f.object_footprint_margin},
+            {"max_incidence_deg", f.max_incidence_deg},
             {"remove_outliers", f.remove_outliers},
             {"sor_stddev", f.sor_stddev},
-            {"voxel", f.voxel},
+            // 3 mm rather than the library's 5 mm: the pen is 11 mm across, the cup wall 4 mm thick.
+            {"voxel", 0.003},
             {"pixel_stride", f.pixel_stride}};
   }
 
@@ -80,6 +90,11 @@ class ScanFusionStage : public Stage {
       p.fusion.refine_poses = o.at("refine_poses");
       p.fusion.remove_floor = o.at("remove_floor");
       p.fusion.floor_distance = o.at("floor_distance");
+      p.fusion.segment_object = o.at("segment_object");
+      p.fusion.object_min_height = o.at("object_min_height");
+      p.fusion.object_cluster_tolerance = o.at("object_cluster_tolerance");
+      p.fusion.object_footprint_margin = o.at("object_footprint_margin");
+      p.fusion.max_incidence_deg = o.at("max_incidence_deg");
       p.fusion.remove_outliers = o.at("remove_outliers");
       p.fusion.sor_stddev = o.at("sor_stddev");
       p.fusion.voxel = o.at("voxel");
@@ -144,6 +159,7 @@ class ScanFusionStage : public Stage {
     if (!opt.crop_center.empty()) centre = Vec3(opt.crop_center[0], opt.crop_center[1], 0.0);
     opt.fusion.crop_min = Vec3(centre.x() - opt.crop_half, centre.y() - opt.crop_half, -0.05);
     opt.fusion.crop_max = Vec3(centre.x() + opt.crop_half, centre.y() + opt.crop_half, opt.crop_height);
+    opt.fusion.object_centre_xy = centre.head<2>();
 
     CLOSECAP_ASSIGN_OR_RETURN(auto frames, FindRgbdFrames(ScanDir(ctx)));
     if (opt.max_frames > 0 && frames.size() > static_cast<size_t>(opt.max_frames)) {

@@ -179,5 +179,40 @@ TEST(EvaluateSession, WorldAlignmentErrorsAgainstTruth) {
   fs::remove_all(out);
 }
 
+// Two overlapping closed parts like the simulator's bottle: a 10 cm cube and a 4 cm cube sitting
+// half inside it on its top face. The part of the small cube inside the big one (and the big
+// cube's top inside the small one) is hidden; a mesh of the union's outer surface must measure ~0
+// against the outer surface while the plain Hausdorff sees the hidden faces.
+TEST(OuterSurface, HiddenFacesOfOverlappingPartsAreNotCounted) {
+  eval::TriangleMesh big = eval::MakeBox(Vec3(0.05, 0.05, 0.05));
+  eval::TriangleMesh small = eval::MakeBox(Vec3(0.02, 0.02, 0.02)).Transformed(Rigid3(Quat::Identity(), Vec3(0, 0, 0.05)));
+  eval::TriangleMesh truth = big;
+  const int off = static_cast<int>(truth.vertices.size());
+  truth.vertices.insert(truth.vertices.end(), small.vertices.begin(), small.vertices.end());
+  for (auto f : small.faces) truth.faces.push_back(f + Eigen::Vector3i::Constant(off));
+  OuterSurfaceOptions o;
+  o.samples = 4000;
+  int hidden = 0;
+  auto outer = OuterSurfaceSamples(truth, o, &hidden);
+  // Hidden area: the small cube's lower half (4 sides 4x2 + bottom 4x4 = 48 cm2) and the big cube's
+  // top under it (16 cm2), out of 600 + 96 cm2.
+  const double hidden_fraction = static_cast<double>(hidden) / o.samples;
+  EXPECT_NEAR(hidden_fraction, 64.0 / 696.0, 0.02);
+  for (const auto& p : outer) {
+    const bool inside_big = (p.cwiseAbs().array() < 0.05 - 1e-9).all();
+    const bool inside_small = ((p - Vec3(0, 0, 0.05)).cwiseAbs().array() < 0.02 - 1e-9).all();
+    EXPECT_FALSE(inside_big || inside_small) << p.transpose();
+  }
+  // The truth itself against its outer surface: 0.
+  auto self = CompareWithOuterSurface(truth, truth, o);
+  ASSERT_TRUE(self.ok()) << self.status().ToString();
+  EXPECT_LT(self->hausdorff, 1e-9);
+  // The big cube alone as the "mesh": it misses the small cube's outer half (its top is 2 cm above).
+  auto part = CompareWithOuterSurface(big, truth, o);
+  ASSERT_TRUE(part.ok());
+  EXPECT_NEAR(part->b_to_a.max, 0.02, 0.001);
+  EXPECT_LT(part->a_to_b.max, 1e-9);
+}
+
 }  // namespace
 }  // namespace closecap::evalreport
