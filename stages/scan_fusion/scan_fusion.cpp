@@ -146,20 +146,25 @@ bool FitFloor(const Cloud& cloud, const ScanFusionOptions& o, Eigen::Vector4d* p
     }
   }
   if (best_count < o.floor_min_inliers) return false;
-  // Least-squares refit on the inliers.
-  Vec3 mean = Vec3::Zero();
-  std::vector<Vec3> in;
-  for (const auto& p : cand)
-    if (std::abs(best.head<3>().dot(p) + best[3]) < thr) in.push_back(p);
-  for (const auto& p : in) mean += p;
-  mean /= static_cast<double>(in.size());
-  Mat3 cov = Mat3::Zero();
-  for (const auto& p : in) cov += (p - mean) * (p - mean).transpose();
-  Eigen::SelfAdjointEigenSolver<Mat3> es(cov);
-  Vec3 n = es.eigenvectors().col(0);
-  if (n.z() < 0) n = -n;
-  if (n.z() < cos_tilt) return false;
-  *plane << n, -n.dot(mean);
+  // Least-squares refits on the inliers, repeated so the result no longer depends on which
+  // RANSAC sample won (the seed): the object's segmentation measures heights from this plane.
+  for (int refit = 0; refit < 3; ++refit) {
+    Vec3 mean = Vec3::Zero();
+    std::vector<Vec3> in;
+    for (const auto& p : cand)
+      if (std::abs(best.head<3>().dot(p) + best[3]) < thr) in.push_back(p);
+    if (in.size() < o.floor_min_inliers) return false;
+    for (const auto& p : in) mean += p;
+    mean /= static_cast<double>(in.size());
+    Mat3 cov = Mat3::Zero();
+    for (const auto& p : in) cov += (p - mean) * (p - mean).transpose();
+    Eigen::SelfAdjointEigenSolver<Mat3> es(cov);
+    Vec3 n = es.eigenvectors().col(0);
+    if (n.z() < 0) n = -n;
+    if (n.z() < cos_tilt) return false;
+    best << n, -n.dot(mean);
+  }
+  *plane = best;
   return true;
 }
 

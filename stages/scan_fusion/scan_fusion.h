@@ -84,9 +84,10 @@ struct ScanFusionOptions {
   // normal (from the depth image, over +-depth_normal_step_px pixels) above this, degrees.
   // Kinect v1 axial noise grows as theta^2 / (pi/2 - theta)^2 (FIELD_NOTES): ~1.4 mm extra at
   // 70 deg, ~7 mm at 80 deg; a scan around the object sees those surfaces head-on from another
-  // view, so dropping them costs coverage at the silhouette only. 90 = keep all.
-  double max_incidence_deg = 72.0;
-  int depth_normal_step_px = 2;
+  // view, so dropping them costs coverage at the silhouette only. 90 = keep all (the default, for
+  // scenes seen once; the scan_fusion stage uses 72 and a +-2 px normal).
+  double max_incidence_deg = 90.0;
+  int depth_normal_step_px = 1;
 
   // Pose refinement: point-to-plane ICP of each frame against the model.
   bool refine_poses = true;

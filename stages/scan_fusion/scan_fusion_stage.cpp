@@ -57,7 +57,10 @@ class ScanFusionStage : public Stage {
             {"object_min_height", f.object_min_height},
             {"object_cluster_tolerance", f.object_cluster_tolerance},
             {"object_footprint_margin", f.object_footprint_margin},
-            {"max_incidence_deg", f.max_incidence_deg},
+            // Grazing views are the noisiest (ScanFusionOptions::max_incidence_deg); a scan around the object
+            // sees every surface head-on from another view. The normal that decides it over +-2 px.
+            {"max_incidence_deg", 72.0},
+            {"depth_normal_step_px", 2},
             {"remove_outliers", f.remove_outliers},
             {"sor_stddev", f.sor_stddev},
             // 3 mm rather than the library's 5 mm: the pen is 11 mm across, the cup wall 4 mm thick.
@@ -95,6 +98,7 @@ class ScanFusionStage : public Stage {
       p.fusion.object_cluster_tolerance = o.at("object_cluster_tolerance");
       p.fusion.object_footprint_margin = o.at("object_footprint_margin");
       p.fusion.max_incidence_deg = o.at("max_incidence_deg");
+      p.fusion.depth_normal_step_px = o.at("depth_normal_step_px");
       p.fusion.remove_outliers = o.at("remove_outliers");
       p.fusion.sor_stddev = o.at("sor_stddev");
       p.fusion.voxel = o.at("voxel");

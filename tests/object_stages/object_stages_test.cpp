@@ -74,8 +74,9 @@ std::string OneObjectConfig(const std::string& session, const std::string& objec
 }
 
 // Measured 2026-12-13 (cloud median / p95, completeness; mesh Chamfer / Hausdorff, mm):
-//   bottle 1.25 / 3.73, 0.933; 0.94 / 5.88   cup 1.05 / 2.93, 0.867; 1.44 / 22.8
-//   box    1.10 / 3.34, 0.876; 0.56 / 4.32   pen 1.04 / 3.40, 0.951; 0.76 / 4.22
+//   bottle 1.25 / 3.73, 0.933; 0.94 / 5.90   cup 1.05 / 2.93, 0.867; 1.43 / 22.8
+//   box    1.11 / 3.34, 0.876; 0.59 / 4.47   pen 1.05 / 3.38, 0.950; 0.73 / 4.40
+// The bottle's Hausdorff is within 0.1 mm of its target (the cap's sharp top rim, rounded by Poisson).
 Case BottleCase() {
   Case c{"s01", "bottle"};
   c.min_completeness = 0.90;
