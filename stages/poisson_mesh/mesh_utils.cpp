@@ -144,6 +144,8 @@ std::string PoissonMeshReport::ToJson() const {
   j["vertices"] = vertices;
   j["faces"] = faces;
   j["watertight"] = watertight;
+  j["far_from_data_area_fraction"] = far_from_data_area_fraction;
+  j["far_from_data_max_m"] = far_from_data_max;
   j["seconds"] = {{"downsample", time_downsample}, {"normals", time_normals},
                   {"spacing", time_spacing},       {"poisson", time_poisson},
                   {"component", time_component},   {"decimate", time_decimate},

@@ -237,8 +237,9 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
     work.points = cloud.points;
     if (use_given_normals) work.normals = cloud.normals;
   }
+  PointCloud cap;
   if (options.floor_cap && use_given_normals) {
-    PointCloud cap = FloorCapPoints(cloud, options);
+    cap = FloorCapPoints(cloud, options);
     report.floor_cap_points = cap.size();
     work.points.insert(work.points.end(), cap.points.begin(), cap.points.end());
     work.normals.insert(work.normals.end(), cap.normals.begin(), cap.normals.end());
@@ -372,6 +373,20 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
   }
   report.time_colors = Seconds(t0);
 
+  // Surface far from the data and the floor cap (made up where the scan saw nothing).
+  {
+    std::vector<Eigen::Vector3d> support = cloud.points;
+    support.insert(support.end(), cap.points.begin(), cap.points.end());
+    Nearest near_support(support);
+    double total = 0, far = 0;
+    for (const auto& f : mesh.faces) {
+      const double a = FaceArea(mesh, f), d = near_support.Query(Centroid(mesh, f)).second;
+      total += a;
+      if (d > near) far += a;
+      report.far_from_data_max = std::max(report.far_from_data_max, d);
+    }
+    report.far_from_data_area_fraction = total > 0 ? far / total : 0.0;
+  }
   report.vertices = mesh.vertices.size();
   report.faces = mesh.faces.size();
   report.watertight = IsWatertight(mesh);

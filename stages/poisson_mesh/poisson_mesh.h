@@ -96,6 +96,11 @@ struct PoissonMeshReport {
   size_t vertices = 0;            // final
   size_t faces = 0;               // final
   bool watertight = false;        // final mesh: every edge shared by exactly two faces
+  // Final mesh area whose face centroids lie farther than near_data_distance from every input
+  // point and floor-cap point: surface Poisson made up where the scan saw nothing (e.g. the lid it puts over the
+  // unseen bottom of a cup's cavity), as a fraction of the total, and the largest such distance.
+  double far_from_data_area_fraction = 0.0;
+  double far_from_data_max = 0.0;  // metres
   // Seconds per step.
   double time_downsample = 0, time_normals = 0, time_spacing = 0, time_poisson = 0,
          time_component = 0, time_decimate = 0, time_trim = 0, time_colors = 0, time_total = 0;

@@ -44,6 +44,7 @@ struct Case {
   double median_mm = 2.0, p95_mm = 5.0, chamfer_mm = 1.5, hausdorff_mm = 6.0;
   double min_completeness = 0.0;  // measured value minus a margin (reported, not a target)
   int max_frames_unposed = 1;     // frames of the scan without a marker pose
+  bool unseen_region = false;     // the mesh must close a region the scan never saw
 };
 
 void PrintTo(const Case& c, std::ostream* os) { *os << c.session << "/" << c.object; }
@@ -91,6 +92,7 @@ Case CupCase() {
   // only), so Poisson closes the unseen cavity with a membrane ~27 mm above the true inner bottom.
   // Asserted: measured + 10 %, so any regression shows.
   c.hausdorff_mm = 25.0;
+  c.unseen_region = true;  // poisson_mesh's report flags it: far_from_data_max_m 31.7 mm, 7 % of the area
   return c;
 }
 Case BoxCase() {
@@ -176,6 +178,12 @@ TEST_P(ObjectStagesTest, CloudAndMeshMeetIssue6Targets) {
   EXPECT_TRUE(*e.watertight);
   nlohmann::json report = ReadJson(obj / "poisson_mesh" / "report.json");
   EXPECT_TRUE(report.at("watertight").get<bool>());
+  std::printf("%s: mesh area far from the data %.3f, farthest %.1f mm\n", scope.c_str(),
+              report.at("far_from_data_area_fraction").get<double>(),
+              report.at("far_from_data_max_m").get<double>() * 1e3);
+  // The report flags surface Poisson made up far from the data (and only then).
+  if (c.unseen_region) EXPECT_GT(report.at("far_from_data_max_m").get<double>(), 0.015);
+  else EXPECT_LT(report.at("far_from_data_max_m").get<double>(), 0.006);
 
   // A second run finds both nodes cached (each scheduled once).
   auto again = RunDag(*dag, ro);
