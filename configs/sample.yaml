@@ -6,6 +6,9 @@
 # turn of the pole about its axis (the survey; derived from gt/recordings/fieldcal_*/sensors_static.csv).
 database: sample
 output: ../out/sample
+# Stages in dependency order (the engine sorts them anyway); template_alignment needs tracker_import,
+# world_alignment and scan_fusion (field_calibration optional).
+pipeline: [tracker_import, field_calibration, world_alignment, scan_fusion, poisson_mesh, template_alignment]
 sessions:
   - id: s01
     path: ../sample_sessions/s01

@@ -332,6 +332,111 @@ Result<std::vector<CalibrationPoint>> RebuildCalibrationPoints(const fs::path& g
   return points;
 }
 
+Status EvalTemplateAlignment(const fs::path& take_dir, const fs::path& gt_dir, const std::string& take,
+                             TakeEval* out, std::map<std::string, TakeObjectPoseEval>* objects) {
+  const fs::path poses_path = take_dir / "template_alignment" / "poses.json";
+  if (!Exists(poses_path)) return Status::Ok();  // stage not run: figures stay missing
+  CLOSECAP_ASSIGN_OR_RETURN(json poses, ReadJson(poses_path));
+  const fs::path rec = gt_dir / "recordings" / take;
+  CLOSECAP_ASSIGN_OR_RETURN(json info, ReadJson(rec / "info.json"));
+  CLOSECAP_ASSIGN_OR_RETURN(auto cam_rows, ReadNumericCsv(rec / "camera.csv", {"index", "exposure_host_ns"}));
+  CLOSECAP_ASSIGN_OR_RETURN(auto tf_rows, ReadNumericCsv(rec / "tracker_frames.csv", {"frame", "sample_host_ns"}));
+  if (tf_rows.empty()) return DataLoss((rec / "tracker_frames.csv").string() + ": no rows");
+  // objects.csv has a text column (object): parse it here.
+  CLOSECAP_ASSIGN_OR_RETURN(std::string objects_csv, ReadFile(rec / "objects.csv"));
+  std::map<std::string, std::map<int64_t, Rigid3>> truth;  // object -> frame -> world_from_object
+  {
+    std::stringstream ss(objects_csv);
+    std::string line;
+    std::getline(ss, line);
+    int line_no = 1;
+    while (std::getline(ss, line)) {
+      ++line_no;
+      if (!line.empty() && line.back() == '\r') line.pop_back();
+      if (line.empty()) continue;
+      auto c = Split(line);
+      if (c.size() != 9)
+        return DataLoss((rec / "objects.csv").string() + ":" + std::to_string(line_no) +
+                        ": expected frame,object,x,y,z,qw,qx,qy,qz");
+      try {
+        truth[c[1]][std::stoll(c[0])] =
+            Rigid3(Quat(std::stod(c[5]), std::stod(c[6]), std::stod(c[7]), std::stod(c[8])),
+                   Vec3(std::stod(c[2]), std::stod(c[3]), std::stod(c[4])));
+      } catch (const std::exception&) {
+        return DataLoss((rec / "objects.csv").string() + ":" + std::to_string(line_no) + ": not a number");
+      }
+    }
+  }
+  if (!poses.contains("objects") || !poses["objects"].is_object())
+    return DataLoss(poses_path.string() + ": no \"objects\"");
+  auto pose_of = [&](const json& j, const std::string& where) -> Result<Rigid3> {
+    try {
+      const auto& q = j.at("quaternion_wxyz");
+      const auto& t = j.at("translation_m");
+      return Rigid3(Quat(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(), q.at(3).get<double>()),
+                    Vec3(t.at(0).get<double>(), t.at(1).get<double>(), t.at(2).get<double>()));
+    } catch (const std::exception& e) {
+      return DataLoss(poses_path.string() + ": " + where + ": bad pose: " + e.what());
+    }
+  };
+  auto worst = [](Figure& f, double v) { f = f ? std::max(*f, v) : v; };
+  for (const auto& [id, o] : poses["objects"].items()) {
+    // Truth time: the mean exposure of the Kinect frames used -> nearest tracker frame.
+    double t_sum = 0;
+    int n = 0;
+    for (const auto& k : o.value("kinect_frames", json::array()))
+      for (const auto& r : cam_rows)
+        if (static_cast<int64_t>(r.at("index")) == k.get<int64_t>()) t_sum += r.at("exposure_host_ns"), ++n;
+    if (n == 0) return DataLoss(poses_path.string() + ": object " + id + ": kinect_frames not in " +
+                                (rec / "camera.csv").string());
+    const double t = t_sum / n;
+    int64_t frame = static_cast<int64_t>(tf_rows[0].at("frame"));
+    double best = 1e300;
+    for (const auto& r : tf_rows)
+      if (std::abs(r.at("sample_host_ns") - t) < best) best = std::abs(r.at("sample_host_ns") - t), frame = r.at("frame");
+    auto ti = truth.find(id);
+    if (ti == truth.end() || ti->second.empty())
+      return DataLoss((rec / "objects.csv").string() + ": no rows for object " + id);
+    auto fi = ti->second.lower_bound(frame);
+    if (fi == ti->second.end()) fi = std::prev(ti->second.end());
+    const Rigid3 world_from_gt_take = fi->second;
+    // The object's scan recording: the one whose info.json names the object.
+    std::optional<Rigid3> world_from_gt_scan;
+    std::error_code ec;
+    for (const auto& d : fs::directory_iterator(gt_dir / "recordings", ec)) {
+      if (!Exists(d.path() / "info.json")) continue;
+      CLOSECAP_ASSIGN_OR_RETURN(json si, ReadJson(d.path() / "info.json"));
+      if (si.value("kind", "") == "object_scan" && si.value("object", "") == id) {
+        CLOSECAP_ASSIGN_OR_RETURN(Rigid3 p, GtPose(si.at("world_from_object"), (d.path() / "info.json").string()));
+        world_from_gt_scan = p;
+      }
+    }
+    if (!world_from_gt_scan) return NotFound(gt_dir.string() + ": no object_scan recording of object " + id);
+    CLOSECAP_ASSIGN_OR_RETURN(Rigid3 est_world_from_template, pose_of(o.value("world_from_object", json()), id));
+    CLOSECAP_ASSIGN_OR_RETURN(Rigid3 est_template_from_marker, pose_of(o.value("object_from_marker", json()), id));
+    const Rigid3 truth_world_from_template = world_from_gt_take * world_from_gt_scan->Inverse();
+    TakeObjectPoseEval e;
+    const Vec3 origin = world_from_gt_scan->translation;  // gt object origin in template coordinates
+    e.translation_error_mm = (est_world_from_template * origin - truth_world_from_template * origin).norm() * 1e3;
+    e.rotation_error_deg = RotationErrorDeg(est_world_from_template.rotation, truth_world_from_template.rotation);
+    if (info.contains("object_from_marker") && info["object_from_marker"].contains(id)) {
+      CLOSECAP_ASSIGN_OR_RETURN(Rigid3 gt_ofm, GtPose(info["object_from_marker"][id], (rec / "info.json").string()));
+      const Rigid3 truth_template_from_marker = *world_from_gt_scan * gt_ofm;
+      e.offset_error_mm = (est_template_from_marker.translation - truth_template_from_marker.translation).norm() * 1e3;
+      e.offset_rotation_error_deg =
+          RotationErrorDeg(est_template_from_marker.rotation, truth_template_from_marker.rotation);
+      worst(out->offset_error_mm, *e.offset_error_mm);
+    }
+    e.method = o.value("method", "");
+    e.prior = o.value("prior", "");
+    e.confident = o.value("confident", false);
+    worst(out->object_translation_error_mm, *e.translation_error_mm);
+    worst(out->object_rotation_error_deg, *e.rotation_error_deg);
+    (*objects)[id] = e;
+  }
+  return Status::Ok();
+}
+
 Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& gt_dir, const std::string& session) {
   SessionEval s;
   s.id = session;
@@ -350,12 +455,17 @@ Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& 
     if (!r.ok()) return r.status().WithContext("session " + session + ", object " + o);
     s.objects[o] = *r;
   }
-  // Takes: no IK / template stage exists yet, so every take figure is missing.
+  // Takes: every take of gt/; figures from the take stages that ran (missing otherwise).
   for (const auto& d : fs::directory_iterator(gt_dir / "recordings", ec)) {
     if (!Exists(d.path() / "info.json")) continue;
     auto info = ReadJson(d.path() / "info.json");
     if (!info.ok()) return info.status();
     if (info->value("kind", "") == "take") s.takes[d.path().filename().string()] = TakeEval{};
+  }
+  for (auto& [id, t] : s.takes) {
+    Status st = EvalTemplateAlignment(db / "takes" / id, gt_dir, id, &t, &s.take_object_poses[id]);
+    if (!st.ok()) return st.WithContext("session " + session + ", take " + id);
+    if (s.take_object_poses[id].empty()) s.take_object_poses.erase(id);
   }
   return s;
 }
@@ -432,6 +542,13 @@ std::string FormatTable(const std::vector<SessionEval>& sessions) {
       row(s.id, item, "object_translation_error_mm", Cell(t.object_translation_error_mm, 3));
       row(s.id, item, "object_rotation_error_deg", Cell(t.object_rotation_error_deg, 3));
       row(s.id, item, "offset_error_mm", Cell(t.offset_error_mm, 3));
+      if (auto it = s.take_object_poses.find(id); it != s.take_object_poses.end())
+        for (const auto& [oid, e] : it->second) {
+          const std::string oi = item + " " + oid + " (" + e.method + (e.confident ? "" : ", LOW") + ")";
+          row(s.id, oi, "translation_error_mm", Cell(e.translation_error_mm, 3));
+          row(s.id, oi, "rotation_error_deg", Cell(e.rotation_error_deg, 3));
+          row(s.id, oi, "offset_error_mm", Cell(e.offset_error_mm, 3));
+        }
       row(s.id, item, "fingertip_rms_mm", Cell(t.fingertip_rms_mm, 3));
       row(s.id, item, "joint_position_rms_mm", Cell(t.joint_position_rms_mm, 3));
       row(s.id, item, "joint_angle_rms_deg", Cell(t.joint_angle_rms_deg, 3));

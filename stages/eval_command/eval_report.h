@@ -57,12 +57,21 @@ struct TakeEval {
       joint_position_rms_mm, joint_angle_rms_deg, max_penetration_mm;
 };
 
+// template_alignment figures of one object in one take (see EvalTemplateAlignment).
+struct TakeObjectPoseEval {
+  Figure translation_error_mm, rotation_error_deg, offset_error_mm, offset_rotation_error_deg;
+  std::string method, prior;
+  bool confident = false;
+};
+
 struct SessionEval {
   std::string id;
   FieldCalibrationEval field_calibration;
   WorldAlignmentEval world_alignment;
   std::map<std::string, ObjectEval> objects;
   std::map<std::string, TakeEval> takes;
+  // take -> object -> template_alignment figures (the take row holds the worst object).
+  std::map<std::string, std::map<std::string, TakeObjectPoseEval>> take_object_poses;
 };
 
 // One truth sample of the distortion field: true and distorted (reported,
@@ -91,6 +100,22 @@ Result<FieldErrors> MeasureCorrection(const field_calibration::FieldCorrection& 
 // the gt dir's parent): each gt/recordings/fieldcal_* recording's liberty file
 // imported and averaged per station; true poses from its sensors_static.csv.
 Result<std::vector<field_calibration::CalibrationPoint>> RebuildCalibrationPoints(const fs::path& gt_dir);
+
+// template_alignment of one take: TAKE_DIR/template_alignment/poses.json against
+// gt/recordings/<take>/objects.csv (world_from_object at the tracker frame
+// nearest the mean exposure time of the Kinect frames used, gt/.../camera.csv),
+// gt/recordings/<scan>/info.json (world_from_object during the object's scan:
+// the template's coordinates are the scan's world frame) and
+// gt/recordings/<take>/info.json object_from_marker. Frame-independent:
+//   truth template->world = world_from_object_take * inverse(world_from_object_scan),
+//   translation error = distance between where estimate and truth put the gt
+//   object origin; rotation error = angle of estimate^-1 * truth;
+//   offset error = distance between the estimated and true marker position in
+//   the template frame (true: world_from_object_scan * object_from_marker_take).
+// The take's figures are the worst object's. Figures stay missing (null) when
+// poses.json does not exist.
+Status EvalTemplateAlignment(const fs::path& take_dir, const fs::path& gt_dir, const std::string& take,
+                             TakeEval* out, std::map<std::string, TakeObjectPoseEval>* objects);
 
 // Evaluates one session of OUTPUT_DIR/database/<session>/ against GT_DIR.
 Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& gt_dir, const std::string& session);

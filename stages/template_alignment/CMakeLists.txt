@@ -10,8 +10,16 @@ add_library(closecap_template_alignment STATIC
   options_json.cpp)
 target_include_directories(closecap_template_alignment PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(closecap_template_alignment PRIVATE ${PCL_DEFINITIONS})
-target_link_libraries(closecap_template_alignment PUBLIC closecap_core PRIVATE ${PCL_LIBRARIES})
+target_link_libraries(closecap_template_alignment PUBLIC closecap_core PRIVATE closecap_ply ${PCL_LIBRARIES})
 
 closecap_add_plugin(closecap_align_command
   SOURCES align_command.cpp
   LIBS closecap_template_alignment)
+
+# The pipeline stage (take scope): tracker + world alignment + scans + initial
+# Kinect frames -> poses.json, qa.png, qa.json. OpenCV only for the QA image.
+closecap_add_plugin(closecap_stage_template_alignment
+  SOURCES template_alignment_stage.cpp
+  LIBS closecap_template_alignment closecap_scan_fusion closecap_world_alignment closecap_tracker_import
+    closecap_field_calibration closecap_session opencv_core opencv_imgproc opencv_imgcodecs)
+target_include_directories(closecap_stage_template_alignment SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

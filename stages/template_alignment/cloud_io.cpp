@@ -1,8 +1,9 @@
-// Point cloud reading (PCL's PCD and PLY readers) into the PCL-free PointCloudData.
+// Point cloud reading into the PCL-free PointCloudData: PLY through the
+// project's reader (pipeline/ply, closecap_ply), PCD through PCL's (the only
+// PCD reader at hand; its header is checked here first).
 #include <pcl/PCLPointCloud2.h>
 #include <pcl/conversions.h>
 #include <pcl/io/pcd_io.h>
-#include <pcl/io/ply_io.h>
 #include <pcl/point_types.h>
 
 #include <algorithm>
@@ -13,6 +14,7 @@
 #include <map>
 #include <sstream>
 
+#include "pipeline/ply/ply.h"
 #include "stages/template_alignment/template_alignment.h"
 
 namespace closecap {
@@ -96,13 +98,37 @@ Status CheckPcdFile(const fs::path& path) {
   return Status::Ok();
 }
 
-Status CheckPlyFile(const fs::path& path) {
-  CLOSECAP_ASSIGN_OR_RETURN(std::string bytes, ReadFile(path));
-  if (bytes.compare(0, 3, "ply") != 0 || bytes.find("end_header") == std::string::npos ||
-      bytes.find("element vertex") == std::string::npos) {
-    return DataLoss(path.string() + ": not a PLY file (needs 'ply', 'element vertex' and 'end_header')");
+// PLY files carry no viewpoint: the origin (see PointCloudData::viewpoint).
+Result<PointCloudData> ReadPlyAsPointCloudData(const fs::path& path) {
+  CLOSECAP_ASSIGN_OR_RETURN(PointCloud ply, ReadPlyPointCloud(path));
+  PointCloudData out;
+  bool all_normals = ply.has_normals();
+  out.points.reserve(ply.size());
+  for (size_t i = 0; i < ply.size(); ++i) {
+    const Eigen::Vector3d& p = ply.points[i];
+    if (!p.allFinite()) continue;
+    CloudPoint cp;
+    cp.position = p.cast<float>();
+    if (all_normals) {
+      const Eigen::Vector3d& n = ply.normals[i];
+      if (n.allFinite() && std::abs(n.norm() - 1.0) < 1e-2) {
+        cp.normal = n.normalized().cast<float>();
+      } else {
+        all_normals = false;
+      }
+    }
+    if (ply.has_colors()) {
+      cp.colour = Eigen::Vector3f(ply.colors[i][0], ply.colors[i][1], ply.colors[i][2]) / 255.0f;
+    }
+    out.points.push_back(cp);
   }
-  return Status::Ok();
+  if (out.points.empty()) return DataLoss(path.string() + ": no finite points");
+  out.has_normals = all_normals;
+  if (!all_normals) {
+    for (auto& p : out.points) p.normal.setZero();
+  }
+  out.has_colour = ply.has_colors();
+  return out;
 }
 
 }  // namespace
@@ -125,9 +151,7 @@ Result<PointCloudData> ReadPointCloud(const fs::path& path) {
       pcl::PCDReader reader;
       rc = reader.read(where, blob, origin, orientation, version);
     } else if (ext == ".ply") {
-      CLOSECAP_RETURN_IF_ERROR(CheckPlyFile(path));
-      pcl::PLYReader reader;
-      rc = reader.read(where, blob, origin, orientation, version);
+      return ReadPlyAsPointCloudData(path);
     } else {
       return InvalidArgument(where + ": unknown point cloud extension '" + ext +
                              "' (expected .ply or .pcd)");

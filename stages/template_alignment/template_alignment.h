@@ -50,7 +50,8 @@ struct PointCloudData {
   Vec3 viewpoint = Vec3::Zero();
 };
 
-// Reads a .ply or .pcd file (ASCII or binary, with or without normals/colour).
+// Reads a .ply (through closecap_ply, the project's PLY reader) or .pcd (PCL)
+// file, ASCII or binary, with or without normals/colour.
 // Points with non-finite coordinates (Kinect holes) are dropped; normals that are
 // missing or not unit length make has_normals false. Errors name the file.
 Result<PointCloudData> ReadPointCloud(const fs::path& path);

@@ -1,0 +1,722 @@
+// Stage template_alignment (take scope): the pose of every object of the take
+// at its start, and the offset of the object's magnetic sensor in the object.
+//
+// Object frame = the coordinates of the object's template (scan_fusion's
+// cloud.ply, which is in the WORLD frame of the object's scan). So at scan
+// time world_from_object is the identity and the scan gives object_from_marker
+// without any alignment: the sensor's averaged scan pose, field-corrected and
+// mapped by world_from_magnetic.
+//
+// Per take:
+//   1. world_from_camera: ArUco floor markers in the take's initial colour
+//      frames (one PnP per frame, the lowest RMS wins; the camera is static).
+//   2. scene: per-pixel median depth of the initial frames (the median drops a
+//      hand passing through in a minority of them), back-projected into the
+//      world, floor (z < floor_distance_m) removed, viewpoint = camera centre.
+//   3. per object: world_from_marker at the frames' host time (tracker
+//      samples of the take, averaged over marker_window_ms, else interpolated),
+//      prior world_from_object = world_from_marker * inverse(object_from_marker)
+//      with object_from_marker from the previous take that had the object
+//      (Relation::kPreviousTake, confident results only) else the scan;
+//      scene cropped to a ball around the predicted centre; AlignTemplate
+//      (manual > prior ICP > prerejective > SAC-IA, see template_alignment.h).
+//   4. poses.json, qa.png (template projected onto the first colour frame,
+//      coloured by distance to the scene), qa.json.
+// Determinism: AlignTemplate seeds PCL's rand() itself; the engine runs nodes
+// on several threads, so alignments are serialised by a process-wide mutex.
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <array>
+#include <cstdlib>
+#include <optional>
+#include <cmath>
+#include <cstdio>
+#include <mutex>
+#include <set>
+#include <unordered_map>
+
+#include "pipeline/fs.h"
+#include "pipeline/session/session.h"
+#include "pipeline/stage.h"
+#include "stages/field_calibration/field_calibration.h"
+#include "stages/scan_fusion/scan_fusion.h"
+#include "stages/template_alignment/template_alignment.h"
+#include "stages/tracker_import/tracker_import.h"
+#include "stages/world_alignment/aruco.h"
+#include "stages/world_alignment/camera.h"
+
+namespace closecap {
+namespace {
+
+using json = nlohmann::json;
+
+// Serialises AlignTemplate: PCL's global searches draw from the process-wide rand().
+std::mutex g_align_mutex;
+
+json PoseJson(const Rigid3& p) {
+  Quat q = p.rotation.normalized();
+  if (q.w() < 0) q.coeffs() *= -1.0;
+  return {{"quaternion_wxyz", {q.w(), q.x(), q.y(), q.z()}},
+          {"translation_m", {p.translation.x(), p.translation.y(), p.translation.z()}}};
+}
+
+Result<Rigid3> PoseFromJson(const json& j, const std::string& where) {
+  try {
+    const auto& q = j.at("quaternion_wxyz");
+    const auto& t = j.at("translation_m");
+    Quat quat(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(), q.at(3).get<double>());
+    if (!(quat.norm() > 0.5)) return DataLoss(where + ": quaternion_wxyz is not a unit quaternion");
+    return Rigid3(quat.normalized(), Vec3(t.at(0).get<double>(), t.at(1).get<double>(), t.at(2).get<double>()));
+  } catch (const std::exception& e) {
+    return DataLoss(where + ": expected {quaternion_wxyz: [w,x,y,z], translation_m: [x,y,z]} (" + e.what() + ")");
+  }
+}
+
+// Options of the stage itself; every other key is a TemplateAlignmentOptions field.
+struct StageOptions {
+  int frames = 3;                     // initial Kinect frames fused into the scene
+  double min_depth_m = 0.3;           // depth range kept
+  double max_depth_m = 3.5;
+  double depth_edge_ratio = 0.03;     // drop pixels whose neighbours differ by more (flying pixels)
+  double floor_distance_m = 0.008;    // scene points below this height are floor
+  double scene_crop_margin_m = 0.10;  // scene ball radius = template radius + this (room for the global search)
+  double marker_window_ms = 100.0;    // tracker samples averaged over this window around the frames' time
+  double latency_ms = 3.5;            // LIBERTY latency for the scan recordings' import
+  bool correct_orientations = false;  // field-correct sensor orientations too (world_alignment's default)
+  std::string refinement = "contour"; // ArUco corner refinement (world_alignment measured contour best)
+  int min_markers = 2;
+  double max_rms_px = 3.0;
+  TemplateAlignmentOptions align;
+};
+
+const char* kStageKeys[] = {"frames", "min_depth_m", "max_depth_m", "depth_edge_ratio", "floor_distance_m",
+                            "scene_crop_margin_m", "marker_window_ms", "latency_ms", "correct_orientations",
+                            "refinement", "min_markers", "max_rms_px"};
+
+Result<StageOptions> ParseOptions(const json& o) {
+  StageOptions s;
+  json rest = o;
+  try {
+    s.frames = o.at("frames").get<int>();
+    s.min_depth_m = o.at("min_depth_m").get<double>();
+    s.max_depth_m = o.at("max_depth_m").get<double>();
+    s.depth_edge_ratio = o.at("depth_edge_ratio").get<double>();
+    s.floor_distance_m = o.at("floor_distance_m").get<double>();
+    s.scene_crop_margin_m = o.at("scene_crop_margin_m").get<double>();
+    s.marker_window_ms = o.at("marker_window_ms").get<double>();
+    s.latency_ms = o.at("latency_ms").get<double>();
+    s.correct_orientations = o.at("correct_orientations").get<bool>();
+    s.refinement = o.at("refinement").get<std::string>();
+    s.min_markers = o.at("min_markers").get<int>();
+    s.max_rms_px = o.at("max_rms_px").get<double>();
+  } catch (const std::exception& e) {
+    return InvalidArgument(std::string("template_alignment options: ") + e.what());
+  }
+  for (const char* k : kStageKeys) rest.erase(k);
+  auto a = TemplateAlignmentOptionsFromJson(rest.dump());
+  if (!a.ok()) return a.status();
+  s.align = *a;
+  if (s.frames < 1) return InvalidArgument("template_alignment.frames must be >= 1");
+  if (!(s.min_depth_m > 0 && s.max_depth_m > s.min_depth_m))
+    return InvalidArgument("template_alignment: need 0 < min_depth_m < max_depth_m");
+  if (!(s.depth_edge_ratio > 0)) return InvalidArgument("template_alignment.depth_edge_ratio must be > 0");
+  if (!(s.scene_crop_margin_m > 0)) return InvalidArgument("template_alignment.scene_crop_margin_m must be > 0");
+  if (!(s.marker_window_ms >= 0)) return InvalidArgument("template_alignment.marker_window_ms must be >= 0");
+  if (!(s.latency_ms >= 0)) return InvalidArgument("template_alignment.latency_ms must be >= 0");
+  world::MarkerDetectorOptions d;
+  d.refinement = s.refinement;
+  CLOSECAP_RETURN_IF_ERROR(d.Check());
+  world::CameraPoseOptions p;
+  p.min_markers = s.min_markers;
+  p.max_rms_px = s.max_rms_px;
+  CLOSECAP_RETURN_IF_ERROR(p.Check());
+  return s;
+}
+
+// The sensor pose in the world from transmitter-frame samples: field correction
+// (positions; orientations only when asked), then world_from_magnetic (Sim3:
+// positions scale, orientations only rotate).
+Rigid3 ToWorld(const Rigid3& measured, const field_calibration::FieldCorrection* correction, bool correct_rot,
+               const Sim3& world_from_magnetic) {
+  Rigid3 m = measured;
+  if (correction) {
+    auto c = correction->Apply(measured);
+    m.translation = c.pose.translation;
+    if (correct_rot) m.rotation = c.pose.rotation;
+  }
+  return Rigid3(world_from_magnetic.rotation * m.rotation, world_from_magnetic * m.translation);
+}
+
+// transmitter_from_sensor of one station at host time t: the robust average of
+// the samples within +-window/2 (>= 3 of them), else linear/slerp interpolation
+// between the two samples around t (clamped at the ends).
+Result<Rigid3> SensorPoseAt(const std::vector<tracker::TrackerSample>& samples, int station, int64_t t_ns,
+                            double window_ms, std::string* how) {
+  std::vector<const tracker::TrackerSample*> s;
+  for (const auto& x : samples)
+    if (x.station == station) s.push_back(&x);
+  if (s.empty()) return NotFound("no tracker samples of station " + std::to_string(station));
+  std::sort(s.begin(), s.end(), [](auto* a, auto* b) { return a->host_time_ns < b->host_time_ns; });
+  const int64_t half = static_cast<int64_t>(window_ms * 0.5e6);
+  std::vector<Rigid3> in;
+  for (auto* x : s)
+    if (std::llabs(x->host_time_ns - t_ns) <= half) in.push_back(Rigid3(x->orientation, x->position_m));
+  if (half > 0 && in.size() >= 3) {
+    auto avg = field_calibration::AveragePoses(in);
+    if (avg.ok()) {
+      *how = "average of " + std::to_string(in.size()) + " samples";
+      return avg->pose;
+    }
+  }
+  auto it = std::lower_bound(s.begin(), s.end(), t_ns, [](auto* a, int64_t t) { return a->host_time_ns < t; });
+  if (it == s.begin()) {
+    *how = "first sample (frames precede the tracker)";
+    return Rigid3((*it)->orientation, (*it)->position_m);
+  }
+  if (it == s.end()) {
+    *how = "last sample (frames follow the tracker)";
+    return Rigid3(s.back()->orientation, s.back()->position_m);
+  }
+  const auto* b = *it;
+  const auto* a = *(it - 1);
+  const double span = static_cast<double>(b->host_time_ns - a->host_time_ns);
+  const double u = span > 0 ? static_cast<double>(t_ns - a->host_time_ns) / span : 0.0;
+  *how = "interpolated";
+  return Interpolate(Rigid3(a->orientation, a->position_m), Rigid3(b->orientation, b->position_m), u);
+}
+
+// Nearest-neighbour distances on a hash grid (qa colouring only).
+class PointGrid {
+ public:
+  PointGrid(const std::vector<Eigen::Vector3f>& pts, float cell) : cell_(cell) {
+    for (size_t i = 0; i < pts.size(); ++i) cells_[Key(pts[i])].push_back(pts[i]);
+  }
+  // Distance to the nearest point, capped at `cap` (searched within one cell ring).
+  float Nearest(const Eigen::Vector3f& p, float cap) const {
+    float best = cap * cap;
+    const auto c = Cell(p);
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          auto it = cells_.find(Pack(c[0] + dx, c[1] + dy, c[2] + dz));
+          if (it == cells_.end()) continue;
+          for (const auto& q : it->second) best = std::min(best, (q - p).squaredNorm());
+        }
+    return std::sqrt(best);
+  }
+
+ private:
+  std::array<int64_t, 3> Cell(const Eigen::Vector3f& p) const {
+    return {static_cast<int64_t>(std::floor(p.x() / cell_)), static_cast<int64_t>(std::floor(p.y() / cell_)),
+            static_cast<int64_t>(std::floor(p.z() / cell_))};
+  }
+  static int64_t Pack(int64_t x, int64_t y, int64_t z) {
+    return ((x & 0x1FFFFF) << 42) | ((y & 0x1FFFFF) << 21) | (z & 0x1FFFFF);
+  }
+  int64_t Key(const Eigen::Vector3f& p) const {
+    auto c = Cell(p);
+    return Pack(c[0], c[1], c[2]);
+  }
+  float cell_;
+  std::unordered_map<int64_t, std::vector<Eigen::Vector3f>> cells_;
+};
+
+struct ObjectResult {
+  std::string id;
+  Rigid3 world_from_object, object_from_marker, prior_world_from_object;
+  bool has_prior = false;
+  std::string prior = "none";
+  std::string prior_from_take;
+  AlignmentResult align;
+  int scene_points = 0;
+  std::string marker_how;
+};
+
+class TemplateAlignmentStage : public Stage {
+ public:
+  std::string Name() const override { return "template_alignment"; }
+  int Version() const override { return 1; }
+  Scope GetScope() const override { return Scope::kTake; }
+  bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
+  std::vector<InputDecl> Inputs() const override {
+    return {{"tracker_import", "tracker.csv", Relation::kSame, false},
+            {"field_calibration", "correction.json", Relation::kSession, /*optional=*/true},
+            {"world_alignment", "world.json", Relation::kSession, false},
+            {"scan_fusion", "cloud.ply", Relation::kObjectsOfTake, false},
+            {"template_alignment", "poses.json", Relation::kPreviousTake, /*optional=*/true}};
+  }
+  std::vector<std::string> Outputs() const override { return {"poses.json", "qa.png", "qa.json"}; }
+
+  json DefaultOptions() const override {
+    StageOptions s;
+    json j = json::parse(TemplateAlignmentOptionsToJson(s.align));
+    j.erase("seed");  // from the node key (ctx.seed)
+    j["frames"] = s.frames;
+    j["min_depth_m"] = s.min_depth_m;
+    j["max_depth_m"] = s.max_depth_m;
+    j["depth_edge_ratio"] = s.depth_edge_ratio;
+    j["floor_distance_m"] = s.floor_distance_m;
+    j["scene_crop_margin_m"] = s.scene_crop_margin_m;
+    j["marker_window_ms"] = s.marker_window_ms;
+    j["latency_ms"] = s.latency_ms;
+    j["correct_orientations"] = s.correct_orientations;
+    j["refinement"] = s.refinement;
+    j["min_markers"] = s.min_markers;
+    j["max_rms_px"] = s.max_rms_px;
+    return j;
+  }
+  Status CheckOptions(const json& o) const override { return ParseOptions(o).status(); }
+
+  static std::string Where(const StageContext& ctx) {
+    return "session " + ctx.session->id + ", take " + ctx.take->id + ", template_alignment";
+  }
+
+  Result<std::vector<std::string>> RawInputs(const StageContext& ctx) const override {
+    const std::string where = Where(ctx);
+    CLOSECAP_ASSIGN_OR_RETURN(StageOptions opt, ParseOptions(ctx.options));
+    const std::string dir = "kinect/" + ctx.take->recording;
+    std::vector<std::string> raw{"session.yaml", "kinect/intrinsics.yaml", dir + "/frames.csv"};
+    auto rows = session::ReadFramesCsv(ctx.session->path / dir / "frames.csv");
+    if (!rows.ok()) return rows.status().WithContext(where);
+    if (rows->empty()) return FailedPrecondition(where + ": " + dir + "/frames.csv lists no frames");
+    for (size_t i = 0; i < rows->size() && i < static_cast<size_t>(opt.frames); ++i) {
+      for (const std::string& f : {(*rows)[i].color_file, (*rows)[i].depth_file}) {
+        const std::string rel = dir + "/" + f;
+        std::error_code ec;
+        if (!fs::is_regular_file(ctx.session->path / rel, ec))
+          return NotFound(where + ": Kinect frame " + std::to_string((*rows)[i].index) + ": " +
+                          (ctx.session->path / rel).string() + " (listed in " + dir +
+                          "/frames.csv) does not exist");
+        raw.push_back(rel);
+      }
+    }
+    std::set<std::string> scans;
+    for (const auto& id : ctx.take->objects) {
+      const ObjectConfig* o = ctx.session->FindObject(id);
+      if (o && !o->scan.empty()) scans.insert(o->scan);
+    }
+    for (const auto& s : scans) {
+      raw.push_back("liberty/" + s + ".txt");
+      raw.push_back("liberty/" + s + ".idx");
+    }
+    return raw;
+  }
+
+  Status Run(const StageContext& ctx) const override;
+};
+
+Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
+  const SessionConfig& sess = *ctx.session;
+  const TakeConfig& take = *ctx.take;
+  const std::string where = Where(ctx);
+  CLOSECAP_ASSIGN_OR_RETURN(StageOptions opt, ParseOptions(ctx.options));
+  opt.align.seed = static_cast<uint32_t>(ctx.seed ^ (ctx.seed >> 32));
+
+  // --- session-level inputs: world_from_magnetic, field correction ---
+  CLOSECAP_ASSIGN_OR_RETURN(const InputFile* world_in, ctx.Input("world_alignment/world.json"));
+  Sim3 world_from_magnetic;
+  {
+    CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(world_in->path));
+    json w = json::parse(text, nullptr, false);
+    const std::string ww = where + ", " + world_in->path.string();
+    if (!w.is_object() || !w.contains("world_from_magnetic"))
+      return DataLoss(ww + ": no world_from_magnetic");
+    try {
+      const json& m = w.at("world_from_magnetic");
+      world_from_magnetic.scale = m.at("scale").get<double>();
+      const auto& q = m.at("quaternion_wxyz");
+      world_from_magnetic.rotation = Quat(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(),
+                                          q.at(3).get<double>()).normalized();
+      const auto& t = m.at("translation_m");
+      world_from_magnetic.translation = Vec3(t.at(0).get<double>(), t.at(1).get<double>(), t.at(2).get<double>());
+    } catch (const std::exception& e) {
+      return DataLoss(ww + ": world_from_magnetic needs scale, quaternion_wxyz, translation_m (" + e.what() + ")");
+    }
+    if (!(world_from_magnetic.scale > 0)) return DataLoss(ww + ": world_from_magnetic.scale must be > 0");
+  }
+  std::optional<field_calibration::FieldCorrection> correction;
+  for (const InputFile* in : ctx.Inputs("field_calibration/correction.json")) {
+    CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(in->path));
+    auto c = field_calibration::FieldCorrection::FromJson(text, in->path.string());
+    if (!c.ok()) return c.status().WithContext(where);
+    correction = std::move(*c);
+  }
+  const field_calibration::FieldCorrection* corr = correction ? &*correction : nullptr;
+
+  // --- tracker samples of the take ---
+  CLOSECAP_ASSIGN_OR_RETURN(const InputFile* tracker_in, ctx.Input("tracker_import/tracker.csv"));
+  CLOSECAP_ASSIGN_OR_RETURN(std::string tracker_text, ReadFile(tracker_in->path));
+  auto take_samples = tracker::ParseTrackerCsv(tracker_text, tracker_in->path.string());
+  if (!take_samples.ok()) return take_samples.status().WithContext(where);
+
+  // --- previous take's offsets ---
+  struct Offset {
+    Rigid3 object_from_marker;
+    std::string from_take;
+  };
+  std::map<std::string, Offset> previous;  // object -> latest confident offset
+  for (const InputFile* in : ctx.Inputs("template_alignment/poses.json")) {
+    CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(in->path));
+    json p = json::parse(text, nullptr, false);
+    const std::string pw = where + ", previous take " + in->from.take + " " + in->path.string();
+    if (!p.is_object()) return DataLoss(pw + ": not JSON");
+    if (p.contains("carried"))
+      for (const auto& [id, c] : p["carried"].items()) {
+        auto r = PoseFromJson(c.value("object_from_marker", json()), pw + ", carried." + id);
+        if (!r.ok()) return r.status();
+        previous[id] = {*r, c.value("from_take", in->from.take)};
+      }
+    if (p.contains("objects"))
+      for (const auto& [id, o] : p["objects"].items()) {
+        if (!o.value("confident", false)) continue;  // keep the older carried offset
+        auto r = PoseFromJson(o.value("object_from_marker", json()), pw + ", objects." + id);
+        if (!r.ok()) return r.status();
+        previous[id] = {*r, p.value("take", in->from.take)};
+      }
+  }
+
+  // --- Kinect: intrinsics, initial frames, camera pose ---
+  const fs::path intr_path = sess.path / "kinect" / "intrinsics.yaml";
+  auto intr = world::ReadIntrinsicsYaml(intr_path);
+  if (!intr.ok()) return intr.status().WithContext(where);
+  const std::string kdir = "kinect/" + take.recording;
+  auto rows = session::ReadFramesCsv(sess.path / kdir / "frames.csv");
+  if (!rows.ok()) return rows.status().WithContext(where);
+  const size_t nframes = std::min(rows->size(), static_cast<size_t>(opt.frames));
+  if (nframes == 0) return FailedPrecondition(where + ": " + kdir + "/frames.csv lists no frames");
+  std::vector<RgbdImage> images;
+  std::vector<int64_t> frame_indices;
+  int64_t host_sum = 0;
+  if (sess.marker_layout.empty()) return FailedPrecondition(where + ": the session has no marker_layout");
+  auto layout = world::ReadMarkerLayoutYaml(sess.marker_layout);
+  if (!layout.ok()) return layout.status().WithContext(where);
+  world::MarkerDetectorOptions det_opt;
+  det_opt.dictionary = !layout->dictionary.empty() ? layout->dictionary : "DICT_6X6_250";
+  det_opt.dictionary_file = layout->dictionary_file;
+  det_opt.refinement = opt.refinement;
+  world::CameraPoseOptions pose_opt;
+  pose_opt.min_markers = opt.min_markers;
+  pose_opt.max_rms_px = opt.max_rms_px;
+  std::optional<world::CameraPose> camera;
+  int64_t camera_frame = -1;
+  json camera_tries = json::array();
+  for (size_t i = 0; i < nframes; ++i) {
+    if (ctx.Cancelled()) return Interrupted("cancelled");
+    const auto& r = (*rows)[i];
+    const std::string fw = where + ", Kinect frame " + std::to_string(r.index) + " (" + kdir + "/" + r.color_file + ")";
+    RgbdFramePaths paths{std::to_string(r.index), sess.path / kdir / r.color_file, sess.path / kdir / r.depth_file};
+    auto img = LoadRgbdImage(paths);
+    if (!img.ok()) return img.status().WithContext(fw);
+    if (img->width != intr->width || img->height != intr->height)
+      return InvalidArgument(fw + ": image is " + std::to_string(img->width) + "x" + std::to_string(img->height) +
+                             " but " + intr_path.string() + " is for " + std::to_string(intr->width) + "x" +
+                             std::to_string(intr->height));
+    world::GrayImage gray;
+    gray.width = img->width;
+    gray.height = img->height;
+    gray.pixels.resize(img->color.size());
+    for (size_t k = 0; k < img->color.size(); ++k) {
+      const auto& c = img->color[k];
+      gray.pixels[k] = static_cast<uint8_t>(std::lround(0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2]));
+    }
+    auto det = world::DetectMarkers(gray, det_opt);
+    if (!det.ok()) return det.status().WithContext(fw);
+    auto pose = world::EstimateCameraPose(*det, *layout, *intr, pose_opt);
+    json t = {{"frame", r.index}, {"markers_detected", det->size()}};
+    if (pose.ok()) {
+      t["rms_px"] = pose->rms_px;
+      t["marker_ids"] = pose->marker_ids;
+      if (!camera || pose->rms_px < camera->rms_px) {
+        camera = *pose;
+        camera_frame = r.index;
+      }
+    } else {
+      t["error"] = pose.status().message();
+    }
+    camera_tries.push_back(t);
+    images.push_back(std::move(*img));
+    frame_indices.push_back(r.index);
+    host_sum += r.host_timestamp;
+  }
+  if (!camera)
+    return FailedPrecondition(where + ": no camera pose from the floor markers in the first " +
+                              std::to_string(nframes) + " frames of " + kdir + " (first: " +
+                              camera_tries[0].value("error", std::string("?")) + "); layout " +
+                              sess.marker_layout.string());
+  const Rigid3 world_from_camera = camera->world_from_camera;
+  const int64_t kinect_host_ns = host_sum / static_cast<int64_t>(nframes);
+
+  // --- scene: median depth, back-projected into the world, floor removed ---
+  PointCloudData scene_all;
+  scene_all.viewpoint = world_from_camera.translation;
+  {
+    const int w = images[0].width, h = images[0].height;
+    std::vector<float> depth(static_cast<size_t>(w) * h, 0.0f);
+    std::vector<uint16_t> vals;
+    for (size_t p = 0; p < depth.size(); ++p) {
+      vals.clear();
+      for (const auto& im : images)
+        if (im.depth_mm[p] > 0) vals.push_back(im.depth_mm[p]);
+      if (vals.size() * 2 <= images.size() && images.size() > 1) continue;  // valid in too few frames
+      if (vals.empty()) continue;
+      std::nth_element(vals.begin(), vals.begin() + vals.size() / 2, vals.end());
+      depth[p] = vals[vals.size() / 2] * 1e-3f;
+    }
+    const Mat3 r = world_from_camera.rotation.toRotationMatrix();
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const float z = depth[static_cast<size_t>(y) * w + x];
+        if (!(z >= opt.min_depth_m && z <= opt.max_depth_m)) continue;
+        bool edge = false;
+        static const int kNeighbours[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
+        for (const auto& nb : kNeighbours) {
+          const int xx = x + nb[0], yy = y + nb[1];
+          if (xx < 0 || yy < 0 || xx >= w || yy >= h) continue;
+          const float zn = depth[static_cast<size_t>(yy) * w + xx];
+          if (zn > 0 && std::abs(zn - z) > opt.depth_edge_ratio * z) edge = true;
+        }
+        if (edge) continue;
+        const Vec3 pc((x - intr->cx) * z / intr->fx, (y - intr->cy) * z / intr->fy, z);
+        const Vec3 pw = r * pc + world_from_camera.translation;
+        if (pw.z() < opt.floor_distance_m) continue;
+        CloudPoint cp;
+        cp.position = pw.cast<float>();
+        const auto& c = images[0].color[static_cast<size_t>(y) * w + x];
+        cp.colour = Eigen::Vector3f(c[0], c[1], c[2]) / 255.0f;
+        scene_all.points.push_back(cp);
+      }
+    scene_all.has_colour = true;
+  }
+  if (scene_all.points.empty())
+    return FailedPrecondition(where + ": no scene points above the floor in the first frames of " + kdir);
+
+  // --- per object ---
+  std::vector<ObjectResult> results;
+  std::vector<PointCloudData> templates;
+  json qa_objects = json::object();
+  for (const std::string& id : take.objects) {
+    if (ctx.Cancelled()) return Interrupted("cancelled");
+    const std::string ow = where + ", object " + id;
+    const ObjectConfig* oc = sess.FindObject(id);
+    if (!oc) return InvalidArgument(ow + ": not an object of the session");
+    const InputFile* tmpl_in = nullptr;
+    for (const InputFile* in : ctx.Inputs("scan_fusion/cloud.ply"))
+      if (in->from.object == id) tmpl_in = in;
+    if (!tmpl_in) return FailedPrecondition(ow + ": no scan_fusion/cloud.ply (the object has no scan)");
+    auto tmpl = ReadPointCloud(tmpl_in->path);
+    if (!tmpl.ok()) return tmpl.status().WithContext(ow + ", template");
+    if (!tmpl->has_normals)
+      return FailedPrecondition(ow + ": template " + tmpl_in->path.string() + " has no unit normals");
+
+    ObjectResult res;
+    res.id = id;
+    // The sensor in the world at the frames' time.
+    auto measured = SensorPoseAt(*take_samples, oc->station, kinect_host_ns, opt.marker_window_ms, &res.marker_how);
+    if (!measured.ok())
+      return measured.status().WithContext(ow + ", " + tracker_in->path.string() + " (station " +
+                                           std::to_string(oc->station) + ")");
+    const Rigid3 world_from_marker = ToWorld(*measured, corr, opt.correct_orientations, world_from_magnetic);
+
+    // Prior offset: previous take, else the scan.
+    std::optional<Rigid3> object_from_marker_prior;
+    if (auto it = previous.find(id); it != previous.end()) {
+      object_from_marker_prior = it->second.object_from_marker;
+      res.prior = "previous_take";
+      res.prior_from_take = it->second.from_take;
+    } else if (!oc->scan.empty()) {
+      std::vector<tracker::TrackerSample> scan_samples;
+      tracker::ImportReport rep;
+      tracker::ImportOptions iopt;
+      iopt.latency_ms = opt.latency_ms;
+      const std::string sw = ow + ", scan recording " + oc->scan;
+      CLOSECAP_RETURN_IF_ERROR(tracker::ImportRecording(sess.path, oc->scan, iopt, &scan_samples, &rep).WithContext(sw));
+      std::vector<Rigid3> poses;
+      for (const auto& s : scan_samples)
+        if (s.station == oc->station) poses.push_back(Rigid3(s.orientation, s.position_m));
+      if (!poses.empty()) {
+        auto avg = field_calibration::AveragePoses(poses);
+        if (!avg.ok()) return avg.status().WithContext(sw + ", station " + std::to_string(oc->station));
+        // Object frame = the scan's world frame: object_from_marker = world_from_marker at scan time.
+        object_from_marker_prior = ToWorld(avg->pose, corr, opt.correct_orientations, world_from_magnetic);
+        res.prior = "scan";
+      }
+    }
+    AlignmentPriors priors;
+    Vec3 centre_obj = Vec3::Zero();
+    double radius = 0.0;
+    for (const auto& p : tmpl->points) centre_obj += p.position.cast<double>();
+    centre_obj /= static_cast<double>(tmpl->points.size());
+    for (const auto& p : tmpl->points) radius = std::max(radius, (p.position.cast<double>() - centre_obj).norm());
+    if (object_from_marker_prior) {
+      res.prior_world_from_object = world_from_marker * object_from_marker_prior->Inverse();
+      res.has_prior = true;
+      priors.prior_scene_from_template = res.prior_world_from_object.ToMatrix();
+    }
+    if (auto it = take.manual_pose.find(id); it != take.manual_pose.end()) {
+      Mat4 m;
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) m(r, c) = it->second[r * 4 + c];
+      const Mat3 rot = m.block<3, 3>(0, 0);
+      if ((rot.transpose() * rot - Mat3::Identity()).cwiseAbs().maxCoeff() > 1e-3 || rot.determinant() < 0)
+        return InvalidArgument(ow + ": manual_pose (" + take.where.ToString() + ") is not a rigid transform");
+      priors.manual_scene_from_template = m;
+    }
+    // Scene: a ball around the predicted centre (the whole scene without a prior).
+    PointCloudData scene;
+    scene.viewpoint = scene_all.viewpoint;
+    scene.has_colour = true;
+    if (res.has_prior || priors.manual_scene_from_template) {
+      const Rigid3 guess = priors.manual_scene_from_template
+                               ? Rigid3::FromMatrix(*priors.manual_scene_from_template)
+                               : res.prior_world_from_object;
+      const Eigen::Vector3f c = (guess * centre_obj).cast<float>();
+      const float r2 = static_cast<float>(std::pow(radius + opt.scene_crop_margin_m, 2));
+      for (const auto& p : scene_all.points)
+        if ((p.position - c).squaredNorm() <= r2) scene.points.push_back(p);
+    } else {
+      scene.points = scene_all.points;
+    }
+    res.scene_points = static_cast<int>(scene.points.size());
+    if (scene.points.size() < 10)
+      return FailedPrecondition(ow + ": only " + std::to_string(scene.points.size()) +
+                                " scene points near the predicted pose (object out of view or occluded?)");
+    Result<AlignmentResult> al = [&] {
+      std::lock_guard<std::mutex> lock(g_align_mutex);
+      return AlignTemplate(*tmpl, scene, priors, opt.align);
+    }();
+    if (!al.ok()) return al.status().WithContext(ow);
+    res.align = *al;
+    res.world_from_object = Rigid3::FromMatrix(al->scene_from_template);
+    res.object_from_marker = res.world_from_object.Inverse() * world_from_marker;
+
+    json q = {{"template", tmpl_in->path.filename().string()},
+              {"template_points", al->template_points},
+              {"scene_points_cropped", res.scene_points},
+              {"attempts", al->attempts},
+              {"marker_pose", res.marker_how},
+              {"world_from_marker", PoseJson(world_from_marker)},
+              {"prior", res.prior}};
+    if (!res.prior_from_take.empty()) q["prior_from_take"] = res.prior_from_take;
+    if (res.has_prior) {
+      const Rigid3 d = res.prior_world_from_object.Inverse() * res.world_from_object;
+      q["prior_world_from_object"] = PoseJson(res.prior_world_from_object);
+      q["prior_to_result_mm"] = (res.world_from_object * centre_obj - res.prior_world_from_object * centre_obj).norm() * 1e3;
+      q["prior_to_result_deg"] = RotationErrorDeg(d.rotation, Quat::Identity());
+    }
+    qa_objects[id] = q;
+    results.push_back(res);
+    templates.push_back(std::move(*tmpl));
+  }
+
+  // --- poses.json ---
+  json poses = {{"session", sess.id}, {"take", take.id}, {"objects", json::object()}, {"carried", json::object()}};
+  std::vector<std::string> warnings;
+  for (const auto& r : results) {
+    json o = {{"world_from_object", PoseJson(r.world_from_object)},
+              {"object_from_marker", PoseJson(r.object_from_marker)},
+              {"kinect_frames", frame_indices},
+              {"kinect_host_ns", kinect_host_ns},
+              {"fitness", r.align.fitness},
+              {"inlier_rmse_mm", r.align.inlier_rmse * 1e3},
+              {"method", AlignmentSourceName(r.align.source)},
+              {"prior", r.prior},
+              {"confident", r.align.confident}};
+    poses["objects"][r.id] = o;
+    if (!r.align.confident) {
+      char buf[256];
+      std::snprintf(buf, sizeof buf, "low confidence: %s fitness %.3f rmse %.2f mm (method %s)", r.id.c_str(),
+                    r.align.fitness, r.align.inlier_rmse * 1e3, AlignmentSourceName(r.align.source));
+      warnings.push_back(buf);
+      // A low-confidence offset is not carried: the last confident one (if any) goes on.
+      if (auto it = previous.find(r.id); it != previous.end())
+        poses["carried"][r.id] = {{"object_from_marker", PoseJson(it->second.object_from_marker)},
+                                  {"from_take", it->second.from_take}};
+    }
+  }
+  for (const auto& [id, off] : previous) {
+    if (poses["objects"].contains(id)) continue;
+    poses["carried"][id] = {{"object_from_marker", PoseJson(off.object_from_marker)}, {"from_take", off.from_take}};
+  }
+  for (const auto& w : warnings) {
+    // TODO(ta-stage): ctx.Warn(w) once the engine API lands in main.
+    (void)w;
+  }
+
+  // --- qa.png: templates at the found poses over the first colour frame ---
+  {
+    const auto& im = images[0];
+    cv::Mat canvas(im.height, im.width, CV_8UC3);
+    for (int y = 0; y < im.height; ++y)
+      for (int x = 0; x < im.width; ++x) {
+        const auto& c = im.color[static_cast<size_t>(y) * im.width + x];
+        canvas.at<cv::Vec3b>(y, x) = cv::Vec3b(c[2] / 2, c[1] / 2, c[0] / 2);  // dimmed, BGR
+      }
+    std::vector<Eigen::Vector3f> scene_pts;
+    scene_pts.reserve(scene_all.points.size());
+    for (const auto& p : scene_all.points) scene_pts.push_back(p.position);
+    PointGrid grid(scene_pts, 0.01f);
+    const Rigid3 camera_from_world = world_from_camera.Inverse();
+    for (size_t i = 0; i < results.size(); ++i) {
+      const auto& r = results[i];
+      const auto& t = templates[i];
+      const size_t step = std::max<size_t>(1, t.points.size() / 4000);
+      int x0 = im.width, y0 = im.height, x1 = -1, y1 = -1;
+      for (size_t k = 0; k < t.points.size(); k += step) {
+        const Vec3 pw = r.world_from_object * t.points[k].position.cast<double>();
+        const Vec3 nw = r.world_from_object.rotation * t.points[k].normal.cast<double>();
+        if (nw.dot(world_from_camera.translation - pw) < 0) continue;  // back side
+        const Vec3 pc = camera_from_world * pw;
+        if (pc.z() <= 0.05) continue;
+        const int u = static_cast<int>(std::lround(intr->fx * pc.x() / pc.z() + intr->cx));
+        const int v = static_cast<int>(std::lround(intr->fy * pc.y() / pc.z() + intr->cy));
+        if (u < 0 || v < 0 || u >= im.width || v >= im.height) continue;
+        x0 = std::min(x0, u), y0 = std::min(y0, v), x1 = std::max(x1, u), y1 = std::max(y1, v);
+        // Distance to the scene: green 0 mm -> yellow 5 mm -> red >= 10 mm.
+        const float d = grid.Nearest(pw.cast<float>(), 0.01f) * 1e3f;
+        const float a = std::min(d / 10.0f, 1.0f);
+        const cv::Scalar col(0, a < 0.5f ? 255 : 255 * (1 - a) * 2, a < 0.5f ? 510 * a : 255);
+        cv::circle(canvas, cv::Point(u, v), 1, col, cv::FILLED);
+      }
+      if (x1 < 0) continue;
+      char label[128];
+      std::snprintf(label, sizeof label, "%s %s f%.2f %.1fmm", r.id.c_str(), AlignmentSourceName(r.align.source),
+                    r.align.fitness, r.align.inlier_rmse * 1e3);
+      const cv::Scalar c = r.align.confident ? cv::Scalar(80, 255, 80) : cv::Scalar(0, 0, 255);
+      if (!r.align.confident) {
+        cv::rectangle(canvas, cv::Point(x0 - 6, y0 - 6), cv::Point(x1 + 6, y1 + 6), c, 3);
+        cv::line(canvas, cv::Point(x0 - 6, y0 - 6), cv::Point(x1 + 6, y1 + 6), c, 2);
+        cv::line(canvas, cv::Point(x0 - 6, y1 + 6), cv::Point(x1 + 6, y0 - 6), c, 2);
+        std::snprintf(label, sizeof label, "LOW CONFIDENCE %s f%.2f %.1fmm", r.id.c_str(), r.align.fitness,
+                      r.align.inlier_rmse * 1e3);
+      }
+      cv::putText(canvas, label, cv::Point(std::max(0, x0), std::max(12, y0 - 10)), cv::FONT_HERSHEY_SIMPLEX, 0.45,
+                  c, 1, cv::LINE_AA);
+    }
+    std::vector<uchar> png;
+    if (!cv::imencode(".png", canvas, png)) return Internal(where + ": cannot encode qa.png");
+    CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "qa.png", std::string(png.begin(), png.end())));
+  }
+
+  json qa = {{"session", sess.id},
+             {"take", take.id},
+             {"kinect_frames", frame_indices},
+             {"kinect_host_ns", kinect_host_ns},
+             {"camera", {{"frame", camera_frame},
+                         {"world_from_camera", PoseJson(world_from_camera)},
+                         {"rms_px", camera->rms_px},
+                         {"marker_ids", camera->marker_ids},
+                         {"tries", camera_tries}}},
+             {"scene_points", scene_all.points.size()},
+             {"field_corrected", corr != nullptr},
+             {"objects", qa_objects},
+             {"warnings", warnings}};
+  CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "qa.json", qa.dump(2) + "\n"));
+  return WriteFileAtomic(ctx.output_dir / "poses.json", poses.dump(2) + "\n");
+}
+
+CLOSECAP_REGISTER_STAGE(TemplateAlignmentStage);
+
+}  // namespace
+}  // namespace closecap

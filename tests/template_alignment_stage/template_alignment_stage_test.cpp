@@ -1,0 +1,241 @@
+// template_alignment stage end to end: `closecap run` on a sample session up to
+// the stage (tracker_import, field_calibration, world_alignment, scan_fusion,
+// template_alignment), then `closecap eval` against the simulator's truth.
+//
+// Targets (issue 6): >= 95% of the (take, object) pairs within 5 mm and 3 deg,
+// marker offset error <= 3 mm; take 2's prior is take 1's offset; a manual pose
+// wins. Plus a missing Kinect frame gives a clear error (session, take, file).
+#include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <map>
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline/config.h"
+#include "pipeline/fs.h"
+#include "pipeline/geometry.h"
+#include "pipeline/stage.h"
+#include "tests/common/child_process.h"
+
+namespace closecap {
+namespace {
+
+namespace sfs = std::filesystem;
+using json = nlohmann::json;
+using testing::Child;
+using testing::Spawn;
+using testing::WaitFor;
+
+const std::string kBin = CLOSECAP_BIN_DIR;
+const sfs::path kSrc = CLOSECAP_SOURCE_DIR;
+
+json ReadJson(const sfs::path& p) {
+  auto t = ReadFile(p);
+  EXPECT_TRUE(t.ok()) << p;
+  return t.ok() ? json::parse(*t) : json();
+}
+
+Rigid3 Pose(const json& j) {
+  const auto& q = j.at("quaternion_wxyz");
+  const auto& t = j.at("translation_m");
+  return Rigid3(Quat(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(), q[3].get<double>()),
+                Vec3(t[0].get<double>(), t[1].get<double>(), t[2].get<double>()));
+}
+
+// One session of configs/sample.yaml with absolute paths, the pipeline up to
+// template_alignment; `manual` adds a take's manual_pose (object -> 16 numbers).
+std::string MakeConfig(const std::string& session, const std::string& take_with_manual = "",
+                          const std::string& manual_object = "", const std::vector<double>& manual = {}) {
+  YAML::Node root = YAML::LoadFile((kSrc / "configs" / "sample.yaml").string());
+  YAML::Node s;
+  for (const auto& n : root["sessions"])
+    if (n["id"].as<std::string>() == session) s = YAML::Clone(n);
+  for (const char* key : {"path", "marker_set", "skeleton", "marker_layout"})
+    if (s[key]) s[key] = ((kSrc / "configs") / s[key].as<std::string>()).lexically_normal().string();
+  if (!take_with_manual.empty())
+    for (auto t : s["takes"])
+      if (t["id"].as<std::string>() == take_with_manual) t["manual_pose"][manual_object] = manual;
+  YAML::Node out;
+  out["database"] = "ta_e2e";
+  out["stage_defaults"] = (kSrc / "configs" / "stages").string();
+  out["pipeline"] = std::vector<std::string>{"tracker_import", "field_calibration", "world_alignment", "scan_fusion",
+                                             "template_alignment"};
+  out["sessions"].push_back(s);
+  YAML::Emitter em;
+  em << out;
+  return std::string(em.c_str()) + "\n";
+}
+
+class TemplateAlignmentStageTest : public ::testing::Test {
+ protected:
+  void Prepare(const std::string& session) {
+    session_ = session;
+    gt_ = kSrc / "sample_sessions" / session / "gt";
+    if (!sfs::exists(gt_ / "scene.json") || !sfs::exists(kSrc / "sample_sessions" / session / "kinect"))
+      GTEST_SKIP() << "sample session " << session << " (with gt/) missing under " << kSrc / "sample_sessions"
+                   << ": run scripts/make_sample_sessions.sh";
+    if (!sfs::exists(kBin + "/closecap")) GTEST_SKIP() << "closecap binary missing in " << kBin;
+    dir_ = sfs::temp_directory_path() / ("cc_ta_stage_" + session + "_" + std::to_string(::getpid()));
+    if (std::getenv("TATEST_DIR")) dir_ = sfs::path(std::getenv("TATEST_DIR")) / session;  // keeps the cache
+    else sfs::remove_all(dir_);
+    sfs::create_directories(dir_);
+  }
+  void TearDown() override {
+    if (!dir_.empty() && !HasFailure() && !std::getenv("TATEST_DIR")) sfs::remove_all(dir_);
+  }
+  // Runs the session's template_alignment nodes (and what they need) with `config_text`.
+  void Run(const std::string& config_text, const std::string& name) {
+    std::ofstream(dir_ / (name + ".yaml")) << config_text;
+    Child run = Spawn({kBin + "/closecap", "run", (dir_ / (name + ".yaml")).string(), "--output",
+                       (dir_ / "out").string(), "--only", "template_alignment@" + session_ + "/*", "--no-progress",
+                       "--jobs", "2"},
+                      dir_ / name);
+    ASSERT_TRUE(WaitFor(&run, 170)) << "closecap run hung";
+    std::cout << name << ": closecap run " << run.wall_s << " s\n";
+    ASSERT_EQ(run.ExitCode(), 0) << run.Stdout() << run.Stderr();
+  }
+  json Eval() {
+    Child ev = Spawn({kBin + "/closecap", "eval", (dir_ / "out").string(), "--gt", gt_.string(), "--session",
+                      session_, "--json", (dir_ / "eval.json").string()},
+                     dir_ / "eval");
+    EXPECT_TRUE(WaitFor(&ev, 60)) << "closecap eval hung";
+    EXPECT_EQ(ev.ExitCode(), 0) << ev.Stdout() << ev.Stderr();
+    std::cout << ev.Stdout();
+    return ReadJson(dir_ / "eval.json");
+  }
+  sfs::path TakeDir(const std::string& take) const {
+    return dir_ / "out" / "database" / session_ / "takes" / take / "template_alignment";
+  }
+
+  // Every (take, object) pose against the truth, through the eval library's figures (per object: the poses
+  // table is printed by eval; here the take rows hold the worst object, so a take passing means all its objects do).
+  void CheckAccuracy() {
+    json e = Eval();
+    const json& takes = e["sessions"][session_]["takes"];
+    ASSERT_FALSE(takes.empty());
+    int pairs = 0, good = 0;
+    for (const auto& [take, t] : takes.items()) {
+      json poses = ReadJson(TakeDir(take) / "poses.json");
+      ASSERT_TRUE(t["object_translation_error_mm"].is_number()) << take << ": " << t.dump();
+      ASSERT_TRUE(t["offset_error_mm"].is_number()) << take;
+      const int n = static_cast<int>(poses["objects"].size());
+      pairs += n;
+      // Worst object of the take within the targets: all n pairs are.
+      if (t["object_translation_error_mm"].get<double>() <= 5.0 && t["object_rotation_error_deg"].get<double>() <= 3.0)
+        good += n;
+      EXPECT_LE(t["offset_error_mm"].get<double>(), 3.0) << take;
+      for (const auto& [id, o] : poses["objects"].items()) {
+        EXPECT_TRUE(o["confident"].get<bool>()) << take << "/" << id << " " << o.dump();
+        std::cout << session_ << "/" << take << "/" << id << ": " << o["method"] << " prior " << o["prior"]
+                  << " fitness " << o["fitness"] << " rmse " << o["inlier_rmse_mm"] << " mm\n";
+      }
+    }
+    EXPECT_GE(good, std::ceil(0.95 * pairs)) << good << " of " << pairs << " pairs within 5 mm / 3 deg";
+  }
+  std::string session_;
+  sfs::path gt_, dir_;
+};
+
+TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
+  Prepare("s01");
+  if (IsSkipped()) return;
+  ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s01"), "run"));
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy());
+
+  // Take 1 starts from the scan, take 2 from take 1's offset: its prior is exactly
+  // world_from_marker(t02) * inverse(object_from_marker(t01)).
+  json p1 = ReadJson(TakeDir("t01") / "poses.json");
+  json p2 = ReadJson(TakeDir("t02") / "poses.json");
+  json q2 = ReadJson(TakeDir("t02") / "qa.json");
+  for (const auto& [id, o] : p2["objects"].items()) {
+    EXPECT_EQ(p1["objects"][id]["prior"], "scan") << id;
+    ASSERT_EQ(o["prior"], "previous_take") << id;
+    EXPECT_EQ(q2["objects"][id]["prior_from_take"], "t01");
+    const Rigid3 expect = Pose(q2["objects"][id]["world_from_marker"]) * Pose(p1["objects"][id]["object_from_marker"]).Inverse();
+    const Rigid3 prior = Pose(q2["objects"][id]["prior_world_from_object"]);
+    EXPECT_LT((prior.translation - expect.translation).norm(), 1e-9) << id;
+    EXPECT_LT(RotationErrorDeg(prior.rotation, expect.rotation), 1e-6) << id;
+  }
+
+  // A manual pose wins: t02's bottle given 20 mm off its found pose comes back as is, method manual.
+  const Rigid3 found = Pose(p2["objects"]["bottle"]["world_from_object"]);
+  Mat4 m = found.ToMatrix();
+  m(0, 3) += 0.02;
+  std::vector<double> manual;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) manual.push_back(m(r, c));
+  ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s01", "t02", "bottle", manual), "manual"));
+  json pm = ReadJson(TakeDir("t02") / "poses.json");
+  const json& b = pm["objects"]["bottle"];
+  EXPECT_EQ(b["method"], "manual");
+  EXPECT_TRUE(b["confident"].get<bool>());
+  EXPECT_LT((Pose(b["world_from_object"]).translation - m.block<3, 1>(0, 3)).norm(), 1e-9);
+  // ... and only scored: 20 mm off, its fitness drops below the found pose's.
+  EXPECT_LT(b["fitness"].get<double>(), p2["objects"]["bottle"]["fitness"].get<double>());
+  EXPECT_EQ(pm["objects"]["cup"]["method"], p2["objects"]["cup"]["method"]);
+}
+
+TEST_F(TemplateAlignmentStageTest, S02Poses) {
+  Prepare("s02");
+  if (IsSkipped()) return;
+  ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s02"), "run"));
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy());
+}
+
+// A take whose frames.csv names a missing frame: the node cannot start, and the
+// error names the session, the take and the missing file.
+TEST(TemplateAlignmentStageErrors, MissingKinectFrameNamesSessionTakeAndFile) {
+  const Stage* stage = StageRegistry::Global().Find("template_alignment");
+  ASSERT_NE(stage, nullptr) << "template_alignment not linked into the test";
+  const sfs::path dir = sfs::temp_directory_path() / ("cc_ta_missing_" + std::to_string(::getpid()));
+  sfs::remove_all(dir);
+  sfs::create_directories(dir / "kinect" / "t07" / "color");
+  sfs::create_directories(dir / "kinect" / "t07" / "depth");
+  std::ofstream(dir / "kinect" / "t07" / "frames.csv")
+      << "index,device_timestamp,host_timestamp,color_file,depth_file\n"
+      << "0,0,100,color/000000.png,depth/000000.png\n"
+      << "1,33,133,color/000001.png,depth/000001.png\n";
+  for (const char* f : {"color/000000.png", "depth/000000.png", "depth/000001.png"})
+    std::ofstream(dir / "kinect" / "t07" / f) << "x";
+  SessionConfig s;
+  s.id = "s09";
+  s.path = dir;
+  ObjectConfig o;
+  o.id = "mug";
+  o.scan = "scan_mug";
+  o.station = 3;
+  s.objects.push_back(o);
+  TakeConfig t;
+  t.id = "t07";
+  t.recording = "t07";
+  t.objects = {"mug"};
+  s.takes.push_back(t);
+  StageContext ctx;
+  ctx.session = &s;
+  ctx.take = &s.takes[0];
+  ctx.scope.scope = Scope::kTake;
+  ctx.scope.session = "s09";
+  ctx.scope.take = "t07";
+  ctx.options = stage->DefaultOptions();
+  auto raw = stage->RawInputs(ctx);
+  ASSERT_FALSE(raw.ok());
+  const std::string msg = raw.status().ToString();
+  EXPECT_NE(msg.find("session s09"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("take t07"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("color/000001.png"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("does not exist"), std::string::npos) << msg;
+  // No frames.csv at all: named too.
+  sfs::remove(dir / "kinect" / "t07" / "frames.csv");
+  raw = stage->RawInputs(ctx);
+  ASSERT_FALSE(raw.ok());
+  EXPECT_NE(raw.status().ToString().find("frames.csv"), std::string::npos) << raw.status().ToString();
+  EXPECT_NE(raw.status().ToString().find("take t07"), std::string::npos) << raw.status().ToString();
+  sfs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace closecap
