@@ -37,6 +37,7 @@ void ForEachField(TemplateAlignmentOptions& o, Fn&& fn) {
   fn("prerejective_inlier_fraction", o.prerejective_inlier_fraction);
   fn("icp_max_correspondence_distances", o.icp_max_correspondence_distances);
   fn("icp_max_iterations_per_level", o.icp_max_iterations_per_level);
+  fn("icp_facing_only", o.icp_facing_only);
   fn("prior_crop_margin", o.prior_crop_margin);
 }
 

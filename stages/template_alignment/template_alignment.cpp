@@ -245,10 +245,14 @@ Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scen
 }
 
 // Point-to-plane ICP, coarse to fine over the configured correspondence distances.
-Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Mat4& initial,
+// With icp_facing_only, each level uses only the template points whose normal,
+// posed by the current estimate, faces the scene's viewpoint: a full 360-degree
+// template against one view otherwise pairs its sides and back with the visible
+// surface and is pulled towards the camera (measured on the sample takes: a
+// 7-10 mm bias on a bottle and a box, from priors 1-5 mm off).
+Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eigen::Vector3f& eye, const Mat4& initial,
                const TemplateAlignmentOptions& o) {
   pcl::IterativeClosestPointWithNormals<PointT, PointT> icp;
-  icp.setInputSource(tmpl);
   icp.setInputTarget(scene);
   icp.setMaximumIterations(o.icp_max_iterations_per_level);
   // Stop a level once a step moves less than ~1e-5 m and ~0.01 deg.
@@ -257,7 +261,20 @@ Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Mat4& init
   icp.setEuclideanFitnessEpsilon(1e-12);
   Eigen::Matrix4f pose = initial.cast<float>();
   Cloud aligned;
+  Cloud::Ptr facing(new Cloud);
   for (double d : o.icp_max_correspondence_distances) {
+    if (o.icp_facing_only) {
+      facing->clear();
+      const Eigen::Matrix3f r = pose.block<3, 3>(0, 0);
+      const Eigen::Vector3f t = pose.block<3, 1>(0, 3);
+      for (const PointT& p : *tmpl) {
+        if ((r * p.getNormalVector3fMap()).dot(eye - (r * p.getVector3fMap() + t)) > 0.f) facing->push_back(p);
+      }
+      // Too few facing points (a pose turned away): ICP on the whole template.
+      icp.setInputSource(facing->size() >= 10 ? facing : tmpl);
+    } else {
+      icp.setInputSource(tmpl);
+    }
     icp.setMaxCorrespondenceDistance(d);
     icp.align(aligned, pose);
     const Eigen::Matrix4f next = icp.getFinalTransformation();
@@ -332,7 +349,7 @@ Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const M
     *note = crop.status().message();
     return c;
   }
-  c.pose = RefineIcp(t.fine.points, crop->points, initial, o);
+  c.pose = RefineIcp(t.fine.points, crop->points, scene.viewpoint.cast<float>(), initial, o);
   c.score = ScorePose(*t.fine.points, scene, c.pose, o);
   c.confident = Accept(c.score, o);
   return c;

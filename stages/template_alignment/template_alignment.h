@@ -136,6 +136,10 @@ struct TemplateAlignmentOptions {
   // cover the prior's error (10 mm + 8 deg on a 15 cm object is ~25 mm).
   std::vector<double> icp_max_correspondence_distances = {0.03, 0.015, 0.0075};
   int icp_max_iterations_per_level = 30;
+  // Each ICP level uses only the template points facing the scene's viewpoint at
+  // the current pose (a full model against one view is otherwise pulled towards
+  // the camera by its own back and sides; see RefineIcp).
+  bool icp_facing_only = true;
   // ICP only uses scene points within template radius + this + the first ICP
   // distance of where the start pose puts the template centre (keeps a full
   // frame cheap: the prior path never preprocesses the whole scene).

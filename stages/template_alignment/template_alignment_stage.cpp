@@ -639,10 +639,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     if (poses["objects"].contains(id)) continue;
     poses["carried"][id] = {{"object_from_marker", PoseJson(off.object_from_marker)}, {"from_take", off.from_take}};
   }
-  for (const auto& w : warnings) {
-    // TODO(ta-stage): ctx.Warn(w) once the engine API lands in main.
-    (void)w;
-  }
+  for (const auto& w : warnings) ctx.Warn(w);
 
   // --- qa.png: templates at the found poses over the first colour frame ---
   {
