@@ -38,6 +38,7 @@ void ForEachField(TemplateAlignmentOptions& o, Fn&& fn) {
   fn("icp_max_correspondence_distances", o.icp_max_correspondence_distances);
   fn("icp_max_iterations_per_level", o.icp_max_iterations_per_level);
   fn("icp_facing_only", o.icp_facing_only);
+  fn("icp_median_rejection_factor", o.icp_median_rejection_factor);
   fn("prior_crop_margin", o.prior_crop_margin);
 }
 

@@ -103,6 +103,9 @@ Status TemplateAlignmentOptions::Check() const {
                              "coarse to fine (non-increasing)");
     }
   }
+  if (!(icp_median_rejection_factor >= 0.0)) {
+    return InvalidArgument("template_alignment.icp_median_rejection_factor must be >= 0 (0 = off)");
+  }
   if (icp_max_iterations_per_level < 1) {
     return InvalidArgument("template_alignment.icp_max_iterations_per_level must be >= 1");
   }

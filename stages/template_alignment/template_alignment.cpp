@@ -7,6 +7,7 @@
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 #include <pcl/registration/ia_ransac.h>
+#include <pcl/registration/correspondence_rejection_median_distance.h>
 #include <pcl/registration/icp.h>
 #include <pcl/registration/sample_consensus_prerejective.h>
 #include <pcl/search/kdtree.h>
@@ -276,6 +277,14 @@ Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eigen::Vec
       icp.setInputSource(tmpl);
     }
     icp.setMaxCorrespondenceDistance(d);
+    if (o.icp_median_rejection_factor > 0) {
+      // Template or scene parts the other lacks (fusion artefacts, a hand) pair at
+      // large distances and pull the pose: drop pairs beyond k x the median.
+      auto rej = pcl::make_shared<pcl::registration::CorrespondenceRejectorMedianDistance>();
+      rej->setMedianFactor(o.icp_median_rejection_factor);
+      icp.clearCorrespondenceRejectors();
+      icp.addCorrespondenceRejector(rej);
+    }
     icp.align(aligned, pose);
     const Eigen::Matrix4f next = icp.getFinalTransformation();
     if (next.allFinite()) pose = next;

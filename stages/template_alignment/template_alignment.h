@@ -140,6 +140,9 @@ struct TemplateAlignmentOptions {
   // the current pose (a full model against one view is otherwise pulled towards
   // the camera by its own back and sides; see RefineIcp).
   bool icp_facing_only = true;
+  // ICP drops correspondences farther than this x their median distance (PCL's
+  // CorrespondenceRejectorMedianDistance); 0 = keep all.
+  double icp_median_rejection_factor = 3.0;
   // ICP only uses scene points within template radius + this + the first ICP
   // distance of where the start pose puts the template centre (keeps a full
   // frame cheap: the prior path never preprocesses the whole scene).

@@ -27,6 +27,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <Eigen/Eigenvalues>
+
 #include <algorithm>
 #include <array>
 #include <cstdlib>
@@ -88,12 +90,26 @@ struct StageOptions {
   std::string refinement = "contour"; // ArUco corner refinement (world_alignment measured contour best)
   int min_markers = 2;
   double max_rms_px = 3.0;
+  // A template whose two smaller (or two larger) principal variances are within
+  // this ratio is taken as symmetric about the third axis: geometry cannot fix
+  // its turn about that axis (ICP drifts along it: 50 deg on the sample bottle),
+  // so the turn (twist) comes from the prior; 0 = never.
+  double symmetry_eigen_ratio = 0.8;
+  // A non-manual result farther than this from the prior (template centre,
+  // metres / rotation, degrees) is implausible: the marker prior is good to a
+  // few mm and degrees, and on the sample takes every such jump was a global
+  // search's wrong pick (a cup upside down, a box 12 cm off). Then the prior-ICP
+  // result is used if within the gate, else the prior itself (method "prior"),
+  // both not confident.
+  double max_prior_deviation_m = 0.02;
+  double max_prior_deviation_deg = 15.0;
   TemplateAlignmentOptions align;
 };
 
 const char* kStageKeys[] = {"frames", "min_depth_m", "max_depth_m", "depth_edge_ratio", "floor_distance_m",
                             "scene_crop_margin_m", "marker_window_ms", "latency_ms", "correct_orientations",
-                            "refinement", "min_markers", "max_rms_px"};
+                            "refinement", "min_markers", "max_rms_px", "symmetry_eigen_ratio",
+                            "max_prior_deviation_m", "max_prior_deviation_deg"};
 
 Result<StageOptions> ParseOptions(const json& o) {
   StageOptions s;
@@ -111,6 +127,9 @@ Result<StageOptions> ParseOptions(const json& o) {
     s.refinement = o.at("refinement").get<std::string>();
     s.min_markers = o.at("min_markers").get<int>();
     s.max_rms_px = o.at("max_rms_px").get<double>();
+    s.symmetry_eigen_ratio = o.at("symmetry_eigen_ratio").get<double>();
+    s.max_prior_deviation_m = o.at("max_prior_deviation_m").get<double>();
+    s.max_prior_deviation_deg = o.at("max_prior_deviation_deg").get<double>();
   } catch (const std::exception& e) {
     return InvalidArgument(std::string("template_alignment options: ") + e.what());
   }
@@ -118,6 +137,10 @@ Result<StageOptions> ParseOptions(const json& o) {
   auto a = TemplateAlignmentOptionsFromJson(rest.dump());
   if (!a.ok()) return a.status();
   s.align = *a;
+  if (!(s.symmetry_eigen_ratio >= 0 && s.symmetry_eigen_ratio <= 1))
+    return InvalidArgument("template_alignment.symmetry_eigen_ratio must be in [0, 1]");
+  if (!(s.max_prior_deviation_m > 0) || !(s.max_prior_deviation_deg > 0))
+    return InvalidArgument("template_alignment.max_prior_deviation_m and _deg must be > 0");
   if (s.frames < 1) return InvalidArgument("template_alignment.frames must be >= 1");
   if (!(s.min_depth_m > 0 && s.max_depth_m > s.min_depth_m))
     return InvalidArgument("template_alignment: need 0 < min_depth_m < max_depth_m");
@@ -187,6 +210,43 @@ Result<Rigid3> SensorPoseAt(const std::vector<tracker::TrackerSample>& samples, 
   return Interpolate(Rigid3(a->orientation, a->position_m), Rigid3(b->orientation, b->position_m), u);
 }
 
+// The symmetry axis (object frame, unit) of a template whose principal
+// variances show one: two smaller ones within `ratio` (elongated: bottle, pen)
+// -> the largest axis; two larger ones (flat: plate, disc) -> the smallest.
+std::optional<Vec3> SymmetryAxis(const PointCloudData& t, double ratio) {
+  if (ratio <= 0 || t.points.size() < 10) return std::nullopt;
+  Vec3 c = Vec3::Zero();
+  for (const auto& p : t.points) c += p.position.cast<double>();
+  c /= static_cast<double>(t.points.size());
+  Mat3 cov = Mat3::Zero();
+  for (const auto& p : t.points) {
+    const Vec3 d = p.position.cast<double>() - c;
+    cov += d * d.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Mat3> es(cov);
+  const Vec3 l = es.eigenvalues();  // ascending
+  if (l(0) > 0 && l(0) / l(1) >= ratio && l(1) / l(2) < ratio) return Vec3(es.eigenvectors().col(2));
+  if (l(1) > 0 && l(1) / l(2) >= ratio && l(0) / l(1) < ratio) return Vec3(es.eigenvectors().col(0));
+  return std::nullopt;
+}
+
+// Replaces the turn of `found` about the object-frame `axis` relative to
+// `prior` by the prior's (swing-twist split of prior^-1 * found), keeping where
+// `found` puts the template centre `c`.
+Rigid3 TwistFromPrior(const Rigid3& found, const Rigid3& prior, const Vec3& axis, const Vec3& c, double* twist_deg) {
+  Quat delta = (prior.rotation.inverse() * found.rotation).normalized();
+  const Vec3 v = delta.vec().dot(axis) * axis;
+  Quat twist(delta.w(), v.x(), v.y(), v.z());
+  if (twist.norm() < 1e-12) twist = Quat::Identity();
+  twist.normalize();
+  *twist_deg = RotationErrorDeg(twist, Quat::Identity());
+  const Quat swing = (delta * twist.inverse()).normalized();
+  Rigid3 out;
+  out.rotation = (prior.rotation * swing).normalized();
+  out.translation = found * c - out.rotation * c;
+  return out;
+}
+
 // Nearest-neighbour distances on a hash grid (qa colouring only).
 class PointGrid {
  public:
@@ -232,6 +292,8 @@ struct ObjectResult {
   AlignmentResult align;
   int scene_points = 0;
   std::string marker_how;
+  bool unrefined_prior = false;  // the gate fell back to the prior itself
+  const char* Method() const { return unrefined_prior ? "prior" : AlignmentSourceName(align.source); }
 };
 
 class TemplateAlignmentStage : public Stage {
@@ -265,6 +327,9 @@ class TemplateAlignmentStage : public Stage {
     j["refinement"] = s.refinement;
     j["min_markers"] = s.min_markers;
     j["max_rms_px"] = s.max_rms_px;
+    j["symmetry_eigen_ratio"] = s.symmetry_eigen_ratio;
+    j["max_prior_deviation_m"] = s.max_prior_deviation_m;
+    j["max_prior_deviation_deg"] = s.max_prior_deviation_deg;
     return j;
   }
   Status CheckOptions(const json& o) const override { return ParseOptions(o).status(); }
@@ -582,13 +647,60 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     if (scene.points.size() < 10)
       return FailedPrecondition(ow + ": only " + std::to_string(scene.points.size()) +
                                 " scene points near the predicted pose (object out of view or occluded?)");
-    Result<AlignmentResult> al = [&] {
+    auto align = [&](const AlignmentPriors& pr, AlignmentMethod method) {
+      TemplateAlignmentOptions o = opt.align;
+      o.method = method;
       std::lock_guard<std::mutex> lock(g_align_mutex);
-      return AlignTemplate(*tmpl, scene, priors, opt.align);
-    }();
+      return AlignTemplate(*tmpl, scene, pr, o);
+    };
+    Result<AlignmentResult> al = align(priors, opt.align.method);
     if (!al.ok()) return al.status().WithContext(ow);
+    const std::optional<Vec3> axis = SymmetryAxis(*tmpl, opt.symmetry_eigen_ratio);
+    // The pose of a result: symmetric templates take their twist from the prior.
+    double twist_deg = 0;
+    auto posed = [&](const AlignmentResult& a, double* twist) {
+      Rigid3 w = Rigid3::FromMatrix(a.scene_from_template);
+      if (axis && res.has_prior && a.source != AlignmentSource::kManual)
+        w = TwistFromPrior(w, res.prior_world_from_object, *axis, centre_obj, twist);
+      return w;
+    };
+    auto plausible = [&](const Rigid3& w) {
+      if (!res.has_prior) return true;
+      const double d = (w * centre_obj - res.prior_world_from_object * centre_obj).norm();
+      const double a = RotationErrorDeg(w.rotation, res.prior_world_from_object.rotation);
+      return d <= opt.max_prior_deviation_m && a <= opt.max_prior_deviation_deg;
+    };
     res.align = *al;
-    res.world_from_object = Rigid3::FromMatrix(al->scene_from_template);
+    res.world_from_object = posed(*al, &twist_deg);
+    std::string gate;
+    if (al->source != AlignmentSource::kManual && !plausible(res.world_from_object)) {
+      gate = std::string(AlignmentSourceName(al->source)) + " result beyond the prior gate";
+      AlignmentPriors only_prior;
+      only_prior.prior_scene_from_template = priors.prior_scene_from_template;
+      auto icp = al->source == AlignmentSource::kPriorIcp ? al : align(only_prior, AlignmentMethod::kIcp);
+      if (!icp.ok()) return icp.status().WithContext(ow);
+      double tw = 0;
+      const Rigid3 w = posed(*icp, &tw);
+      if (icp->source == AlignmentSource::kPriorIcp && plausible(w)) {
+        gate += "; prior_icp kept";
+        res.align = *icp;
+        res.world_from_object = w;
+        twist_deg = tw;
+      } else {
+        gate += "; prior_icp beyond it too: the prior as is";
+        AlignmentPriors score_only;
+        score_only.manual_scene_from_template = priors.prior_scene_from_template;
+        auto scored = align(score_only, AlignmentMethod::kAuto);
+        if (!scored.ok()) return scored.status().WithContext(ow);
+        res.align = *scored;
+        res.world_from_object = res.prior_world_from_object;
+        twist_deg = 0;
+        res.unrefined_prior = true;
+      }
+      res.align.confident = false;
+      res.align.attempts.insert(res.align.attempts.begin(), al->attempts.begin(), al->attempts.end());
+      res.align.attempts.push_back(gate);
+    }
     res.object_from_marker = res.world_from_object.Inverse() * world_from_marker;
 
     json q = {{"template", tmpl_in->path.filename().string()},
@@ -598,6 +710,11 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
               {"marker_pose", res.marker_how},
               {"world_from_marker", PoseJson(world_from_marker)},
               {"prior", res.prior}};
+    if (!gate.empty()) q["gate"] = gate;
+    if (axis) {
+      q["symmetry_axis_object"] = {axis->x(), axis->y(), axis->z()};
+      q["twist_replaced_by_prior_deg"] = twist_deg;
+    }
     if (!res.prior_from_take.empty()) q["prior_from_take"] = res.prior_from_take;
     if (res.has_prior) {
       const Rigid3 d = res.prior_world_from_object.Inverse() * res.world_from_object;
@@ -620,14 +737,14 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
               {"kinect_host_ns", kinect_host_ns},
               {"fitness", r.align.fitness},
               {"inlier_rmse_mm", r.align.inlier_rmse * 1e3},
-              {"method", AlignmentSourceName(r.align.source)},
+              {"method", r.Method()},
               {"prior", r.prior},
               {"confident", r.align.confident}};
     poses["objects"][r.id] = o;
     if (!r.align.confident) {
       char buf[256];
       std::snprintf(buf, sizeof buf, "low confidence: %s fitness %.3f rmse %.2f mm (method %s)", r.id.c_str(),
-                    r.align.fitness, r.align.inlier_rmse * 1e3, AlignmentSourceName(r.align.source));
+                    r.align.fitness, r.align.inlier_rmse * 1e3, r.Method());
       warnings.push_back(buf);
       // A low-confidence offset is not carried: the last confident one (if any) goes on.
       if (auto it = previous.find(r.id); it != previous.end())
@@ -678,7 +795,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       }
       if (x1 < 0) continue;
       char label[128];
-      std::snprintf(label, sizeof label, "%s %s f%.2f %.1fmm", r.id.c_str(), AlignmentSourceName(r.align.source),
+      std::snprintf(label, sizeof label, "%s %s f%.2f %.1fmm", r.id.c_str(), r.Method(),
                     r.align.fitness, r.align.inlier_rmse * 1e3);
       const cv::Scalar c = r.align.confident ? cv::Scalar(80, 255, 80) : cv::Scalar(0, 0, 255);
       if (!r.align.confident) {
