@@ -5,6 +5,6 @@ if(NOT CLOSECAP_WITH_HEAVY)
 endif()
 closecap_add_gtest(template_alignment_stage_test
   SOURCES template_alignment_stage_test.cpp
-  LIBS closecap_core yaml-cpp "$<LINK_LIBRARY:WHOLE_ARCHIVE,closecap_stage_template_alignment>"
+  LIBS closecap_core closecap_eval_report yaml-cpp "$<LINK_LIBRARY:WHOLE_ARCHIVE,closecap_stage_template_alignment>"
   LABEL e2e)
 add_dependencies(template_alignment_stage_test closecap)

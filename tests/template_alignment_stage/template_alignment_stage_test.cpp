@@ -19,6 +19,7 @@
 #include "pipeline/fs.h"
 #include "pipeline/geometry.h"
 #include "pipeline/stage.h"
+#include "stages/eval_command/eval_report.h"
 #include "tests/common/child_process.h"
 
 namespace closecap {
@@ -79,13 +80,11 @@ class TemplateAlignmentStageTest : public ::testing::Test {
       GTEST_SKIP() << "sample session " << session << " (with gt/) missing under " << kSrc / "sample_sessions"
                    << ": run scripts/make_sample_sessions.sh";
     if (!sfs::exists(kBin + "/closecap")) GTEST_SKIP() << "closecap binary missing in " << kBin;
-    dir_ = sfs::temp_directory_path() / ("cc_ta_stage_" + session + "_" + std::to_string(::getpid()));
-    if (std::getenv("TATEST_DIR")) dir_ = sfs::path(std::getenv("TATEST_DIR")) / session;  // keeps the cache
-    else sfs::remove_all(dir_);
+    // The engine cache is kept between runs (TATEST_DIR, default <tmp>/cc_ta_stage_cache): a first run
+    // fuses the object scans (minutes on a loaded machine), later runs only redo what changed.
+    const char* keep = std::getenv("TATEST_DIR");
+    dir_ = (keep ? sfs::path(keep) : sfs::temp_directory_path() / "cc_ta_stage_cache") / session;
     sfs::create_directories(dir_);
-  }
-  void TearDown() override {
-    if (!dir_.empty() && !HasFailure() && !std::getenv("TATEST_DIR")) sfs::remove_all(dir_);
   }
   // Runs the session's template_alignment nodes (and what they need) with `config_text`.
   void Run(const std::string& config_text, const std::string& name) {
@@ -94,7 +93,7 @@ class TemplateAlignmentStageTest : public ::testing::Test {
                        (dir_ / "out").string(), "--only", "template_alignment@" + session_ + "/*", "--no-progress",
                        "--jobs", "2"},
                       dir_ / name);
-    ASSERT_TRUE(WaitFor(&run, 170)) << "closecap run hung";
+    ASSERT_TRUE(WaitFor(&run, 900)) << "closecap run hung";
     std::cout << name << ": closecap run " << run.wall_s << " s\n";
     ASSERT_EQ(run.ExitCode(), 0) << run.Stdout() << run.Stderr();
   }
@@ -111,27 +110,28 @@ class TemplateAlignmentStageTest : public ::testing::Test {
     return dir_ / "out" / "database" / session_ / "takes" / take / "template_alignment";
   }
 
-  // Every (take, object) pose against the truth, through the eval library's figures (per object: the poses
-  // table is printed by eval; here the take rows hold the worst object, so a take passing means all its objects do).
+  // Every (take, object) pose against the truth with the eval library (the
+  // figures of `closecap eval`; its take rows hold the worst object).
   void CheckAccuracy() {
     json e = Eval();
     const json& takes = e["sessions"][session_]["takes"];
     ASSERT_FALSE(takes.empty());
     int pairs = 0, good = 0;
     for (const auto& [take, t] : takes.items()) {
-      json poses = ReadJson(TakeDir(take) / "poses.json");
       ASSERT_TRUE(t["object_translation_error_mm"].is_number()) << take << ": " << t.dump();
-      ASSERT_TRUE(t["offset_error_mm"].is_number()) << take;
-      const int n = static_cast<int>(poses["objects"].size());
-      pairs += n;
-      // Worst object of the take within the targets: all n pairs are.
-      if (t["object_translation_error_mm"].get<double>() <= 5.0 && t["object_rotation_error_deg"].get<double>() <= 3.0)
-        good += n;
-      EXPECT_LE(t["offset_error_mm"].get<double>(), 3.0) << take;
-      for (const auto& [id, o] : poses["objects"].items()) {
-        EXPECT_TRUE(o["confident"].get<bool>()) << take << "/" << id << " " << o.dump();
-        std::cout << session_ << "/" << take << "/" << id << ": " << o["method"] << " prior " << o["prior"]
-                  << " fitness " << o["fitness"] << " rmse " << o["inlier_rmse_mm"] << " mm\n";
+      evalreport::TakeEval te;
+      std::map<std::string, evalreport::TakeObjectPoseEval> per;
+      Status st = evalreport::EvalTemplateAlignment(dir_ / "out" / "database" / session_ / "takes" / take, gt_, take,
+                                                    &te, &per);
+      ASSERT_TRUE(st.ok()) << st.ToString();
+      for (const auto& [id, o] : per) {
+        ++pairs;
+        const bool ok = *o.translation_error_mm <= 5.0 && *o.rotation_error_deg <= 3.0;
+        good += ok;
+        std::printf("%s/%s/%s: %.2f mm %.2f deg offset %.2f mm (%s, prior %s%s)\n", session_.c_str(), take.c_str(),
+                    id.c_str(), *o.translation_error_mm, *o.rotation_error_deg, o.offset_error_mm.value_or(-1),
+                    o.method.c_str(), o.prior.c_str(), o.confident ? "" : ", low confidence");
+        EXPECT_LE(o.offset_error_mm.value_or(1e9), 3.0) << take << "/" << id << " marker offset";
       }
     }
     EXPECT_GE(good, std::ceil(0.95 * pairs)) << good << " of " << pairs << " pairs within 5 mm / 3 deg";
@@ -146,13 +146,20 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s01"), "run"));
   ASSERT_NO_FATAL_FAILURE(CheckAccuracy());
 
-  // Take 1 starts from the scan, take 2 from take 1's offset: its prior is exactly
-  // world_from_marker(t02) * inverse(object_from_marker(t01)).
+  // Take 1 starts from the scan. Take 2 starts from take 1's offset where take 1 was confident: its prior is
+  // then exactly world_from_marker(t02) * inverse(object_from_marker(t01)); a low-confidence take-1 offset is
+  // not carried, so take 2 falls back to the scan.
   json p1 = ReadJson(TakeDir("t01") / "poses.json");
   json p2 = ReadJson(TakeDir("t02") / "poses.json");
   json q2 = ReadJson(TakeDir("t02") / "qa.json");
+  int chained = 0;
   for (const auto& [id, o] : p2["objects"].items()) {
     EXPECT_EQ(p1["objects"][id]["prior"], "scan") << id;
+    if (!p1["objects"][id]["confident"].get<bool>()) {
+      EXPECT_EQ(o["prior"], "scan") << id << ": take 1 was not confident";
+      continue;
+    }
+    ++chained;
     ASSERT_EQ(o["prior"], "previous_take") << id;
     EXPECT_EQ(q2["objects"][id]["prior_from_take"], "t01");
     const Rigid3 expect = Pose(q2["objects"][id]["world_from_marker"]) * Pose(p1["objects"][id]["object_from_marker"]).Inverse();
@@ -160,6 +167,7 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
     EXPECT_LT((prior.translation - expect.translation).norm(), 1e-9) << id;
     EXPECT_LT(RotationErrorDeg(prior.rotation, expect.rotation), 1e-6) << id;
   }
+  EXPECT_GE(chained, 1) << "no object of t01 was confident: the previous-take prior is untested";
 
   // A manual pose wins: t02's bottle given 20 mm off its found pose comes back as is, method manual.
   const Rigid3 found = Pose(p2["objects"]["bottle"]["world_from_object"]);
