@@ -3,10 +3,11 @@
 // same inputs (the same processed database: tracker.csv, world.json,
 // correction.json, the scan clouds, the previous take's poses.json; so the same
 // prior and the same scene crop around it):
-//   auto          the stage's default (manual > prior ICP > prerejective > SAC-IA)
+//   auto          the stage's default (manual > prior ICP > prerejective > SAC-IA, then the prior gate)
 //   icp           prior-seeded ICP only
 //   prerejective  SampleConsensusPrerejective only (+ ICP refinement)
 //   sac_ia        SAC-IA only (the seed paper; + ICP refinement), the baseline of the ratios
+// The single-method runs switch the stage's prior gate off.
 // Success: translation <= 5 mm at the gt object origin and rotation <= 3 deg
 // (evalreport::EvalTemplateAlignment, the figures of `closecap eval`).
 // The timed Run() includes reading the frames, the ArUco camera pose and the
@@ -76,6 +77,11 @@ void RunMethod(benchmark::State& state, const std::string& method) {
         ctx.scope = {Scope::kTake, s.id, "", t.id};
         ctx.options = stage->DefaultOptions();
         ctx.options["method"] = method;
+        if (method != "auto") {
+          // Alone: no plausibility gate (it would fall back to prior ICP or the prior).
+          ctx.options["max_prior_deviation_m"] = 100.0;
+          ctx.options["max_prior_deviation_deg"] = 360.0;
+        }
         ctx.seed = 1000 + static_cast<uint64_t>(&t - s.takes.data());  // fixed per take
         auto add = [&](const std::string& name, const sfs::path& p, ScopeRef from) {
           if (!sfs::exists(p)) return;
