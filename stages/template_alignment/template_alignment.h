@@ -50,7 +50,8 @@ struct PointCloudData {
   Vec3 viewpoint = Vec3::Zero();
 };
 
-// Reads a .ply or .pcd file (ASCII or binary, with or without normals/colour).
+// Reads a .ply (through closecap_ply, the project's PLY reader) or .pcd (PCL)
+// file, ASCII or binary, with or without normals/colour.
 // Points with non-finite coordinates (Kinect holes) are dropped; normals that are
 // missing or not unit length make has_normals false. Errors name the file.
 Result<PointCloudData> ReadPointCloud(const fs::path& path);
@@ -135,6 +136,13 @@ struct TemplateAlignmentOptions {
   // cover the prior's error (10 mm + 8 deg on a 15 cm object is ~25 mm).
   std::vector<double> icp_max_correspondence_distances = {0.03, 0.015, 0.0075};
   int icp_max_iterations_per_level = 30;
+  // Each ICP level uses only the template points facing the scene's viewpoint at
+  // the current pose (a full model against one view is otherwise pulled towards
+  // the camera by its own back and sides; see RefineIcp).
+  bool icp_facing_only = true;
+  // ICP drops correspondences farther than this x their median distance (PCL's
+  // CorrespondenceRejectorMedianDistance); 0 = keep all.
+  double icp_median_rejection_factor = 3.0;
   // ICP only uses scene points within template radius + this + the first ICP
   // distance of where the start pose puts the template centre (keeps a full
   // frame cheap: the prior path never preprocesses the whole scene).
