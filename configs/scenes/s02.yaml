@@ -87,29 +87,27 @@ object_scans:
   - {object: pen, label: scan_pen, views: 20, radius_m: 0.5, height_m: 0.5, rest_xy_yaw: [0.5, 0.0, 20.0]}
   - {object: box, label: scan_box, views: 20, radius_m: 0.6, height_m: 0.55, rest_xy_yaw: [0.5, 0.0, 0.0]}
 takes:
-  # The actor stands on the ground beside the table's -x edge (x = -0.7 m), facing +x;
-  # the takes' objects lie within reach of that edge, the Kinect looks at the actor across the table.
   - id: t01
     duration_s: 5.0
     kinect_s: 0.4
     kinect_start_s: 1.15             # approach and grasp: the fingers close on the resting object
-    camera: {eye_m: [0.45, -0.35, 0.85], target_m: [-0.55, 0.0, 0.15]}
+    camera: {eye_m: [-0.3, 0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
     objects:
-      - {id: box, rest_xy_yaw: [-0.56, -0.1, 0.0], hand: right}
-      - {id: pen, rest_xy_yaw: [-0.45, 0.15, 60.0], hand: left}
+      - {id: box, rest_xy_yaw: [0.5, -0.1, 0.0], hand: right}
+      - {id: pen, rest_xy_yaw: [0.45, 0.15, 60.0], hand: left}
   - id: t02
     duration_s: 5.0
     kinect_s: 0.4
     kinect_start_s: 1.25             # approach and grasp: the fingers close on the resting object
-    camera: {eye_m: [0.45, 0.35, 0.85], target_m: [-0.55, 0.0, 0.15]}
+    camera: {eye_m: [-0.3, -0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
     objects:
-      - {id: box, rest_xy_yaw: [-0.56, 0.05, 35.0], hand: right}
-      - {id: pen, rest_xy_yaw: [-0.4, -0.2, -20.0], hand: left}
+      - {id: box, rest_xy_yaw: [0.55, 0.05, 35.0], hand: right}
+      - {id: pen, rest_xy_yaw: [0.4, -0.15, -20.0], hand: left}
   - id: t03
     duration_s: 5.0
     kinect_s: 0.4
     kinect_start_s: 1.2             # approach and grasp: the fingers close on the resting object
-    camera: {eye_m: [0.5, 0.0, 0.9], target_m: [-0.55, 0.0, 0.15]}
+    camera: {eye_m: [-0.35, 0.0, 0.85], target_m: [0.55, 0.0, 0.05]}
     objects:
-      - {id: pen, rest_xy_yaw: [-0.58, -0.05, 80.0], hand: right}
-      - {id: box, rest_xy_yaw: [-0.38, 0.15, 10.0], hand: left}
+      - {id: pen, rest_xy_yaw: [0.55, -0.05, 80.0], hand: right}
+      - {id: box, rest_xy_yaw: [0.4, 0.12, 10.0], hand: left}
