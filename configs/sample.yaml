@@ -13,8 +13,8 @@ sessions:
     marker_set: marker_sets/intricate_two_hand.yaml
     marker_layout: layouts/s01.yaml
     skeleton: skeletons/adult.yaml
-    # A hands-only rig cannot observe the pelvis: skeleton_ik needs the actor's pelvis pose (Hips in the world;
-    # x, y, z, qw, qx, qy, qz), surveyed per take like the pole positions (here: the simulator's gt joints.csv root).
+    # A hands-only rig cannot observe the pelvis: skeleton_ik estimates it per take from the hand sensors
+    # (option world_from_root [x, y, z, qw, qx, qy, qz] overrides it when the pelvis pose is known).
     field_calibration:
       pole_stations: [1, 2, 3, 4, 5]
       pole_spacing_m: 0.18
@@ -55,9 +55,9 @@ sessions:
       - {id: bottle, scan: scan_bottle, station: 13}
       - {id: cup, scan: scan_cup, station: 14}
     takes:
-      - {id: t01, recording: t01, objects: [bottle, cup], options: {skeleton_ik: {world_from_root: [0.82, -0.22, 0.035, 0.5, 0.5, -0.5, -0.5]}}}
-      - {id: t02, recording: t02, objects: [bottle, cup], options: {skeleton_ik: {world_from_root: [0.82, -0.01, 0.035, 0.5, 0.5, -0.5, -0.5]}}}
-      - {id: t03, recording: t03, objects: [bottle, cup], options: {skeleton_ik: {world_from_root: [0.85, -0.16, 0.035, 0.5, 0.5, -0.5, -0.5]}}}
+      - {id: t01, recording: t01, objects: [bottle, cup]}
+      - {id: t02, recording: t02, objects: [bottle, cup]}
+      - {id: t03, recording: t03, objects: [bottle, cup]}
   - id: s02
     path: ../sample_sessions/s02
     rig: {1: right_thumb_tip, 2: right_index_tip, 3: right_middle_tip, 4: right_ring_tip, 5: right_pinky_tip, 6: right_hand_back, 7: head, 8: torso, 9: left_forearm, 10: left_hand_back, 11: left_foot, 12: right_foot, 13: pen, 14: box}

@@ -207,9 +207,25 @@ Result<ActorTakeFigures> EvalTakeActor(const fs::path& take_dir, const fs::path&
       if (e >= 0 && finger_seen.insert(j).second) fingers.push_back({j, e});
     }
   }
+  // The joints the rig observes: all of them when a sensor sits outside the arms (full body); for a
+  // hands-only rig (every sensor below a shoulder) only both hands, wrist and finger joints: the arms, spine and
+  // pelvis are not measured there, skeleton_ik only places them plausibly.
+  bool hands_only = true;
+  for (const auto& s : ms.sensors) {
+    bool in_arm = false;
+    for (int j = s.joint; j >= 0; j = sk_gt.joints[j].parent)
+      if (sk_gt.joints[j].name.find("Shoulder") != std::string::npos) in_arm = true;
+    hands_only = hands_only && in_arm;
+  }
+  auto observed = [&](int j) {
+    if (!hands_only) return true;
+    for (; j >= 0; j = sk_gt.joints[j].parent)
+      if (sk_gt.joints[j].name == "LeftHand" || sk_gt.joints[j].name == "RightHand") return true;
+    return false;
+  };
   std::vector<std::pair<int, int>> all;
   for (size_t j = 0; j < sk_gt.joints.size(); ++j) {
-    if (sk_gt.joints[j].end_site) continue;
+    if (sk_gt.joints[j].end_site || !observed(static_cast<int>(j))) continue;
     const int e = sk_est.Find(sk_gt.joints[j].name);
     if (e >= 0) all.push_back({static_cast<int>(j), e});
   }

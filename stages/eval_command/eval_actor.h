@@ -7,7 +7,9 @@
 //                          marker set: FK of skeleton_ik/joints.csv with the skeleton the stage used
 //                          (skeleton_ik/skeleton.yaml) vs FK of gt joints.csv with gt/skeleton.yaml, world
 //                          frame, over every frame present in both (RMS of 3-D distances).
-//   joint_position_rms_mm  the same over every joint (end sites excluded).
+//   joint_position_rms_mm  the same over the joints the rig observes (end sites excluded): every joint for a rig
+//                          with a sensor outside the arms; for a hands-only rig (every gt marker-set sensor below
+//                          a shoulder) both hands only: LeftHand/RightHand and their finger joints.
 //   joint_angle_rms_deg    the finger joints the marker set constrains (each fingertip sensor's segment and
 //                          its finger ancestors, every free axis), estimated vs gt angle.
 //   max_penetration_mm     deepest point of the finger bones (5 points per phalanx on the skeleton's bone

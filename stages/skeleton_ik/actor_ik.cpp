@@ -27,6 +27,8 @@ Status ActorIkOptions::Check() const {
   if (!(body_sensor_weight > 0)) return InvalidArgument("skeleton_ik.body_sensor_weight must be > 0");
   if (!(temporal_prior_m_per_rad >= 0)) return InvalidArgument("skeleton_ik.temporal_prior_m_per_rad must be >= 0");
   if (!(recovery_residual_m > 0)) return InvalidArgument("skeleton_ik.recovery_residual_mm must be > 0");
+  if (!(root_translation_prior > 0) || !(root_rotation_prior_m_per_rad > 0))
+    return InvalidArgument("skeleton_ik root priors must be > 0");
   return Status::Ok();
 }
 
@@ -84,8 +86,19 @@ void RunFk(const Skeleton& sk, const Rigid3& root, const JointAngles& q, Fk* fk)
 
 }  // namespace
 
+bool ActorSolver::RootUnobservable(const Skeleton& sk, const MarkerSet& ms) {
+  for (const auto& s : ms.sensors) {
+    bool in_arm = false;
+    for (int j = s.joint; j >= 0 && j < static_cast<int>(sk.joints.size()); j = sk.joints[j].parent)
+      if (sk.joints[j].name.find("Shoulder") != std::string::npos) in_arm = true;
+    if (!in_arm) return false;
+  }
+  return true;
+}
+
 Result<ActorSolver> ActorSolver::Create(const Skeleton& sk, const MarkerSet& ms,
-                                        const std::optional<Rigid3>& fixed_root, const ActorIkOptions& options) {
+                                        const std::optional<Rigid3>& fixed_root, const ActorIkOptions& options,
+                                        const std::optional<Rigid3>& nominal_root) {
   CLOSECAP_RETURN_IF_ERROR(options.Check());
   if (ms.sensors.empty()) return InvalidArgument("marker set " + ms.name + " has no sensors");
   for (const auto& s : ms.sensors)
@@ -118,13 +131,19 @@ Result<ActorSolver> ActorSolver::Create(const Skeleton& sk, const MarkerSet& ms,
         if (sk.joints[j].name.find("Shoulder") != std::string::npos) in_arm = true;
       body = body || !in_arm;
     }
-    if (!body)
+    if (!body && nominal_root) {
+      solver.nominal_root_ = nominal_root;
+    } else if (!body)
       return FailedPrecondition("marker set " + ms.name +
                                 " has no sensor on the torso, pelvis, head or legs, so the actor's root (Hips) pose "
                                 "is unobservable: give skeleton_ik the option world_from_root "
-                                "[x, y, z, qw, qx, qy, qz] (the pelvis pose in the world)");
+                                "[x, y, z, qw, qx, qy, qz] (the pelvis pose in the world) or a nominal root "
+                                "(EstimateNominalRoot)");
     for (int a = 0; a < 6; ++a) {
-      solver.dofs_.push_back({-1, a, 0.0});
+      const double prior = !solver.nominal_root_ ? 0.0
+                           : a < 3               ? options.root_translation_prior
+                                                 : options.root_rotation_prior_m_per_rad;
+      solver.dofs_.push_back({-1, a, prior});
       std::vector<char> aff(ms.sensors.size(), 1);
       solver.affects_.push_back(aff);
     }
@@ -167,8 +186,8 @@ ActorPose ActorSolver::InitialPose(const std::vector<SensorGoal>& goals) const {
     const double margin = 0.1 * (jt.max_angle[d.axis] - jt.min_angle[d.axis]);
     p.angles[d.joint][d.axis] = std::clamp(0.0, jt.min_angle[d.axis] + margin, jt.max_angle[d.axis] - margin);
   }
-  if (fixed_root_) {
-    p.world_from_root = *fixed_root_;
+  if (fixed_root_ || nominal_root_) {
+    p.world_from_root = fixed_root_ ? *fixed_root_ : *nominal_root_;
     return p;
   }
   std::vector<Rigid3> rest = skeleton::ForwardKinematics(skeleton_, Rigid3(), skeleton_.ZeroAngles());
@@ -219,7 +238,7 @@ ActorPose ActorSolver::Solve(const std::vector<SensorGoal>& goals, const ActorPo
       res->segment<3>(6 * g) = w * (goals[g].world_from_sensor.translation - ps);
       res->segment<3>(6 * g + 3) = w * wr * LogQuat(goals[g].world_from_sensor.rotation * qs.conjugate());
     }
-    cost = res->squaredNorm();
+    cost = res->squaredNorm() + RootPriorCost(p);
     for (const Dof& d : dofs_)
       if (d.joint >= 0) {
         const double v = p.angles[d.joint][d.axis], dv = v - previous[d.joint][d.axis];
@@ -281,6 +300,12 @@ ActorPose ActorSolver::Solve(const std::vector<SensorGoal>& goals, const ActorPo
     }
     const Eigen::MatrixXd jtj = jac.transpose() * jac;
     const Eigen::VectorXd jtr = jac.transpose() * r;
+    // Root prior residual (hands-only rig), d/d(root DOF) = identity per axis (small-angle for rotation).
+    Vec3 root_dt = Vec3::Zero(), root_dw = Vec3::Zero();
+    if (nominal_root_) {
+      root_dt = cur.world_from_root.translation - nominal_root_->translation;
+      root_dw = LogQuat(cur.world_from_root.rotation * nominal_root_->rotation.conjugate());
+    }
     bool accepted = false;
     Eigen::VectorXd dq(m);
     for (int attempt = 0; attempt < 8 && !accepted; ++attempt) {
@@ -295,6 +320,8 @@ ActorPose ActorSolver::Solve(const std::vector<SensorGoal>& goals, const ActorPo
           if (d.joint >= 0)
             g[k] -= d.prior * d.prior * cur.angles[d.joint][d.axis] +
                     tw2 * (cur.angles[d.joint][d.axis] - previous[d.joint][d.axis]);
+          else if (nominal_root_)
+            g[k] -= d.prior * d.prior * (d.axis < 3 ? root_dt[d.axis] : root_dw[d.axis - 3]);
           if (frozen[k]) {
             h.row(k).setZero();
             h.col(k).setZero();
@@ -352,7 +379,86 @@ double ActorSolver::Cost(const std::vector<SensorGoal>& goals, const ActorPose& 
             (r.position_m * r.position_m + wr * wr * r.orientation_rad * r.orientation_rad);
   for (const Dof& d : dofs_)
     if (d.joint >= 0) cost += d.prior * d.prior * pose.angles[d.joint][d.axis] * pose.angles[d.joint][d.axis];
-  return cost;
+  return cost + RootPriorCost(pose);
+}
+
+double ActorSolver::RootPriorCost(const ActorPose& pose) const {
+  if (!nominal_root_) return 0.0;
+  const double wt = options_.root_translation_prior, wr = options_.root_rotation_prior_m_per_rad;
+  return wt * wt * (pose.world_from_root.translation - nominal_root_->translation).squaredNorm() +
+         wr * wr * LogQuat(pose.world_from_root.rotation * nominal_root_->rotation.conjugate()).squaredNorm();
+}
+
+Result<Rigid3> EstimateNominalRoot(const Skeleton& sk, const MarkerSet& ms, const std::vector<TakeFrame>& frames) {
+  const Vec3 up_w = Vec3::UnitZ();
+  auto horizontal = [&](Vec3 v) { return Vec3(v - v.dot(up_w) * up_w); };
+  // Per side: hand-back sensor (segment <Side>Hand) and that side's fingertip sensors (segment <Side>Hand*).
+  Vec3 back_sum[2] = {Vec3::Zero(), Vec3::Zero()};
+  long back_n[2] = {0, 0};
+  Vec3 finger_dir = Vec3::Zero();
+  for (const TakeFrame& f : frames) {
+    const Vec3* back[2] = {nullptr, nullptr};
+    for (const SensorGoal& g : f.goals) {
+      const std::string& seg = sk.joints[ms.sensors[g.sensor].joint].name;
+      for (int side = 0; side < 2; ++side)
+        if (seg == (side == 0 ? "LeftHand" : "RightHand")) {
+          back[side] = &g.world_from_sensor.translation;
+          back_sum[side] += g.world_from_sensor.translation;
+          ++back_n[side];
+        }
+    }
+    for (const SensorGoal& g : f.goals) {
+      const std::string& seg = sk.joints[ms.sensors[g.sensor].joint].name;
+      for (int side = 0; side < 2; ++side) {
+        const std::string prefix = side == 0 ? "LeftHand" : "RightHand";
+        if (back[side] && seg.size() > prefix.size() && seg.compare(0, prefix.size(), prefix) == 0)
+          finger_dir += horizontal(g.world_from_sensor.translation - *back[side]).normalized();
+      }
+    }
+  }
+  if (back_n[0] + back_n[1] == 0)
+    return FailedPrecondition("marker set " + ms.name +
+                              ": no hand-back sensor (segment LeftHand/RightHand) measured in the take, so the actor's "
+                              "root cannot be estimated; give skeleton_ik the option world_from_root");
+  Vec3 hands = Vec3::Zero();
+  for (int side = 0; side < 2; ++side)
+    if (back_n[side]) hands += back_sum[side] / back_n[side];
+  hands /= (back_n[0] && back_n[1]) ? 2.0 : 1.0;
+  Vec3 forward_w = Vec3::Zero();
+  if (back_n[0] && back_n[1]) {
+    const Vec3 lateral = horizontal(back_sum[0] / back_n[0] - back_sum[1] / back_n[1]);
+    if (lateral.norm() > 0.03) forward_w += lateral.normalized().cross(up_w);
+  }
+  if (finger_dir.norm() > 1e-6) forward_w += finger_dir.normalized();
+  if (forward_w.norm() < 1e-6) forward_w = Vec3::UnitX();
+  forward_w = horizontal(forward_w).normalized();
+  const Vec3 left_w = up_w.cross(forward_w);
+
+  // The skeleton's own axes and arm lengths at rest (root at identity).
+  const auto rest = skeleton::ForwardKinematics(sk, Rigid3(), sk.ZeroAngles());
+  auto pos = [&](const char* n) -> Result<Vec3> {
+    const int j = sk.Find(n);
+    if (j < 0) return FailedPrecondition("skeleton " + sk.name + " has no joint " + n + " (needed to place the root)");
+    return rest[j].translation;
+  };
+  CLOSECAP_ASSIGN_OR_RETURN(Vec3 head, pos("Head"));
+  CLOSECAP_ASSIGN_OR_RETURN(Vec3 l_arm, pos("LeftArm"));
+  CLOSECAP_ASSIGN_OR_RETURN(Vec3 r_arm, pos("RightArm"));
+  CLOSECAP_ASSIGN_OR_RETURN(Vec3 l_fore, pos("LeftForeArm"));
+  CLOSECAP_ASSIGN_OR_RETURN(Vec3 l_hand, pos("LeftHand"));
+  const Vec3 root_pos = rest[0].translation;
+  const Vec3 up_r = (head - root_pos).normalized();
+  const Vec3 left_r = (l_arm - r_arm - (l_arm - r_arm).dot(up_r) * up_r).normalized();
+  const Vec3 fwd_r = left_r.cross(up_r);
+  const double upper = (l_fore - l_arm).norm(), fore = (l_hand - l_fore).norm();
+  // Nominal manipulation pose: upper arms hanging, elbows at the sides, forearms 45 deg above horizontal.
+  const Vec3 hands_r = 0.5 * (l_arm + r_arm) + fwd_r * (fore * M_SQRT1_2) - up_r * (upper - fore * M_SQRT1_2);
+  Mat3 world_axes, root_axes;
+  world_axes << forward_w, left_w, up_w;
+  root_axes << fwd_r, left_r, up_r;
+  const Mat3 world_from_root = world_axes * root_axes.transpose();
+  const Quat q(world_from_root);
+  return Rigid3(q.normalized(), hands - world_from_root * hands_r);
 }
 
 ActorPose ActorSolver::SolveCold(const std::vector<SensorGoal>& goals) const {

@@ -80,6 +80,14 @@ struct ActorIkOptions {
   // Converged when no angle moves more than this in a step, radians (or the
   // cost falls by less than 1e-9 of itself).
   double step_tolerance_rad = 1e-4;
+  // Hands-only rig (no sensor fixes the root) without world_from_root: the
+  // root's 6 DOF are solved with these pulls towards the per-take nominal
+  // placement (EstimateNominalRoot). Much stronger than the arm priors, so the
+  // root stays near it and the arms take the hands' motion; weak enough
+  // against the hand sensors (weight 1 per metre) that a hand out of reach
+  // moves the root rather than leaving a residual.
+  double root_translation_prior = 0.1;       // metres of residual per metre of root offset
+  double root_rotation_prior_m_per_rad = 0.05;  // metres per radian of root rotation
   Status Check() const;
 };
 
@@ -108,9 +116,15 @@ class ActorSolver {
   // `fixed_world_from_root` the root never moves; without it the root is solved
   // and the marker set must carry a sensor on the torso, pelvis or legs
   // (FailedPrecondition otherwise: a hand-only rig cannot observe it).
+  // A marker set with no such sensor needs `nominal_world_from_root` instead
+  // (EstimateNominalRoot): the root is then solved with the root priors
+  // towards it.
   static Result<ActorSolver> Create(const skeleton::Skeleton& skeleton, const skeleton::MarkerSet& marker_set,
                                     const std::optional<Rigid3>& fixed_world_from_root,
-                                    const ActorIkOptions& options);
+                                    const ActorIkOptions& options,
+                                    const std::optional<Rigid3>& nominal_world_from_root = std::nullopt);
+  // True when no marker-set sensor lies outside the arms (the root is unobservable).
+  static bool RootUnobservable(const skeleton::Skeleton& skeleton, const skeleton::MarkerSet& marker_set);
 
   // A cold-start pose: the rest pose, its root the fixed one or placed so the
   // sensor nearest the root in the hierarchy sits where it was measured.
@@ -143,11 +157,13 @@ class ActorSolver {
   skeleton::Skeleton skeleton_;
   skeleton::MarkerSet marker_set_;
   std::optional<Rigid3> fixed_root_;
+  std::optional<Rigid3> nominal_root_;  // hands-only rig: the root priors pull towards it
   ActorIkOptions options_;
   std::vector<Dof> dofs_;
   std::vector<double> sensor_weight_;  // per marker-set sensor
   // affects_[k][s]: DOF k moves sensor s (its joint is the sensor's segment or an ancestor).
   std::vector<std::vector<char>> affects_;
+  double RootPriorCost(const ActorPose& pose) const;
 };
 
 // One tracker frame of a take, in the world frame.
@@ -156,6 +172,17 @@ struct TakeFrame {
   int64_t host_time_ns = 0;
   std::vector<SensorGoal> goals;  // the sensors measured in this frame
 };
+
+// Hands-only rig: a plausible per-take root (Hips) pose from the data alone.
+// The actor faces the hands: forward (horizontal, world z up) from the mean
+// left-minus-right hand-back offset (forward = left x up) plus the mean
+// hand-back -> fingertip direction of both hands; the hands' mean position is
+// put where the skeleton's wrists are in a nominal manipulation pose (upper
+// arms hanging, elbows at the sides, forearms 45 deg above horizontal: reach
+// and height from the skeleton's shoulder, upper-arm and forearm offsets). FailedPrecondition
+// when no hand sensor is measured in any frame.
+Result<Rigid3> EstimateNominalRoot(const skeleton::Skeleton& skeleton, const skeleton::MarkerSet& marker_set,
+                                   const std::vector<TakeFrame>& frames);
 
 // Solves every frame in order, each warm-started from the previous solution.
 std::vector<ActorPose> SolveTake(const ActorSolver& solver, const std::vector<TakeFrame>& frames);

@@ -52,6 +52,8 @@ StageOptions FromJson(const nlohmann::json& o) {
   s.ik.step_tolerance_rad = o.at("step_tolerance_rad").get<double>();
   s.ik.temporal_prior_m_per_rad = o.at("temporal_prior_m_per_rad").get<double>();
   s.ik.recovery_residual_m = o.at("recovery_residual_mm").get<double>() * 1e-3;
+  s.ik.root_translation_prior = o.at("root_translation_prior").get<double>();
+  s.ik.root_rotation_prior_m_per_rad = o.at("root_rotation_prior_m_per_rad").get<double>();
   s.input.correct_orientations = o.at("correct_orientations").get<bool>();
   for (const auto& v : o.at("world_from_root")) s.world_from_root.push_back(v.get<double>());
   s.warn_residual_m = o.at("warn_residual_mm").get<double>() * 1e-3;
@@ -63,7 +65,7 @@ nlohmann::json Round(double v, double scale) { return std::round(v * scale) / sc
 class SkeletonIkStage : public Stage {
  public:
   std::string Name() const override { return "skeleton_ik"; }
-  int Version() const override { return 1; }
+  int Version() const override { return 2; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override {
     return !ctx.session->skeleton.empty() && !ctx.session->marker_set.empty();
@@ -90,8 +92,11 @@ class SkeletonIkStage : public Stage {
             {"temporal_prior_m_per_rad", d.temporal_prior_m_per_rad},
             {"recovery_residual_mm", d.recovery_residual_m * 1e3},
             {"correct_orientations", t.correct_orientations},
-            // The actor's pelvis (Hips) pose in the world, [x, y, z, qw, qx, qy, qz]: required when the
-            // marker set has no body sensor (a hands-only rig cannot observe it), else [] = solved.
+            // Hands-only rig: pulls of the solved root towards its nominal placement (m/m, m/rad).
+            {"root_translation_prior", d.root_translation_prior},
+            {"root_rotation_prior_m_per_rad", d.root_rotation_prior_m_per_rad},
+            // Optional override: the actor's pelvis (Hips) pose in the world, [x, y, z, qw, qx, qy, qz];
+            // [] = solved (with a body sensor) or estimated from the hand sensors (hands-only rig).
             {"world_from_root", nlohmann::json::array()},
             // A sensor whose RMS residual after IK exceeds this gets a run warning (mm).
             {"warn_residual_mm", 20.0}};
@@ -132,7 +137,15 @@ class SkeletonIkStage : public Stage {
       const auto& r = opt.world_from_root;
       fixed_root = Rigid3(Quat(r[3], r[4], r[5], r[6]).normalized(), Vec3(r[0], r[1], r[2]));
     }
-    auto solver = ActorSolver::Create(sk, ms, fixed_root, opt.ik);
+    // Hands-only rig and no override: the root is estimated from the hand sensors (a nominal per-take
+    // placement the root priors pull towards); nothing about the actor's pelvis is measured.
+    std::optional<Rigid3> nominal_root;
+    if (!fixed_root && ActorSolver::RootUnobservable(sk, ms)) {
+      auto n = EstimateNominalRoot(sk, ms, frames);
+      if (!n.ok()) return n.status().WithContext(where);
+      nominal_root = *n;
+    }
+    auto solver = ActorSolver::Create(sk, ms, fixed_root, opt.ik, nominal_root);
     if (!solver.ok()) return solver.status().WithContext(where);
     const auto t0 = std::chrono::steady_clock::now();
     const std::clock_t c0 = std::clock();
@@ -192,7 +205,9 @@ class SkeletonIkStage : public Stage {
         {"rate_hz", Round(rate_hz, 1e3)},
         {"skeleton", sk.name},
         {"marker_set", ms.name},
-        {"root", fixed_root ? "fixed (option world_from_root)" : "solved"},
+        {"root", fixed_root     ? "fixed (option world_from_root)"
+                 : nominal_root ? "estimated (hands-only rig: prior towards a nominal placement from the hand sensors)"
+                                : "solved"},
         {"field_corrected", correction.has_value()},
         {"orientations_corrected", correction.has_value() && opt.input.correct_orientations},
         {"solved_joints", solver->SolvedJoints()},
@@ -202,6 +217,12 @@ class SkeletonIkStage : public Stage {
         {"max_position_residual_mm", Round(worst_pos * 1e3, 1e4)},
         {"max_orientation_residual_deg", Round(worst_rot * 180 / M_PI, 1e4)},
         {"sensors", sensors}};
+    if (nominal_root) {
+      const Quat q = nominal_root->rotation;
+      qa_json["nominal_root"] = {Round(nominal_root->translation.x(), 1e6), Round(nominal_root->translation.y(), 1e6),
+                                 Round(nominal_root->translation.z(), 1e6), Round(q.w(), 1e7), Round(q.x(), 1e7),
+                                 Round(q.y(), 1e7), Round(q.z(), 1e7)};
+    }
     CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "joints.csv", FormatJointsCsv(*solver, frames, poses)));
     CLOSECAP_RETURN_IF_ERROR(skeleton::WriteBvh((ctx.output_dir / "motion.bvh").string(), sk, motion, rate_hz, bo));
     CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "qa.json", qa_json.dump(2) + "\n"));

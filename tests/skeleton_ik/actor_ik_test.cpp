@@ -2,6 +2,7 @@
 // sensor poses (optionally with LIBERTY-like noise) -> IK -> compare.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <set>
@@ -212,6 +213,38 @@ TEST(ActorIk, HandsOnlyRigWithoutRootIsAnError) {
   auto solver = ActorSolver::Create(rig.sk, rig.ms, std::nullopt, ActorIkOptions{});
   ASSERT_FALSE(solver.ok());
   EXPECT_NE(solver.status().message().find("world_from_root"), std::string::npos) << solver.status().ToString();
+}
+
+TEST(ActorIk, HandsOnlyRigEstimatesTheRoot) {
+  // No pelvis pose given: the root is estimated from the hand sensors (EstimateNominalRoot) and solved with a
+  // prior towards it; the hands and fingers must come out as with the true root, the arms only plausible.
+  Rig rig = LoadRig("intricate_two_hand");
+  auto motion_solver = ActorSolver::Create(rig.sk, rig.ms, kSeatedRoot, ActorIkOptions{});
+  ASSERT_TRUE(motion_solver.ok());
+  Truth truth = MakeMotion(*motion_solver, kSeatedRoot, false, 240);
+  auto frames = Sensors(rig, truth, 0, 0, 5);
+  auto nominal = EstimateNominalRoot(rig.sk, rig.ms, frames);
+  ASSERT_TRUE(nominal.ok()) << nominal.status().ToString();
+  const double root_mm = (nominal->translation - kSeatedRoot.translation).norm() * 1e3;
+  const double facing_deg = kSeatedRoot.rotation.angularDistance(nominal->rotation) / kDeg;
+  auto solver = ActorSolver::Create(rig.sk, rig.ms, std::nullopt, ActorIkOptions{}, *nominal);
+  ASSERT_TRUE(solver.ok()) << solver.status().ToString();
+  auto poses = SolveTake(*solver, frames);
+  Errors e = Compare(rig, *solver, truth, frames, poses, true);
+  std::printf("hands-only, estimated root: nominal root off by %.1f mm, root rotation off by %.1f deg; finger angle "
+              "rms %.4f max %.4f deg, tip rms %.4f mm, sensor max %.4f mm, root max %.1f mm\n",
+              root_mm, facing_deg, e.finger_rms_deg, e.finger_max_deg, e.tip_rms_mm, e.sensor_max_mm, e.root_max_mm);
+  // The arms reach the hands exactly whatever the (plausible) root: the same bounds as with the true root.
+  EXPECT_LT(e.finger_rms_deg, 0.2);
+  EXPECT_LT(e.finger_max_deg, 1.0);
+  EXPECT_LT(e.tip_rms_mm, 0.05);
+  EXPECT_LT(e.sensor_max_mm, 0.3);
+  EXPECT_EQ(e.limit_violation, 0.0);
+  // Plausible placement only: this synthetic motion swings the arms around the middle of their ranges, far
+  // from the nominal manipulation pose (measured 390 mm, 35 deg off; on the sample takes 0.3-0.37 m, mostly
+  // height, and 5-7 deg). The bounds catch a root behind the actor or turned away from the hands.
+  EXPECT_LT(facing_deg, 50.0);
+  EXPECT_LT(root_mm, 600.0);
 }
 
 TEST(ActorIk, MissingStationNamesIt) {
