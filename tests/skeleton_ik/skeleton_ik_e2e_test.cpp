@@ -124,9 +124,11 @@ TEST(SkeletonIkE2E, SampleSessionsMeetActorTargets) {
       const bool s01 = session == "s01";
       EXPECT_LE(t["fingertip_rms_mm"].get<double>(), s01 ? 3.0 : 5.0);
       EXPECT_LE(t["joint_angle_rms_deg"].get<double>(), s01 ? 6.0 : 10.0);
-      // All joints, world: the arms are redundant for hand-back sensors (elbow swivel) and the spine is
-      // unobserved (s01) or split from the pelvis by a prior (s02): measured 11-20 mm; target 25 mm.
-      EXPECT_LE(t["joint_position_rms_mm"].get<double>(), 25.0);
+      // Observed joints, world (docs/eval.md). s01, hands-only rig with the root estimated from the hands: both
+      // hands' wrist and finger joints, each within 1-3 cm of a sensor: measured 1.95-2.53 mm; target 4 mm.
+      // s02, all joints: the arms are redundant for hand-back sensors (elbow swivel) and the spine is split
+      // from the pelvis by a prior: measured 18-20 mm; target 25 mm.
+      EXPECT_LE(t["joint_position_rms_mm"].get<double>(), s01 ? 4.0 : 25.0);
       // No object_motion input (no template_alignment in this pipeline): penetration is missing, not 0.
       EXPECT_TRUE(t["max_penetration_mm"].is_null());
     }
@@ -138,6 +140,9 @@ TEST(SkeletonIkE2E, SampleSessionsMeetActorTargets) {
     auto qa = ReadJsonFile(run.dir / "out" / "database" / session / "takes" / "t01" / "skeleton_ik" / "qa.json");
     ASSERT_TRUE(qa.ok()) << qa.status().message();
     EXPECT_EQ((*qa)["sensors"].size(), 12u);
+    // s01 gives no pelvis pose (no ground truth in the config): the root is estimated from the hands.
+    EXPECT_EQ((*qa)["root"].get<std::string>().rfind(session == "s01" ? "estimated" : "solved", 0), 0u)
+        << (*qa)["root"].dump();
     EXPECT_EQ((*qa)["max_limit_violation_deg"].get<double>(), 0.0);
   }
 
