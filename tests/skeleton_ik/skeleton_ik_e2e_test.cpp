@@ -93,58 +93,62 @@ Rigid3 GtPose(const nlohmann::json& j) {
                 Vec3(p[0].get<double>(), p[1].get<double>(), p[2].get<double>()));
 }
 
-TEST(SkeletonIkE2E, SampleSessionsMeetActorTargets) {
+// closecap eval of one session of `run` against its gt: the actor targets and skeleton_ik's qa.json.
+void CheckSessionTargets(const PipelineRun& run, const std::string& session) {
+  const fs::path gt = kSrc / "sample_sessions" / session / "gt";
+  Child ev = Spawn({kBin + "/closecap", "eval", (run.dir / "out").string(), "--gt", gt.string(), "--session",
+                    session, "--json", (run.dir / (session + ".json")).string()},
+                   run.dir / ("eval_" + session));
+  ASSERT_TRUE(WaitFor(&ev, 120)) << "closecap eval hung";
+  ASSERT_EQ(ev.ExitCode(), 0) << ev.Stdout() << ev.Stderr();
+  std::cout << ev.Stdout();
+  auto j = ReadJsonFile(run.dir / (session + ".json"));
+  ASSERT_TRUE(j.ok()) << j.status().message();
+  const auto& takes = (*j)["sessions"][session]["takes"];
+  ASSERT_FALSE(takes.empty());
+  for (auto it = takes.begin(); it != takes.end(); ++it) {
+    const auto& t = it.value();
+    SCOPED_TRACE(session + "/" + it.key());
+    for (const char* k : {"fingertip_rms_mm", "joint_position_rms_mm", "joint_angle_rms_deg"})
+      ASSERT_TRUE(t[k].is_number()) << k << " is " << t[k].dump();
+    // Targets (docs/skeleton_ik.md). The fingertip error is the sensors' world error (field-corrected to
+    // 1.3 mm RMS inside the calibrated volume, world alignment < 1 mm) plus the IK's: 3 mm for s01. In s02
+    // a third of the right-hand samples lie outside the calibrated volume (the correction extrapolates, the
+    // raw error there is 10-15 mm), measured 3.7-4.2 mm (s01: 1.7-2.3 mm): 5 mm. The finger angles follow from one sensor
+    // 1-3 cm from their joints, so 1.3 mm of sensor error is 2-5 deg of the middle/distal flexion split:
+    // measured 4.4-5.2 deg (s01), 7.6-8.3 deg (s02); targets 6 and 10 deg.
+    const bool s01 = session == "s01";
+    EXPECT_LE(t["fingertip_rms_mm"].get<double>(), s01 ? 3.0 : 5.0);
+    EXPECT_LE(t["joint_angle_rms_deg"].get<double>(), s01 ? 6.0 : 10.0);
+    // Observed joints, world (docs/eval.md). s01, hands-only rig with the root estimated from the hands: both
+    // hands' wrist and finger joints, each within 1-3 cm of a sensor: measured 1.95-2.53 mm; target 4 mm.
+    // s02, all joints: the arms are redundant for hand-back sensors (elbow swivel) and the spine is split
+    // from the pelvis by a prior: measured 18-20 mm; target 25 mm.
+    EXPECT_LE(t["joint_position_rms_mm"].get<double>(), s01 ? 4.0 : 25.0);
+    // No object_motion input (no template_alignment in this pipeline): penetration is missing, not 0.
+    EXPECT_TRUE(t["max_penetration_mm"].is_null());
+  }
+  const auto& f = (*j)["sessions"][session]["field_calibration"];
+  ASSERT_TRUE(f["position_rms_mm_corrected_takes"].is_number()) << f.dump();
+  EXPECT_LT(f["position_rms_mm_corrected_takes"].get<double>(), f["position_rms_mm_raw_takes"].get<double>());
+
+  // skeleton_ik's qa.json: every sensor has residuals, limits are respected.
+  auto qa = ReadJsonFile(run.dir / "out" / "database" / session / "takes" / "t01" / "skeleton_ik" / "qa.json");
+  ASSERT_TRUE(qa.ok()) << qa.status().message();
+  EXPECT_EQ((*qa)["sensors"].size(), 12u);
+  // s01 gives no pelvis pose (no ground truth in the config): the root is estimated from the hands.
+  EXPECT_EQ((*qa)["root"].get<std::string>().rfind(session == "s01" ? "estimated" : "solved", 0), 0u)
+      << (*qa)["root"].dump();
+  EXPECT_EQ((*qa)["max_limit_violation_deg"].get<double>(), 0.0);
+}
+
+TEST(SkeletonIkE2E, SampleSessionS01MeetsActorTargets) {
   if (!HaveSamples()) GTEST_SKIP() << "sample sessions missing under " << kSrc / "sample_sessions";
-  PipelineRun run = RunPipeline("targets", Config({"s01", "s02"}), {});
+  PipelineRun run = RunPipeline("targets", Config({"s01"}), {});
   ASSERT_EQ(run.exit_code, 0) << run.out << run.err;
   std::cout << run.err.substr(0, 4000);
-  for (const std::string session : {"s01", "s02"}) {
-    const fs::path gt = kSrc / "sample_sessions" / session / "gt";
-    Child ev = Spawn({kBin + "/closecap", "eval", (run.dir / "out").string(), "--gt", gt.string(), "--session",
-                      session, "--json", (run.dir / (session + ".json")).string()},
-                     run.dir / ("eval_" + session));
-    ASSERT_TRUE(WaitFor(&ev, 120)) << "closecap eval hung";
-    ASSERT_EQ(ev.ExitCode(), 0) << ev.Stdout() << ev.Stderr();
-    std::cout << ev.Stdout();
-    auto j = ReadJsonFile(run.dir / (session + ".json"));
-    ASSERT_TRUE(j.ok()) << j.status().message();
-    const auto& takes = (*j)["sessions"][session]["takes"];
-    ASSERT_FALSE(takes.empty());
-    for (auto it = takes.begin(); it != takes.end(); ++it) {
-      const auto& t = it.value();
-      SCOPED_TRACE(session + "/" + it.key());
-      for (const char* k : {"fingertip_rms_mm", "joint_position_rms_mm", "joint_angle_rms_deg"})
-        ASSERT_TRUE(t[k].is_number()) << k << " is " << t[k].dump();
-      // Targets (docs/skeleton_ik.md). The fingertip error is the sensors' world error (field-corrected to
-      // 1.3 mm RMS inside the calibrated volume, world alignment < 1 mm) plus the IK's: 3 mm for s01. In s02
-      // a third of the right-hand samples lie outside the calibrated volume (the correction extrapolates, the
-      // raw error there is 10-15 mm), measured 3.7-4.2 mm (s01: 1.7-2.3 mm): 5 mm. The finger angles follow from one sensor
-      // 1-3 cm from their joints, so 1.3 mm of sensor error is 2-5 deg of the middle/distal flexion split:
-      // measured 4.4-5.2 deg (s01), 7.6-8.3 deg (s02); targets 6 and 10 deg.
-      const bool s01 = session == "s01";
-      EXPECT_LE(t["fingertip_rms_mm"].get<double>(), s01 ? 3.0 : 5.0);
-      EXPECT_LE(t["joint_angle_rms_deg"].get<double>(), s01 ? 6.0 : 10.0);
-      // Observed joints, world (docs/eval.md). s01, hands-only rig with the root estimated from the hands: both
-      // hands' wrist and finger joints, each within 1-3 cm of a sensor: measured 1.95-2.53 mm; target 4 mm.
-      // s02, all joints: the arms are redundant for hand-back sensors (elbow swivel) and the spine is split
-      // from the pelvis by a prior: measured 18-20 mm; target 25 mm.
-      EXPECT_LE(t["joint_position_rms_mm"].get<double>(), s01 ? 4.0 : 25.0);
-      // No object_motion input (no template_alignment in this pipeline): penetration is missing, not 0.
-      EXPECT_TRUE(t["max_penetration_mm"].is_null());
-    }
-    const auto& f = (*j)["sessions"][session]["field_calibration"];
-    ASSERT_TRUE(f["position_rms_mm_corrected_takes"].is_number()) << f.dump();
-    EXPECT_LT(f["position_rms_mm_corrected_takes"].get<double>(), f["position_rms_mm_raw_takes"].get<double>());
-
-    // skeleton_ik's qa.json: every sensor has residuals, limits are respected.
-    auto qa = ReadJsonFile(run.dir / "out" / "database" / session / "takes" / "t01" / "skeleton_ik" / "qa.json");
-    ASSERT_TRUE(qa.ok()) << qa.status().message();
-    EXPECT_EQ((*qa)["sensors"].size(), 12u);
-    // s01 gives no pelvis pose (no ground truth in the config): the root is estimated from the hands.
-    EXPECT_EQ((*qa)["root"].get<std::string>().rfind(session == "s01" ? "estimated" : "solved", 0), 0u)
-        << (*qa)["root"].dump();
-    EXPECT_EQ((*qa)["max_limit_violation_deg"].get<double>(), 0.0);
-  }
+  CheckSessionTargets(run, "s01");
+  if (HasFatalFailure()) return;
 
   // Object motion from the run's tracker samples, field correction and world alignment, with object_from_marker
   // taken from the ground truth in template_alignment's convention (object frame = the object scan's world).
@@ -246,6 +250,16 @@ void MoveThumbToStation15(YAML::Node* s) {
   YAML::Node rig = (*s)["rig"];
   rig.remove(1);
   rig[15] = "right_thumb_tip";
+}
+
+// The full-body rig (s02) on its own run. Fails since the s02 regeneration of e7f6c4c put the actor in the
+// transmitter's -x hemisphere while the session's LIBERTY hemisphere stays [1, 0, 0]: every measured position is
+// mirrored (tracker x = +0.61 m where the truth is -0.61 m), so no skeleton fits (residuals 60-580 mm).
+TEST(SkeletonIkE2E, SampleSessionS02MeetsActorTargets) {
+  if (!HaveSamples()) GTEST_SKIP() << "sample sessions missing under " << kSrc / "sample_sessions";
+  PipelineRun run = RunPipeline("targets_s02", Config({"s02"}), {});
+  ASSERT_EQ(run.exit_code, 0) << run.out << run.err;
+  CheckSessionTargets(run, "s02");
 }
 
 TEST(SkeletonIkE2E, MissingRigStationIsAClearError) {
