@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -98,6 +99,29 @@ TEST(EvalActor, TruthAgainstItselfIsZeroAndOneAngleOffIsMeasured) {
   EXPECT_LT(*b->fingertip_rms_mm, 10.0);
   fs::remove_all(same);
   fs::remove_all(off);
+}
+
+// s01 is a hands-only rig: joint_position_rms_mm covers only both hands (LeftHand/RightHand and their finger
+// joints, 32), not the arms, spine, pelvis and legs.
+TEST(EvalActor, HandsOnlyRigScoresTheHandJointsOnly) {
+  const fs::path gt_joints = kGt / "recordings" / "t01" / "joints.csv";
+  if (!fs::exists(gt_joints)) GTEST_SKIP() << "sample session s01 missing at " << kGt;
+  auto text = ReadFile(gt_joints);
+  ASSERT_TRUE(text.ok());
+  // Root 0.1 m along x: every joint 100 mm off, so 100 mm whatever the joint set.
+  auto shifted = EvalTakeActor(TakeDir("shift", Perturbed(*text, "root_x", 0.1)), kGt, "t01");
+  ASSERT_TRUE(shifted.ok()) << shifted.status().message();
+  EXPECT_NEAR(*shifted->joint_position_rms_mm, 100.0, 0.01);
+  // The left elbow bent by 0.2 rad moves the left hand (16 of the 32 hand joints, 5 of the 10 fingertips) and
+  // nothing else. Over the hands the figure is then close to the fingertips' (measured 49.8 vs 55.5 mm: the
+  // finger joints lie a little nearer the elbow); over all 51 joints it would be sqrt(32/51) of it (0.71x).
+  auto bent = EvalTakeActor(TakeDir("elbow", Perturbed(*text, "LeftForeArm_y", 0.2)), kGt, "t01");
+  ASSERT_TRUE(bent.ok()) << bent.status().message();
+  ASSERT_TRUE(bent->joint_position_rms_mm && bent->fingertip_rms_mm);
+  std::printf("left elbow +0.2 rad: hand joints %.2f mm, fingertips %.2f mm\n", *bent->joint_position_rms_mm,
+              *bent->fingertip_rms_mm);
+  EXPECT_GT(*bent->joint_position_rms_mm, 0.8 * *bent->fingertip_rms_mm);
+  EXPECT_LT(*bent->joint_position_rms_mm, 1.0 * *bent->fingertip_rms_mm);
 }
 
 }  // namespace
