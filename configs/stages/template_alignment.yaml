@@ -10,3 +10,6 @@ method: auto
 # A pose is confident when fitness >= min_fitness and inlier RMSE <= max_inlier_rmse (metres).
 min_fitness: 0.8
 max_inlier_rmse: 0.003
+# Prior gate: a result farther than this from the marker prior falls back to prior ICP, else the prior.
+max_prior_deviation_m: 0.010
+max_prior_deviation_deg: 9.0

@@ -100,9 +100,12 @@ struct StageOptions {
   // few mm and degrees, and on the sample takes every such jump was a global
   // search's wrong pick (a cup upside down, a box 12 cm off). Then the prior-ICP
   // result is used if within the gate, else the prior itself (method "prior"),
-  // both not confident.
-  double max_prior_deviation_m = 0.02;
-  double max_prior_deviation_deg = 15.0;
+  // both not confident. 10 mm / 9 deg: the marker prior (scan offset or the
+  // previous take's) was at most 6 mm / 6.6 deg from the right pose on the
+  // sample takes, while ICP pulled by a hand (s02/t02 box, 14 mm) or sliding
+  // along the thin pen (10.5 deg) went beyond; 20 mm / 15 deg let both through.
+  double max_prior_deviation_m = 0.010;
+  double max_prior_deviation_deg = 9.0;
   TemplateAlignmentOptions align;
 };
 
@@ -299,7 +302,7 @@ struct ObjectResult {
 class TemplateAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "template_alignment"; }
-  int Version() const override { return 1; }
+  int Version() const override { return 2; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
