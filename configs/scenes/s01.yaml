@@ -85,7 +85,11 @@ world_scan:
     - {eye_m: [0.5, 0.9, 0.8], target_m: [0.5, 0.0, 0.0]}
 object_scans:
   - {object: bottle, label: scan_bottle, views: 20, radius_m: 0.6, height_m: 0.55, rest_xy_yaw: [0.5, 0.0, 0.0]}
-  - {object: cup, label: scan_cup, views: 20, radius_m: 0.55, height_m: 0.5, rest_xy_yaw: [0.5, 0.0, 40.0]}
+  # The last 6 of the 26 views look down into the cup from 68 deg, 0.7 m away (the circle, about 46 deg above the rim,
+  # cannot see its inner bottom: a 72 mm wide, 86 mm deep cavity needs about 50 deg). 26 views at 6.5 Hz take about
+  # as long as 20 at 5 Hz, so the session's other recordings keep their times and bytes.
+  - {object: cup, label: scan_cup, views: 26, view_rate_hz: 6.5, radius_m: 0.55, height_m: 0.55, rest_xy_yaw: [0.5, 0.0, 40.0],
+     top_views: 6, top_elevation_deg: 68, top_distance_m: 0.7, top_azimuth_deg: 0}
 takes:
   - id: t01
     duration_s: 5.0

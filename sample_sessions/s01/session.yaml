@@ -429,8 +429,8 @@ recordings:
     stop_reason: "duration"
     liberty_bytes: 81276
     kinect_frames_offered: 129
-    kinect_frames_written: 20
-    kinect_frames_dropped: 109
+    kinect_frames_written: 26
+    kinect_frames_dropped: 103
     stations: [14]
     files:
       - "liberty/scan_cup.txt"

@@ -86,13 +86,12 @@ Case BottleCase() {
 Case CupCase() {
   Case c{"s01", "cup"};
   c.min_completeness = 0.83;
-  // Hausdorff target (6 mm) NOT met: 22.8 mm measured, all of it mesh -> truth inside the cup. No view
-  // of the scan sees the cup's inner bottom (views at most ~46 deg above the rim; the 72 mm wide,
-  // 86 mm deep cavity needs ~50 deg to see its floor, and its inner wall is seen down to z ~ 20 mm
-  // only), so Poisson closes the unseen cavity with a membrane ~27 mm above the true inner bottom.
-  // Asserted: measured + 10 %, so any regression shows.
-  c.hausdorff_mm = 25.0;
-  c.unseen_region = true;  // poisson_mesh's report flags it: far_from_data_max_m 31.7 mm, 7 % of the area
+  // Hausdorff target (6 mm) nearly met: 6.20 mm measured (was 22.8 mm before 6 of the scan's 26 views
+  // looked down into the cup from 68 deg: top_views in configs/scenes/s01.yaml; the circle alone, ~46 deg
+  // above the rim, never saw the 86 mm deep cavity's inner bottom and Poisson closed it ~27 mm too high).
+  // The figure is sensitive to the views (5.6-9.8 mm across the circle/top-view settings tried; 30 views
+  // reached 5.6 mm but s01 would exceed 25 MB). Asserted: measured + 10 %, so any regression shows.
+  c.hausdorff_mm = 6.82;
   return c;
 }
 Case BoxCase() {

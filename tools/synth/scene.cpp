@@ -127,6 +127,10 @@ Status Scene::Check() const {
     if (!FindObject(s.object)) return InvalidArgument("object_scans." + s.label + ": unknown object '" + s.object + "'");
     if (s.views < 1 || s.view_rate_hz <= 0 || s.view_rate_hz > kinect.rate_hz)
       return InvalidArgument("object_scans." + s.label + ": views >= 1 and 0 < view_rate_hz <= kinect.rate_hz");
+    if (s.top_views < 0 || s.top_views >= s.views)
+      return InvalidArgument("object_scans." + s.label + ": top_views must be 0 <= top_views < views");
+    if (s.top_views > 0 && (s.top_elevation_deg <= 0 || s.top_elevation_deg >= 90 || s.top_distance_m < kinect.min_range_m))
+      return InvalidArgument("object_scans." + s.label + ": top_elevation_deg in (0, 90) and top_distance_m >= kinect.min_range_m");
   }
   std::set<std::string> labels;
   for (const auto& t : takes) {
@@ -427,7 +431,8 @@ Scene Parse(const YAML::Node& root) {
   if (YAML::Node os = root["object_scans"]; os.IsDefined()) {
     for (size_t i = 0; os.IsSequence() && i < os.size(); ++i) {
       std::string p = "object_scans[" + std::to_string(i) + "]";
-      Keys(os[i], p, {"label", "object", "views", "radius_m", "height_m", "view_rate_hz", "rest_xy_yaw"});
+      Keys(os[i], p, {"label", "object", "views", "radius_m", "height_m", "view_rate_hz", "rest_xy_yaw",
+                             "top_views", "top_elevation_deg", "top_distance_m", "top_azimuth_deg"});
       ObjectScanOptions o;
       Req(os[i], "object", p, &o.object);
       o.label = "scan_" + o.object;
@@ -437,6 +442,10 @@ Scene Parse(const YAML::Node& root) {
       Opt(os[i], "height_m", p, &o.height_m);
       Opt(os[i], "view_rate_hz", p, &o.view_rate_hz);
       Arr(os[i], "rest_xy_yaw", p, &o.rest_xy_yaw);
+      Opt(os[i], "top_views", p, &o.top_views);
+      Opt(os[i], "top_elevation_deg", p, &o.top_elevation_deg);
+      Opt(os[i], "top_distance_m", p, &o.top_distance_m);
+      Opt(os[i], "top_azimuth_deg", p, &o.top_azimuth_deg);
       s.object_scans.push_back(o);
     }
   }

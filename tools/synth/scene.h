@@ -166,6 +166,12 @@ struct ObjectScanOptions {
   double height_m = 0.55;
   double view_rate_hz = 5.0;          // frames kept per second (every k-th Kinect frame)
   std::array<double, 3> rest_xy_yaw{0.5, 0.0, 0.0};  // object on the floor: x, y (m), yaw (deg)
+  // The last top_views of the views look steeply down into the object (an operator looks into a cup
+  // from above: the circle's views are too low to see a deep cavity's bottom). 0 = none (off).
+  int top_views = 0;
+  double top_elevation_deg = 65.0;    // above the horizontal, from the object's mid-height centre
+  double top_distance_m = 0.8;        // eye to the object's mid-height centre (Kinect range >= 0.5 m)
+  double top_azimuth_deg = 0.0;       // azimuth of the first top view; the others are evenly spaced
 };
 
 struct TakeObject {

@@ -438,7 +438,15 @@ Status Simulator::ObjectScan(const ObjectScanOptions& s, int64_t* t) {
   std::vector<session::FrameRow> rows;
   CLOSECAP_RETURN_IF_ERROR(RenderShots(s.label, shots,
       [&](const KinectShot&, size_t i) {
-        double a = 2.0 * M_PI * i / s.views;
+        const int circle = s.views - s.top_views;
+        if (static_cast<int>(i) >= circle) {  // replaces the circle's last views (top_views; off by default)
+          const int k = static_cast<int>(i) - circle;
+          const double a = s.top_azimuth_deg * M_PI / 180.0 + 2.0 * M_PI * k / s.top_views;
+          const double el = s.top_elevation_deg * M_PI / 180.0;
+          Vec3 eye = target + s.top_distance_m * Vec3(std::cos(el) * std::cos(a), std::cos(el) * std::sin(a), std::sin(el));
+          return LookAt(eye, target);
+        }
+        double a = 2.0 * M_PI * i / s.views;  // the circle's other views stay where they were without top views
         double h = s.height_m * (1.0 + 0.15 * std::sin(3.0 * a));  // the operator's hand is not steady
         Vec3 eye = target + Vec3(s.radius_m * std::cos(a), s.radius_m * std::sin(a), h);
         return LookAt(eye, target);
