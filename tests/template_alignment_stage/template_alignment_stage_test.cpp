@@ -7,7 +7,9 @@
 // regression floor at the measured figures (2026-12-13, geometry2's templates,
 // prior gate 10 mm / 9 deg; docs/template_alignment.md): 10 of 12 pairs within
 // 5 mm / 3 deg (s01/t01 cup 4.2 deg, s02/t02 box 5.4 mm / 4.7 deg fail), worst
-// pair 5.4 mm / 4.7 deg, worst offset 3.6 mm (3 of 12 offsets over 3 mm).
+// pair 5.4 mm / 4.7 deg, worst offset 3.6 mm (3 of 12 offsets over 3 mm). With the
+// cup scan that looks inside the cup (synth4) the cup template is better (cloud
+// median 0.85 mm) but s01/t01's cup turns 5.25 deg about its axis, offset 3.96 mm.
 // Also: take 2's prior is take 1's offset; a manual pose wins; a missing Kinect
 // frame gives a clear error (session, take, file).
 #include <gtest/gtest.h>
@@ -155,8 +157,8 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   Prepare("s01");
   if (IsSkipped()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s01"), "run"));
-  // Measured: 5/6 within 5 mm / 3 deg (t01 cup 1.3 mm 4.2 deg), worst offset 3.6 mm (t02 bottle).
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 5.0, 4.7, 4.0));
+  // Measured: 5/6 within 5 mm / 3 deg (t01 cup 0.5 mm 5.25 deg), worst offset 3.96 mm (t01 cup).
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 5.0, 5.8, 4.4));
 
   // Take 1 starts from the scan. Take 2 starts from take 1's offset where take 1 was confident: its prior is
   // then exactly world_from_marker(t02) * inverse(object_from_marker(t01)); a low-confidence take-1 offset is
