@@ -25,6 +25,7 @@
 #include "pipeline/config.h"
 #include "pipeline/fs.h"
 #include "pipeline/geometry.h"
+#include "pipeline/hash.h"
 #include "pipeline/stage.h"
 #include "stages/eval_command/eval_report.h"
 #include "tests/common/child_process.h"
@@ -87,10 +88,20 @@ class TemplateAlignmentStageTest : public ::testing::Test {
       GTEST_SKIP() << "sample session " << session << " (with gt/) missing under " << kSrc / "sample_sessions"
                    << ": run scripts/make_sample_sessions.sh";
     if (!sfs::exists(kBin + "/closecap")) GTEST_SKIP() << "closecap binary missing in " << kBin;
-    // The engine cache is kept between runs (TATEST_DIR, default <tmp>/cc_ta_stage_cache): a first run
-    // fuses the object scans (minutes on a loaded machine), later runs only redo what changed.
+    // The engine cache is kept between runs (TATEST_DIR, default <tmp>/cc_ta_stage_cache_<binary hash>): a
+    // first run fuses the object scans (minutes on a loaded machine), later runs only redo what changed. The
+    // default is keyed by the closecap binary's SHA-256, so a rebuilt binary never reuses results computed by
+    // an older one whose stage code changed without a Version() bump.
     const char* keep = std::getenv("TATEST_DIR");
-    dir_ = (keep ? sfs::path(keep) : sfs::temp_directory_path() / "cc_ta_stage_cache") / session;
+    sfs::path root;
+    if (keep) {
+      root = keep;
+    } else {
+      auto sha = closecap::Sha256File(kBin + "/closecap");
+      ASSERT_TRUE(sha.ok()) << sha.status().message();
+      root = sfs::temp_directory_path() / ("cc_ta_stage_cache_" + sha->substr(0, 16));
+    }
+    dir_ = root / session;
     sfs::create_directories(dir_);
   }
   // Runs the session's template_alignment nodes (and what they need) with `config_text`.
@@ -155,7 +166,7 @@ class TemplateAlignmentStageTest : public ::testing::Test {
 
 TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   Prepare("s01");
-  if (IsSkipped()) return;
+  if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s01"), "run"));
   // Measured: 5/6 within 5 mm / 3 deg (t01 cup 0.5 mm 5.25 deg), worst offset 3.96 mm (t01 cup).
   ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 5.0, 5.8, 4.4));
@@ -203,7 +214,7 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
 
 TEST_F(TemplateAlignmentStageTest, S02Poses) {
   Prepare("s02");
-  if (IsSkipped()) return;
+  if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s02"), "run"));
   // Measured: 5/6 within 5 mm / 3 deg (t02 box, hand-occluded: the prior, 5.4 mm 4.7 deg), worst offset
   // 3.5 mm (t01 pen).
