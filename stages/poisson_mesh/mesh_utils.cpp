@@ -7,6 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "pipeline/polygon2d.h"
 #include "stages/poisson_mesh/poisson_mesh.h"
 
 namespace closecap {
@@ -33,68 +34,14 @@ Status PoissonMeshOptions::Check() const {
   return Status::Ok();
 }
 
-namespace {
-
-// 2-D convex hull (Andrew's monotone chain), counter-clockwise.
-std::vector<Eigen::Vector2d> Hull2(std::vector<Eigen::Vector2d> pts) {
-  std::sort(pts.begin(), pts.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
-    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-  });
-  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
-  if (pts.size() < 3) return pts;
-  auto cross = [](const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
-    return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
-  };
-  std::vector<Eigen::Vector2d> h(2 * pts.size());
-  size_t k = 0;
-  for (size_t i = 0; i < pts.size(); ++i) {
-    while (k >= 2 && cross(h[k - 2], h[k - 1], pts[i]) <= 0) --k;
-    h[k++] = pts[i];
-  }
-  for (size_t i = pts.size() - 1, t = k + 1; i > 0; --i) {
-    while (k >= t && cross(h[k - 2], h[k - 1], pts[i - 1]) <= 0) --k;
-    h[k++] = pts[i - 1];
-  }
-  h.resize(k - 1);
-  return h;
-}
-
-// Largest signed distance of q to the edge lines of a counter-clockwise convex polygon (<= 0 inside).
-double Outside(const std::vector<Eigen::Vector2d>& h, const Eigen::Vector2d& q) {
-  double worst = -1e30;
-  for (size_t i = 0; i < h.size(); ++i) {
-    Eigen::Vector2d e = h[(i + 1) % h.size()] - h[i];
-    double len = e.norm();
-    if (len < 1e-12) continue;
-    worst = std::max(worst, ((q - h[i]).x() * e.y() - (q - h[i]).y() * e.x()) / len);
-  }
-  return worst;
-}
-
-// Width of a convex polygon: the smallest, over its edges, of the farthest vertex from the edge line.
-double Width(const std::vector<Eigen::Vector2d>& h) {
-  double w = 1e30;
-  for (size_t i = 0; i < h.size(); ++i) {
-    Eigen::Vector2d e = h[(i + 1) % h.size()] - h[i];
-    double len = e.norm();
-    if (len < 1e-12) continue;
-    double far = 0;
-    for (const auto& q : h) far = std::max(far, std::abs((q - h[i]).x() * e.y() - (q - h[i]).y() * e.x()) / len);
-    w = std::min(w, far);
-  }
-  return w;
-}
-
-}  // namespace
-
 PointCloud FloorCapPoints(const PointCloud& cloud, const PoissonMeshOptions& o) {
   PointCloud cap;
   if (!o.floor_cap) return cap;
   std::vector<Eigen::Vector2d> base;
   for (const auto& p : cloud.points)
     if (p.z() - o.floor_z < o.floor_cap_band) base.emplace_back(p.x(), p.y());
-  std::vector<Eigen::Vector2d> hull = Hull2(base);
-  if (hull.size() < 3 || Width(hull) < o.floor_cap_min_width) return cap;
+  std::vector<Eigen::Vector2d> hull = ConvexHull2d(base);
+  if (hull.size() < 3 || ConvexWidth2d(hull) < o.floor_cap_min_width) return cap;
   Eigen::Vector2d lo = hull[0], hi = hull[0];
   for (const auto& q : hull) {
     lo = lo.cwiseMin(q);
@@ -121,7 +68,7 @@ PointCloud FloorCapPoints(const PointCloud& cloud, const PoissonMeshOptions& o) 
   const double s = o.floor_cap_spacing;
   for (double y = std::floor(lo.y() / s) * s; y <= hi.y(); y += s)
     for (double x = std::floor(lo.x() / s) * s; x <= hi.x(); x += s)
-      if (Outside(hull, Eigen::Vector2d(x, y)) <= -o.floor_cap_inset && covered(Eigen::Vector2d(x, y))) {
+      if (OutsideConvex2d(hull, Eigen::Vector2d(x, y)) <= -o.floor_cap_inset && covered(Eigen::Vector2d(x, y))) {
         cap.points.emplace_back(x, y, o.floor_z);
         cap.normals.emplace_back(0, 0, -1);
       }

@@ -18,6 +18,7 @@
 #include <pcl/search/kdtree.h>
 
 #include "pipeline/log.h"
+#include "pipeline/polygon2d.h"
 #include "stages/scan_fusion/scan_fusion.h"
 
 namespace closecap {
@@ -168,47 +169,6 @@ bool FitFloor(const Cloud& cloud, const ScanFusionOptions& o, Eigen::Vector4d* p
   return true;
 }
 
-
-// 2-D convex hull (Andrew's monotone chain), counter-clockwise, no repeated end point.
-std::vector<Eigen::Vector2d> ConvexHull(std::vector<Eigen::Vector2d> pts) {
-  std::sort(pts.begin(), pts.end(), [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
-    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-  });
-  pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
-  if (pts.size() < 3) return pts;
-  auto cross = [](const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
-    return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
-  };
-  std::vector<Eigen::Vector2d> hull(2 * pts.size());
-  size_t k = 0;
-  for (size_t i = 0; i < pts.size(); ++i) {
-    while (k >= 2 && cross(hull[k - 2], hull[k - 1], pts[i]) <= 0) --k;
-    hull[k++] = pts[i];
-  }
-  for (size_t i = pts.size() - 1, t = k + 1; i > 0; --i) {
-    while (k >= t && cross(hull[k - 2], hull[k - 1], pts[i - 1]) <= 0) --k;
-    hull[k++] = pts[i - 1];
-  }
-  hull.resize(k - 1);
-  return hull;
-}
-
-// Signed distance of q outside a counter-clockwise convex polygon (<= 0 inside): the largest
-// signed distance to the edges' lines (exact inside and near the edges, which is what we need).
-double OutsideConvex(const std::vector<Eigen::Vector2d>& hull, const Eigen::Vector2d& q) {
-  double worst = -1e30;
-  for (size_t i = 0; i < hull.size(); ++i) {
-    const Eigen::Vector2d& a = hull[i];
-    const Eigen::Vector2d& b = hull[(i + 1) % hull.size()];
-    Eigen::Vector2d e = b - a;
-    double len = e.norm();
-    if (len < 1e-12) continue;
-    // Outward normal of a counter-clockwise edge: (e.y, -e.x).
-    worst = std::max(worst, ((q - a).x() * e.y() - (q - a).y() * e.x()) / len);
-  }
-  return worst;
-}
-
 // Object segmentation (ScanFusionOptions::segment_object). Returns false (cloud untouched) when
 // no cluster qualifies.
 bool SegmentObject(const ScanFusionOptions& o, const Eigen::Vector4d& plane, Cloud::Ptr* cloud,
@@ -247,7 +207,7 @@ bool SegmentObject(const ScanFusionOptions& o, const Eigen::Vector4d& plane, Clo
   }
   std::vector<Eigen::Vector2d> xy;
   for (int i : clusters[best].indices) xy.emplace_back((*high)[i].x, (*high)[i].y);
-  std::vector<Eigen::Vector2d> hull = ConvexHull(xy);
+  std::vector<Eigen::Vector2d> hull = ConvexHull2d(xy);
   if (hull.size() < 3) return false;
   // Floor: low points facing up, grown from those outside the footprint.
   const float cos_up = static_cast<float>(std::cos(30.0 * M_PI / 180.0));
@@ -269,7 +229,7 @@ bool SegmentObject(const ScanFusionOptions& o, const Eigen::Vector4d& plane, Clo
     std::vector<int> queue, idx;
     std::vector<float> d2;
     for (size_t k = 0; k < flat->size(); ++k)
-      if (OutsideConvex(hull, Eigen::Vector2d((*flat)[k].x, (*flat)[k].y)) > o.object_footprint_margin) {
+      if (OutsideConvex2d(hull, Eigen::Vector2d((*flat)[k].x, (*flat)[k].y)) > o.object_footprint_margin) {
         seen[k] = 1;
         queue.push_back(static_cast<int>(k));
       }
@@ -294,7 +254,7 @@ bool SegmentObject(const ScanFusionOptions& o, const Eigen::Vector4d& plane, Clo
     const PointT& p = (**cloud)[i];
     if (height(p) > o.object_min_height) {
       if (keep_high[hi++]) kept->push_back(p);
-    } else if (!is_floor[i] && OutsideConvex(hull, Eigen::Vector2d(p.x, p.y)) <= o.object_footprint_margin) {
+    } else if (!is_floor[i] && OutsideConvex2d(hull, Eigen::Vector2d(p.x, p.y)) <= o.object_footprint_margin) {
       kept->push_back(p);
     }
   }
