@@ -73,21 +73,10 @@ class ObjectMotionStage : public Stage {
       object_from_marker[id] = *p;
     }
 
-    CLOSECAP_ASSIGN_OR_RETURN(const InputFile* tracker_in, ctx.Input("tracker_import/tracker.csv"));
-    CLOSECAP_ASSIGN_OR_RETURN(std::string tracker_text, ReadFile(tracker_in->path));
-    CLOSECAP_ASSIGN_OR_RETURN(auto samples, tracker::ParseTrackerCsv(tracker_text, tracker_in->path.string()));
-    std::optional<field_calibration::FieldCorrection> correction;
-    for (const InputFile* in : ctx.Inputs("field_calibration/correction.json")) {
-      CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(in->path));
-      CLOSECAP_ASSIGN_OR_RETURN(auto c, field_calibration::FieldCorrection::FromJson(text, in->path.string()));
-      correction = std::move(c);
-    }
-    CLOSECAP_ASSIGN_OR_RETURN(const InputFile* world_in, ctx.Input("world_alignment/world.json"));
-    CLOSECAP_ASSIGN_OR_RETURN(std::string world_text, ReadFile(world_in->path));
-    nlohmann::json world_json = nlohmann::json::parse(world_text, nullptr, false);
-    if (world_json.is_discarded()) return DataLoss(world_in->path.string() + ": not valid JSON");
-    CLOSECAP_ASSIGN_OR_RETURN(Sim3 world_from_magnetic,
-                              actor::ParseWorldFromMagnetic(world_json, world_in->path.string()));
+    CLOSECAP_ASSIGN_OR_RETURN(actor::TakeSensorInputs inputs, actor::LoadTakeSensorInputs(ctx));
+    const auto& samples = inputs.samples;
+    const auto& correction = inputs.correction;
+    const Sim3& world_from_magnetic = inputs.world_from_magnetic;
 
     CLOSECAP_ASSIGN_OR_RETURN(auto tracks, TrackObjects(samples, station_of_object, object_from_marker,
                                                         correction ? &*correction : nullptr, world_from_magnetic,

@@ -2,6 +2,8 @@
 
 #include <set>
 
+#include "pipeline/fs.h"
+
 namespace closecap::actor {
 
 Result<Sim3> ParseWorldFromMagnetic(const nlohmann::json& j, const std::string& source) {
@@ -75,6 +77,24 @@ Result<std::vector<TakeFrame>> BuildTakeFrames(const std::vector<tracker::Tracke
   }
   if (out.empty()) return DataLoss(where + ": the take has no tracker frame");
   return out;
+}
+
+Result<TakeSensorInputs> LoadTakeSensorInputs(const StageContext& ctx) {
+  TakeSensorInputs in;
+  CLOSECAP_ASSIGN_OR_RETURN(const InputFile* tracker_in, ctx.Input("tracker_import/tracker.csv"));
+  CLOSECAP_ASSIGN_OR_RETURN(std::string tracker_text, ReadFile(tracker_in->path));
+  CLOSECAP_ASSIGN_OR_RETURN(in.samples, tracker::ParseTrackerCsv(tracker_text, tracker_in->path.string()));
+  for (const InputFile* f : ctx.Inputs("field_calibration/correction.json")) {
+    CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(f->path));
+    CLOSECAP_ASSIGN_OR_RETURN(auto c, field_calibration::FieldCorrection::FromJson(text, f->path.string()));
+    in.correction = std::move(c);
+  }
+  CLOSECAP_ASSIGN_OR_RETURN(const InputFile* world_in, ctx.Input("world_alignment/world.json"));
+  CLOSECAP_ASSIGN_OR_RETURN(std::string world_text, ReadFile(world_in->path));
+  nlohmann::json world_json = nlohmann::json::parse(world_text, nullptr, false);
+  if (world_json.is_discarded()) return DataLoss(world_in->path.string() + ": not valid JSON");
+  CLOSECAP_ASSIGN_OR_RETURN(in.world_from_magnetic, ParseWorldFromMagnetic(world_json, world_in->path.string()));
+  return in;
 }
 
 }  // namespace closecap::actor

@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "pipeline/geometry.h"
+#include "pipeline/stage.h"
 #include "pipeline/status.h"
 #include "stages/field_calibration/field_calibration.h"
 #include "stages/skeleton_ik/actor_ik.h"
@@ -28,6 +29,16 @@ struct TakeInputOptions {
 
 // world.json's "world_from_magnetic" {scale, quaternion_wxyz, translation_m}.
 Result<Sim3> ParseWorldFromMagnetic(const nlohmann::json& world_json, const std::string& source);
+
+// What every take stage that maps tracker samples into the world reads: the
+// take's tracker.csv, the session's field correction (optional input) and
+// world_from_magnetic from world.json. Errors name the file.
+struct TakeSensorInputs {
+  std::vector<tracker::TrackerSample> samples;
+  std::optional<field_calibration::FieldCorrection> correction;
+  Sim3 world_from_magnetic;
+};
+Result<TakeSensorInputs> LoadTakeSensorInputs(const StageContext& ctx);
 
 // The magnetic (transmitter) pose of a sample, field-corrected when `correction` is given.
 Rigid3 CorrectedSample(const tracker::TrackerSample& s, const field_calibration::FieldCorrection* correction,
