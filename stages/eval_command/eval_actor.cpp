@@ -14,6 +14,7 @@
 #include "pipeline/ply/ply.h"
 #include "pipeline/skeleton/marker_set.h"
 #include "pipeline/skeleton/skeleton.h"
+#include "stages/eval_command/eval_io.h"
 #include "stages/field_calibration/field_calibration.h"
 #include "stages/tracker_import/tracker_import.h"
 
@@ -23,65 +24,6 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
-
-bool Exists(const fs::path& p) {
-  std::error_code ec;
-  return fs::exists(p, ec);
-}
-
-// A numeric CSV: header + rows of numbers; `text_columns` may hold words (kept as strings).
-struct Table {
-  std::vector<std::string> header;
-  std::vector<std::vector<double>> rows;
-  std::vector<std::vector<std::string>> words;  // text columns, per row
-  int Col(const std::string& n) const {
-    for (size_t i = 0; i < header.size(); ++i)
-      if (header[i] == n) return static_cast<int>(i);
-    return -1;
-  }
-};
-
-Result<Table> ReadTable(const fs::path& path, const std::set<std::string>& text_columns = {}) {
-  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(path));
-  std::stringstream ss(text);
-  std::string line;
-  Table t;
-  if (!std::getline(ss, line)) return DataLoss(path.string() + ": empty file (expected a header)");
-  {
-    std::stringstream ls(line);
-    std::string c;
-    while (std::getline(ls, c, ',')) t.header.push_back(c);
-  }
-  int line_no = 1;
-  while (std::getline(ss, line)) {
-    ++line_no;
-    if (line.empty()) continue;
-    std::vector<double> row;
-    std::vector<std::string> words;
-    std::stringstream ls(line);
-    std::string c;
-    size_t i = 0;
-    while (std::getline(ls, c, ',')) {
-      if (i < t.header.size() && text_columns.count(t.header[i])) {
-        words.push_back(c);
-        row.push_back(0.0);
-      } else {
-        char* end = nullptr;
-        const double v = std::strtod(c.c_str(), &end);
-        if (end == c.c_str() || *end != '\0')
-          return DataLoss(path.string() + ":" + std::to_string(line_no) + ": not a number: \"" + c + "\"");
-        row.push_back(v);
-      }
-      ++i;
-    }
-    if (row.size() != t.header.size())
-      return DataLoss(path.string() + ":" + std::to_string(line_no) + ": " + std::to_string(row.size()) +
-                      " cells, header has " + std::to_string(t.header.size()));
-    t.rows.push_back(std::move(row));
-    t.words.push_back(std::move(words));
-  }
-  return t;
-}
 
 struct PoseRow {
   Rigid3 world_from_root;
@@ -129,49 +71,13 @@ bool IsFinger(const std::string& n) {
   return false;
 }
 
-Result<json> ReadJson(const fs::path& path) {
-  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(path));
-  json j = json::parse(text, nullptr, false);
-  if (j.is_discarded()) return DataLoss(path.string() + ": not valid JSON");
-  return j;
-}
-
-Result<Rigid3> GtPose(const json& j, const std::string& where) {
-  try {
-    auto p = j.at("position_m");
-    auto q = j.at("quaternion_wxyz");
-    return Rigid3(Quat(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(), q.at(3).get<double>()),
-                  Vec3(p.at(0).get<double>(), p.at(1).get<double>(), p.at(2).get<double>()));
-  } catch (const std::exception& e) {
-    return DataLoss(where + ": bad pose: " + e.what());
-  }
-}
-
 // gt mesh of an object in the frame object_motion reports it in (the object scan's world).
 Result<eval::TriangleMesh> ObjectMeshInTemplateFrame(const fs::path& gt_dir, const std::string& id) {
   CLOSECAP_ASSIGN_OR_RETURN(json scene, ReadJson(gt_dir / "scene.json"));
-  std::string mesh_rel = "objects/" + id + ".ply";
-  if (scene.contains("objects"))
-    for (const auto& o : scene["objects"])
-      if (o.value("id", "") == id) mesh_rel = o.value("mesh", mesh_rel);
-  std::optional<Rigid3> scan_world_from_object;
-  std::error_code ec;
-  std::vector<fs::path> dirs;
-  for (const auto& d : fs::directory_iterator(gt_dir / "recordings", ec)) dirs.push_back(d.path());
-  std::sort(dirs.begin(), dirs.end());
-  for (const auto& d : dirs) {
-    if (!Exists(d / "info.json")) continue;
-    CLOSECAP_ASSIGN_OR_RETURN(json info, ReadJson(d / "info.json"));
-    if (info.value("kind", "") == "object_scan" && info.value("object", "") == id && info.contains("world_from_object")) {
-      CLOSECAP_ASSIGN_OR_RETURN(Rigid3 p, GtPose(info["world_from_object"], (d / "info.json").string()));
-      scan_world_from_object = p;
-      break;
-    }
-  }
-  if (!scan_world_from_object) return NotFound(gt_dir.string() + ": no object_scan recording of " + id);
-  CLOSECAP_ASSIGN_OR_RETURN(TriangleMesh m, ReadPlyMesh(gt_dir / mesh_rel));
+  CLOSECAP_ASSIGN_OR_RETURN(Rigid3 scan_world_from_object, GtScanWorldFromObject(gt_dir, id));
+  CLOSECAP_ASSIGN_OR_RETURN(TriangleMesh m, ReadPlyMesh(GtObjectMeshPath(gt_dir, scene, id)));
   eval::TriangleMesh out;
-  for (const auto& v : m.vertices) out.vertices.push_back(*scan_world_from_object * Vec3(v));
+  for (const auto& v : m.vertices) out.vertices.push_back(scan_world_from_object * Vec3(v));
   out.faces = m.faces;
   return out;
 }

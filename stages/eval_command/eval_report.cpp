@@ -12,6 +12,7 @@
 #include "pipeline/fs.h"
 #include "pipeline/ply/ply.h"
 #include "stages/eval_command/eval_actor.h"
+#include "stages/eval_command/eval_io.h"
 #include "stages/tracker_import/tracker_import.h"
 
 namespace closecap::evalreport {
@@ -22,72 +23,6 @@ using nlohmann::json;
 using ojson = nlohmann::ordered_json;
 
 namespace {
-
-std::vector<std::string> Split(const std::string& line) {
-  std::vector<std::string> out;
-  std::string cell;
-  std::stringstream ss(line);
-  while (std::getline(ss, cell, ',')) out.push_back(cell);
-  if (!line.empty() && line.back() == ',') out.push_back("");
-  return out;
-}
-
-// A CSV with a header: rows as column-name -> number.
-Result<std::vector<std::map<std::string, double>>> ReadNumericCsv(const fs::path& path,
-                                                                  const std::vector<std::string>& required) {
-  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(path));
-  std::stringstream ss(text);
-  std::string line;
-  if (!std::getline(ss, line)) return DataLoss(path.string() + ": empty file (expected a header)");
-  if (!line.empty() && line.back() == '\r') line.pop_back();
-  std::vector<std::string> header = Split(line);
-  for (const auto& r : required)
-    if (std::find(header.begin(), header.end(), r) == header.end())
-      return DataLoss(path.string() + ": header lacks column \"" + r + "\"");
-  std::vector<std::map<std::string, double>> rows;
-  int line_no = 1;
-  while (std::getline(ss, line)) {
-    ++line_no;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty()) continue;
-    std::vector<std::string> cells = Split(line);
-    if (cells.size() != header.size())
-      return DataLoss(path.string() + ":" + std::to_string(line_no) + ": " + std::to_string(cells.size()) +
-                      " cells, header has " + std::to_string(header.size()));
-    std::map<std::string, double> row;
-    for (size_t i = 0; i < cells.size(); ++i) {
-      char* end = nullptr;
-      double v = std::strtod(cells[i].c_str(), &end);
-      if (end == cells[i].c_str() || *end != '\0' || !std::isfinite(v))
-        return DataLoss(path.string() + ":" + std::to_string(line_no) + ": column " + header[i] +
-                        ": not a finite number: \"" + cells[i] + "\"");
-      row[header[i]] = v;
-    }
-    rows.push_back(std::move(row));
-  }
-  return rows;
-}
-
-Result<json> ReadJson(const fs::path& path) {
-  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(path));
-  try {
-    return json::parse(text);
-  } catch (const std::exception& e) {
-    return DataLoss(path.string() + ": not valid JSON: " + e.what());
-  }
-}
-
-// {"position_m": [...], "quaternion_wxyz": [...]} (gt convention).
-Result<Rigid3> GtPose(const json& j, const std::string& where) {
-  try {
-    auto p = j.at("position_m");
-    auto q = j.at("quaternion_wxyz");
-    return Rigid3(Quat(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(), q.at(3).get<double>()),
-                  Vec3(p.at(0).get<double>(), p.at(1).get<double>(), p.at(2).get<double>()));
-  } catch (const std::exception& e) {
-    return DataLoss(where + ": bad pose: " + e.what());
-  }
-}
 
 Vec3 RotationVector(const Quat& q_in) {
   Quat q = q_in.normalized();
@@ -106,10 +41,6 @@ eval::TriangleMesh ToEvalMesh(const TriangleMesh& m, const Rigid3& world_from_me
   return out;
 }
 
-bool Exists(const fs::path& p) {
-  std::error_code ec;
-  return fs::exists(p, ec);
-}
 
 // Field calibration of one session.
 Result<FieldCalibrationEval> EvalFieldCalibration(const fs::path& stage_dir, const fs::path& gt_dir) {
@@ -197,25 +128,9 @@ Result<ObjectEval> EvalObject(const fs::path& object_dir, const fs::path& gt_dir
   const bool have_cloud = Exists(cloud_path), have_mesh = Exists(mesh_path);
   if (!have_cloud && !have_mesh) return out;
   // The true mesh placed where it stood during its scan (the clouds are in the world frame).
-  std::string mesh_rel = "objects/" + id + ".ply";
-  if (scene.contains("objects"))
-    for (const auto& o : scene["objects"])
-      if (o.value("id", "") == id) mesh_rel = o.value("mesh", mesh_rel);
-  std::optional<Rigid3> world_from_object;
-  std::error_code ec;
-  for (const auto& d : fs::directory_iterator(gt_dir / "recordings", ec)) {
-    if (!Exists(d.path() / "info.json")) continue;
-    CLOSECAP_ASSIGN_OR_RETURN(json info, ReadJson(d.path() / "info.json"));
-    if (info.value("kind", "") == "object_scan" && info.value("object", "") == id && info.contains("world_from_object")) {
-      CLOSECAP_ASSIGN_OR_RETURN(Rigid3 p, GtPose(info["world_from_object"], (d.path() / "info.json").string()));
-      world_from_object = p;
-      break;
-    }
-  }
-  if (!world_from_object)
-    return NotFound(gt_dir.string() + ": no object_scan recording of object \"" + id + "\" with world_from_object");
-  CLOSECAP_ASSIGN_OR_RETURN(TriangleMesh truth_ply, ReadPlyMesh(gt_dir / mesh_rel));
-  eval::TriangleMesh truth = ToEvalMesh(truth_ply, *world_from_object);
+  CLOSECAP_ASSIGN_OR_RETURN(Rigid3 world_from_object, GtScanWorldFromObject(gt_dir, id));
+  CLOSECAP_ASSIGN_OR_RETURN(TriangleMesh truth_ply, ReadPlyMesh(GtObjectMeshPath(gt_dir, scene, id)));
+  eval::TriangleMesh truth = ToEvalMesh(truth_ply, world_from_object);
   if (have_cloud) {
     CLOSECAP_ASSIGN_OR_RETURN(PointCloud cloud, ReadPlyPointCloud(cloud_path));
     if (cloud.points.empty()) return DataLoss(cloud_path.string() + ": empty point cloud");
@@ -446,29 +361,17 @@ Status EvalTemplateAlignment(const fs::path& take_dir, const fs::path& gt_dir, c
   CLOSECAP_ASSIGN_OR_RETURN(auto cam_rows, ReadNumericCsv(rec / "camera.csv", {"index", "exposure_host_ns"}));
   CLOSECAP_ASSIGN_OR_RETURN(auto tf_rows, ReadNumericCsv(rec / "tracker_frames.csv", {"frame", "sample_host_ns"}));
   if (tf_rows.empty()) return DataLoss((rec / "tracker_frames.csv").string() + ": no rows");
-  // objects.csv has a text column (object): parse it here.
-  CLOSECAP_ASSIGN_OR_RETURN(std::string objects_csv, ReadFile(rec / "objects.csv"));
+  CLOSECAP_ASSIGN_OR_RETURN(
+      Table gt_objects,
+      ReadTable(rec / "objects.csv", {"object"}, {"frame", "object", "x", "y", "z", "qw", "qx", "qy", "qz"}));
   std::map<std::string, std::map<int64_t, Rigid3>> truth;  // object -> frame -> world_from_object
   {
-    std::stringstream ss(objects_csv);
-    std::string line;
-    std::getline(ss, line);
-    int line_no = 1;
-    while (std::getline(ss, line)) {
-      ++line_no;
-      if (!line.empty() && line.back() == '\r') line.pop_back();
-      if (line.empty()) continue;
-      auto c = Split(line);
-      if (c.size() != 9)
-        return DataLoss((rec / "objects.csv").string() + ":" + std::to_string(line_no) +
-                        ": expected frame,object,x,y,z,qw,qx,qy,qz");
-      try {
-        truth[c[1]][std::stoll(c[0])] =
-            Rigid3(Quat(std::stod(c[5]), std::stod(c[6]), std::stod(c[7]), std::stod(c[8])),
-                   Vec3(std::stod(c[2]), std::stod(c[3]), std::stod(c[4])));
-      } catch (const std::exception&) {
-        return DataLoss((rec / "objects.csv").string() + ":" + std::to_string(line_no) + ": not a number");
-      }
+    std::map<std::string, int> c;
+    for (const char* n : {"frame", "x", "y", "z", "qw", "qx", "qy", "qz"}) c[n] = gt_objects.Col(n);
+    for (size_t r = 0; r < gt_objects.rows.size(); ++r) {
+      const auto& v = gt_objects.rows[r];
+      truth[gt_objects.words[r].at(0)][static_cast<int64_t>(v[c["frame"]])] =
+          Rigid3(Quat(v[c["qw"]], v[c["qx"]], v[c["qy"]], v[c["qz"]]), Vec3(v[c["x"]], v[c["y"]], v[c["z"]]));
     }
   }
   if (!poses.contains("objects") || !poses["objects"].is_object())
@@ -505,27 +408,17 @@ Status EvalTemplateAlignment(const fs::path& take_dir, const fs::path& gt_dir, c
     if (fi == ti->second.end()) fi = std::prev(ti->second.end());
     const Rigid3 world_from_gt_take = fi->second;
     // The object's scan recording: the one whose info.json names the object.
-    std::optional<Rigid3> world_from_gt_scan;
-    std::error_code ec;
-    for (const auto& d : fs::directory_iterator(gt_dir / "recordings", ec)) {
-      if (!Exists(d.path() / "info.json")) continue;
-      CLOSECAP_ASSIGN_OR_RETURN(json si, ReadJson(d.path() / "info.json"));
-      if (si.value("kind", "") == "object_scan" && si.value("object", "") == id) {
-        CLOSECAP_ASSIGN_OR_RETURN(Rigid3 p, GtPose(si.at("world_from_object"), (d.path() / "info.json").string()));
-        world_from_gt_scan = p;
-      }
-    }
-    if (!world_from_gt_scan) return NotFound(gt_dir.string() + ": no object_scan recording of object " + id);
+    CLOSECAP_ASSIGN_OR_RETURN(Rigid3 world_from_gt_scan, GtScanWorldFromObject(gt_dir, id));
     CLOSECAP_ASSIGN_OR_RETURN(Rigid3 est_world_from_template, pose_of(o.value("world_from_object", json()), id));
     CLOSECAP_ASSIGN_OR_RETURN(Rigid3 est_template_from_marker, pose_of(o.value("object_from_marker", json()), id));
-    const Rigid3 truth_world_from_template = world_from_gt_take * world_from_gt_scan->Inverse();
+    const Rigid3 truth_world_from_template = world_from_gt_take * world_from_gt_scan.Inverse();
     TakeObjectPoseEval e;
-    const Vec3 origin = world_from_gt_scan->translation;  // gt object origin in template coordinates
+    const Vec3 origin = world_from_gt_scan.translation;  // gt object origin in template coordinates
     e.translation_error_mm = (est_world_from_template * origin - truth_world_from_template * origin).norm() * 1e3;
     e.rotation_error_deg = RotationErrorDeg(est_world_from_template.rotation, truth_world_from_template.rotation);
     if (info.contains("object_from_marker") && info["object_from_marker"].contains(id)) {
       CLOSECAP_ASSIGN_OR_RETURN(Rigid3 gt_ofm, GtPose(info["object_from_marker"][id], (rec / "info.json").string()));
-      const Rigid3 truth_template_from_marker = *world_from_gt_scan * gt_ofm;
+      const Rigid3 truth_template_from_marker = world_from_gt_scan * gt_ofm;
       e.offset_error_mm = (est_template_from_marker.translation - truth_template_from_marker.translation).norm() * 1e3;
       e.offset_rotation_error_deg =
           RotationErrorDeg(est_template_from_marker.rotation, truth_template_from_marker.rotation);

@@ -1,5 +1,5 @@
 closecap_add_gtest(eval_report_test
-  SOURCES eval_report_test.cpp eval_actor_test.cpp
+  SOURCES eval_report_test.cpp eval_actor_test.cpp eval_io_test.cpp
   LIBS closecap_eval_report
   LABEL unit)
 
