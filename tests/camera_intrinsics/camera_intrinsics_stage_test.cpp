@@ -23,6 +23,7 @@
 #include "pipeline/fs.h"
 #include "pipeline/session/session.h"
 #include "pipeline/stage.h"
+#include "gt_camera.h"
 #include "render.h"
 
 namespace fs = std::filesystem;
@@ -45,16 +46,7 @@ std::string Slurp(const fs::path& p) {
 
 // The simulator's Kinect (docs/synth_scene.md) with a slightly different
 // camera: what a real unit's calibration differs by from the nominal 525.
-CameraIntrinsics Truth() {
-  CameraIntrinsics k;
-  k.fx = 525;
-  k.fy = 525;
-  k.cx = 319.5;
-  k.cy = 239.5;
-  k.width = 640;
-  k.height = 480;
-  return k;
-}
+CameraIntrinsics Truth() { return world::test::KinectV1(); }
 
 class CameraIntrinsicsStageTest : public ::testing::Test {
  protected:
@@ -238,18 +230,7 @@ TEST_F(CameraIntrinsicsStageTest, WorldAlignmentUsesTheCalibration) {
   };
   // Camera poses against gt camera.csv: worst position (mm) and rotation (deg) error.
   auto camera_errors = [&](const nlohmann::json& w, double* mm, double* deg) {
-    std::map<long, std::pair<Vec3, Quat>> truth;
-    std::istringstream in(Slurp(kS01 / "gt/recordings/world_scan/camera.csv"));
-    std::string line;
-    std::getline(in, line);
-    while (std::getline(in, line)) {
-      long idx;
-      long long ns;
-      double x, y, z, qw, qx, qy, qz;
-      if (std::sscanf(line.c_str(), "%ld,%lld,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &idx, &ns, &x, &y, &z, &qw, &qx, &qy,
-                      &qz) == 9)
-        truth[idx] = {Vec3(x, y, z), Quat(qw, qx, qy, qz).normalized()};
-    }
+    const auto truth = world::test::ParseGtCameraCsv(Slurp(kS01 / "gt/recordings/world_scan/camera.csv"));
     *mm = *deg = 0;
     int n = 0;
     for (const auto& f : w["world_scan"]["frames"]) {
@@ -261,8 +242,8 @@ TEST_F(CameraIntrinsicsStageTest, WorldAlignmentUsesTheCalibration) {
       const auto& p = f["world_from_camera"]["position_m"];
       const auto& q = f["world_from_camera"]["quaternion_wxyz"];
       const Quat qq = Quat(q[0], q[1], q[2], q[3]).normalized();
-      *mm = std::max(*mm, (Vec3(p[0], p[1], p[2]) - gt.first).norm() * 1e3);
-      *deg = std::max(*deg, 2 * std::asin(std::min(1.0, (qq.conjugate() * gt.second).vec().norm())) * 180 / M_PI);
+      *mm = std::max(*mm, (Vec3(p[0], p[1], p[2]) - gt.translation).norm() * 1e3);
+      *deg = std::max(*deg, 2 * std::asin(std::min(1.0, (qq.conjugate() * gt.rotation).vec().norm())) * 180 / M_PI);
       ++n;
     }
     EXPECT_GE(n, 4);

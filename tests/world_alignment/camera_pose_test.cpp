@@ -17,6 +17,7 @@
 #include <sstream>
 
 #include "pipeline/fs.h"
+#include "gt_camera.h"
 #include "render.h"
 
 namespace fs = std::filesystem;
@@ -27,16 +28,7 @@ using closecap::world::test::LookAt;
 
 namespace {
 
-CameraIntrinsics Kinect() {
-  CameraIntrinsics k;
-  k.fx = 525;
-  k.fy = 525;
-  k.cx = 319.5;
-  k.cy = 239.5;
-  k.width = 640;
-  k.height = 480;
-  return k;
-}
+CameraIntrinsics Kinect() { return closecap::world::test::KinectV1(); }
 
 // 4 floor markers (DICT_4X4_50 ids 0-3), 0.15 m, on a 0.6 m x 0.5 m rectangle,
 // world frame as docs/world_frame.md: marker 0 at the origin, marker 1 on +x.

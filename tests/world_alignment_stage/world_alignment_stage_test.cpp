@@ -24,6 +24,7 @@
 #include "pipeline/engine.h"
 #include "pipeline/geometry.h"
 #include "pipeline/stage.h"
+#include "tests/world_alignment/gt_camera.h"
 
 namespace fs = std::filesystem;
 using closecap::Quat;
@@ -133,20 +134,7 @@ class WorldAlignmentStageTest : public ::testing::Test {
   // Camera poses of the world-scan frames against gt camera.csv: target 3 mm,
   // 0.5 deg (measured with the stage defaults, refinement lines: worst 0.83 mm, 0.034 deg over s01 and s02).
   void CheckCameras(const nlohmann::json& w) {
-    std::map<long, std::pair<Vec3, Quat>> truth;
-    {
-      std::istringstream in(Slurp(session_ / "gt/recordings/world_scan/camera.csv"));
-      std::string line;
-      std::getline(in, line);
-      while (std::getline(in, line)) {
-        long idx;
-        long long ns;
-        double x, y, z, qw, qx, qy, qz;
-        if (std::sscanf(line.c_str(), "%ld,%lld,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &idx, &ns, &x, &y, &z, &qw, &qx, &qy,
-                        &qz) == 9)
-          truth[idx] = {Vec3(x, y, z), Quat(qw, qx, qy, qz).normalized()};
-      }
-    }
+    const auto truth = closecap::world::test::ParseGtCameraCsv(Slurp(session_ / "gt/recordings/world_scan/camera.csv"));
     const auto& frames = w["world_scan"]["frames"];
     EXPECT_EQ(frames.size(), truth.size());
     EXPECT_GE(frames.size(), 4u);
@@ -158,7 +146,7 @@ class WorldAlignmentStageTest : public ::testing::Test {
       const auto& gt = truth.at(f["index"].get<long>());
       Vec3 t = VecFromJson(f["world_from_camera"]["position_m"]);
       Quat q = QuatFromJson(f["world_from_camera"]["quaternion_wxyz"]);
-      double et = (t - gt.first).norm() * 1e3, er = AngleDeg(q, gt.second);
+      double et = (t - gt.translation).norm() * 1e3, er = AngleDeg(q, gt.rotation);
       std::printf("frame %ld: %zu markers, rms %.3f px, position error %.3f mm, rotation error %.4f deg\n",
                   f["index"].get<long>(), f["marker_ids"].size(), f["rms_px"].get<double>(), et, er);
       worst_t = std::max(worst_t, et);
