@@ -75,31 +75,31 @@ sessions:
       pole_sensor_rotation: [0.0000000, -0.9965357, 0.0831661, 0.0000000]
       grid_spacing_m: 0.25
       positions:
-        - {recording: fieldcal_r0c0, cell: [0, 0], base_m: [0.200000, 0.600000, -0.030000], yaw_deg: 0.0000}
-        - {recording: fieldcal_r0c1, cell: [0, 1], base_m: [0.450000, 0.600000, -0.030000], yaw_deg: -5.0328}
-        - {recording: fieldcal_r0c2, cell: [0, 2], base_m: [0.700000, 0.600000, -0.030000], yaw_deg: -6.5254}
-        - {recording: fieldcal_r0c3, cell: [0, 3], base_m: [0.950000, 0.600000, -0.030000], yaw_deg: 2.0813}
-        - {recording: fieldcal_r0c4, cell: [0, 4], base_m: [1.200000, 0.600000, -0.030000], yaw_deg: -9.4216}
-        - {recording: fieldcal_r1c0, cell: [1, 0], base_m: [0.200000, 0.350000, -0.030000], yaw_deg: -22.8572}
-        - {recording: fieldcal_r1c1, cell: [1, 1], base_m: [0.450000, 0.350000, -0.030000], yaw_deg: -15.7032}
-        - {recording: fieldcal_r1c2, cell: [1, 2], base_m: [0.700000, 0.350000, -0.030000], yaw_deg: -12.5270}
-        - {recording: fieldcal_r1c3, cell: [1, 3], base_m: [0.950000, 0.350000, -0.030000], yaw_deg: -26.8315}
-        - {recording: fieldcal_r1c4, cell: [1, 4], base_m: [1.200000, 0.350000, -0.030000], yaw_deg: -6.8679}
-        - {recording: fieldcal_r2c0, cell: [2, 0], base_m: [0.200000, 0.100000, -0.030000], yaw_deg: -28.2486}
-        - {recording: fieldcal_r2c1, cell: [2, 1], base_m: [0.450000, 0.100000, -0.030000], yaw_deg: -1.7159}
-        - {recording: fieldcal_r2c2, cell: [2, 2], base_m: [0.700000, 0.100000, -0.030000], yaw_deg: -15.8873}
-        - {recording: fieldcal_r2c3, cell: [2, 3], base_m: [0.950000, 0.100000, -0.030000], yaw_deg: 5.4811}
-        - {recording: fieldcal_r2c4, cell: [2, 4], base_m: [1.200000, 0.100000, -0.030000], yaw_deg: 6.7696}
-        - {recording: fieldcal_r3c0, cell: [3, 0], base_m: [0.200000, -0.150000, -0.030000], yaw_deg: 5.1181}
-        - {recording: fieldcal_r3c1, cell: [3, 1], base_m: [0.450000, -0.150000, -0.030000], yaw_deg: 8.4811}
-        - {recording: fieldcal_r3c2, cell: [3, 2], base_m: [0.700000, -0.150000, -0.030000], yaw_deg: -29.3763}
-        - {recording: fieldcal_r3c3, cell: [3, 3], base_m: [0.950000, -0.150000, -0.030000], yaw_deg: -5.0543}
-        - {recording: fieldcal_r3c4, cell: [3, 4], base_m: [1.200000, -0.150000, -0.030000], yaw_deg: -8.0768}
-        - {recording: fieldcal_r4c0, cell: [4, 0], base_m: [0.200000, -0.400000, -0.030000], yaw_deg: 9.2636}
-        - {recording: fieldcal_r4c1, cell: [4, 1], base_m: [0.450000, -0.400000, -0.030000], yaw_deg: -3.9868}
-        - {recording: fieldcal_r4c2, cell: [4, 2], base_m: [0.700000, -0.400000, -0.030000], yaw_deg: -22.4869}
-        - {recording: fieldcal_r4c3, cell: [4, 3], base_m: [0.950000, -0.400000, -0.030000], yaw_deg: -11.5044}
-        - {recording: fieldcal_r4c4, cell: [4, 4], base_m: [1.200000, -0.400000, -0.030000], yaw_deg: 2.4359}
+        - {recording: fieldcal_r0c0, cell: [0, 0], base_m: [0.200000, 0.600000, 0.010000], yaw_deg: 0.0000}
+        - {recording: fieldcal_r0c1, cell: [0, 1], base_m: [0.450000, 0.600000, 0.010000], yaw_deg: -5.0328}
+        - {recording: fieldcal_r0c2, cell: [0, 2], base_m: [0.700000, 0.600000, 0.010000], yaw_deg: -6.5254}
+        - {recording: fieldcal_r0c3, cell: [0, 3], base_m: [0.950000, 0.600000, 0.010000], yaw_deg: 2.0813}
+        - {recording: fieldcal_r0c4, cell: [0, 4], base_m: [1.200000, 0.600000, 0.010000], yaw_deg: -9.4216}
+        - {recording: fieldcal_r1c0, cell: [1, 0], base_m: [0.200000, 0.350000, 0.010000], yaw_deg: -22.8572}
+        - {recording: fieldcal_r1c1, cell: [1, 1], base_m: [0.450000, 0.350000, 0.010000], yaw_deg: -15.7032}
+        - {recording: fieldcal_r1c2, cell: [1, 2], base_m: [0.700000, 0.350000, 0.010000], yaw_deg: -12.5270}
+        - {recording: fieldcal_r1c3, cell: [1, 3], base_m: [0.950000, 0.350000, 0.010000], yaw_deg: -26.8315}
+        - {recording: fieldcal_r1c4, cell: [1, 4], base_m: [1.200000, 0.350000, 0.010000], yaw_deg: -6.8679}
+        - {recording: fieldcal_r2c0, cell: [2, 0], base_m: [0.200000, 0.100000, 0.010000], yaw_deg: -28.2486}
+        - {recording: fieldcal_r2c1, cell: [2, 1], base_m: [0.450000, 0.100000, 0.010000], yaw_deg: -1.7159}
+        - {recording: fieldcal_r2c2, cell: [2, 2], base_m: [0.700000, 0.100000, 0.010000], yaw_deg: -15.8873}
+        - {recording: fieldcal_r2c3, cell: [2, 3], base_m: [0.950000, 0.100000, 0.010000], yaw_deg: 5.4811}
+        - {recording: fieldcal_r2c4, cell: [2, 4], base_m: [1.200000, 0.100000, 0.010000], yaw_deg: 6.7696}
+        - {recording: fieldcal_r3c0, cell: [3, 0], base_m: [0.200000, -0.150000, 0.010000], yaw_deg: 5.1181}
+        - {recording: fieldcal_r3c1, cell: [3, 1], base_m: [0.450000, -0.150000, 0.010000], yaw_deg: 8.4811}
+        - {recording: fieldcal_r3c2, cell: [3, 2], base_m: [0.700000, -0.150000, 0.010000], yaw_deg: -29.3763}
+        - {recording: fieldcal_r3c3, cell: [3, 3], base_m: [0.950000, -0.150000, 0.010000], yaw_deg: -5.0543}
+        - {recording: fieldcal_r3c4, cell: [3, 4], base_m: [1.200000, -0.150000, 0.010000], yaw_deg: -8.0768}
+        - {recording: fieldcal_r4c0, cell: [4, 0], base_m: [0.200000, -0.400000, 0.010000], yaw_deg: 9.2636}
+        - {recording: fieldcal_r4c1, cell: [4, 1], base_m: [0.450000, -0.400000, 0.010000], yaw_deg: -3.9868}
+        - {recording: fieldcal_r4c2, cell: [4, 2], base_m: [0.700000, -0.400000, 0.010000], yaw_deg: -22.4869}
+        - {recording: fieldcal_r4c3, cell: [4, 3], base_m: [0.950000, -0.400000, 0.010000], yaw_deg: -11.5044}
+        - {recording: fieldcal_r4c4, cell: [4, 4], base_m: [1.200000, -0.400000, 0.010000], yaw_deg: 2.4359}
     landmarks:
       recording: landmarks
       stations: {1: marker4_corner0, 2: marker4_corner2, 3: marker5_corner0, 4: marker5_corner2, 5: marker6_corner0, 6: marker6_corner2, 7: marker7_corner0, 8: marker7_corner2}

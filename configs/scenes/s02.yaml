@@ -7,9 +7,12 @@ session_id: s02
 host_start_ns: 7200000000000
 wall_start_ns: 1797138000000000000
 gap_s: 2.0
+# The table (floor) is 1.5 x 1.0 m: the full-body actor stands on the ground beside its -y edge (y = -0.5),
+# at x 0.3-0.5 m, i.e. well inside the transmitter's tracked +x hemisphere (transmitter at x = -0.2) and
+# next to the field-calibration grid (x 0..1, y -0.5..0.5), whose cells span the whole table width.
 floor:
   center_m: [0.5, 0.0, 0.0]
-  size_m: [2.4, 2.4]
+  size_m: [1.5, 1.0]
   color_rgb: [150, 140, 125]
   dictionary: DICT_4X4_50
   marker_size_m: 0.12
@@ -61,7 +64,7 @@ actor:
 field_calibration:
   stations: [1, 2, 3, 4, 5]
   pole_spacing_m: 0.18
-  base_height_m: 0.05
+  base_height_m: 0.01             # the lowest pole sensor 1 cm above the table: fingertips on a lying pen are inside the grid volume
   grid_origin_m: [0.0, -0.5]
   grid_spacing_m: 0.25
   grid_size: 5
@@ -87,27 +90,31 @@ object_scans:
   - {object: pen, label: scan_pen, views: 20, radius_m: 0.5, height_m: 0.5, rest_xy_yaw: [0.5, 0.0, 20.0]}
   - {object: box, label: scan_box, views: 20, radius_m: 0.6, height_m: 0.55, rest_xy_yaw: [0.5, 0.0, 0.0]}
 takes:
+  # The actor stands on the ground beside the table's -y edge, facing +y, the grasped object 0.12 m to its right
+  # hand's side (+x) and ~0.15 m in from the edge; the Kinect looks from beyond the table's -x end, beside the
+  # -y edge (the actor's left, the grasping hand on the far side of the object; 1.3-1.4 m from the objects),
+  # so the table top does not hide the legs, and three or four floor markers are in view (camera pose).
   - id: t01
     duration_s: 5.0
     kinect_s: 0.4
     kinect_start_s: 1.15             # approach and grasp: the fingers close on the resting object
-    camera: {eye_m: [-0.3, 0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
+    camera: {eye_m: [-0.75, -0.3, 0.65], target_m: [0.45, -0.25, -0.2]}
     objects:
-      - {id: box, rest_xy_yaw: [0.5, -0.1, 0.0], hand: right}
-      - {id: pen, rest_xy_yaw: [0.45, 0.15, 60.0], hand: left}
+      - {id: box, rest_xy_yaw: [0.5, -0.34, 0.0], hand: right}
+      - {id: pen, rest_xy_yaw: [0.55, -0.1, 150.0], hand: left}
   - id: t02
     duration_s: 5.0
     kinect_s: 0.4
     kinect_start_s: 1.25             # approach and grasp: the fingers close on the resting object
-    camera: {eye_m: [-0.3, -0.35, 0.8], target_m: [0.55, 0.0, 0.05]}
+    camera: {eye_m: [-0.7, -0.35, 0.6], target_m: [0.5, -0.25, -0.2]}
     objects:
-      - {id: box, rest_xy_yaw: [0.55, 0.05, 35.0], hand: right}
-      - {id: pen, rest_xy_yaw: [0.4, -0.15, -20.0], hand: left}
+      - {id: box, rest_xy_yaw: [0.55, -0.33, 35.0], hand: right}
+      - {id: pen, rest_xy_yaw: [0.35, -0.15, 70.0], hand: left}
   - id: t03
     duration_s: 5.0
     kinect_s: 0.4
     kinect_start_s: 1.2             # approach and grasp: the fingers close on the resting object
-    camera: {eye_m: [-0.35, 0.0, 0.85], target_m: [0.55, 0.0, 0.05]}
+    camera: {eye_m: [-0.75, -0.25, 0.7], target_m: [0.45, -0.3, -0.2]}
     objects:
-      - {id: pen, rest_xy_yaw: [0.55, -0.05, 80.0], hand: right}
-      - {id: box, rest_xy_yaw: [0.4, 0.12, 10.0], hand: left}
+      - {id: pen, rest_xy_yaw: [0.5, -0.37, 150.0], hand: right}
+      - {id: box, rest_xy_yaw: [0.4, -0.12, 100.0], hand: left}

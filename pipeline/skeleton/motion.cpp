@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 
 #include "pipeline/skeleton/ik.h"
 
@@ -350,52 +351,18 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     return std::make_pair(Rigid3(q, surface + opt.palm_clearance_m * n - q * hm.palm_point), n);
   };
 
-  // The seeded approach angle first; when the wrist cannot take that
-  // orientation, other angles in 15 degree steps (closest first), so objects
-  // near the body's midline or far to the side are still grasped.
-  std::vector<double> angles = {approach_angle};
-  for (int k = 1; k <= 8; ++k)
-    for (double sgn : {1.0, -1.0}) {
-      const double a = approach_angle + sgn * k * 15 * kDeg;
-      if (a >= -30 * kDeg && a <= 120 * kDeg) angles.push_back(a);
-    }
-  if (object.object_from_hand) angles.resize(1);
-  JointAngles reach_start = reach_seed;
-  SetFingers(hm, kOpen, &reach_start);
-  Rigid3 world_from_hand_grasp;
-  Vec3 palm_normal;  // from the object towards the hand
-  JointAngles pre, grasp_open;
-  Status first_failure = Status::Ok();
-  bool grasp_found = false;
-  for (double angle : angles) {
-    if (object.object_from_hand) {
-      world_from_hand_grasp = world_from_object0 * *object.object_from_hand;
-      palm_normal = world_from_hand_grasp.rotation * Vec3::UnitY();
-    } else {
-      CLOSECAP_ASSIGN_OR_RETURN(auto g, plan_side_grasp(angle));
-      world_from_hand_grasp = g.first;
-      palm_normal = g.second;
-    }
-    const Rigid3 world_from_hand_pre = Translation(opt.approach_distance_m * palm_normal) * world_from_hand_grasp;
-    auto p = solve_hand(world_from_hand_pre, reach_start, "pre-grasp");
-    auto g = p.ok() ? solve_hand(world_from_hand_grasp, *p, "grasp") : Result<JointAngles>(p.status());
-    if (!g.ok()) {
-      if (first_failure.ok()) first_failure = g.status();
-      continue;
-    }
-    pre = *p;
-    grasp_open = *g;
-    grasp_found = true;
-    break;
-  }
-  if (!grasp_found) return first_failure;
-  look_at(&pre, center);
-  look_at(&grasp_open, center);
-
-  // ---- Close each finger until its tip reaches the surface.
-  Motion motion;
-  motion.rate_hz = opt.rate_hz;
-  motion.hand = hand;
+  // Finger closing (see "Close each finger" below): `fk_of` gives the joint
+  // poses of a posture (the stance's forward kinematics, or a trial hand pose
+  // while a pinch grasp is searched).
+  using FkFn = std::function<std::vector<Rigid3>(const JointAngles&)>;
+  const FkFn fk_stance = [&](const JointAngles& a) { return ForwardKinematics(sk, world_from_root, a); };
+  auto probe_distance = [&](const Vec3& p) {
+    double d = sdf_world(world_from_object0, p) - opt.fingertip_clearance_m;
+    if (object.world_support) d = std::min(d, object.world_support(p));
+    return d;
+  };
+  auto close_fingers = [&](const JointAngles& grasp_open, const FkFn& fk_of, std::vector<FingerContact>* contacts) {
+  JointAngles grasp_closed = grasp_open;
   // Closing works like an "autograsp": all three joints of a chain flex together
   // along the open->closed synergy until a point of the finger (knuckles, tip,
   // or points along the bones) meets the surface. When a point on segment k
@@ -403,7 +370,6 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
   // tip touches (or everything is fully flexed, or the distal bone itself lies
   // on the surface). Points already inside at the open pose (the thumb base on
   // a large object) are ignored so they cannot block the closing.
-  JointAngles grasp_closed = grasp_open;
   for (size_t c = 0; c < hm.chains.size(); ++c) {
     const FingerChain& ch = hm.chains[c];
     const Vec3* o = c == 0 ? kOpen.thumb : kOpen.finger;
@@ -430,11 +396,11 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
       return a;
     };
     auto probe_sdf = [&](const JointAngles& a) {
-      std::vector<Rigid3> fk = ForwardKinematics(sk, world_from_root, a);
+      std::vector<Rigid3> fk = fk_of(a);
       std::vector<double> d(probes.size());
       for (size_t i = 0; i < probes.size(); ++i) {
         const Vec3 from = fk[ch.joints[probes[i].level]].translation, to = fk[seg_end[probes[i].level]].translation;
-        d[i] = sdf_world(world_from_object0, from + probes[i].t * (to - from)) - opt.fingertip_clearance_m;
+        d[i] = probe_distance(from + probes[i].t * (to - from));
       }
       return d;
     };
@@ -494,11 +460,116 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
       first_free = std::min(2, probes[k].level + 1);
     }
     grasp_closed = pose_with(3, 0.0);
-    fc.signed_distance_m = probe_sdf(grasp_closed)[tip_probe] + opt.fingertip_clearance_m;
+    fc.signed_distance_m = object.world_support
+                               ? sdf_world(world_from_object0, fk_of(grasp_closed)[ch.tip_joint].translation)
+                               : probe_sdf(grasp_closed)[tip_probe] + opt.fingertip_clearance_m;
     fc.touching = std::abs(fc.signed_distance_m - opt.fingertip_clearance_m) < 0.002;
     fc.closure = (closure[0] + closure[1] + closure[2]) / 3.0;
-    motion.contacts.push_back(fc);
+    contacts->push_back(fc);
   }
+  return grasp_closed;
+  };
+
+  // Pinch grasp from above (thin objects lying on a surface): the fingers run
+  // across the object's axis (turned `yaw` about the vertical), the palm faces
+  // down; the palm height above the grasp centre and its offset along the
+  // fingers are searched (fingers closed on a trial hand pose, no IK) for the
+  // placement whose thumb, index and middle tips end closest to the surface.
+  const bool pinch = object.pinch && !object.object_from_hand;
+  auto plan_pinch_grasp = [&](double yaw) -> Result<std::pair<Rigid3, Vec3>> {
+    Vec3 axis = world_from_object0.rotation * object.pinch_axis;
+    axis -= axis.dot(up) * up;
+    if (axis.norm() < 1e-6)
+      return InvalidArgument("object '" + object.name + "': pinch_axis is vertical (a pinch grasp needs a lying object)");
+    axis.normalize();
+    Vec3 fingers = up.cross(axis);
+    if (fingers.dot(fwd + 0.5 * outward) < 0) fingers = -fingers;
+    fingers = Quat(Eigen::AngleAxisd(yaw, up)) * fingers;
+    Mat3 r;
+    r.col(0) = hm.side < 0 ? Vec3(-fingers) : fingers;
+    r.col(1) = up;
+    r.col(2) = r.col(0).cross(r.col(1));
+    const Quat q(r);
+    JointAngles open = reach_seed;
+    SetFingers(hm, kOpen, &open);
+    const std::vector<Rigid3> fk_open = ForwardKinematics(sk, Rigid3(), open);
+    const Rigid3 hand_from_root0 = fk_open[hm.hand].Inverse();
+    const std::vector<int> hand_joints = sk.Subtree(hm.hand);
+    double best = 1e9;
+    Rigid3 best_pose;
+    for (double h = 0.014; h <= 0.06 + 1e-9; h += 0.002)
+      for (double f = -0.09; f <= 0.03 + 1e-9; f += 0.004) {
+        const Rigid3 world_from_hand(q, center + h * up + f * fingers - q * hm.palm_point);
+        const Rigid3 trial_root = world_from_hand * hand_from_root0;
+        const FkFn fk_trial = [&](const JointAngles& a) { return ForwardKinematics(sk, trial_root, a); };
+        // The open hand must be clear of the object and the support.
+        bool clear = true;
+        for (int j : hand_joints)
+          if (probe_distance(trial_root * fk_open[j].translation) < 0.004) clear = false;
+        if (!clear) continue;
+        std::vector<FingerContact> c;
+        close_fingers(open, fk_trial, &c);
+        double worst = 0;
+        for (size_t k = 0; k < 3 && k < c.size(); ++k) worst = std::max(worst, std::abs(c[k].signed_distance_m));
+        if (worst < best - 1e-5) {
+          best = worst;
+          best_pose = world_from_hand;
+        }
+      }
+    if (best > 0.01)
+      return FailedPrecondition("object '" + object.name + "': no pinch placement brings thumb, index and middle onto the surface (best " +
+                                std::to_string(best * 1000) + " mm)");
+    return std::make_pair(best_pose, up);
+  };
+
+  // The seeded approach angle first; when the wrist cannot take that
+  // orientation, other angles in 15 degree steps (closest first), so objects
+  // near the body's midline or far to the side are still grasped.
+  std::vector<double> angles = {approach_angle};
+  for (int k = 1; k <= 8; ++k)
+    for (double sgn : {1.0, -1.0}) {
+      const double a = approach_angle + sgn * k * 15 * kDeg;
+      if (a >= -30 * kDeg && a <= 120 * kDeg) angles.push_back(a);
+    }
+  if (object.object_from_hand) angles.resize(1);
+  if (pinch) angles = {0.0, 15 * kDeg, -15 * kDeg, 30 * kDeg, -30 * kDeg};  // finger yaw offsets
+  JointAngles reach_start = reach_seed;
+  SetFingers(hm, kOpen, &reach_start);
+  Rigid3 world_from_hand_grasp;
+  Vec3 palm_normal;  // from the object towards the hand
+  JointAngles pre, grasp_open;
+  Status first_failure = Status::Ok();
+  bool grasp_found = false;
+  for (double angle : angles) {
+    if (object.object_from_hand) {
+      world_from_hand_grasp = world_from_object0 * *object.object_from_hand;
+      palm_normal = world_from_hand_grasp.rotation * Vec3::UnitY();
+    } else {
+      CLOSECAP_ASSIGN_OR_RETURN(auto g, pinch ? plan_pinch_grasp(angle) : plan_side_grasp(angle));
+      world_from_hand_grasp = g.first;
+      palm_normal = g.second;
+    }
+    const Rigid3 world_from_hand_pre = Translation(opt.approach_distance_m * palm_normal) * world_from_hand_grasp;
+    auto p = solve_hand(world_from_hand_pre, reach_start, "pre-grasp");
+    auto g = p.ok() ? solve_hand(world_from_hand_grasp, *p, "grasp") : Result<JointAngles>(p.status());
+    if (!g.ok()) {
+      if (first_failure.ok()) first_failure = g.status();
+      continue;
+    }
+    pre = *p;
+    grasp_open = *g;
+    grasp_found = true;
+    break;
+  }
+  if (!grasp_found) return first_failure;
+  look_at(&pre, center);
+  look_at(&grasp_open, center);
+
+  // ---- Close each finger until its tip reaches the surface.
+  Motion motion;
+  motion.rate_hz = opt.rate_hz;
+  motion.hand = hand;
+  const JointAngles grasp_closed = close_fingers(grasp_open, fk_stance, &motion.contacts);
 
   // ---- Manipulation keyframes: the object follows the hand rigidly.
   const std::vector<Rigid3> fk_grasp = ForwardKinematics(sk, world_from_root, grasp_closed);
@@ -515,7 +586,10 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
   // The sampled rotation/tilt may ask more of the wrist than its limits allow;
   // then the manipulation is scaled down (and the turn direction flipped) until
   // every keyframe is reachable, rather than failing the take.
-  const Vec3 tilt_axis = up.cross(palm_normal).normalized();
+  // (A palm facing down, as in a pinch grasp: tilt about the fingers' direction.)
+  const Vec3 tilt_axis = up.cross(palm_normal).norm() > 1e-6
+                             ? Vec3(up.cross(palm_normal).normalized())
+                             : Vec3(world_from_hand_grasp.rotation * Vec3::UnitX());
   const Vec3 place_shift_full = place_r * (std::cos(place_dir) * fwd + std::sin(place_dir) * up.cross(fwd));
   const std::pair<double, double> attempts[] = {{1, 1}, {1, -1}, {0.6, 1}, {0.6, -1}, {0.3, 1}, {0.0, 1}};
   JointAngles lift, tilted, place;
@@ -578,6 +652,11 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
       {MotionPhase::kIdle, dur(opt.end_idle_s), &idle, false, true},
   };
   if (stepping) segs.insert(segs.begin() + 1, Segment{MotionPhase::kStep, dur(opt.step_s), &idle, false, false});
+  // Samples the segments into frames.
+  Rigid3 object_rest = world_from_object0;
+  auto sample = [&](const std::vector<Segment>& segs, std::vector<MotionFrame>* frames) -> Status {
+  frames->clear();
+  object_rest = world_from_object0;
   double total = 0;
   for (const Segment& s : segs) total += s.duration;
   const int n_frames = static_cast<int>(std::floor(total * opt.rate_hz)) + 1;
@@ -585,9 +664,8 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
   size_t si = 0;
   double seg_start = 0.0;
   const JointAngles* from = stepping ? &idle_start : &idle;
-  Rigid3 object_rest = world_from_object0;
   JointAngles legs_prev = idle_start;
-  motion.frames.reserve(n_frames);
+  frames->reserve(n_frames);
   for (int i = 0; i < n_frames; ++i) {
     const double t = i / opt.rate_hz;
     while (si + 1 < segs.size() && t >= seg_start + segs[si].duration) {
@@ -635,9 +713,103 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     } else {
       f.world_from_object = object_rest;
     }
-    motion.frames.push_back(std::move(f));
+    frames->push_back(std::move(f));
   }
-  motion.world_from_object_placed = object_rest;
+  return Status::Ok();
+  };
+
+  // With a support (the table top, which the actor reaches over from beside
+  // it) the hand must not sweep through it between the idle pose and the
+  // pre-grasp: the reach and the return then pass a raised pose in front of
+  // the body; a few are tried and the first whose hand, fingers and forearm
+  // (as capsules) stay clear of the support all take is used.
+  if (!object.world_support) {
+    CLOSECAP_RETURN_IF_ERROR(sample(segs, &motion.frames));
+  } else {
+    const int forearm = sk.Find(hand + "ForeArm");
+    std::vector<std::pair<int, double>> parts = {{forearm, 0.035}, {hm.hand, 0.02}};  // joint, capsule radius
+    for (const FingerChain& ch : hm.chains) {
+      for (int j : ch.joints) parts.push_back({j, 0.009});
+      parts.push_back({ch.tip_joint, 0.007});  // the pulp beside the tip's end site
+    }
+    auto clearance = [&](const std::vector<MotionFrame>& frames) {
+      double worst = 1e9;
+      for (const MotionFrame& f : frames) {
+        // Between idle and the pre-grasp (at the object the fingers may rest on the support).
+        if (f.phase != MotionPhase::kIdle && f.phase != MotionPhase::kReach && f.phase != MotionPhase::kReturn) continue;
+        const std::vector<Rigid3> fk = ForwardKinematics(sk, f.world_from_root, f.angles);
+        for (const auto& [j, r] : parts) worst = std::min(worst, object.world_support(fk[j].translation) - r);
+      }
+      return worst;
+    };
+    std::vector<MotionFrame> best_frames;
+    double best = -1e9;
+    CLOSECAP_RETURN_IF_ERROR(sample(segs, &best_frames));
+    best = clearance(best_frames);
+    const Rigid3 pre_hand = ForwardKinematics(sk, world_from_root, pre)[hm.hand];
+    const Quat idle_hand = ForwardKinematics(sk, world_from_root, idle)[hm.hand].rotation;
+    Vec3 horiz = pre_hand.translation - world_from_root.translation;
+    horiz = (horiz - horiz.dot(up) * up).normalized();
+    const std::vector<IkDof> all_dofs = dofs;
+    CLOSECAP_ASSIGN_OR_RETURN(std::vector<IkDof> arm_dofs, FreeDofs(sk, hm.arm_joints));
+    // Candidate paths: raised poses (distance in front of the pelvis, height
+    // above the support, fingers hanging down as at idle or turned as at the
+    // pre-grasp), passed in order on the reach and in reverse on the return.
+    struct Via { double forward, height; bool fingers_down; };
+    const std::vector<std::vector<Via>> paths = {
+        {{0.15, 0.25, true}, {0.25, 0.2, false}},
+        {{0.05, 0.2, true}, {0.2, 0.25, false}},
+        {{0.0, 0.15, true}, {0.1, 0.3, true}, {0.25, 0.25, false}},
+        {{0.15, 0.3, true}, {0.3, 0.25, false}},
+        {{0.2, 0.25, true}},
+        {{0.1, 0.3, true}, {0.2, 0.3, false}, {0.3, 0.2, false}},
+    };
+    std::vector<JointAngles> raised(8), raised_back(8);
+    for (const auto& path : paths) {
+      if (best >= 0) break;
+      bool ok = true;
+      JointAngles start = pre;
+      for (size_t k = 0; k < path.size() && ok; ++k) {
+        const Via& v = path[k];
+        Vec3 p = world_from_root.translation + v.forward * horiz;
+        p += (v.height - object.world_support(p)) * up;
+        dofs = arm_dofs;  // the spine keeps the pre-grasp lean: a twist would swing the other arm
+        auto r = solve_hand(Rigid3(v.fingers_down ? idle_hand : pre_hand.rotation, p), start, "raised");
+        dofs = all_dofs;
+        if (!r.ok()) ok = false;
+        else {
+          raised[k] = *r;
+          raised_back[k] = raised[k];
+          SetFingers(hm, kRelaxed, &raised_back[k]);
+          start = raised[k];
+        }
+      }
+      if (!ok) continue;
+      std::vector<Segment> via_segs = segs;
+      const size_t reach = stepping ? 2 : 1;
+      const double n = static_cast<double>(path.size() + 1);
+      via_segs[reach].duration /= n;
+      for (size_t k = 0; k < path.size(); ++k)
+        via_segs.insert(via_segs.begin() + reach + k, Segment{MotionPhase::kReach, via_segs[reach + k].duration, &raised[k], false, false});
+      const size_t ret = via_segs.size() - 2;
+      via_segs[ret].duration /= n;
+      for (size_t k = 0; k < path.size(); ++k)
+        via_segs.insert(via_segs.begin() + ret + k,
+                        Segment{MotionPhase::kReturn, via_segs[ret + k].duration, &raised_back[path.size() - 1 - k], false, false});
+      std::vector<MotionFrame> frames;
+      CLOSECAP_RETURN_IF_ERROR(sample(via_segs, &frames));
+      const double c = clearance(frames);
+      if (c > best) {
+        best = c;
+        best_frames = std::move(frames);
+      }
+    }
+    if (best < 0)
+      return FailedPrecondition("object '" + object.name + "': the " + hand + " hand cannot reach it without passing " +
+                                std::to_string(-best * 1000) + " mm into the support");
+    motion.frames = std::move(best_frames);
+  }
+  motion.world_from_object_placed = motion.frames.empty() ? object_rest : motion.frames.back().world_from_object;
   return motion;
 }
 

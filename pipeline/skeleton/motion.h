@@ -43,6 +43,17 @@ struct GraspObject {
   // generator plans a side grasp: palm facing the object from the actor's side,
   // fingers horizontal, thumb up.
   std::optional<Rigid3> object_from_hand;
+  // Precision (pinch) grasp from above, for a thin object lying on a surface
+  // (a pen): palm down, fingers across `pinch_axis` (the object's long axis,
+  // object frame), thumb, index and middle closing onto the surface, ring and
+  // little finger curling until they meet the object or the support. The hand
+  // placement is searched so that those three tips end on the surface.
+  // Ignored with object_from_hand.
+  bool pinch = false;
+  Vec3 pinch_axis = Vec3::UnitZ();
+  // Signed distance (metres, world point) of what the object rests on, e.g. the
+  // table top; closing fingers stop on it as on the object. Empty = none.
+  std::function<double(const Vec3& world)> world_support;
 };
 
 enum class MotionPhase { kIdle, kReach, kApproach, kGrasp, kManipulate, kPlace, kRelease, kRetreat, kReturn, kStep };

@@ -11,7 +11,7 @@ closecap_add_gtest(synth_session_test
   LABEL integration)
 closecap_add_gtest(synth_samples_test
   SOURCES samples_test.cpp
-  LIBS closecap_core closecap_skeleton
+  LIBS closecap_core closecap_skeleton closecap_eval closecap_ply
   LABEL e2e)
 add_dependencies(synth_samples_test closecap-synth)
 closecap_add_gtest(synth_actor_render_test

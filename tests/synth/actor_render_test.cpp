@@ -154,7 +154,10 @@ void CheckContact(const char* scene, const char* take) {
     EXPECT_LT(deepest, 0.002) << take << " " << g.hand;
     EXPECT_LT(rep.max_penetration_m, 0.002) << take << " " << g.hand;
     int touching = 0;
-    for (const auto& c : g.contacts) touching += c.touching && std::abs(c.signed_distance_m) < 0.002;
+    for (const auto& c : g.contacts) {
+      std::printf("  %s: %.2f mm%s\n", c.tip.c_str(), c.signed_distance_m * 1e3, c.touching ? " (touching)" : "");
+      touching += c.touching && std::abs(c.signed_distance_m) < 0.001;
+    }
     EXPECT_GE(touching, 3) << take << " " << g.hand << ": fingertips on the surface";
   }
 }
@@ -163,6 +166,82 @@ TEST(ActorRender, FingersTouchTheObjectWithoutPenetratingIt) {
   CheckContact("s01.yaml", "t01");
   CheckContact("s01.yaml", "t02");
   CheckContact("s02.yaml", "t01");
+  CheckContact("s02.yaml", "t03");  // the pen: a pinch grasp from above
+}
+
+// The full-body actor of s02 stands on the ground beside the table (feet
+// outside its footprint) and no part of the rendered body is inside the table
+// top (a 40 mm slab under the floor plane) or an object at any time of a take:
+// only the fingers that touch rest on a surface (within 1 mm of the table,
+// 2.5 mm of the objects: the rendered pulp may sink as much as FingersTouch... allows, the palm box a little more).
+TEST(ActorRender, FullBodyActorStandsBesideTheTable) {
+  for (const char* take : {"t01", "t02", "t03"}) {
+    auto f = Load("s02.yaml", take);
+    ASSERT_TRUE(f);
+    ASSERT_TRUE(f->motion->FullBody());
+    const auto& fl = f->scene.floor;
+    const Vec3 c = fl.center_m;
+    const Vec3 half(fl.size_m[0] / 2, fl.size_m[1] / 2, 0.02);
+    const Vec3 slab_center = c - Vec3(0, 0, 0.02);
+    auto table_sdf = [&](const Vec3& p) {
+      Vec3 q = (p - slab_center).cwiseAbs() - half;
+      return q.cwiseMax(0.0).norm() + std::min(q.maxCoeff(), 0.0);
+    };
+    const auto& sk = *f->motion->ActorSkeleton();
+    double table_min = 1e9, object_min = 1e9, foot_out_min = 1e9, foot_z_max = -1e9, worst_t = 0;
+    Vec3 worst_table = Vec3::Zero();
+    std::string worst_joint, worst_object_joint;
+    double worst_object_t = 0;
+    for (double t = 0; t <= f->take->duration_s + 1e-9; t += 0.1) {
+      MotionSample m = f->motion->At(t);
+      ActorMeshOptions amo;
+      amo.full_body = true;
+      auto obstacles = f->motion->Obstacles(m);
+      Mesh body = BuildActorMesh(sk, m.world_from_joint, obstacles, amo);
+      for (const Vec3& v : body.vertices) {
+        if (table_sdf(v) < table_min) {
+          table_min = table_sdf(v);
+          worst_table = v;
+          worst_t = t;
+          double dj = 1e9;
+          for (size_t j = 0; j < sk.joints.size(); ++j)
+            if ((m.world_from_joint[j].translation - v).norm() < dj) {
+              dj = (m.world_from_joint[j].translation - v).norm();
+              worst_joint = sk.joints[j].name;
+            }
+        }
+        for (const auto& o : obstacles)
+          if (o(v) < object_min) {
+            object_min = o(v);
+            double dj = 1e9;
+            for (size_t j = 0; j < sk.joints.size(); ++j)
+              if ((m.world_from_joint[j].translation - v).norm() < dj) {
+                dj = (m.world_from_joint[j].translation - v).norm();
+                worst_object_joint = sk.joints[j].name;
+              }
+            worst_object_t = t;
+          }
+      }
+      for (const char* j : {"LeftFoot", "RightFoot", "LeftToeEnd", "RightToeEnd"}) {
+        const Vec3 p = m.world_from_joint[sk.Find(j)].translation;
+        // Horizontal distance outside the footprint (negative = above/below the table).
+        const double out = std::max(std::abs(p.x() - c.x()) - half.x(), std::abs(p.y() - c.y()) - half.y());
+        foot_out_min = std::min(foot_out_min, out);
+        foot_z_max = std::max(foot_z_max, p.z() - c.z());
+      }
+    }
+    std::printf("s02/%s: body to table min %.2f mm, to objects min %.2f mm; feet %.0f mm outside the footprint, %.0f mm below the top\n",
+                take, table_min * 1e3, object_min * 1e3, foot_out_min * 1e3, -foot_z_max * 1e3);
+    EXPECT_GT(table_min, -0.001) << take << ": the body enters the table at t = " << worst_t << " s, ("
+                                 << worst_table.transpose() << "), near joint " << worst_joint;
+    // 2 mm for the fingers' pulp (as FingersTouch... allows); the palm box is not pushed out of the object (it
+    // rests palm_clearance off the surface) and sinks a little more where the box side is met at an angle:
+    // measured 2.03 mm in s02/t02 (box turned 35 deg, palm on its side), 0.00 mm in t01, 0.09 mm in t03.
+    EXPECT_GT(object_min, -0.0025) << take << ": the body enters an object at t = " << worst_object_t << " s, near joint "
+                                  << worst_object_joint;
+    EXPECT_GT(foot_out_min, 0.03) << take << ": a foot under the table";
+    EXPECT_GT(-foot_z_max, 0.8) << take << ": the feet are not on the ground";
+  }
 }
 
 // s01/t02 is a two-hand take: each hand grasps, lifts and puts back its own object.

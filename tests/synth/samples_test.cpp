@@ -7,8 +7,10 @@
 #include <map>
 
 #include "pipeline/config.h"
+#include "pipeline/eval/metrics.h"
 #include "pipeline/fs.h"
 #include "pipeline/hash.h"
+#include "pipeline/ply/ply.h"
 #include "pipeline/skeleton/marker_set.h"
 #include "pipeline/skeleton/skeleton.h"
 
@@ -124,6 +126,113 @@ TEST(SampleSessions, GroundTruthSensorsAreForwardKinematicsOfTheJoints) {
     EXPECT_GT(checked, 100);
   }
   }
+}
+
+Rigid3 PoseAt(const std::vector<std::string>& row, size_t first) {
+  return Rigid3(Quat(std::stod(row[first + 3]), std::stod(row[first + 4]), std::stod(row[first + 5]), std::stod(row[first + 6])),
+                Vec3(std::stod(row[first]), std::stod(row[first + 1]), std::stod(row[first + 2])));
+}
+
+// Every sensor of every recording of both sample sessions (static truth and
+// every take frame) lies in the LIBERTY's tracked +X hemisphere of the
+// transmitter, at least closecap-synth's default hemisphere margin (50 mm) in
+// front of its plane: otherwise the device reports it mirrored (the synth3
+// regression put s02's actor at transmitter x < 0).
+TEST(SampleSessions, EverySensorIsInTheTrackedHemisphere) {
+  for (const char* sid : {"s01", "s02"}) {
+    const fs::path rec = fs::path(CLOSECAP_SOURCE_DIR) / "sample_sessions" / sid / "gt" / "recordings";
+    double min_x = 1e9;
+    std::string where;
+    int recordings = 0;
+    for (const auto& e : fs::directory_iterator(rec)) {
+      const bool take = fs::exists(e.path() / "sensors.csv");
+      const auto rows = ReadCsv(e.path() / (take ? "sensors.csv" : "sensors_static.csv"));
+      ASSERT_GT(rows.size(), 1u) << e.path();
+      for (size_t i = 1; i < rows.size(); ++i) {
+        const double x = std::stod(rows[i][take ? 2 : 1]);
+        if (x < min_x) {
+          min_x = x;
+          where = e.path().filename().string() + (take ? " frame " + rows[i][0] + " station " + rows[i][1] : " station " + rows[i][0]);
+        }
+      }
+      ++recordings;
+    }
+    std::printf("%s: %d recordings, nearest sensor to the hemisphere plane %.1f mm in front (%s)\n", sid, recordings, min_x * 1e3,
+                where.c_str());
+    EXPECT_EQ(recordings, 32) << sid;
+    EXPECT_GT(min_x, 0.05) << sid << ": " << where;
+  }
+}
+
+// s02: the full-body actor stands on the ground beside the table (its foot
+// sensors outside the table's footprint, ~0.9 m below the top), and in t03 the
+// right thumb, index and middle fingertips (forward kinematics of joints.csv)
+// lie on the pen's surface (gt/objects/pen.ply posed by objects.csv) all the
+// while the pen is held (lifted more than 5 mm above the table): the pinch grasp.
+TEST(SampleSessions, S02ActorBesideTheTableAndPenPinchedByTheFingertips) {
+  const fs::path gt = fs::path(CLOSECAP_SOURCE_DIR) / "sample_sessions/s02/gt";
+  auto sk = skeleton::LoadSkeleton((gt / "skeleton.yaml").string());
+  ASSERT_TRUE(sk.ok()) << sk.status().message();
+  auto scene = nlohmann::json::parse(*ReadFile(gt / "scene.json"));
+  auto& wt = scene["world_from_transmitter"];
+  const Rigid3 world_from_tx(Quat(wt["quaternion_wxyz"][0], wt["quaternion_wxyz"][1], wt["quaternion_wxyz"][2], wt["quaternion_wxyz"][3]),
+                             Vec3(wt["position_m"][0], wt["position_m"][1], wt["position_m"][2]));
+  const Vec3 c(scene["floor"]["center_m"][0], scene["floor"]["center_m"][1], scene["floor"]["center_m"][2]);
+  const double hx = scene["floor"]["size_m"][0].get<double>() / 2, hy = scene["floor"]["size_m"][1].get<double>() / 2;
+  for (const char* take : {"t01", "t02", "t03"}) {
+    auto info = nlohmann::json::parse(*ReadFile(gt / "recordings" / take / "info.json"));
+    std::vector<std::string> feet;
+    for (auto& [st, role] : info["rig"].items())
+      if (role.get<std::string>().find("foot") != std::string::npos) feet.push_back(st);
+    ASSERT_EQ(feet.size(), 2u);
+    double out_min = 1e9, below_min = 1e9;
+    for (const auto& r : ReadCsv(gt / "recordings" / take / "sensors.csv"))
+      if (r[1] == feet[0] || r[1] == feet[1]) {
+        const Vec3 p = world_from_tx * PoseAt(r, 2).translation;
+        out_min = std::min(out_min, std::max(std::abs(p.x() - c.x()) - hx, std::abs(p.y() - c.y()) - hy));
+        below_min = std::min(below_min, c.z() - p.z());
+      }
+    std::printf("s02/%s: foot sensors >= %.0f mm outside the table's footprint, >= %.0f mm below its top\n", take,
+                out_min * 1e3, below_min * 1e3);
+    EXPECT_GT(out_min, 0.1) << take;
+    EXPECT_GT(below_min, 0.8) << take;
+  }
+
+  auto ply = ReadPlyMesh(gt / "objects/pen.ply");
+  ASSERT_TRUE(ply.ok()) << ply.status().message();
+  eval::TriangleMesh pen_mesh;
+  pen_mesh.vertices = ply->vertices;
+  pen_mesh.faces = ply->faces;
+  const eval::MeshSignedDistance pen(pen_mesh);
+  auto joints = ReadCsv(gt / "recordings/t03/joints.csv");
+  std::map<std::string, Rigid3> pen_at;  // frame -> world_from_pen
+  for (const auto& r : ReadCsv(gt / "recordings/t03/objects.csv"))
+    if (r[1] == "pen") pen_at[r[0]] = PoseAt(r, 2);
+  const Rigid3 rest = pen_at.at(joints[1][0]);
+  const auto& head = joints[0];
+  const int tips[] = {sk->Find("RightHandThumbTip"), sk->Find("RightHandIndexTip"), sk->Find("RightHandMiddleTip")};
+  for (int t : tips) ASSERT_GE(t, 0);
+  double worst = 0;
+  int held = 0;
+  for (size_t r = 1; r < joints.size(); ++r) {
+    const Rigid3& world_from_pen = pen_at.at(joints[r][0]);
+    if (world_from_pen.translation.z() - rest.translation.z() < 0.005) continue;  // on the table (at rest or placed)
+    ++held;
+    skeleton::JointAngles angles = sk->ZeroAngles();
+    std::map<std::string, double> root;
+    for (size_t k = 1; k < head.size(); ++k) {
+      const double v = std::stod(joints[r][k]);
+      if (head[k].rfind("root_", 0) == 0) { root[head[k].substr(5)] = v; continue; }
+      const size_t us = head[k].rfind('_');
+      angles[sk->Find(head[k].substr(0, us))][head[k][us + 1] - 'x'] = v;
+    }
+    const auto fk = skeleton::ForwardKinematics(*sk, Rigid3(Quat(root["qw"], root["qx"], root["qy"], root["qz"]),
+                                                            Vec3(root["x"], root["y"], root["z"])), angles);
+    for (int t : tips) worst = std::max(worst, std::abs(pen(world_from_pen.Inverse() * fk[t].translation)));
+  }
+  std::printf("s02/t03: %d frames with the pen held; thumb, index, middle tips within %.2f mm of the pen surface\n", held, worst * 1e3);
+  EXPECT_GT(held, 240);  // over a second of manipulation at 240 Hz
+  EXPECT_LT(worst, 0.002);
 }
 
 TEST(SampleSessions, SampleDatabaseConfigDescribesBothSessions) {

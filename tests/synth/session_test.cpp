@@ -246,6 +246,66 @@ TEST_F(SynthSession, HostTimesFollowTheLatencyModel) {
   EXPECT_GE(i, 5u);
 }
 
+// The hemisphere guard: a scene that puts any sensor of any recording behind
+// the LIBERTY hemisphere plane (transmitter x = 0; the session tracks +X, so
+// the device would report it mirrored), or closer to it than
+// liberty.hemisphere_margin_m, is refused with an error naming the recording,
+// the station and the time; no session is left half-valid by accident.
+std::string GenerateError(const std::string& scene_text, const std::string& tag) {
+  const fs::path dir = fs::temp_directory_path() / ("cc_synth_hemi_" + tag + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "scene.yaml") << scene_text;
+  auto scene = LoadScene(dir / "scene.yaml");
+  EXPECT_TRUE(scene.ok()) << scene.status().message();
+  if (!scene.ok()) return "";
+  auto r = GenerateSession(*scene, dir / "out");
+  fs::remove_all(dir);
+  EXPECT_FALSE(r.ok()) << tag << ": generated although a sensor is behind or near the hemisphere plane";
+  return r.ok() ? "" : r.status().message();
+}
+
+std::string Replace(std::string s, const std::string& from, const std::string& to) {
+  const size_t at = s.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) s.replace(at, from.size(), to);
+  return s;
+}
+
+TEST(SynthScene, SensorBehindTheHemispherePlaneIsRefused) {
+  // The transmitter moved into the work volume: the first field-calibration
+  // pole (cell (0, 0) at world x = 0.2) is 0.1 m behind it.
+  const std::string fc = GenerateError(
+      Replace(kScene, "position_m: [-0.15, 0.0, 0.05]", "position_m: [0.3, 0.0, 0.05]"), "fieldcal");
+  EXPECT_NE(fc.find("recording 'fieldcal_r0c0', station 1 ("), std::string::npos) << fc;
+  EXPECT_NE(fc.find("at t = 0.0"), std::string::npos) << fc;
+  EXPECT_NE(fc.find("100.0 mm behind the LIBERTY hemisphere plane"), std::string::npos) << fc;
+  EXPECT_NE(fc.find("mirrored"), std::string::npos) << fc;
+
+  // Only the take crosses the plane: its cup rests at world x = -0.3, 0.15 m
+  // behind the transmitter (field calibration, landmarks and scans are in front).
+  const std::string take = GenerateError(
+      Replace(kScene, "rest_xy_yaw: [0.5, 0.0, 0.0], hand: right", "rest_xy_yaw: [-0.3, 0.0, 0.0], hand: right"),
+      "take");
+  EXPECT_NE(take.find("recording 't01', station "), std::string::npos) << take;
+  EXPECT_NE(take.find("behind the LIBERTY hemisphere plane"), std::string::npos) << take;
+  EXPECT_EQ(take.find("fieldcal"), std::string::npos) << take;
+}
+
+TEST(SynthScene, SensorWithinTheHemisphereMarginIsRefused) {
+  // kScene's nearest sensors (landmark corners at world x ~0.16) are ~0.31 m in
+  // front of the transmitter (x = -0.15): it generates with the default margin
+  // (SynthSession above), and is refused with a 0.4 m margin, at the first
+  // recording, the field calibration pole at x = 0.2 (0.35 m in front).
+  const std::string m = GenerateError(
+      Replace(kScene, "liberty: {stations: [1, 2, 3, 4, 5, 6]}",
+              "liberty: {stations: [1, 2, 3, 4, 5, 6], hemisphere_margin_m: 0.4}"),
+      "margin");
+  EXPECT_NE(m.find("recording 'fieldcal_r0c0', station 1 ("), std::string::npos) << m;
+  EXPECT_NE(m.find("350.0 mm in front of the LIBERTY hemisphere plane"), std::string::npos) << m;
+  EXPECT_NE(m.find("hemisphere_margin_m = 400 mm"), std::string::npos) << m;
+}
+
 TEST(SynthScene, BadSceneNamesFileAndKey) {
   fs::path p = fs::temp_directory_path() / ("cc_bad_scene_" + std::to_string(::getpid()) + ".yaml");
   std::ofstream(p) << "session_id: x\nkinect: {fx: 525, colour_noise: 3}\n";

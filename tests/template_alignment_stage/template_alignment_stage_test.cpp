@@ -10,6 +10,7 @@
 // pair 5.4 mm / 4.7 deg, worst offset 3.6 mm (3 of 12 offsets over 3 mm). With the
 // cup scan that looks inside the cup (synth4) the cup template is better (cloud
 // median 0.85 mm) but s01/t01's cup turns 5.25 deg about its axis, offset 3.96 mm.
+// s02 regenerated with the actor beside the table (synth5): see S02Poses.
 // Also: take 2's prior is take 1's offset; a manual pose wins; a missing Kinect
 // frame gives a clear error (session, take, file).
 #include <gtest/gtest.h>
@@ -216,9 +217,11 @@ TEST_F(TemplateAlignmentStageTest, S02Poses) {
   Prepare("s02");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s02"), "run"));
-  // Measured: 5/6 within 5 mm / 3 deg (t02 box, hand-occluded: the prior, 5.4 mm 4.7 deg), worst offset
-  // 3.5 mm (t01 pen).
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 6.0, 5.5, 4.0));
+  // Measured (synth5: the actor beside the table, the Kinect 1.3-1.4 m from the objects at the table's -x end):
+  // 5/6 within 5 mm / 3 deg (t02 pen, the prior: 3.13 mm 3.26 deg), worst pair 3.74 mm (t01 pen) / 3.26 deg,
+  // worst offset 3.90 mm (t01 box; 3 of 6 offsets over 3 mm). Before synth5: 5/6 (t02 box 5.4 mm 4.7 deg),
+  // worst offset 3.5 mm (t01 pen); floor then 6.0 mm / 5.5 deg / 4.0 mm.
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 4.5, 4.0, 4.0));
 }
 
 // A take whose frames.csv names a missing frame: the node cannot start, and the

@@ -108,9 +108,16 @@ skeleton::SignedDistanceFn ObjectSdf(const ObjectOptions& o, Rigid3* sdf_from_me
     case ObjectKind::kCup:
       *sdf_from_mesh = Rigid3(Quat::Identity(), Vec3(0, 0, -s[1] / 2));
       return skeleton::CylinderSdf(s[0], s[1] / 2);
-    case ObjectKind::kPen:  // along x, origin on the axis: cylinder axis z <- pen x
+    case ObjectKind::kPen: {  // along x, origin on the axis: cylinder axis z <- pen x
+      // The body (radius r) and the wider cap over its last size_m[2] (as MakeObjectMesh builds them),
+      // so fingertips pinching the body lie on its real surface.
       *sdf_from_mesh = Rigid3(Quat(Eigen::AngleAxisd(-M_PI / 2, Vec3::UnitY())), Vec3::Zero());
-      return skeleton::CylinderSdf(1.25 * s[0], s[1] / 2);
+      const double r = s[0], half = s[1] / 2, cap = s[2];
+      const skeleton::SignedDistanceFn body = skeleton::CylinderSdf(r, half);
+      const skeleton::SignedDistanceFn cap_sdf = skeleton::CylinderSdf(1.25 * r, cap / 2);
+      const Vec3 cap_center(0, 0, half - cap / 2);
+      return [body, cap_sdf, cap_center](const Vec3& p) { return std::min(body(p), cap_sdf(p - cap_center)); };
+    }
     case ObjectKind::kBox:
       *sdf_from_mesh = Rigid3(Quat::Identity(), Vec3(0, 0, -s[2] / 2));
       return skeleton::BoxSdf(Vec3(s[0] / 2, s[1] / 2, s[2] / 2));
@@ -119,6 +126,54 @@ skeleton::SignedDistanceFn ObjectSdf(const ObjectOptions& o, Rigid3* sdf_from_me
 }
 
 constexpr double kTableHeightM = 0.95;  // the scene's floor is a table top this high above the ground
+
+// Signed distance (world) of the table top: the floor's footprint, kTableTopM thick under the floor plane.
+std::function<double(const Vec3&)> TableSdf(const Scene& scene) {
+  constexpr double kTableTopM = 0.04;
+  const Vec3 half(scene.floor.size_m[0] / 2, scene.floor.size_m[1] / 2, kTableTopM / 2);
+  const Vec3 center = scene.floor.center_m - Vec3(0, 0, kTableTopM / 2);
+  const skeleton::SignedDistanceFn box = skeleton::BoxSdf(half);
+  return [box, center](const Vec3& p) { return box(p - center); };
+}
+
+// Where a full-body actor stands to reach `object` (world): on the ground
+// beside the table edge nearest to the object, facing the table, the object a
+// little to the grasping hand's side; its toes (the rendered foot capsule
+// included) stay kToeClearanceM outside the table's footprint (floor.size_m),
+// so no part of the legs is under or in the table top. `attempt` varies the
+// lateral offset and the distance to the edge.
+Rigid3 TableSideStance(const Scene& scene, const skeleton::Skeleton& sk, const Vec3& object, const std::string& hand,
+                       int attempt) {
+  constexpr double kToeClearanceM = 0.10;
+  const Vec3 c = scene.floor.center_m;
+  const double hx = scene.floor.size_m[0] / 2, hy = scene.floor.size_m[1] / 2;
+  // Distance from the object to each edge, and the edge's inward normal.
+  const std::pair<double, Vec3> edges[] = {{object.x() - (c.x() - hx), Vec3::UnitX()},
+                                           {(c.x() + hx) - object.x(), -Vec3::UnitX()},
+                                           {object.y() - (c.y() - hy), Vec3::UnitY()},
+                                           {(c.y() + hy) - object.y(), -Vec3::UnitY()}};
+  size_t e = 0;
+  for (size_t i = 1; i < 4; ++i)
+    if (edges[i].first < edges[e].first) e = i;
+  const Vec3 facing = edges[e].second;
+  const Vec3 right = facing.cross(Vec3::UnitZ());
+  const double lateral[] = {0.12, 0.09, 0.15, 0.06, 0.18};
+  const double extra[] = {0.0, 0.0, 0.0, 0.02, 0.02};
+  const double side = hand == "right" ? 1.0 : -1.0;
+  const double ground = c.z() - kTableHeightM;
+  // The toes' reach in front of the standing point.
+  const Rigid3 probe = skeleton::StandingRootPose(sk, Vec3(0, 0, ground), facing, Vec3::UnitZ());
+  const std::vector<Rigid3> fk = skeleton::ForwardKinematics(sk, probe, sk.ZeroAngles());
+  double toe = 0;
+  for (const char* j : {"LeftToeEnd", "RightToeEnd", "LeftFoot", "RightFoot"}) {
+    const int k = sk.Find(j);
+    if (k >= 0) toe = std::max(toe, fk[k].translation.dot(facing) + 0.03);  // + the toe capsule's radius
+  }
+  const size_t a = static_cast<size_t>(attempt) % std::size(lateral);
+  Vec3 stand = object - (edges[e].first + kToeClearanceM + toe + extra[a]) * facing - side * lateral[a] * right;
+  stand.z() = ground;
+  return skeleton::StandingRootPose(sk, stand, facing, Vec3::UnitZ());
+}
 
 }  // namespace
 
@@ -157,6 +212,16 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
       Rigid3 world_from_mesh = RestPose(meshes.at(o.id), scene.floor.center_m.z(), to.rest_xy_yaw);
       g.world_from_object = world_from_mesh * sdf_from_mesh.Inverse();
       g.grasp_center = o.kind == ObjectKind::kBottle ? Vec3(0, 0, -0.15 * o.size_m[1]) : Vec3::Zero();
+      if (o.kind == ObjectKind::kPen) {
+        // A pen lying on the table: pinched from above on its body, behind the cap;
+        // the closing fingers stop on the table top too.
+        g.pinch = true;
+        g.pinch_axis = Vec3::UnitZ();
+        g.grasp_center = Vec3(0, 0, -0.15 * o.size_m[1]);
+        g.world_support = TableSdf(scene);
+      }
+      // The full-body actor reaches over the table from beside it: its hand keeps out of the table top.
+      if (scene.actor.kind == "full_body") g.world_support = TableSdf(scene);
       st->sdf[o.id] = {g.signed_distance, sdf_from_mesh};
       objs.push_back(g);
     }
@@ -181,6 +246,7 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
       }
       Vec3 stand(c.x() + back[attempt], c.y() + lat, scene.floor.center_m.z() - kTableHeightM);
       Rigid3 root = skeleton::StandingRootPose(st->skeleton, stand, -Vec3::UnitX(), Vec3::UnitZ());
+      if (st->full_body) root = TableSideStance(scene, st->skeleton, c, take.objects[0].hand, attempt);
       st->grasps.clear();
       Status ok = Status::Ok();
       for (size_t gi = 0; gi < n_grasps && ok.ok(); ++gi) {

@@ -71,6 +71,7 @@ Status LibertyOptions::Check() const {
   if (latency_s < 0 || usb_poll_s <= 0 || usb_jitter_s < 0 || usb_max_chunk < 16)
     return InvalidArgument("liberty: latency_s >= 0, usb_poll_s > 0, usb_jitter_s >= 0, usb_max_chunk >= 16");
   if (position_rms_m < 0 || orientation_rms_deg < 0) return InvalidArgument("liberty: noise must be >= 0");
+  if (!(hemisphere_margin_m >= 0)) return InvalidArgument("liberty.hemisphere_margin_m must be >= 0");
   return Status::Ok();
 }
 
@@ -305,7 +306,7 @@ Scene Parse(const YAML::Node& root) {
   if (YAML::Node l = root["liberty"]; l.IsDefined()) {
     const std::string p = "liberty";
     Keys(l, p, {"identification", "stations", "rate_hz", "clock_ppm", "latency_s", "usb_poll_s", "usb_jitter_s",
-                "usb_max_chunk", "timestamp_start_ms", "position_rms_m", "orientation_rms_deg"});
+                "usb_max_chunk", "timestamp_start_ms", "position_rms_m", "orientation_rms_deg", "hemisphere_margin_m"});
     auto& o = s.liberty;
     Opt(l, "identification", p, &o.identification);
     o.stations = Ints(l, "stations", p);
@@ -318,6 +319,7 @@ Scene Parse(const YAML::Node& root) {
     Opt(l, "timestamp_start_ms", p, &o.timestamp_start_ms);
     Opt(l, "position_rms_m", p, &o.position_rms_m);
     Opt(l, "orientation_rms_deg", p, &o.orientation_rms_deg);
+    Opt(l, "hemisphere_margin_m", p, &o.hemisphere_margin_m);
   }
   if (YAML::Node k = root["kinect"]; k.IsDefined()) {
     const std::string p = "kinect";

@@ -76,6 +76,10 @@ struct LibertyOptions {
   uint32_t timestamp_start_ms = 0;    // device timestamp at the session's Q0 reset
   double position_rms_m = 0.00071;    // per-axis noise (spec: 0.71 mm RMS)
   double orientation_rms_deg = 0.15;  // per-axis noise (spec: 0.15 deg RMS)
+  // Every sensor of every recording must stay at least this far in front of
+  // the hemisphere plane (transmitter x = 0, the session tracks +X): behind it
+  // the device reports the mirrored position, so generation fails instead.
+  double hemisphere_margin_m = 0.05;
   Status Check() const;
 };
 

@@ -100,8 +100,11 @@ class Simulator {
   int64_t Wall(int64_t host) const { return host + (scene_.wall_start_ns - scene_.host_start_ns); }
   Rigid3 TxFromWorld() const { return scene_.world_from_transmitter.Inverse(); }
 
-  TrackerOut SimulateTracker(const std::string& label, int64_t start_ns, double duration_s,
-                             const std::vector<int>& stations, const TruthFn& truth);
+  // Fails (naming the recording, station and time) when a sensor comes closer
+  // than liberty.hemisphere_margin_m to the hemisphere plane or crosses it.
+  Result<TrackerOut> SimulateTracker(const std::string& label, int64_t start_ns, double duration_s,
+                                     const std::vector<int>& stations, const TruthFn& truth);
+  std::string StationName(int station) const;
   Status WriteRecording(session::RecordingKind kind, const std::string& label, int64_t start_ns,
                         const std::vector<int>& stations, const TrackerOut& tr, int64_t kinect_offered,
                         const std::vector<session::FrameRow>& rows, int64_t stop_ns);
@@ -143,9 +146,19 @@ class Simulator {
   int64_t kinect_clock0_us_ = 0;  // Kinect device clock at scene.host_start_ns
 };
 
-TrackerOut Simulator::SimulateTracker(const std::string& label, int64_t start_ns, double duration_s,
-                                      const std::vector<int>& stations, const TruthFn& truth) {
+std::string Simulator::StationName(int station) const {
+  if (auto it = scene_.actor.rig.find(station); it != scene_.actor.rig.end()) return it->second;
+  for (const auto& o : scene_.objects)
+    if (o.station == station) return "object " + o.id;
+  return "sensor";
+}
+
+Result<TrackerOut> Simulator::SimulateTracker(const std::string& label, int64_t start_ns, double duration_s,
+                                              const std::vector<int>& stations, const TruthFn& truth) {
   const auto& L = scene_.liberty;
+  // The session tracks the +X hemisphere (H*,1,0,0, below).
+  const Vec3 hemisphere = Vec3::UnitX();
+  Status guard = Status::Ok();
   Rng rng(scene_.seed, "tracker/" + label);
   TrackerOut out;
   out.idx = std::string(session::kIdxHeader);
@@ -164,6 +177,24 @@ TrackerOut Simulator::SimulateTracker(const std::string& label, int64_t start_ns
     f.timestamp_ms = static_cast<uint32_t>(static_cast<uint64_t>(std::floor(dev_s * 1000.0)) + L.timestamp_start_ms);
     f.sample_host_ns = static_cast<int64_t>(std::llround(host_s * 1e9));
     std::map<int, Rigid3> t = truth(f.sample_host_ns, out.frames.size());
+    for (int st : stations) {
+      const Vec3& p = t.at(st).translation;
+      const double ahead = hemisphere.dot(p);
+      if (guard.ok() && ahead < L.hemisphere_margin_m) {
+        const Vec3 w = scene_.world_from_transmitter * p;
+        char b[512];
+        std::snprintf(b, sizeof(b),
+                      "recording '%s', station %d (%s) at t = %.3f s (frame %zu): the sensor is %.1f mm %s the "
+                      "LIBERTY hemisphere plane (transmitter x = 0; world [%.3f, %.3f, %.3f] m), closer than "
+                      "liberty.hemisphere_margin_m = %.0f mm; the session tracks the +X hemisphere, so the device "
+                      "would report it mirrored. Keep every sensor of every recording in front of the transmitter "
+                      "(move the scene or the transmitter)",
+                      label.c_str(), st, StationName(st).c_str(), (f.sample_host_ns - start_ns) * 1e-9,
+                      out.frames.size(), std::abs(ahead) * 1e3, ahead < 0 ? "behind" : "in front of", w.x(), w.y(),
+                      w.z(), L.hemisphere_margin_m * 1e3);
+        guard = FailedPrecondition(b);
+      }
+    }
     Rng noise(scene_.seed, "tracker_noise/" + label, k);
     std::vector<liberty::StationState> states;
     for (int st : stations) {
@@ -220,6 +251,7 @@ TrackerOut Simulator::SimulateTracker(const std::string& label, int64_t start_ns
     out.stop_host_ns = r_ns;
   }
   out.stop_host_ns += 2000000;  // the recorder closes a few ms after the last read
+  CLOSECAP_RETURN_IF_ERROR(guard);
   return out;
 }
 
@@ -344,7 +376,7 @@ Status Simulator::FieldCalibration(int64_t* t) {
         Rigid3 world_from_sensor(yaw, base + Vec3::UnitZ() * (fc.pole_spacing_m * i));
         truth[fc.stations[i]] = TxFromWorld() * world_from_sensor;
       }
-      TrackerOut tr = SimulateTracker(label, *t, fc.duration_s, fc.stations, [&](int64_t, size_t) { return truth; });
+      CLOSECAP_ASSIGN_OR_RETURN(TrackerOut tr, SimulateTracker(label, *t, fc.duration_s, fc.stations, [&](int64_t, size_t) { return truth; }));
       CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kFieldCalibration, label, *t, fc.stations, tr, 0, {}, tr.stop_host_ns));
       CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + label + "/sensors_static.csv", StaticSensorsCsv(truth)));
       json info = {{"kind", "field_calibration"}, {"cell", {row, col}},
@@ -379,7 +411,7 @@ Status Simulator::Landmarks(int64_t* t) {
                     {"marker_id", id}, {"corner", s.corner}, {"world_from_sensor", PoseJson(world_from_sensor)}});
   }
   std::sort(stations.begin(), stations.end());
-  TrackerOut tr = SimulateTracker(lm.label, *t, lm.duration_s, stations, [&](int64_t, size_t) { return truth; });
+  CLOSECAP_ASSIGN_OR_RETURN(TrackerOut tr, SimulateTracker(lm.label, *t, lm.duration_s, stations, [&](int64_t, size_t) { return truth; }));
   CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kLandmarks, lm.label, *t, stations, tr, 0, {}, tr.stop_host_ns));
   CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + lm.label + "/sensors_static.csv", StaticSensorsCsv(truth)));
   json info = {{"kind", "landmarks"}, {"sensors", list},
@@ -412,7 +444,7 @@ Status Simulator::WorldScan(int64_t* t) {
   }
   if (stations.empty()) return InvalidArgument("world_scan needs landmarks.sensors (they stay on the corners)");
   std::sort(stations.begin(), stations.end());
-  TrackerOut tr = SimulateTracker(ws.label, *t, duration, stations, [&](int64_t, size_t) { return truth; });
+  CLOSECAP_ASSIGN_OR_RETURN(TrackerOut tr, SimulateTracker(ws.label, *t, duration, stations, [&](int64_t, size_t) { return truth; }));
   int64_t stop = std::max(tr.stop_host_ns, rows.empty() ? 0 : rows.back().host_timestamp + 1000000);
   CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kWorldScan, ws.label, *t, stations, tr, offered, rows, stop));
   CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + ws.label + "/sensors_static.csv", StaticSensorsCsv(truth)));
@@ -453,7 +485,7 @@ Status Simulator::ObjectScan(const ObjectScanOptions& s, int64_t* t) {
       },
       [&](const KinectShot&) { return std::vector<RenderItem>{{&mesh, world_from_object}}; }, &rows));
   std::map<int, Rigid3> truth = {{o.station, TxFromWorld() * world_from_object * object_from_marker}};
-  TrackerOut tr = SimulateTracker(s.label, *t, duration, {o.station}, [&](int64_t, size_t) { return truth; });
+  CLOSECAP_ASSIGN_OR_RETURN(TrackerOut tr, SimulateTracker(s.label, *t, duration, {o.station}, [&](int64_t, size_t) { return truth; }));
   int64_t stop = std::max(tr.stop_host_ns, rows.empty() ? 0 : rows.back().host_timestamp + 1000000);
   CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kObjectScan, s.label, *t, {o.station}, tr, offered, rows, stop));
   CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + s.label + "/sensors_static.csv", StaticSensorsCsv(truth)));
@@ -480,12 +512,12 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
 
   std::string sensors = "frame,station,x,y,z,qw,qx,qy,qz\n", objects = "frame,object,x,y,z,qw,qx,qy,qz\n";
   std::vector<std::map<std::string, double>> joint_rows;
-  TrackerOut tr = SimulateTracker(take.id, t0, take.duration_s, stations, [&](int64_t host_ns, size_t) {
+  CLOSECAP_ASSIGN_OR_RETURN(TrackerOut tr, SimulateTracker(take.id, t0, take.duration_s, stations, [&](int64_t host_ns, size_t) {
     MotionSample m = at(host_ns);
     std::map<int, Rigid3> truth;
     for (int st : stations) truth[st] = TxFromWorld() * m.world_from_sensor.at(st);
     return truth;
-  });
+  }));
   for (const auto& f : tr.frames) {
     MotionSample m = at(f.sample_host_ns);
     std::string fc = std::to_string(f.frame_count);
@@ -501,10 +533,11 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
     joint_rows.push_back(std::move(m.joints));
   }
   // Joint angles: only the (joint, axis) columns that move; absent columns are 0 all take.
+  // The root pose columns are always written (a root facing +y has qw = qx = 0 all take).
   std::vector<std::string> cols;
   if (!joint_rows.empty())
     for (const auto& [name, v0] : joint_rows[0]) {
-      bool moves = false;
+      bool moves = name.rfind("root_", 0) == 0;
       for (const auto& r : joint_rows) moves |= std::abs(r.at(name)) > 1e-7;
       if (moves) cols.push_back(name);
     }
