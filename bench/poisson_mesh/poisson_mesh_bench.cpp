@@ -1,7 +1,8 @@
 // Time and peak memory of PoissonMesh: our options against CGAL's defaults
 // (sm_angle 20, sm_radius 30, sm_distance 0.375, no downsampling, no component
 // selection, no decimation), on a sampled sphere (50k, 200k points) and the
-// merged Stanford bunny scans (all points).
+// merged Stanford bunny scans (all points); and ours with the poisson_mesh stage's local isovalue
+// (local_iso_radius 10) against ours, the cost of contouring at a local isovalue.
 //
 // Every run happens in a forked child so that peak memory is that run's alone:
 // the child resets its high-water mark (/proc/self/clear_refs) after building
@@ -76,7 +77,9 @@ struct Outcome {
   double points = 0;
 };
 
-Outcome RunInChild(const std::string& data, size_t n, bool ours) {
+// mode: 0 = CGAL's defaults, 1 = ours, 2 = ours with the stage's local isovalue.
+Outcome RunInChild(const std::string& data, size_t n, int mode) {
+  const bool ours = mode != 0;
   int fds[2];
   if (pipe(fds) != 0) return {};
   pid_t pid = fork();
@@ -92,6 +95,7 @@ Outcome RunInChild(const std::string& data, size_t n, bool ours) {
       o.sm_radius = 30;
       o.sm_distance = 0.375;
     }
+    if (mode == 2) o.local_iso_radius = 10.0;
     long rss_before = StatusKb("VmRSS:");
     { std::ofstream("/proc/self/clear_refs") << "5"; }  // reset VmHWM
     auto t0 = std::chrono::steady_clock::now();
@@ -120,9 +124,11 @@ std::map<std::string, Outcome>& Results() {
   return r;
 }
 
-void BM_Poisson(benchmark::State& state, std::string data, size_t n, bool ours) {
+const char* kModeName[] = {"/cgal_defaults", "/ours", "/ours_local_iso"};
+
+void BM_Poisson(benchmark::State& state, std::string data, size_t n, int mode) {
   for (auto _ : state) {
-    Outcome o = RunInChild(data, n, ours);
+    Outcome o = RunInChild(data, n, mode);
     if (o.seconds < 0) {
       state.SkipWithError("child failed");
       return;
@@ -132,22 +138,22 @@ void BM_Poisson(benchmark::State& state, std::string data, size_t n, bool ours) 
     state.counters["faces"] = o.faces;
     state.counters["watertight"] = o.watertight;
     state.counters["points"] = o.points;
-    Results()[data + "/" + std::to_string(n) + (ours ? "/ours" : "/cgal_defaults")] = o;
+    Results()[data + "/" + std::to_string(n) + kModeName[mode]] = o;
   }
 }
 
 void Register() {
   for (size_t n : {size_t(50000), size_t(200000)}) {
-    for (bool ours : {true, false}) {
-      std::string name = "Poisson/sphere/" + std::to_string(n) + (ours ? "/ours" : "/cgal_defaults");
-      benchmark::RegisterBenchmark(name.c_str(), BM_Poisson, "sphere", n, ours)
+    for (int mode : {1, 0, 2}) {
+      std::string name = "Poisson/sphere/" + std::to_string(n) + kModeName[mode];
+      benchmark::RegisterBenchmark(name.c_str(), BM_Poisson, "sphere", n, mode)
           ->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
     }
   }
   if (std::ifstream(std::string(CLOSECAP_SHARED_DATA) + "/bunny_scans/bun.conf")) {
-    for (bool ours : {true, false}) {
-      std::string name = std::string("Poisson/bunny/all/") + (ours ? "ours" : "cgal_defaults");
-      benchmark::RegisterBenchmark(name.c_str(), BM_Poisson, "bunny", 0, ours)
+    for (int mode : {1, 0, 2}) {
+      std::string name = std::string("Poisson/bunny/all") + kModeName[mode];
+      benchmark::RegisterBenchmark(name.c_str(), BM_Poisson, "bunny", 0, mode)
           ->UseManualTime()->Iterations(1)->Unit(benchmark::kSecond);
     }
   } else {
@@ -167,6 +173,11 @@ int main(int argc, char** argv) {
     const std::string suffix = "/ours";
     if (key.size() < suffix.size() || key.compare(key.size() - suffix.size(), suffix.size(), suffix) != 0) continue;
     std::string base = key.substr(0, key.size() - suffix.size());
+    auto local = closecap::Results().find(base + "/ours_local_iso");
+    if (local != closecap::Results().end())
+      std::printf("  %-16s local isovalue / ours: time %6.2f s vs %6.2f s = x%.2f   peak %7.1f MB vs %7.1f MB = x%.2f\n",
+                  base.c_str(), local->second.seconds, o.seconds, local->second.seconds / o.seconds,
+                  local->second.peak_mb, o.peak_mb, local->second.peak_mb / std::max(o.peak_mb, 1e-3));
     auto it = closecap::Results().find(base + "/cgal_defaults");
     if (it == closecap::Results().end()) continue;
     std::printf("  %-16s time %6.2f s vs %6.2f s = x%.2f   peak %7.1f MB vs %7.1f MB = x%.2f   faces %.0f vs %.0f\n",

@@ -21,6 +21,7 @@ Status PoissonMeshOptions::Check() const {
     return InvalidArgument("poisson_mesh: sm_angle must be in (0, 30] degrees (mesher terminates only below 30)");
   if (!(sm_radius > 0.0)) return InvalidArgument("poisson_mesh: sm_radius must be > 0");
   if (!(sm_distance > 0.0)) return InvalidArgument("poisson_mesh: sm_distance must be > 0");
+  if (!(local_iso_radius >= 0.0)) return InvalidArgument("poisson_mesh: local_iso_radius must be >= 0");
   if (!(near_data_distance > 0.0)) return InvalidArgument("poisson_mesh: near_data_distance must be > 0");
   if (max_faces != 0 && max_faces < 100)
     return InvalidArgument("poisson_mesh: max_faces must be 0 (no decimation) or >= 100");

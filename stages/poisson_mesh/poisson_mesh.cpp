@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
+#include <unordered_map>
 
 #include <boost/iterator/counting_iterator.hpp>
 
@@ -201,6 +202,68 @@ PointCloud DownsampleTo(const PointCloud& cloud, size_t target) {
   return out;
 }
 
+// CGAL::poisson_surface_reconstruction_delaunay, optionally contouring at a local isovalue
+// (PoissonMeshOptions::local_iso_radius).
+bool Reconstruct(const std::vector<Pwn>& pwn, double spacing, const PoissonMeshOptions& o, Mesh* out) {
+  using Function = CGAL::Poisson_reconstruction_function<K>;
+  using STr = CGAL::Surface_mesher::Surface_mesh_default_triangulation_3_generator<K>::Type;
+  using C2t3 = CGAL::Surface_mesh_complex_2_in_triangulation_3<STr>;
+  using Surface = CGAL::Implicit_surface_3<K>;
+  Function function(pwn.begin(), pwn.end(), PointMap(), NormalMap());
+  if (!function.compute_implicit_function()) return false;
+  // The function is 0 at the median of its values at the input points (CGAL). Local isovalue:
+  // the weighted mean of the values at the input points within R, weights (1 - d^2/R^2)^3, plus
+  // weight `far_weight` on the global 0, so it is continuous and tends to CGAL's far from data.
+  const double R = o.local_iso_radius * spacing;
+  std::unordered_map<int64_t, std::vector<std::pair<Eigen::Vector3d, double>>> grid;
+  auto cell = [R](double x) { return static_cast<int64_t>(std::floor(x / R)); };
+  auto key = [](int64_t x, int64_t y, int64_t z) { return (x * 73856093) ^ (y * 19349663) ^ (z * 83492791); };
+  if (R > 0) {
+    for (auto v = function.tr().finite_vertices_begin(); v != function.tr().finite_vertices_end(); ++v) {
+      if (v->type() != 0) continue;  // Reconstruction_triangulation_3::INPUT
+      const Point& p = v->point();
+      grid[key(cell(p.x()), cell(p.y()), cell(p.z()))].push_back({Eigen::Vector3d(p.x(), p.y(), p.z()), v->f()});
+    }
+  }
+  const double far_weight = 0.5;
+  auto value = [&](const Point& p) -> double {
+    const double f = function(p);
+    if (!(R > 0)) return f;
+    const Eigen::Vector3d q(p.x(), p.y(), p.z());
+    double sw = far_weight, swf = 0;
+    const int64_t cx = cell(q.x()), cy = cell(q.y()), cz = cell(q.z());
+    for (int64_t dz = -1; dz <= 1; ++dz)
+      for (int64_t dy = -1; dy <= 1; ++dy)
+        for (int64_t dx = -1; dx <= 1; ++dx) {
+          auto it = grid.find(key(cx + dx, cy + dy, cz + dz));
+          if (it == grid.end()) continue;
+          for (const auto& [pt, fv] : it->second) {
+            const double d2 = (pt - q).squaredNorm() / (R * R);
+            if (d2 >= 1) continue;
+            const double w = (1 - d2) * (1 - d2) * (1 - d2);
+            sw += w;
+            swf += w * fv;
+          }
+        }
+    return f - swf / sw;
+  };
+  const Point inner = function.get_inner_point();
+  if (!(value(inner) < 0)) return false;
+  const K::Sphere_3 bsphere = function.bounding_sphere();
+  const double radius = std::sqrt(bsphere.squared_radius());
+  const double sm_sphere_radius = 5.0 * radius;
+  const double sm_dichotomy_error = o.sm_distance * spacing / 1000.0;
+  Surface surface(value, K::Sphere_3(inner, sm_sphere_radius * sm_sphere_radius),
+                  sm_dichotomy_error / sm_sphere_radius);
+  CGAL::Surface_mesh_default_criteria_3<STr> criteria(o.sm_angle, o.sm_radius * spacing, o.sm_distance * spacing);
+  STr tr;
+  C2t3 c2t3(tr);
+  CGAL::make_surface_mesh(c2t3, surface, criteria, CGAL::Manifold_with_boundary_tag());
+  if (tr.number_of_vertices() == 0) return false;
+  CGAL::facets_in_complex_2_to_triangle_mesh(c2t3, *out);
+  return true;
+}
+
 }  // namespace
 
 size_t KeepComponentNearData(TriangleMesh* mesh, const std::vector<Eigen::Vector3d>& points,
@@ -304,9 +367,7 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
   t0 = std::chrono::steady_clock::now();
   CGAL::get_default_random() = CGAL::Random(0);
   Mesh cgal_mesh;
-  bool ok = CGAL::poisson_surface_reconstruction_delaunay(pwn.begin(), pwn.end(), PointMap(), NormalMap(),
-                                                          cgal_mesh, spacing, options.sm_angle,
-                                                          options.sm_radius, options.sm_distance);
+  const bool ok = Reconstruct(pwn, spacing, options, &cgal_mesh);
   report.time_poisson = Seconds(t0);
   if (!ok || cgal_mesh.number_of_faces() == 0)
     return Internal("poisson_mesh: CGAL Poisson reconstruction failed on " + std::to_string(pwn.size()) +

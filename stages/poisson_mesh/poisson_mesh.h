@@ -48,6 +48,11 @@ struct PoissonMeshOptions {
   double sm_angle = 20.0;
   double sm_radius = 30.0;
   double sm_distance = 0.375;
+  // Contour the implicit function at a local isovalue: the mean of its values at the input points
+  // within local_iso_radius average spacings (smooth weights), instead of CGAL's one global
+  // median. Thin parts (a cup handle, a wall seen at a grazing angle) have shallower values than
+  // thick ones, so a global isovalue shrinks them or opens holes; 0 = CGAL's global median.
+  double local_iso_radius = 0.0;
   // Keep only the connected component that covers the data best (largest area
   // within `near_data_distance` of an input point).
   bool keep_best_component = true;

@@ -17,7 +17,7 @@ namespace {
 class PoissonMeshStage : public Stage {
  public:
   std::string Name() const override { return "poisson_mesh"; }
-  int Version() const override { return 3; }
+  int Version() const override { return 4; }
   Scope GetScope() const override { return Scope::kObject; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.object && !ctx.object->scan.empty(); }
   std::vector<InputDecl> Inputs() const override { return {{"scan_fusion", "cloud.ply", Relation::kSame}}; }
@@ -33,6 +33,10 @@ class PoissonMeshStage : public Stage {
             {"sm_angle", o.sm_angle},
             {"sm_radius", o.sm_radius},
             {"sm_distance", o.sm_distance},
+            // Thin parts (the s01 cup's 5 mm handle) shrink under CGAL's one global isovalue: its underside sat
+            // 1-2 mm above the lowest handle points. Local isovalue over 10 average spacings (~20 mm; measured:
+            // cup truth -> mesh 5.49 -> 5.32 mm, the other objects within their targets).
+            {"local_iso_radius", 10.0},
             {"near_data_distance", o.near_data_distance},
             {"transfer_colors", o.transfer_colors},
             // The object rests on the floor (world z = 0) during its scan, but its bottom is never seen and
@@ -60,6 +64,7 @@ class PoissonMeshStage : public Stage {
       o.sm_angle = j.at("sm_angle");
       o.sm_radius = j.at("sm_radius");
       o.sm_distance = j.at("sm_distance");
+      o.local_iso_radius = j.at("local_iso_radius");
       o.near_data_distance = j.at("near_data_distance");
       o.transfer_colors = j.at("transfer_colors");
       o.floor_cap = j.at("floor_cap");

@@ -72,6 +72,8 @@ Status ScanFusionOptions::Check() const {
   if (remove_outliers && !(sor_neighbors >= 2 && sor_stddev > 0))
     return InvalidArgument("scan_fusion: sor_neighbors >= 2 and sor_stddev > 0 required");
   if (voxel < 0) return InvalidArgument("scan_fusion: voxel must be >= 0");
+  if (thin_subdivisions < 1 || thin_subdivisions > 8)
+    return InvalidArgument("scan_fusion: thin_subdivisions must be in 1..8");
   if (normal_neighbors < 3) return InvalidArgument("scan_fusion: normal_neighbors must be >= 3");
   return Status::Ok();
 }

@@ -1,5 +1,7 @@
 // PCL part of scan fusion (ICP, voxel grid, outlier removal, normals).
 #include <algorithm>
+#include <array>
+#include <numeric>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -77,6 +79,94 @@ Cloud::Ptr Voxelize(const Cloud::Ptr& in, double leaf) {
     p.normal_y = n.y();
     p.normal_z = n.z();
   }
+  return out;
+}
+
+// The centroid (averaged normal, colour) of in[idx...].
+PointT Centroid(const Cloud& in, const std::vector<size_t>& idx) {
+  Eigen::Vector3d p = Eigen::Vector3d::Zero(), nn = Eigen::Vector3d::Zero(), c = Eigen::Vector3d::Zero();
+  for (size_t i : idx) {
+    const PointT& q = in[i];
+    p += q.getVector3fMap().cast<double>();
+    nn += q.getNormalVector3fMap().cast<double>();
+    c += Eigen::Vector3d(q.r, q.g, q.b);
+  }
+  const double m = static_cast<double>(idx.size());
+  PointT q;
+  q.getVector3fMap() = (p / m).cast<float>();
+  if (nn.norm() > 1e-9) nn.normalize();
+  q.getNormalVector3fMap() = nn.cast<float>();
+  q.curvature = 0;
+  q.r = static_cast<uint8_t>(std::lround(c[0] / m));
+  q.g = static_cast<uint8_t>(std::lround(c[1] / m));
+  q.b = static_cast<uint8_t>(std::lround(c[2] / m));
+  q.a = 255;
+  return q;
+}
+
+// Voxel grid for thin walls (ScanFusionOptions::voxel_split_sides, thin_subdivisions): the points
+// of a voxel are split by the side their camera-facing normal faces (the sign along the
+// principal axis of the normals' scatter), each side giving its own centroid; a voxel holding
+// both sides is a wall thinner than about a voxel, and there each side is averaged over
+// sub-voxels of leaf / thin_subdivisions instead. Output: sorted voxel keys; within a voxel, sub-
+// voxel keys, then the side along +axis first.
+Cloud::Ptr VoxelizeSides(const Cloud& in, double leaf, int thin_subdivisions) {
+  const size_t n = in.size();
+  auto key_of = [&](size_t i, double l) {
+    std::array<int64_t, 3> k;
+    for (int a = 0; a < 3; ++a) k[a] = static_cast<int64_t>(std::floor(in[i].data[a] / l));
+    return k;
+  };
+  std::vector<std::array<int64_t, 3>> keys(n);
+  for (size_t i = 0; i < n; ++i) keys[i] = key_of(i, leaf);
+  std::vector<size_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return keys[a] < keys[b]; });
+  const double fine = leaf / thin_subdivisions;
+  Cloud::Ptr out(new Cloud);
+  std::vector<size_t> side[2];
+  for (size_t i = 0; i < n;) {
+    size_t j = i;
+    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+    for (; j < n && keys[order[j]] == keys[order[i]]; ++j) {
+      const Eigen::Vector3d nn = in[order[j]].getNormalVector3fMap().cast<double>();
+      scatter += nn * nn.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(scatter);
+    Eigen::Vector3d axis = es.eigenvectors().col(2);
+    // A deterministic sign for the axis (its largest component positive).
+    int big = 0;
+    for (int k = 1; k < 3; ++k)
+      if (std::abs(axis[k]) > std::abs(axis[big])) big = k;
+    if (axis[big] < 0) axis = -axis;
+    auto side_of = [&](size_t idx) { return in[idx].getNormalVector3fMap().cast<double>().dot(axis) < 0 ? 1 : 0; };
+    side[0].clear();
+    side[1].clear();
+    for (size_t k = i; k < j; ++k) side[side_of(order[k])].push_back(order[k]);
+    if (thin_subdivisions > 1 && !side[0].empty() && !side[1].empty()) {
+      // Both sides: sub-voxels (their keys nest in this voxel's), each split by side.
+      std::vector<std::pair<std::array<int64_t, 4>, size_t>> sub;
+      for (size_t k = i; k < j; ++k) {
+        auto f = key_of(order[k], fine);
+        sub.push_back({{f[0], f[1], f[2], side_of(order[k])}, order[k]});
+      }
+      std::stable_sort(sub.begin(), sub.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+      std::vector<size_t> group;
+      for (size_t a = 0; a < sub.size();) {
+        size_t b = a;
+        group.clear();
+        for (; b < sub.size() && sub[b].first == sub[a].first; ++b) group.push_back(sub[b].second);
+        out->push_back(Centroid(in, group));
+        a = b;
+      }
+    } else {
+      for (const auto& s : side)
+        if (!s.empty()) out->push_back(Centroid(in, s));
+    }
+    i = j;
+  }
+  out->width = static_cast<uint32_t>(out->size());
+  out->height = 1;
   return out;
 }
 
@@ -265,6 +355,13 @@ bool SegmentObject(const ScanFusionOptions& o, const Eigen::Vector4d& plane, Clo
 
 }  // namespace
 
+PointCloud VoxelGridSides(const PointCloud& cloud, double voxel, int thin_subdivisions) {
+  if (cloud.size() == 0 || !cloud.has_normals() || !(voxel > 0)) return cloud;
+  PointCloud out = FromPcl(*VoxelizeSides(*ToPcl(cloud), voxel, std::max(1, thin_subdivisions)));
+  if (!cloud.has_colors()) out.colors.clear();
+  return out;
+}
+
 Result<PointCloud> FuseRgbdFrames(const std::vector<RgbdImage>& images, const std::vector<Rigid3>& poses,
                                   const CameraIntrinsics& intrinsics, const ScanFusionOptions& o,
                                   ScanFusionReport* report_out) {
@@ -396,7 +493,7 @@ Result<PointCloud> FuseRgbdFrames(const std::vector<RgbdImage>& images, const st
   report.after_outliers = merged->size();
 
   // 6. Voxel grid (centroids; colours and camera-facing normals averaged).
-  if (o.voxel > 0) merged = Voxelize(merged, o.voxel);
+  if (o.voxel > 0) merged = o.voxel_split_sides ? VoxelizeSides(*merged, o.voxel, o.thin_subdivisions) : Voxelize(merged, o.voxel);
   report.after_voxel = merged->size();
 
   // 7. The object alone (before the normals, so the floor does not bend them at its base).

@@ -141,6 +141,15 @@ struct ScanFusionOptions {
 
   // Voxel-grid downsampling (centroids), metres; 0 = none.
   double voxel = 0.005;
+  // Within a voxel, average the points seen from opposite sides (camera-facing normals on
+  // either side of the voxel's principal normal axis) separately, so both faces of a wall
+  // thinner than a voxel or two survive as two sheets (the cup's 4 mm wall). Off: one centroid
+  // per voxel (PCL VoxelGrid).
+  bool voxel_split_sides = false;
+  // With voxel_split_sides: a voxel that holds both sides of a surface (a wall thinner than about
+  // a voxel) is averaged over sub-voxels voxel / thin_subdivisions apart instead, so thin parts
+  // keep more samples (1 = no subdivision).
+  int thin_subdivisions = 1;
   // Neighbours for the final normal estimation.
   int normal_neighbors = 16;
 
@@ -185,6 +194,11 @@ struct ScanFusionReport {
 // (facing the camera).
 PointCloud BackProject(const RgbdImage& image, const CameraIntrinsics& intrinsics,
                        const Rigid3& world_from_camera, const ScanFusionOptions& options);
+
+// The final voxel grid with voxel_split_sides (ScanFusionOptions): centroids per voxel and side
+// of the surface (camera-facing normals), sub-voxels of voxel / thin_subdivisions where a voxel
+// holds both sides. `cloud` needs normals; colours are averaged when present.
+PointCloud VoxelGridSides(const PointCloud& cloud, double voxel, int thin_subdivisions);
 
 // Fuses frames (images[i] seen from world_from_camera[i]).
 Result<PointCloud> FuseRgbdFrames(const std::vector<RgbdImage>& images, const std::vector<Rigid3>& world_from_camera,

@@ -28,7 +28,7 @@ namespace {
 class ScanFusionStage : public Stage {
  public:
   std::string Name() const override { return "scan_fusion"; }
-  int Version() const override { return 2; }
+  int Version() const override { return 3; }
   Scope GetScope() const override { return Scope::kObject; }
   // Objects given as a template mesh have no scan to fuse.
   bool AppliesTo(const StageContext& ctx) const override { return ctx.object && !ctx.object->scan.empty(); }
@@ -65,6 +65,13 @@ class ScanFusionStage : public Stage {
             {"sor_stddev", f.sor_stddev},
             // 3 mm rather than the library's 5 mm: the pen is 11 mm across, the cup wall 4 mm thick.
             {"voxel", 0.003},
+            // Both faces of a thin wall survive the voxel grid, sampled every 0.75 mm where they share a voxel
+            // (ScanFusionOptions::voxel_split_sides, thin_subdivisions). The s01 cup's wall (4 mm; ~2 mm in the
+            // cloud where the scan saw it only at grazing angles) had a hole through it in the Poisson mesh:
+            // CGAL's implicit function has no vertex between two sheets that close, so the wall's inside never
+            // reached the isovalue there (truth -> mesh 6.2 mm). The box's flat faces keep the 3 mm averaging.
+            {"voxel_split_sides", true},
+            {"thin_subdivisions", 4},
             {"pixel_stride", f.pixel_stride}};
   }
 
@@ -102,6 +109,8 @@ class ScanFusionStage : public Stage {
       p.fusion.remove_outliers = o.at("remove_outliers");
       p.fusion.sor_stddev = o.at("sor_stddev");
       p.fusion.voxel = o.at("voxel");
+      p.fusion.voxel_split_sides = o.at("voxel_split_sides");
+      p.fusion.thin_subdivisions = o.at("thin_subdivisions");
       p.fusion.pixel_stride = o.at("pixel_stride");
     } catch (const std::exception& e) {
       return InvalidArgument(std::string("scan_fusion options: ") + e.what());

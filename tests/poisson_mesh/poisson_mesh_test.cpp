@@ -156,6 +156,54 @@ TEST(PoissonMesh, RoundedBoxWithGivenNormalsIsAccurateAndWatertight) {
   EXPECT_LT(e.hausdorff, 0.006);
 }
 
+// The local isovalue (local_iso_radius, the poisson_mesh stage's setting) on a uniformly thin plate:
+// 4 mm thick (a 1 mm inner box rounded by 1.5 mm), sampled about every 1.5 mm like a scan cloud. A
+// uniform part gains nothing (its local isovalue is the global one; the gain is on a thin part of a
+// thick object, the s01 cup's handle: tests/object_stages), but must lose nothing either: measured
+// Chamfer 0.171 / 0.170 mm, Hausdorff 2.00 / 2.00 mm (global / local); asserted within 5 %.
+TEST(PoissonMesh, LocalIsovalueLosesNothingOnAUniformThinPlate) {
+  const Vector3d half(0.03, 0.02, 0.0005);
+  const double round = 0.0015;
+  auto sdf = [&](const Vector3d& p) {
+    Vector3d q = p.cwiseAbs() - half;
+    return q.cwiseMax(0.0).norm() + std::min(q.maxCoeff(), 0.0) - round;
+  };
+  auto sample = [&](size_t n, double noise, uint32_t seed) {
+    std::mt19937 rng(seed);
+    std::normal_distribution<double> g(0.0, 1.0);
+    Vector3d outer = half + Vector3d::Constant(round);
+    std::uniform_real_distribution<double> ux(-outer.x(), outer.x()), uy(-outer.y(), outer.y()),
+        uz(-outer.z(), outer.z());
+    PointCloud c;
+    while (c.size() < n) {
+      Vector3d q(ux(rng), uy(rng), uz(rng));
+      Vector3d cl = q.cwiseMax(-half).cwiseMin(half);
+      Vector3d d = q - cl;
+      if (d.norm() < 1e-5) continue;
+      d.normalize();
+      c.points.push_back(cl + d * (round + noise * g(rng)));
+      c.normals.push_back(d);
+    }
+    return c;
+  };
+  PointCloud cloud = sample(1400, kNoise, 5);
+  SurfaceError err[2];
+  for (int local = 0; local < 2; ++local) {
+    PoissonMeshOptions o;
+    o.local_iso_radius = local ? 10.0 : 0.0;
+    PoissonMeshReport report;
+    auto mesh = PoissonMesh(cloud, o, &report);
+    ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+    EXPECT_TRUE(report.watertight);
+    err[local] = MeasureError(*mesh, sdf, sample(20000, 0.0, 97));
+    std::cout << (local ? "local" : "global") << " isovalue: thin plate chamfer " << err[local].chamfer * 1e3
+              << " mm, hausdorff " << err[local].hausdorff * 1e3 << " mm, " << mesh->faces.size() << " faces\n";
+  }
+  EXPECT_LT(err[1].chamfer, 1.05 * err[0].chamfer);
+  EXPECT_LT(err[1].hausdorff, 1.05 * err[0].hausdorff);
+  EXPECT_LT(err[1].hausdorff, 0.0025);
+}
+
 TEST(PoissonMesh, NormalsOrientedTowardsSensorPositions) {
   PointCloud cloud = SampleSphere(12000, kNoise, 11, /*with_normals=*/false);
   PoissonMeshOptions options;

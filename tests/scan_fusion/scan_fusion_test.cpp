@@ -159,6 +159,39 @@ TEST(ScanFusion, RefinementUndoesAPosePerturbation) {
   EXPECT_LT(RotationErrorDeg(f.world_from_camera.rotation, l.poses[2].rotation), 0.5);
 }
 
+// A wall 2 mm thick (thinner than the 3 mm voxel): its outer face at z = 0 seen from below
+// (normals -z), its inner face at z = 2 mm seen from above (+z), 0.25 mm grid, no noise. A plain
+// centroid per voxel would put points inside the wall (1 mm off both faces); split by side, every
+// output point lies on its face with its face's normal, and the voxels
+// holding both faces are sampled every 1 mm.
+TEST(ScanFusion, VoxelGridKeepsBothFacesOfAThinWall) {
+  PointCloud wall;
+  for (int face = 0; face < 2; ++face)
+    for (int i = 0; i < 80; ++i)
+      for (int j = 0; j < 80; ++j) {
+        wall.points.emplace_back(0.0001 + 0.00025 * i, 0.0001 + 0.00025 * j, face ? 0.002 : 0.0);
+        wall.normals.emplace_back(0, 0, face ? 1 : -1);
+      }
+  const double voxel = 0.003;  // 2 mm wall: voxels z in [0, 3) mm hold both faces
+  auto faces_ok = [](const PointCloud& c, double* worst) {
+    *worst = 0;
+    for (size_t i = 0; i < c.size(); ++i) {
+      const double on = c.normals[i].z() < 0 ? c.points[i].z() : c.points[i].z() - 0.002;
+      *worst = std::max(*worst, std::abs(on));
+    }
+  };
+  double worst = 0;
+  PointCloud split = VoxelGridSides(wall, voxel, 1);
+  faces_ok(split, &worst);
+  EXPECT_LT(worst, 1e-6) << "a point off its face";
+  // 20 mm square / 3 mm voxels: 7 x 7 voxels (the last one partial), two faces each.
+  EXPECT_EQ(split.size(), 2u * 7 * 7);
+  PointCloud fine = VoxelGridSides(wall, voxel, 3);
+  faces_ok(fine, &worst);
+  EXPECT_LT(worst, 1e-6);
+  EXPECT_EQ(fine.size(), 2u * 20 * 20);  // 1 mm sub-voxels
+}
+
 TEST(ScanFusion, BadInputGivesClearErrors) {
   EXPECT_FALSE(CameraIntrinsics::Parse("525,525,319.5").ok());
   auto bad = CameraIntrinsics::Parse("525,x,319.5,239.5");
