@@ -1,8 +1,8 @@
 # template_alignment (take scope): object poses at the start of each take (docs/template_alignment.md).
 # All keys and defaults: TemplateAlignmentStage::DefaultOptions (stages/template_alignment/template_alignment_stage.cpp)
 # and TemplateAlignmentOptions (template_alignment.h); only the ones worth tuning are repeated here.
-# Initial Kinect frames fused (per-pixel median depth) into the scene.
-frames: 3
+# Initial Kinect frames considered; per object those before its sensor moves are fused (robust per-pixel mean).
+frames: 15
 # Scene points below this height (world z, metres) are floor.
 floor_distance_m: 0.008
 # auto = manual pose > prior ICP > prerejective > SAC-IA; sac_ia | prerejective | icp force one method.

@@ -60,7 +60,7 @@ Result<std::vector<ObjectTrack>> TrackObjects(const std::vector<tracker::Tracker
     seen[{s->station, s->frame}] = true;
     ObjectTrack& t = tracks[it->second];
     const Rigid3 world_from_marker =
-        actor::ToWorld(world_from_magnetic, actor::CorrectedSample(*s, correction, correct_orientations));
+        take_input::ToWorld(world_from_magnetic, take_input::CorrectedSample(*s, correction, correct_orientations));
     t.frames.push_back(s->frame);
     t.host_time_ns.push_back(s->host_time_ns);
     t.world_from_object.push_back(world_from_marker * t.object_from_marker.Inverse());

@@ -73,7 +73,7 @@ class ObjectMotionStage : public Stage {
       object_from_marker[id] = *p;
     }
 
-    CLOSECAP_ASSIGN_OR_RETURN(actor::TakeSensorInputs inputs, actor::LoadTakeSensorInputs(ctx));
+    CLOSECAP_ASSIGN_OR_RETURN(take_input::TakeSensorInputs inputs, take_input::LoadTakeSensorInputs(ctx));
     const auto& samples = inputs.samples;
     const auto& correction = inputs.correction;
     const Sim3& world_from_magnetic = inputs.world_from_magnetic;

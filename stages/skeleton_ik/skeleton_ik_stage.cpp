@@ -12,7 +12,7 @@
 #include "pipeline/skeleton/bvh.h"
 #include "pipeline/stage.h"
 #include "stages/skeleton_ik/actor_ik.h"
-#include "stages/skeleton_ik/take_input.h"
+#include "stages/skeleton_ik/take_frames.h"
 
 namespace closecap::actor {
 namespace {
@@ -113,7 +113,7 @@ class SkeletonIkStage : public Stage {
     CLOSECAP_RETURN_IF_ERROR(skeleton::BindMarkerSet(sk, &ms));
     CLOSECAP_ASSIGN_OR_RETURN(auto sensor_of_station, StationsToSensors(s.rig, ms, where));
 
-    CLOSECAP_ASSIGN_OR_RETURN(TakeSensorInputs inputs, LoadTakeSensorInputs(ctx));
+    CLOSECAP_ASSIGN_OR_RETURN(take_input::TakeSensorInputs inputs, take_input::LoadTakeSensorInputs(ctx));
     const auto& samples = inputs.samples;
     const auto& correction = inputs.correction;
     const Sim3& world_from_magnetic = inputs.world_from_magnetic;

@@ -20,6 +20,6 @@ closecap_add_plugin(closecap_align_command
 # Kinect frames -> poses.json, qa.png, qa.json. OpenCV only for the QA image.
 closecap_add_plugin(closecap_stage_template_alignment
   SOURCES template_alignment_stage.cpp
-  LIBS closecap_template_alignment closecap_scan_fusion closecap_world_alignment closecap_tracker_import
+  LIBS closecap_template_alignment closecap_scan_fusion closecap_world_alignment closecap_tracker_import closecap_take_input
     closecap_field_calibration closecap_session opencv_core opencv_imgproc opencv_imgcodecs)
 target_include_directories(closecap_stage_template_alignment SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -42,6 +42,7 @@
 #include "pipeline/fs.h"
 #include "pipeline/session/session.h"
 #include "pipeline/stage.h"
+#include "pipeline/take_input/take_input.h"
 #include "stages/field_calibration/field_calibration.h"
 #include "stages/scan_fusion/scan_fusion.h"
 #include "stages/template_alignment/template_alignment.h"
@@ -78,13 +79,35 @@ Result<Rigid3> PoseFromJson(const json& j, const std::string& where) {
 
 // Options of the stage itself; every other key is a TemplateAlignmentOptions field.
 struct StageOptions {
-  int frames = 3;                     // initial Kinect frames fused into the scene
+  // Initial Kinect frames considered for the scene (at most; 15 = 0.5 s at 30 Hz). Per object only the
+  // leading frames before its sensor moves are fused (see motion_distance_m), at least one.
+  int frames = 15;
+  int camera_frames = 3;              // of them, frames searched for the floor markers (the camera is static)
   double min_depth_m = 0.3;           // depth range kept
   double max_depth_m = 3.5;
   double depth_edge_ratio = 0.03;     // drop pixels whose neighbours differ by more (flying pixels)
+  // Per-pixel fusion of the frames: the mean of the depths within this fraction of their median (the
+  // median alone drops a hand passing through a minority of the frames but keeps the disparity
+  // quantisation, ~4 mm steps at 1.2 m; the mean of independent frames averages noise and steps down).
+  // 0 = the median.
+  double fusion_band_ratio = 0.01;
   double floor_distance_m = 0.008;    // scene points below this height are floor
   double scene_crop_margin_m = 0.10;  // scene ball radius = template radius + this (room for the global search)
-  double marker_window_ms = 100.0;    // tracker samples averaged over this window around the frames' time
+  double marker_window_ms = 100.0;    // tracker samples averaged over the frames' span widened by this
+  // An object has moved once its sensor is this far from its median position over the first 100 ms
+  // (sensor noise ~0.7 mm); frames later than motion_margin_ms before that are not fused for it.
+  double motion_distance_m = 0.003;
+  double motion_margin_ms = 30.0;
+  // Hands out of the scene: scene points within hand_radius_m of a *_hand_back sensor, within
+  // finger_radius_m of the segment from it to each of the same hand's *_tip sensors, or within
+  // forearm_radius_m of the segment from it through the *_forearm sensor (extended by forearm_extension_m
+  // towards the elbow), at any fused frame's time (rig roles from the session config). The actor's
+  // fingers are 7-11 mm capsules, its palm a box below the back-of-hand sensor.
+  bool remove_hands = true;
+  double hand_radius_m = 0.05;
+  double finger_radius_m = 0.02;
+  double forearm_radius_m = 0.05;
+  double forearm_extension_m = 0.15;
   double latency_ms = 3.5;            // LIBERTY latency for the scan recordings' import
   bool correct_orientations = false;  // field-correct sensor orientations too (world_alignment's default)
   std::string refinement = "contour"; // ArUco corner refinement (world_alignment measured contour best)
@@ -109,22 +132,33 @@ struct StageOptions {
   TemplateAlignmentOptions align;
 };
 
-const char* kStageKeys[] = {"frames", "min_depth_m", "max_depth_m", "depth_edge_ratio", "floor_distance_m",
-                            "scene_crop_margin_m", "marker_window_ms", "latency_ms", "correct_orientations",
-                            "refinement", "min_markers", "max_rms_px", "symmetry_eigen_ratio",
-                            "max_prior_deviation_m", "max_prior_deviation_deg"};
+const char* kStageKeys[] = {"frames", "camera_frames", "min_depth_m", "max_depth_m", "depth_edge_ratio",
+                            "fusion_band_ratio", "floor_distance_m", "scene_crop_margin_m", "marker_window_ms",
+                            "motion_distance_m", "motion_margin_ms", "remove_hands", "hand_radius_m",
+                            "finger_radius_m", "forearm_radius_m", "forearm_extension_m", "latency_ms",
+                            "correct_orientations", "refinement", "min_markers", "max_rms_px",
+                            "symmetry_eigen_ratio", "max_prior_deviation_m", "max_prior_deviation_deg"};
 
 Result<StageOptions> ParseOptions(const json& o) {
   StageOptions s;
   json rest = o;
   try {
     s.frames = o.at("frames").get<int>();
+    s.camera_frames = o.at("camera_frames").get<int>();
     s.min_depth_m = o.at("min_depth_m").get<double>();
     s.max_depth_m = o.at("max_depth_m").get<double>();
     s.depth_edge_ratio = o.at("depth_edge_ratio").get<double>();
+    s.fusion_band_ratio = o.at("fusion_band_ratio").get<double>();
     s.floor_distance_m = o.at("floor_distance_m").get<double>();
     s.scene_crop_margin_m = o.at("scene_crop_margin_m").get<double>();
     s.marker_window_ms = o.at("marker_window_ms").get<double>();
+    s.motion_distance_m = o.at("motion_distance_m").get<double>();
+    s.motion_margin_ms = o.at("motion_margin_ms").get<double>();
+    s.remove_hands = o.at("remove_hands").get<bool>();
+    s.hand_radius_m = o.at("hand_radius_m").get<double>();
+    s.finger_radius_m = o.at("finger_radius_m").get<double>();
+    s.forearm_radius_m = o.at("forearm_radius_m").get<double>();
+    s.forearm_extension_m = o.at("forearm_extension_m").get<double>();
     s.latency_ms = o.at("latency_ms").get<double>();
     s.correct_orientations = o.at("correct_orientations").get<bool>();
     s.refinement = o.at("refinement").get<std::string>();
@@ -145,11 +179,18 @@ Result<StageOptions> ParseOptions(const json& o) {
   if (!(s.max_prior_deviation_m > 0) || !(s.max_prior_deviation_deg > 0))
     return InvalidArgument("template_alignment.max_prior_deviation_m and _deg must be > 0");
   if (s.frames < 1) return InvalidArgument("template_alignment.frames must be >= 1");
+  if (s.camera_frames < 1) return InvalidArgument("template_alignment.camera_frames must be >= 1");
   if (!(s.min_depth_m > 0 && s.max_depth_m > s.min_depth_m))
     return InvalidArgument("template_alignment: need 0 < min_depth_m < max_depth_m");
   if (!(s.depth_edge_ratio > 0)) return InvalidArgument("template_alignment.depth_edge_ratio must be > 0");
+  if (!(s.fusion_band_ratio >= 0)) return InvalidArgument("template_alignment.fusion_band_ratio must be >= 0");
   if (!(s.scene_crop_margin_m > 0)) return InvalidArgument("template_alignment.scene_crop_margin_m must be > 0");
   if (!(s.marker_window_ms >= 0)) return InvalidArgument("template_alignment.marker_window_ms must be >= 0");
+  if (!(s.motion_distance_m > 0)) return InvalidArgument("template_alignment.motion_distance_m must be > 0");
+  if (!(s.motion_margin_ms >= 0)) return InvalidArgument("template_alignment.motion_margin_ms must be >= 0");
+  if (!(s.hand_radius_m >= 0 && s.finger_radius_m >= 0 && s.forearm_radius_m >= 0 && s.forearm_extension_m >= 0))
+    return InvalidArgument("template_alignment: hand_radius_m, finger_radius_m, forearm_radius_m and "
+                           "forearm_extension_m must be >= 0");
   if (!(s.latency_ms >= 0)) return InvalidArgument("template_alignment.latency_ms must be >= 0");
   world::MarkerDetectorOptions d;
   d.refinement = s.refinement;
@@ -166,51 +207,60 @@ Result<StageOptions> ParseOptions(const json& o) {
 // positions scale, orientations only rotate).
 Rigid3 ToWorld(const Rigid3& measured, const field_calibration::FieldCorrection* correction, bool correct_rot,
                const Sim3& world_from_magnetic) {
-  Rigid3 m = measured;
-  if (correction) {
-    auto c = correction->Apply(measured);
-    m.translation = c.pose.translation;
-    if (correct_rot) m.rotation = c.pose.rotation;
-  }
-  return Rigid3(world_from_magnetic.rotation * m.rotation, world_from_magnetic * m.translation);
+  return take_input::ToWorld(world_from_magnetic, take_input::CorrectedPose(measured, correction, correct_rot));
 }
 
-// transmitter_from_sensor of one station at host time t: the robust average of
-// the samples within +-window/2 (>= 3 of them), else linear/slerp interpolation
-// between the two samples around t (clamped at the ends).
-Result<Rigid3> SensorPoseAt(const std::vector<tracker::TrackerSample>& samples, int station, int64_t t_ns,
-                            double window_ms, std::string* how) {
-  std::vector<const tracker::TrackerSample*> s;
-  for (const auto& x : samples)
-    if (x.station == station) s.push_back(&x);
-  if (s.empty()) return NotFound("no tracker samples of station " + std::to_string(station));
-  std::sort(s.begin(), s.end(), [](auto* a, auto* b) { return a->host_time_ns < b->host_time_ns; });
-  const int64_t half = static_cast<int64_t>(window_ms * 0.5e6);
-  std::vector<Rigid3> in;
-  for (auto* x : s)
-    if (std::llabs(x->host_time_ns - t_ns) <= half) in.push_back(Rigid3(x->orientation, x->position_m));
-  if (half > 0 && in.size() >= 3) {
-    auto avg = field_calibration::AveragePoses(in);
-    if (avg.ok()) {
-      *how = "average of " + std::to_string(in.size()) + " samples";
-      return avg->pose;
+// A capsule (segment a-b, radius r; a sphere when a == b) of the hands.
+struct Capsule {
+  Eigen::Vector3f a, b;
+  float r;
+  bool Contains(const Eigen::Vector3f& p) const {
+    const Eigen::Vector3f ab = b - a;
+    const float l2 = ab.squaredNorm();
+    const float u = l2 > 0 ? std::clamp((p - a).dot(ab) / l2, 0.f, 1.f) : 0.f;
+    return (p - (a + u * ab)).squaredNorm() <= r * r;
+  }
+};
+
+// The hands of the rig (roles <side>_hand_back, <side>_*_tip, <side>_forearm)
+// at each of the host times, in the world, as capsules (StageOptions::remove_hands).
+std::vector<Capsule> HandShapes(const std::map<int, std::string>& rig, const std::vector<tracker::TrackerSample>& samples,
+                                const field_calibration::FieldCorrection* corr, const Sim3& world_from_magnetic,
+                                const std::vector<int64_t>& times, const StageOptions& opt) {
+  std::vector<Capsule> out;
+  auto at = [&](int station, int64_t t) -> std::optional<Eigen::Vector3f> {
+    std::string how;
+    auto m = take_input::SensorPoseAt(samples, station, t, 0, 0, &how);
+    if (!m.ok()) return std::nullopt;
+    return ToWorld(*m, corr, false, world_from_magnetic).translation.cast<float>();
+  };
+  for (const std::string side : {"left", "right"}) {
+    std::optional<int> back, forearm;
+    std::vector<int> tips;
+    for (const auto& [station, role] : rig) {
+      if (role.rfind(side + "_", 0) != 0) continue;
+      if (role == side + "_hand_back") back = station;
+      else if (role == side + "_forearm") forearm = station;
+      else if (role.size() > 4 && role.compare(role.size() - 4, 4, "_tip") == 0) tips.push_back(station);
+    }
+    for (int64_t t : times) {
+      const auto hb = back ? at(*back, t) : std::nullopt;
+      const auto fa = forearm ? at(*forearm, t) : std::nullopt;
+      if (hb) out.push_back({*hb, *hb, static_cast<float>(opt.hand_radius_m)});
+      for (int tip : tips) {
+        const auto p = at(tip, t);
+        if (p) out.push_back({hb ? *hb : *p, *p, static_cast<float>(opt.finger_radius_m)});
+      }
+      if (fa) {
+        const Eigen::Vector3f from = hb ? *hb : *fa;
+        const Eigen::Vector3f dir = hb && (*fa - *hb).norm() > 1e-3f ? Eigen::Vector3f((*fa - *hb).normalized())
+                                                                     : Eigen::Vector3f::Zero();
+        out.push_back({from, *fa + dir * static_cast<float>(opt.forearm_extension_m),
+                       static_cast<float>(opt.forearm_radius_m)});
+      }
     }
   }
-  auto it = std::lower_bound(s.begin(), s.end(), t_ns, [](auto* a, int64_t t) { return a->host_time_ns < t; });
-  if (it == s.begin()) {
-    *how = "first sample (frames precede the tracker)";
-    return Rigid3((*it)->orientation, (*it)->position_m);
-  }
-  if (it == s.end()) {
-    *how = "last sample (frames follow the tracker)";
-    return Rigid3(s.back()->orientation, s.back()->position_m);
-  }
-  const auto* b = *it;
-  const auto* a = *(it - 1);
-  const double span = static_cast<double>(b->host_time_ns - a->host_time_ns);
-  const double u = span > 0 ? static_cast<double>(t_ns - a->host_time_ns) / span : 0.0;
-  *how = "interpolated";
-  return Interpolate(Rigid3(a->orientation, a->position_m), Rigid3(b->orientation, b->position_m), u);
+  return out;
 }
 
 // The symmetry axis (object frame, unit) of a template whose principal
@@ -295,6 +345,10 @@ struct ObjectResult {
   AlignmentResult align;
   int scene_points = 0;
   std::string marker_how;
+  size_t frames = 0;  // leading Kinect frames fused for this object
+  std::vector<int64_t> kinect_frames;
+  int64_t kinect_host_ns = 0;
+  int hand_points_removed = 0;
   bool unrefined_prior = false;  // the gate fell back to the prior itself
   const char* Method() const { return unrefined_prior ? "prior" : AlignmentSourceName(align.source); }
 };
@@ -302,7 +356,7 @@ struct ObjectResult {
 class TemplateAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "template_alignment"; }
-  int Version() const override { return 2; }
+  int Version() const override { return 3; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
@@ -319,6 +373,15 @@ class TemplateAlignmentStage : public Stage {
     json j = json::parse(TemplateAlignmentOptionsToJson(s.align));
     j.erase("seed");  // from the node key (ctx.seed)
     j["frames"] = s.frames;
+    j["camera_frames"] = s.camera_frames;
+    j["fusion_band_ratio"] = s.fusion_band_ratio;
+    j["motion_distance_m"] = s.motion_distance_m;
+    j["motion_margin_ms"] = s.motion_margin_ms;
+    j["remove_hands"] = s.remove_hands;
+    j["hand_radius_m"] = s.hand_radius_m;
+    j["finger_radius_m"] = s.finger_radius_m;
+    j["forearm_radius_m"] = s.forearm_radius_m;
+    j["forearm_extension_m"] = s.forearm_extension_m;
     j["min_depth_m"] = s.min_depth_m;
     j["max_depth_m"] = s.max_depth_m;
     j["depth_edge_ratio"] = s.depth_edge_ratio;
@@ -382,42 +445,13 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
   CLOSECAP_ASSIGN_OR_RETURN(StageOptions opt, ParseOptions(ctx.options));
   opt.align.seed = static_cast<uint32_t>(ctx.seed ^ (ctx.seed >> 32));
 
-  // --- session-level inputs: world_from_magnetic, field correction ---
-  CLOSECAP_ASSIGN_OR_RETURN(const InputFile* world_in, ctx.Input("world_alignment/world.json"));
-  Sim3 world_from_magnetic;
-  {
-    CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(world_in->path));
-    json w = json::parse(text, nullptr, false);
-    const std::string ww = where + ", " + world_in->path.string();
-    if (!w.is_object() || !w.contains("world_from_magnetic"))
-      return DataLoss(ww + ": no world_from_magnetic");
-    try {
-      const json& m = w.at("world_from_magnetic");
-      world_from_magnetic.scale = m.at("scale").get<double>();
-      const auto& q = m.at("quaternion_wxyz");
-      world_from_magnetic.rotation = Quat(q.at(0).get<double>(), q.at(1).get<double>(), q.at(2).get<double>(),
-                                          q.at(3).get<double>()).normalized();
-      const auto& t = m.at("translation_m");
-      world_from_magnetic.translation = Vec3(t.at(0).get<double>(), t.at(1).get<double>(), t.at(2).get<double>());
-    } catch (const std::exception& e) {
-      return DataLoss(ww + ": world_from_magnetic needs scale, quaternion_wxyz, translation_m (" + e.what() + ")");
-    }
-    if (!(world_from_magnetic.scale > 0)) return DataLoss(ww + ": world_from_magnetic.scale must be > 0");
-  }
-  std::optional<field_calibration::FieldCorrection> correction;
-  for (const InputFile* in : ctx.Inputs("field_calibration/correction.json")) {
-    CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(in->path));
-    auto c = field_calibration::FieldCorrection::FromJson(text, in->path.string());
-    if (!c.ok()) return c.status().WithContext(where);
-    correction = std::move(*c);
-  }
-  const field_calibration::FieldCorrection* corr = correction ? &*correction : nullptr;
-
-  // --- tracker samples of the take ---
+  // --- tracker samples of the take, field correction, world_from_magnetic (the shared take loader) ---
+  auto inputs = take_input::LoadTakeSensorInputs(ctx);
+  if (!inputs.ok()) return inputs.status().WithContext(where);
+  const field_calibration::FieldCorrection* corr = inputs->Correction();
+  const Sim3& world_from_magnetic = inputs->world_from_magnetic;
+  const std::vector<tracker::TrackerSample>* take_samples = &inputs->samples;
   CLOSECAP_ASSIGN_OR_RETURN(const InputFile* tracker_in, ctx.Input("tracker_import/tracker.csv"));
-  CLOSECAP_ASSIGN_OR_RETURN(std::string tracker_text, ReadFile(tracker_in->path));
-  auto take_samples = tracker::ParseTrackerCsv(tracker_text, tracker_in->path.string());
-  if (!take_samples.ok()) return take_samples.status().WithContext(where);
 
   // --- previous take's offsets ---
   struct Offset {
@@ -455,8 +489,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
   const size_t nframes = std::min(rows->size(), static_cast<size_t>(opt.frames));
   if (nframes == 0) return FailedPrecondition(where + ": " + kdir + "/frames.csv lists no frames");
   std::vector<RgbdImage> images;
-  std::vector<int64_t> frame_indices;
-  int64_t host_sum = 0;
+  std::vector<int64_t> frame_indices, frame_host_ns;
   if (sess.marker_layout.empty()) return FailedPrecondition(where + ": the session has no marker_layout");
   auto layout = world::ReadMarkerLayoutYaml(sess.marker_layout);
   if (!layout.ok()) return layout.status().WithContext(where);
@@ -481,6 +514,12 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       return InvalidArgument(fw + ": image is " + std::to_string(img->width) + "x" + std::to_string(img->height) +
                              " but " + intr_path.string() + " is for " + std::to_string(intr->width) + "x" +
                              std::to_string(intr->height));
+    if (i >= static_cast<size_t>(opt.camera_frames)) {  // the camera is static: markers in the first frames only
+      images.push_back(std::move(*img));
+      frame_indices.push_back(r.index);
+      frame_host_ns.push_back(r.host_timestamp);
+      continue;
+    }
     world::GrayImage gray;
     gray.width = img->width;
     gray.height = img->height;
@@ -506,32 +545,57 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     camera_tries.push_back(t);
     images.push_back(std::move(*img));
     frame_indices.push_back(r.index);
-    host_sum += r.host_timestamp;
+    frame_host_ns.push_back(r.host_timestamp);
   }
   if (!camera)
     return FailedPrecondition(where + ": no camera pose from the floor markers in the first " +
-                              std::to_string(nframes) + " frames of " + kdir + " (first: " +
+                              std::to_string(std::min<size_t>(nframes, opt.camera_frames)) + " frames of " + kdir + " (first: " +
                               camera_tries[0].value("error", std::string("?")) + "); layout " +
                               sess.marker_layout.string());
   const Rigid3 world_from_camera = camera->world_from_camera;
-  const int64_t kinect_host_ns = host_sum / static_cast<int64_t>(nframes);
 
-  // --- scene: median depth, back-projected into the world, floor removed ---
-  PointCloudData scene_all;
-  scene_all.viewpoint = world_from_camera.translation;
-  {
+  // --- scenes: the first n frames fused per pixel, back-projected into the world, floor and hands removed.
+  // One per distinct n (objects that start moving early use fewer frames). ---
+  struct Scene {
+    PointCloudData cloud;
+    int hand_points_removed = 0;
+    int hand_shapes = 0;
+  };
+  std::map<size_t, Scene> scenes;
+  auto scene_of = [&](size_t n) -> const Scene& {
+    auto it = scenes.find(n);
+    if (it != scenes.end()) return it->second;
+    Scene& sc = scenes[n];
+    PointCloudData& cloud = sc.cloud;
+    cloud.viewpoint = world_from_camera.translation;
     const int w = images[0].width, h = images[0].height;
     std::vector<float> depth(static_cast<size_t>(w) * h, 0.0f);
     std::vector<uint16_t> vals;
     for (size_t p = 0; p < depth.size(); ++p) {
       vals.clear();
-      for (const auto& im : images)
-        if (im.depth_mm[p] > 0) vals.push_back(im.depth_mm[p]);
-      if (vals.size() * 2 <= images.size() && images.size() > 1) continue;  // valid in too few frames
+      for (size_t k = 0; k < n; ++k)
+        if (images[k].depth_mm[p] > 0) vals.push_back(images[k].depth_mm[p]);
+      if (vals.size() * 2 <= n && n > 1) continue;  // valid in too few frames
       if (vals.empty()) continue;
-      std::nth_element(vals.begin(), vals.begin() + vals.size() / 2, vals.end());
-      depth[p] = vals[vals.size() / 2] * 1e-3f;
+      std::sort(vals.begin(), vals.end());
+      const double med = vals[vals.size() / 2];
+      double z = med;
+      if (opt.fusion_band_ratio > 0) {
+        // The mean of the depths near the median: a hand passing through a minority of the frames stays out.
+        double sum = 0;
+        int cnt = 0;
+        for (uint16_t v : vals)
+          if (std::abs(v - med) <= opt.fusion_band_ratio * med) sum += v, ++cnt;
+        z = sum / cnt;  // cnt >= 1: the median itself
+      }
+      depth[p] = static_cast<float>(z * 1e-3);
     }
+    std::vector<Capsule> hands;
+    if (opt.remove_hands) {
+      std::vector<int64_t> times(frame_host_ns.begin(), frame_host_ns.begin() + n);
+      hands = HandShapes(sess.rig, *take_samples, corr, world_from_magnetic, times, opt);
+    }
+    sc.hand_shapes = static_cast<int>(hands.size());
     const Mat3 r = world_from_camera.rotation.toRotationMatrix();
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
@@ -551,12 +615,24 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
         if (pw.z() < opt.floor_distance_m) continue;
         CloudPoint cp;
         cp.position = pw.cast<float>();
+        bool hand = false;
+        for (const Capsule& c : hands)
+          if (c.Contains(cp.position)) {
+            hand = true;
+            break;
+          }
+        if (hand) {
+          ++sc.hand_points_removed;
+          continue;
+        }
         const auto& c = images[0].color[static_cast<size_t>(y) * w + x];
         cp.colour = Eigen::Vector3f(c[0], c[1], c[2]) / 255.0f;
-        scene_all.points.push_back(cp);
+        cloud.points.push_back(cp);
       }
-    scene_all.has_colour = true;
-  }
+    cloud.has_colour = true;
+    return sc;
+  };
+  const PointCloudData& scene_all = scene_of(images.size()).cloud;
   if (scene_all.points.empty())
     return FailedPrecondition(where + ": no scene points above the floor in the first frames of " + kdir);
 
@@ -580,8 +656,29 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
 
     ObjectResult res;
     res.id = id;
-    // The sensor in the world at the frames' time.
-    auto measured = SensorPoseAt(*take_samples, oc->station, kinect_host_ns, opt.marker_window_ms, &res.marker_how);
+    // Frames before the object's sensor moves (at least the first), and the sensor over their time span.
+    size_t n_frames = images.size();
+    const auto moves = take_input::MotionStartNs(*take_samples, oc->station, frame_host_ns[0],
+                                                 static_cast<int64_t>(100e6), opt.motion_distance_m);
+    if (moves) {
+      const int64_t limit = *moves - static_cast<int64_t>(opt.motion_margin_ms * 1e6);
+      n_frames = 1;
+      while (n_frames < images.size() && frame_host_ns[n_frames] < limit) ++n_frames;
+    }
+    res.frames = n_frames;
+    std::vector<int64_t> used_indices(frame_indices.begin(), frame_indices.begin() + n_frames);
+    int64_t host_sum = 0;
+    for (size_t k = 0; k < n_frames; ++k) host_sum += frame_host_ns[k];
+    res.kinect_host_ns = host_sum / static_cast<int64_t>(n_frames);
+    res.kinect_frames = used_indices;
+    const int64_t half_window = static_cast<int64_t>(opt.marker_window_ms * 0.5e6);
+    int64_t before = res.kinect_host_ns - frame_host_ns[0] + half_window;
+    int64_t after = frame_host_ns[n_frames - 1] - res.kinect_host_ns + half_window;
+    if (moves) after = std::max<int64_t>(0, std::min(after, *moves - res.kinect_host_ns));
+    const Scene& sc = scene_of(n_frames);
+    res.hand_points_removed = sc.hand_points_removed;
+    auto measured =
+        take_input::SensorPoseAt(*take_samples, oc->station, res.kinect_host_ns, before, after, &res.marker_how);
     if (!measured.ok())
       return measured.status().WithContext(ow + ", " + tracker_in->path.string() + " (station " +
                                            std::to_string(oc->station) + ")");
@@ -632,8 +729,9 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       priors.manual_scene_from_template = m;
     }
     // Scene: a ball around the predicted centre (the whole scene without a prior).
+    const PointCloudData& object_scene = sc.cloud;
     PointCloudData scene;
-    scene.viewpoint = scene_all.viewpoint;
+    scene.viewpoint = object_scene.viewpoint;
     scene.has_colour = true;
     if (res.has_prior || priors.manual_scene_from_template) {
       const Rigid3 guess = priors.manual_scene_from_template
@@ -641,10 +739,10 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
                                : res.prior_world_from_object;
       const Eigen::Vector3f c = (guess * centre_obj).cast<float>();
       const float r2 = static_cast<float>(std::pow(radius + opt.scene_crop_margin_m, 2));
-      for (const auto& p : scene_all.points)
+      for (const auto& p : object_scene.points)
         if ((p.position - c).squaredNorm() <= r2) scene.points.push_back(p);
     } else {
-      scene.points = scene_all.points;
+      scene.points = object_scene.points;
     }
     res.scene_points = static_cast<int>(scene.points.size());
     if (scene.points.size() < 10)
@@ -709,6 +807,9 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     json q = {{"template", tmpl_in->path.filename().string()},
               {"template_points", al->template_points},
               {"scene_points_cropped", res.scene_points},
+              {"kinect_frames_fused", res.frames},
+              {"motion_start_host_ns", moves ? json(*moves) : json(nullptr)},
+              {"hand_points_removed", res.hand_points_removed},
               {"attempts", al->attempts},
               {"marker_pose", res.marker_how},
               {"world_from_marker", PoseJson(world_from_marker)},
@@ -736,8 +837,8 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
   for (const auto& r : results) {
     json o = {{"world_from_object", PoseJson(r.world_from_object)},
               {"object_from_marker", PoseJson(r.object_from_marker)},
-              {"kinect_frames", frame_indices},
-              {"kinect_host_ns", kinect_host_ns},
+              {"kinect_frames", r.kinect_frames},
+              {"kinect_host_ns", r.kinect_host_ns},
               {"fitness", r.align.fitness},
               {"inlier_rmse_mm", r.align.inlier_rmse * 1e3},
               {"method", r.Method()},
@@ -819,7 +920,6 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
   json qa = {{"session", sess.id},
              {"take", take.id},
              {"kinect_frames", frame_indices},
-             {"kinect_host_ns", kinect_host_ns},
              {"camera", {{"frame", camera_frame},
                          {"world_from_camera", PoseJson(world_from_camera)},
                          {"rms_px", camera->rms_px},

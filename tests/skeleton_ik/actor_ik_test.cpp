@@ -8,7 +8,7 @@
 #include <set>
 
 #include "stages/skeleton_ik/actor_ik.h"
-#include "stages/skeleton_ik/take_input.h"
+#include "stages/skeleton_ik/take_frames.h"
 
 namespace closecap::actor {
 namespace {

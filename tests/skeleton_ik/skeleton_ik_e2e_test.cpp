@@ -175,7 +175,7 @@ TEST(SkeletonIkE2E, SampleSessionS01MeetsActorTargets) {
   ASSERT_TRUE(corr.ok());
   auto world = ReadJsonFile(db / "world_alignment" / "world.json");
   ASSERT_TRUE(world.ok());
-  auto w = actor::ParseWorldFromMagnetic(*world, "world.json");
+  auto w = take_input::ParseWorldFromMagnetic(*world, "world.json");
   ASSERT_TRUE(w.ok());
   auto tracks = objectmotion::TrackObjects(*samples, station_of_object, object_from_marker, &*corr, *w, true,
                                            "session s01, take t01");
