@@ -38,6 +38,11 @@ void ForEachField(TemplateAlignmentOptions& o, Fn&& fn) {
   fn("icp_max_correspondence_distances", o.icp_max_correspondence_distances);
   fn("icp_max_iterations_per_level", o.icp_max_iterations_per_level);
   fn("icp_facing_only", o.icp_facing_only);
+  fn("occlusion_bin_rad", o.occlusion_bin_rad);
+  fn("occlusion_tolerance", o.occlusion_tolerance);
+  fn("twist_search_deg", o.twist_search_deg);
+  fn("twist_search_step_deg", o.twist_search_step_deg);
+  fn("twist_score_distance", o.twist_score_distance);
   fn("icp_median_rejection_factor", o.icp_median_rejection_factor);
   fn("prior_crop_margin", o.prior_crop_margin);
 }

@@ -56,6 +56,13 @@ Status TemplateAlignmentOptions::Check() const {
   CLOSECAP_RETURN_IF_ERROR(positive(sac_ia_inlier_distance, "sac_ia_inlier_distance"));
   CLOSECAP_RETURN_IF_ERROR(positive(prerejective_inlier_distance, "prerejective_inlier_distance"));
   CLOSECAP_RETURN_IF_ERROR(positive(prior_crop_margin, "prior_crop_margin"));
+  if (!(occlusion_bin_rad >= 0.0) || !(occlusion_tolerance > 0.0)) {
+    return InvalidArgument("template_alignment: occlusion_bin_rad must be >= 0 and occlusion_tolerance > 0");
+  }
+  if (!(twist_search_deg >= 0.0) || !(twist_search_step_deg > 0.0) || !(twist_score_distance > 0.0)) {
+    return InvalidArgument("template_alignment: twist_search_deg must be >= 0, twist_search_step_deg and "
+                           "twist_score_distance > 0");
+  }
   if (normal_radius < voxel_size) {
     return InvalidArgument("template_alignment.normal_radius (" + std::to_string(normal_radius) +
                            ") must be >= voxel_size (" + std::to_string(voxel_size) + ")");

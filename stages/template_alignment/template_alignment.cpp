@@ -12,6 +12,7 @@
 #include <pcl/registration/sample_consensus_prerejective.h>
 #include <pcl/search/kdtree.h>
 
+#include <Eigen/Eigenvalues>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -23,6 +24,7 @@
 #include <exception>
 #include <limits>
 #include <numeric>
+#include <unordered_map>
 
 #include "stages/template_alignment/template_alignment.h"
 
@@ -183,6 +185,55 @@ Status ComputeFeatures(Prepared* prep, const TemplateAlignmentOptions& o, const 
   return Status::Ok();
 }
 
+// Nearest scene range per viewing direction seen from the scene's viewpoint
+// (gnomonic projection onto the plane across the mean viewing direction, bins
+// of `bin` rad): a template point far behind the scene in its direction is hidden.
+class OcclusionMap {
+ public:
+  OcclusionMap(const PointCloudData& scene, double bin, double tolerance)
+      : eye_(scene.viewpoint.cast<float>()), bin_(static_cast<float>(bin)), tol_(static_cast<float>(tolerance)) {
+    if (bin <= 0 || scene.points.empty()) return;
+    Eigen::Vector3f f = Eigen::Vector3f::Zero();
+    for (const CloudPoint& p : scene.points) f += (p.position - eye_).normalized();
+    if (f.norm() < 1e-6f) return;
+    f_ = f.normalized();
+    e1_ = f_.unitOrthogonal();
+    e2_ = f_.cross(e1_);
+    for (const CloudPoint& p : scene.points) {
+      int64_t key;
+      float range;
+      if (!Key(p.position, &key, &range)) continue;
+      auto [it, inserted] = nearest_.emplace(key, range);
+      if (!inserted) it->second = std::min(it->second, range);
+    }
+    enabled_ = true;
+  }
+  bool Hidden(const Eigen::Vector3f& q) const {
+    if (!enabled_) return false;
+    int64_t key;
+    float range;
+    if (!Key(q, &key, &range)) return false;
+    auto it = nearest_.find(key);
+    return it != nearest_.end() && it->second < range - tol_;
+  }
+
+ private:
+  bool Key(const Eigen::Vector3f& p, int64_t* key, float* range) const {
+    const Eigen::Vector3f d = p - eye_;
+    *range = d.norm();
+    const float z = d.dot(f_);
+    if (!(z > 0.1f * *range)) return false;
+    const int64_t u = static_cast<int64_t>(std::floor(d.dot(e1_) / z / bin_));
+    const int64_t v = static_cast<int64_t>(std::floor(d.dot(e2_) / z / bin_));
+    *key = ((u & 0xFFFFFFF) << 28) | (v & 0xFFFFFFF);
+    return true;
+  }
+  Eigen::Vector3f eye_, f_ = Eigen::Vector3f::UnitZ(), e1_ = Eigen::Vector3f::UnitX(), e2_ = Eigen::Vector3f::UnitY();
+  float bin_, tol_;
+  bool enabled_ = false;
+  std::unordered_map<int64_t, float> nearest_;
+};
+
 struct Score {
   double fitness = 0.0;
   double rmse = 0.0;
@@ -193,8 +244,8 @@ struct Score {
 // full-resolution points (cropped to the posed template's box, so a full frame
 // costs one linear pass). With facing_only, only template points whose posed
 // normal faces the scene's sensor count: one view never sees the object's back.
-Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scene_from_template,
-                const TemplateAlignmentOptions& o) {
+Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const OcclusionMap& occlusion,
+                const Mat4& scene_from_template, const TemplateAlignmentOptions& o) {
   const Eigen::Matrix4f m = scene_from_template.cast<float>();
   const Eigen::Vector3f eye = scene.viewpoint.cast<float>();
   std::vector<Eigen::Vector3f> posed;
@@ -206,6 +257,7 @@ Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scen
     if (o.fitness_facing_only) {
       const Eigen::Vector3f n = m.block<3, 3>(0, 0) * p.getNormalVector3fMap();
       if (n.dot(eye - q) <= 0.f) continue;
+      if (occlusion.Hidden(q)) continue;
     }
     posed.push_back(q);
     lo = lo.cwiseMin(q);
@@ -251,8 +303,8 @@ Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const Mat4& scen
 // template against one view otherwise pairs its sides and back with the visible
 // surface and is pulled towards the camera (measured on the sample takes: a
 // 7-10 mm bias on a bottle and a box, from priors 1-5 mm off).
-Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eigen::Vector3f& eye, const Mat4& initial,
-               const TemplateAlignmentOptions& o) {
+Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eigen::Vector3f& eye,
+               const OcclusionMap& occlusion, const Mat4& initial, const TemplateAlignmentOptions& o) {
   pcl::IterativeClosestPointWithNormals<PointT, PointT> icp;
   icp.setInputTarget(scene);
   icp.setMaximumIterations(o.icp_max_iterations_per_level);
@@ -269,7 +321,8 @@ Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eigen::Vec
       const Eigen::Matrix3f r = pose.block<3, 3>(0, 0);
       const Eigen::Vector3f t = pose.block<3, 1>(0, 3);
       for (const PointT& p : *tmpl) {
-        if ((r * p.getNormalVector3fMap()).dot(eye - (r * p.getVector3fMap() + t)) > 0.f) facing->push_back(p);
+        const Eigen::Vector3f q = r * p.getVector3fMap() + t;
+        if ((r * p.getNormalVector3fMap()).dot(eye - q) > 0.f && !occlusion.Hidden(q)) facing->push_back(p);
       }
       // Too few facing points (a pose turned away): ICP on the whole template.
       icp.setInputSource(facing->size() >= 10 ? facing : tmpl);
@@ -334,12 +387,66 @@ struct TemplateData {
   Prepared coarse;  // global search (FPFH)
   Eigen::Vector3f centre = Eigen::Vector3f::Zero();
   float radius = 0.f;
+  Eigen::Matrix3f axes = Eigen::Matrix3f::Identity();  // principal axes (columns, ascending variance)
 };
+
+// TemplateAlignmentOptions::twist_search_deg: coordinate search of the turn about
+// each principal axis through the template centre, scored by a tight soft inlier count.
+Mat4 TwistSearch(const TemplateData& t, const PointCloudData& scene, const OcclusionMap& occlusion, const Mat4& start,
+                 const TemplateAlignmentOptions& o) {
+  if (o.twist_search_deg <= 0) return start;
+  const Eigen::Vector3f eye = scene.viewpoint.cast<float>();
+  const Eigen::Matrix4f m0 = start.cast<float>();
+  const Eigen::Vector3f posed_centre = m0.block<3, 3>(0, 0) * t.centre + m0.block<3, 1>(0, 3);
+  const float r = t.radius + 0.02f;
+  pcl::PointCloud<pcl::PointXYZ>::Ptr crop(new pcl::PointCloud<pcl::PointXYZ>);
+  for (const CloudPoint& p : scene.points)
+    if ((p.position - posed_centre).squaredNorm() <= r * r)
+      crop->push_back(pcl::PointXYZ(p.position.x(), p.position.y(), p.position.z()));
+  if (crop->size() < 10) return start;
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+  tree.setInputCloud(crop);
+  const float s2 = static_cast<float>(o.twist_score_distance * o.twist_score_distance);
+  std::vector<int> idx(1);
+  std::vector<float> d2(1);
+  auto score = [&](const Eigen::Matrix4f& m) {
+    const Eigen::Matrix3f rot = m.block<3, 3>(0, 0);
+    const Eigen::Vector3f tr = m.block<3, 1>(0, 3);
+    double sum = 0;
+    int n = 0;
+    for (const PointT& p : *t.fine.points) {
+      const Eigen::Vector3f q = rot * p.getVector3fMap() + tr;
+      if ((rot * p.getNormalVector3fMap()).dot(eye - q) <= 0.f || occlusion.Hidden(q)) continue;
+      ++n;
+      if (tree.nearestKSearch(pcl::PointXYZ(q.x(), q.y(), q.z()), 1, idx, d2) == 1 && d2[0] < s2)
+        sum += 1.0 - d2[0] / s2;
+    }
+    return n > 0 ? sum / n : 0.0;
+  };
+  Eigen::Matrix4f best = m0;
+  double best_score = score(best);
+  const int steps = static_cast<int>(std::floor(o.twist_search_deg / o.twist_search_step_deg));
+  for (int k = 0; k < 3; ++k) {
+    const Eigen::Matrix4f base = best;
+    for (int i = -steps; i <= steps; ++i) {
+      if (i == 0) continue;
+      const float a = static_cast<float>(i * o.twist_search_step_deg * M_PI / 180.0);
+      // Turn about the template-frame axis through the template centre.
+      Eigen::Matrix4f turn = Eigen::Matrix4f::Identity();
+      turn.block<3, 3>(0, 0) = Eigen::AngleAxisf(a, t.axes.col(k)).toRotationMatrix();
+      turn.block<3, 1>(0, 3) = t.centre - turn.block<3, 3>(0, 0) * t.centre;
+      const Eigen::Matrix4f cand = base * turn;
+      const double sc = score(cand);
+      if (sc > best_score + 1e-9) best_score = sc, best = cand;
+    }
+  }
+  return best.cast<double>();
+}
 
 // ICP from `initial` against the scene points in a ball around where `initial`
 // puts the template (so a full frame is never preprocessed at the fine
 // resolution), then scores the result against the full-resolution scene.
-Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const Mat4& initial,
+Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const OcclusionMap& occlusion, const Mat4& initial,
                      AlignmentSource source, const TemplateAlignmentOptions& o, std::string* note) {
   const Eigen::Vector3f posed_centre =
       initial.block<3, 3>(0, 0).cast<float>() * t.centre + initial.block<3, 1>(0, 3).cast<float>();
@@ -358,8 +465,9 @@ Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const M
     *note = crop.status().message();
     return c;
   }
-  c.pose = RefineIcp(t.fine.points, crop->points, scene.viewpoint.cast<float>(), initial, o);
-  c.score = ScorePose(*t.fine.points, scene, c.pose, o);
+  c.pose = RefineIcp(t.fine.points, crop->points, scene.viewpoint.cast<float>(), occlusion, initial, o);
+  c.pose = TwistSearch(t, scene, occlusion, c.pose, o);
+  c.score = ScorePose(*t.fine.points, scene, occlusion, c.pose, o);
   c.confident = Accept(c.score, o);
   return c;
 }
@@ -415,8 +523,19 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
   for (const PointT& p : *t.fine.points) t.centre += p.getVector3fMap();
   t.centre /= static_cast<float>(t.fine.points->size());
   for (const PointT& p : *t.fine.points) t.radius = std::max(t.radius, (p.getVector3fMap() - t.centre).norm());
+  {
+    Eigen::Matrix3f cov = Eigen::Matrix3f::Zero();
+    for (const PointT& p : *t.fine.points) {
+      const Eigen::Vector3f d = p.getVector3fMap() - t.centre;
+      cov += d * d.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3f> es(cov);
+    t.axes = es.eigenvectors();
+  }
   spdlog::debug("template_alignment: template {} -> {} points in {:.3f} s", template_cloud.points.size(),
                 t.fine.points->size(), SecondsSince(t0));
+
+  const OcclusionMap occlusion(scene, o.occlusion_bin_rad, o.occlusion_tolerance);
 
   auto finish = [&](const Candidate& c) {
     result.scene_from_template = c.pose;
@@ -430,7 +549,7 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
   if (priors.manual_scene_from_template) {
     Candidate c;
     c.pose = *priors.manual_scene_from_template;
-    c.score = ScorePose(*t.fine.points, scene, c.pose, o);
+    c.score = ScorePose(*t.fine.points, scene, occlusion, c.pose, o);
     c.source = AlignmentSource::kManual;
     c.confident = true;
     result.attempts.push_back(Describe("manual", c.score, true) + " (manual pose wins)");
@@ -442,7 +561,7 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
                          (o.method == AlignmentMethod::kAuto && priors.prior_scene_from_template);
   if (try_prior) {
     std::string note;
-    Candidate c = RefineNear(t, scene, priors.prior_scene_from_template.value_or(Mat4::Identity()),
+    Candidate c = RefineNear(t, scene, occlusion, priors.prior_scene_from_template.value_or(Mat4::Identity()),
                              AlignmentSource::kPriorIcp, o, &note);
     result.attempts.push_back(note.empty() ? Describe("prior_icp", c.score, c.confident) : "prior_icp: " + note);
     spdlog::debug("template_alignment: prior ICP done, {:.3f} s", SecondsSince(t0));
@@ -481,7 +600,7 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
       Eigen::Matrix4f coarse;
       if (!GlobalRound(method, n, t.coarse, full, o, &coarse)) continue;
       std::string note;
-      Candidate c = RefineNear(t, scene, coarse.cast<double>(), method, o, &note);
+      Candidate c = RefineNear(t, scene, occlusion, coarse.cast<double>(), method, o, &note);
       result.attempts.push_back(note.empty() ? Describe(name, c.score, c.confident) + " after " +
                                                    std::to_string(done) + " iterations"
                                              : std::string(name) + ": " + note);

@@ -140,6 +140,26 @@ struct TemplateAlignmentOptions {
   // the current pose (a full model against one view is otherwise pulled towards
   // the camera by its own back and sides; see RefineIcp).
   bool icp_facing_only = true;
+  // Occlusion: a template point counts as hidden (left out of ICP and of the
+  // fitness, like a point facing away) when the scene has a point in the same
+  // viewing direction (angular bin of occlusion_bin_rad seen from the scene's
+  // viewpoint) nearer the sensor by more than occlusion_tolerance: a hand in
+  // front of the object, or the object's own near side (a cup's rim hides most
+  // of its inner far wall). Such points otherwise pair with whatever is in
+  // front and pull the pose. 0 = off.
+  double occlusion_bin_rad = 0.003;  // ~1.5 Kinect v1 pixels
+  double occlusion_tolerance = 0.015;
+  // After ICP: a 1-D search of the turn about each principal axis of the
+  // template (through its centre), +-twist_search_deg in twist_search_step_deg
+  // steps, one axis after the other, scored by the mean of max(0, 1 - (d/s)^2)
+  // over the facing, unhidden template points (d: distance to the nearest
+  // scene point, s = twist_score_distance). A nearly symmetric object (a cup,
+  // whose handle is a small part of a partial view) leaves ICP's summed
+  // residual flat about its axis; the tight score follows the small part. 0 = off.
+  // Off by default: on the sample cup (axis from the principal axes) it made the turn worse (3.7 -> 4.8 deg).
+  double twist_search_deg = 0.0;
+  double twist_search_step_deg = 0.5;
+  double twist_score_distance = 0.004;
   // ICP drops correspondences farther than this x their median distance (PCL's
   // CorrespondenceRejectorMedianDistance); 0 = keep all.
   double icp_median_rejection_factor = 3.0;

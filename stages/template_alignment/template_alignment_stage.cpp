@@ -104,9 +104,9 @@ struct StageOptions {
   // towards the elbow), at any fused frame's time (rig roles from the session config). The actor's
   // fingers are 7-11 mm capsules, its palm a box below the back-of-hand sensor.
   bool remove_hands = true;
-  double hand_radius_m = 0.05;
-  double finger_radius_m = 0.02;
-  double forearm_radius_m = 0.05;
+  double hand_radius_m = 0.03;
+  double finger_radius_m = 0.012;
+  double forearm_radius_m = 0.04;
   double forearm_extension_m = 0.15;
   double latency_ms = 3.5;            // LIBERTY latency for the scan recordings' import
   bool correct_orientations = false;  // field-correct sensor orientations too (world_alignment's default)
@@ -118,6 +118,22 @@ struct StageOptions {
   // its turn about that axis (ICP drifts along it: 50 deg on the sample bottle),
   // so the turn (twist) comes from the prior; 0 = never.
   double symmetry_eigen_ratio = 0.8;
+  // An elongated symmetric template (bottle) also takes the position of its centre along the axis
+  // from the prior. Off: on the sample bottle it was mixed (t01 2.3 -> 1.4 mm, t02 2.7 -> 3.3 mm).
+  bool axial_from_prior = false;
+  // A template whose revolution constraint (see FindRevolutionAxis) is below this is taken as symmetric
+  // about its revolution axis too: the turn about it comes from the prior. Measured on the sample
+  // templates: bottle 0.0025, pen 0.001, cup 0.027 (its handle), box 0.090. The cup's handle is a
+  // small part of a partial view: ICP turned it 3.7-4.2 deg about its axis while the prior's turn was
+  // within 0.3-1.4 deg. 0 = never.
+  double revolution_constraint = 0.05;
+  double revolution_keep_fraction = 0.9;  // the axis fit keeps the points that best fit a revolution
+  // A template thinner than this along its smallest principal axis (the sample pen's fused cloud: a
+  // ~7 mm strip above the scan's floor cut, of which ~2 mm stand above the take's floor cut) cannot be
+  // told from the floor band and depth noise (sigma ~2.4 mm at 1.2 m): its prior is used as is.
+  // The sample pen measures 16 mm (its fused strip with noise), every other sample object >= 70 mm.
+  // 0 = always align.
+  double min_thickness_m = 0.02;
   // A non-manual result farther than this from the prior (template centre,
   // metres / rotation, degrees) is implausible: the marker prior is good to a
   // few mm and degrees, and on the sample takes every such jump was a global
@@ -137,7 +153,7 @@ const char* kStageKeys[] = {"frames", "camera_frames", "min_depth_m", "max_depth
                             "motion_distance_m", "motion_margin_ms", "remove_hands", "hand_radius_m",
                             "finger_radius_m", "forearm_radius_m", "forearm_extension_m", "latency_ms",
                             "correct_orientations", "refinement", "min_markers", "max_rms_px",
-                            "symmetry_eigen_ratio", "max_prior_deviation_m", "max_prior_deviation_deg"};
+                            "symmetry_eigen_ratio", "axial_from_prior", "revolution_constraint", "revolution_keep_fraction", "min_thickness_m", "max_prior_deviation_m", "max_prior_deviation_deg"};
 
 Result<StageOptions> ParseOptions(const json& o) {
   StageOptions s;
@@ -165,6 +181,10 @@ Result<StageOptions> ParseOptions(const json& o) {
     s.min_markers = o.at("min_markers").get<int>();
     s.max_rms_px = o.at("max_rms_px").get<double>();
     s.symmetry_eigen_ratio = o.at("symmetry_eigen_ratio").get<double>();
+    s.axial_from_prior = o.at("axial_from_prior").get<bool>();
+    s.revolution_constraint = o.at("revolution_constraint").get<double>();
+    s.revolution_keep_fraction = o.at("revolution_keep_fraction").get<double>();
+    s.min_thickness_m = o.at("min_thickness_m").get<double>();
     s.max_prior_deviation_m = o.at("max_prior_deviation_m").get<double>();
     s.max_prior_deviation_deg = o.at("max_prior_deviation_deg").get<double>();
   } catch (const std::exception& e) {
@@ -179,6 +199,9 @@ Result<StageOptions> ParseOptions(const json& o) {
   if (!(s.max_prior_deviation_m > 0) || !(s.max_prior_deviation_deg > 0))
     return InvalidArgument("template_alignment.max_prior_deviation_m and _deg must be > 0");
   if (s.frames < 1) return InvalidArgument("template_alignment.frames must be >= 1");
+  if (!(s.revolution_keep_fraction > 0 && s.revolution_keep_fraction <= 1))
+    return InvalidArgument("template_alignment.revolution_keep_fraction must be in (0, 1]");
+  if (!(s.revolution_constraint >= 0)) return InvalidArgument("template_alignment.revolution_constraint must be >= 0");
   if (s.camera_frames < 1) return InvalidArgument("template_alignment.camera_frames must be >= 1");
   if (!(s.min_depth_m > 0 && s.max_depth_m > s.min_depth_m))
     return InvalidArgument("template_alignment: need 0 < min_depth_m < max_depth_m");
@@ -266,7 +289,11 @@ std::vector<Capsule> HandShapes(const std::map<int, std::string>& rig, const std
 // The symmetry axis (object frame, unit) of a template whose principal
 // variances show one: two smaller ones within `ratio` (elongated: bottle, pen)
 // -> the largest axis; two larger ones (flat: plate, disc) -> the smallest.
-std::optional<Vec3> SymmetryAxis(const PointCloudData& t, double ratio) {
+struct Symmetry {
+  Vec3 axis;
+  bool elongated;  // the axis is the largest principal axis (bottle, pen), else the smallest (plate)
+};
+std::optional<Symmetry> SymmetryAxis(const PointCloudData& t, double ratio) {
   if (ratio <= 0 || t.points.size() < 10) return std::nullopt;
   Vec3 c = Vec3::Zero();
   for (const auto& p : t.points) c += p.position.cast<double>();
@@ -278,15 +305,102 @@ std::optional<Vec3> SymmetryAxis(const PointCloudData& t, double ratio) {
   }
   Eigen::SelfAdjointEigenSolver<Mat3> es(cov);
   const Vec3 l = es.eigenvalues();  // ascending
-  if (l(0) > 0 && l(0) / l(1) >= ratio && l(1) / l(2) < ratio) return Vec3(es.eigenvectors().col(2));
-  if (l(1) > 0 && l(1) / l(2) >= ratio && l(0) / l(1) < ratio) return Vec3(es.eigenvectors().col(0));
+  if (l(0) > 0 && l(0) / l(1) >= ratio && l(1) / l(2) < ratio) return Symmetry{Vec3(es.eigenvectors().col(2)), true};
+  if (l(1) > 0 && l(1) / l(2) >= ratio && l(0) / l(1) < ratio) return Symmetry{Vec3(es.eigenvectors().col(0)), false};
   return std::nullopt;
+}
+
+// The axis of near-rotational symmetry of a template with normals, through its
+// centre c: for a surface of revolution every normal meets the axis, so the
+// torque (p - c) x n has no component along it. The axis is the eigenvector of
+// the smallest eigenvalue of mean(tau tau^T) / mean|p - c|^2 (tau the torque),
+// and that eigenvalue says how well the surface fixes a turn about it (0 for a
+// bottle; a cup's handle adds a little; a box's faces a lot).
+struct RevolutionAxis {
+  Vec3 axis = Vec3::UnitZ();
+  double constraint = 1.0;
+};
+RevolutionAxis FindRevolutionAxis(const PointCloudData& t, const Vec3& centre, double keep_fraction) {
+  std::vector<std::pair<Vec3, Vec3>> pn;  // position, unit normal
+  for (const auto& p : t.points)
+    if (p.normal.squaredNorm() > 0.5) pn.emplace_back(p.position.cast<double>(), p.normal.cast<double>().normalized());
+  RevolutionAxis out;
+  if (pn.size() < 10) return out;
+  std::vector<char> keep(pn.size(), 1);
+  Vec3 c = centre;
+  for (int iter = 0; iter < 4; ++iter) {
+    // Axis direction: least torque about c over the kept points.
+    Mat3 m = Mat3::Zero();
+    double r2 = 0;
+    for (size_t i = 0; i < pn.size(); ++i) {
+      if (!keep[i]) continue;
+      const Vec3 arm = pn[i].first - c;
+      const Vec3 tau = arm.cross(pn[i].second);
+      m += tau * tau.transpose();
+      r2 += arm.squaredNorm();
+    }
+    if (!(r2 > 0)) return out;
+    Eigen::SelfAdjointEigenSolver<Mat3> es(m / r2);
+    const Vec3 a = es.eigenvectors().col(0);
+    out.axis = a;
+    out.constraint = es.eigenvalues()(0);
+    // The point on the axis: ((p - c) x n) . a = (p x n) . a - c . (n x a) = 0 in least squares.
+    Mat3 ata = Mat3::Zero();
+    Vec3 atb = Vec3::Zero();
+    for (size_t i = 0; i < pn.size(); ++i) {
+      if (!keep[i]) continue;
+      const Vec3 row = pn[i].second.cross(a);
+      ata += row * row.transpose();
+      atb += row * pn[i].first.cross(pn[i].second).dot(a);
+    }
+    // Rank 2 (any point along the axis fits): regularise towards the centre.
+    const Vec3 c_new = (ata + 1e-6 * Mat3::Identity()).ldlt().solve(atb + 1e-6 * centre);
+    if (c_new.allFinite()) c = c_new;
+    // Drop the points that least fit a surface of revolution (a cup's handle) for the next round.
+    std::vector<double> res(pn.size());
+    for (size_t i = 0; i < pn.size(); ++i) res[i] = std::abs((pn[i].first - c).cross(pn[i].second).dot(a));
+    std::vector<double> sorted = res;
+    const size_t k = std::min(sorted.size() - 1, static_cast<size_t>(keep_fraction * sorted.size()));
+    std::nth_element(sorted.begin(), sorted.begin() + k, sorted.end());
+    for (size_t i = 0; i < pn.size(); ++i) keep[i] = res[i] <= sorted[k];
+  }
+  return out;
+}
+
+// Full extent (metres) of the template along its smallest principal axis.
+double ThinnestExtent(const PointCloudData& t) {
+  if (t.points.size() < 3) return 0.0;
+  Vec3 c = Vec3::Zero();
+  for (const auto& p : t.points) c += p.position.cast<double>();
+  c /= static_cast<double>(t.points.size());
+  Mat3 cov = Mat3::Zero();
+  for (const auto& p : t.points) {
+    const Vec3 d = p.position.cast<double>() - c;
+    cov += d * d.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Mat3> es(cov);
+  const Vec3 a = es.eigenvectors().col(0);
+  double lo = 1e300, hi = -1e300;
+  for (const auto& p : t.points) {
+    const double v = a.dot(p.position.cast<double>() - c);
+    lo = std::min(lo, v), hi = std::max(hi, v);
+  }
+  return hi - lo;
+}
+
+std::string Fmt2(const char* fmt, double a, double b) {
+  char buf[200];
+  std::snprintf(buf, sizeof buf, fmt, a, b);
+  return buf;
 }
 
 // Replaces the turn of `found` about the object-frame `axis` relative to
 // `prior` by the prior's (swing-twist split of prior^-1 * found), keeping where
 // `found` puts the template centre `c`.
-Rigid3 TwistFromPrior(const Rigid3& found, const Rigid3& prior, const Vec3& axis, const Vec3& c, double* twist_deg) {
+// With `axial`, the template centre's position along the (posed) axis comes
+// from the prior too (elongated templates slide along their axis).
+Rigid3 TwistFromPrior(const Rigid3& found, const Rigid3& prior, const Vec3& axis, const Vec3& c, bool axial,
+                      double* twist_deg) {
   Quat delta = (prior.rotation.inverse() * found.rotation).normalized();
   const Vec3 v = delta.vec().dot(axis) * axis;
   Quat twist(delta.w(), v.x(), v.y(), v.z());
@@ -297,6 +411,10 @@ Rigid3 TwistFromPrior(const Rigid3& found, const Rigid3& prior, const Vec3& axis
   Rigid3 out;
   out.rotation = (prior.rotation * swing).normalized();
   out.translation = found * c - out.rotation * c;
+  if (axial) {
+    const Vec3 a = out.rotation * axis;
+    out.translation += a * (prior * c - found * c).dot(a);
+  }
   return out;
 }
 
@@ -394,6 +512,10 @@ class TemplateAlignmentStage : public Stage {
     j["min_markers"] = s.min_markers;
     j["max_rms_px"] = s.max_rms_px;
     j["symmetry_eigen_ratio"] = s.symmetry_eigen_ratio;
+    j["axial_from_prior"] = s.axial_from_prior;
+    j["revolution_constraint"] = s.revolution_constraint;
+    j["revolution_keep_fraction"] = s.revolution_keep_fraction;
+    j["min_thickness_m"] = s.min_thickness_m;
     j["max_prior_deviation_m"] = s.max_prior_deviation_m;
     j["max_prior_deviation_deg"] = s.max_prior_deviation_deg;
     return j;
@@ -754,15 +876,33 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       std::lock_guard<std::mutex> lock(g_align_mutex);
       return AlignTemplate(*tmpl, scene, pr, o);
     };
-    Result<AlignmentResult> al = align(priors, opt.align.method);
-    if (!al.ok()) return al.status().WithContext(ow);
-    const std::optional<Vec3> axis = SymmetryAxis(*tmpl, opt.symmetry_eigen_ratio);
+    // A template thinner than min_thickness_m cannot be told from the floor band and the depth noise:
+    // with a prior, the prior is used as is (scored, not confident) and no alignment runs.
+    const double thickness = ThinnestExtent(*tmpl);
+    const bool too_thin = thickness < opt.min_thickness_m && res.has_prior && !priors.manual_scene_from_template;
+    Result<AlignmentResult> al = Result<AlignmentResult>(AlignmentResult());
+    if (too_thin) {
+      AlignmentPriors score_only;
+      score_only.manual_scene_from_template = priors.prior_scene_from_template;
+      al = align(score_only, AlignmentMethod::kAuto);
+      if (!al.ok()) return al.status().WithContext(ow);
+      al->attempts = {Fmt2("template %.1f mm thin (< min_thickness_m %.1f mm): the prior as is", thickness * 1e3,
+                           opt.min_thickness_m * 1e3)};
+      al->confident = false;
+    } else {
+      al = align(priors, opt.align.method);
+      if (!al.ok()) return al.status().WithContext(ow);
+    }
+    std::optional<Symmetry> axis = SymmetryAxis(*tmpl, opt.symmetry_eigen_ratio);
+    const RevolutionAxis revolution = FindRevolutionAxis(*tmpl, centre_obj, opt.revolution_keep_fraction);
+    if (!axis && revolution.constraint < opt.revolution_constraint) axis = Symmetry{revolution.axis, false};
     // The pose of a result: symmetric templates take their twist from the prior.
     double twist_deg = 0;
     auto posed = [&](const AlignmentResult& a, double* twist) {
       Rigid3 w = Rigid3::FromMatrix(a.scene_from_template);
       if (axis && res.has_prior && a.source != AlignmentSource::kManual)
-        w = TwistFromPrior(w, res.prior_world_from_object, *axis, centre_obj, twist);
+        w = TwistFromPrior(w, res.prior_world_from_object, axis->axis, centre_obj,
+                           opt.axial_from_prior && axis->elongated, twist);
       return w;
     };
     auto plausible = [&](const Rigid3& w) {
@@ -772,9 +912,10 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       return d <= opt.max_prior_deviation_m && a <= opt.max_prior_deviation_deg;
     };
     res.align = *al;
-    res.world_from_object = posed(*al, &twist_deg);
+    res.world_from_object = too_thin ? res.prior_world_from_object : posed(*al, &twist_deg);
+    res.unrefined_prior = too_thin;
     std::string gate;
-    if (al->source != AlignmentSource::kManual && !plausible(res.world_from_object)) {
+    if (!too_thin && al->source != AlignmentSource::kManual && !plausible(res.world_from_object)) {
       gate = std::string(AlignmentSourceName(al->source)) + " result beyond the prior gate";
       AlignmentPriors only_prior;
       only_prior.prior_scene_from_template = priors.prior_scene_from_template;
@@ -810,13 +951,17 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
               {"kinect_frames_fused", res.frames},
               {"motion_start_host_ns", moves ? json(*moves) : json(nullptr)},
               {"hand_points_removed", res.hand_points_removed},
+              {"template_thickness_mm", thickness * 1e3},
               {"attempts", al->attempts},
               {"marker_pose", res.marker_how},
               {"world_from_marker", PoseJson(world_from_marker)},
               {"prior", res.prior}};
     if (!gate.empty()) q["gate"] = gate;
+    q["revolution_axis_object"] = {revolution.axis.x(), revolution.axis.y(), revolution.axis.z()};
+    q["revolution_constraint"] = revolution.constraint;
     if (axis) {
-      q["symmetry_axis_object"] = {axis->x(), axis->y(), axis->z()};
+      q["symmetry_axis_object"] = {axis->axis.x(), axis->axis.y(), axis->axis.z()};
+      q["axial_position_from_prior"] = opt.axial_from_prior && axis->elongated;
       q["twist_replaced_by_prior_deg"] = twist_deg;
     }
     if (!res.prior_from_take.empty()) q["prior_from_take"] = res.prior_from_take;
