@@ -3,13 +3,14 @@
 // template_alignment), then `closecap eval` against the simulator's truth.
 //
 // Targets (issue 6): >= 95% of the (take, object) pairs within 5 mm and 3 deg,
-// marker offset error <= 3 mm. NOT MET YET: the accuracy checks below are a
-// regression floor at the measured figures (2026-12-13, geometry2's templates,
-// prior gate 10 mm / 9 deg; docs/template_alignment.md): 10 of 12 pairs within
-// 5 mm / 3 deg (s01/t01 cup 4.2 deg, s02/t02 box 5.4 mm / 4.7 deg fail), worst
-// pair 5.4 mm / 4.7 deg, worst offset 3.6 mm (3 of 12 offsets over 3 mm). With the
-// cup scan that looks inside the cup (synth4) the cup template is better (cloud
-// median 0.85 mm) but s01/t01's cup turns 5.25 deg about its axis, offset 3.96 mm.
+// marker offset error <= 3 mm. The accuracy checks below are a regression floor
+// at the measured figures (2026-12-13, stage version 3: frames before each
+// object moves fused, hands removed, occlusion-aware ICP, revolution-axis
+// symmetry for the cup, thin pen = prior; docs/template_alignment.md): 12 of 12
+// pairs within 5 mm / 3 deg (was 10), worst pair 4.25 mm / 2.53 deg (was 5.4 mm /
+// 5.25 deg). The offset target is NOT met yet: worst 3.55 mm, 5 of 12 over 3 mm
+// (s01 bottle 3.16/3.50/3.44: its turn about its axis is the marker prior's;
+// s02 t01 pen 3.51, t02 box 3.55).
 // Also: take 2's prior is take 1's offset; a manual pose wins; a missing Kinect
 // frame gives a clear error (session, take, file).
 #include <gtest/gtest.h>
@@ -168,8 +169,9 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   Prepare("s01");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s01"), "run"));
-  // Measured: 5/6 within 5 mm / 3 deg (t01 cup 0.5 mm 5.25 deg), worst offset 3.96 mm (t01 cup).
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 5.0, 5.8, 4.4));
+  // Measured (v3): 6/6 within 5 mm / 3 deg, worst 2.92 mm (t01 bottle) / 2.89 deg (t02 bottle), worst offset
+  // 3.50 mm (t02 bottle). Was (v2): 5/6 (t01 cup 0.5 mm 5.25 deg), floor 5.0 mm / 5.8 deg / offset 4.4 mm.
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 3.5, 3.0, 4.0));
 
   // Take 1 starts from the scan. Take 2 starts from take 1's offset where take 1 was confident: its prior is
   // then exactly world_from_marker(t02) * inverse(object_from_marker(t01)); a low-confidence take-1 offset is
@@ -209,16 +211,21 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   EXPECT_LT((Pose(b["world_from_object"]).translation - m.block<3, 1>(0, 3)).norm(), 1e-9);
   // ... and only scored: 20 mm off, its fitness drops below the found pose's.
   EXPECT_LT(b["fitness"].get<double>(), p2["objects"]["bottle"]["fitness"].get<double>());
-  EXPECT_EQ(pm["objects"]["cup"]["method"], p2["objects"]["cup"]["method"]);
+  // The cup is not affected: same prior; same method when it was confident (a low-confidence cup goes on to
+  // the global searches, whose seed comes from the node key, which the manual pose changes).
+  EXPECT_EQ(pm["objects"]["cup"]["prior"], p2["objects"]["cup"]["prior"]);
+  if (p2["objects"]["cup"]["confident"].get<bool>())
+    EXPECT_EQ(pm["objects"]["cup"]["method"], p2["objects"]["cup"]["method"]);
 }
 
 TEST_F(TemplateAlignmentStageTest, S02Poses) {
   Prepare("s02");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s02"), "run"));
-  // Measured: 5/6 within 5 mm / 3 deg (t02 box, hand-occluded: the prior, 5.4 mm 4.7 deg), worst offset
-  // 3.5 mm (t01 pen).
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 6.0, 5.5, 4.0));
+  // Measured (v3): 6/6 within 5 mm / 3 deg, worst 4.25 mm (t01 pen, its prior) / 2.53 deg (t02 pen), worst
+  // offset 3.55 mm (t02 box, hand-occluded: the prior). Was (v2): 5/6 (t02 box 5.4 mm 4.7 deg), floor
+  // 6.0 mm / 5.5 deg / offset 4.0 mm.
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 5.0, 3.0, 4.0));
 }
 
 // A take whose frames.csv names a missing frame: the node cannot start, and the
