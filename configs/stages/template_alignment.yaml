@@ -13,3 +13,5 @@ max_inlier_rmse: 0.003
 # Prior gate: a result farther than this from the marker prior falls back to prior ICP, else the prior.
 max_prior_deviation_m: 0.010
 max_prior_deviation_deg: 9.0
+# Scene points near the rig's hand sensors (<side>_hand_back, <side>_*_tip, <side>_forearm) are dropped.
+remove_hands: true
