@@ -474,7 +474,7 @@ struct ObjectResult {
 class TemplateAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "template_alignment"; }
-  int Version() const override { return 3; }
+  int Version() const override { return 4; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
@@ -895,6 +895,11 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     }
     std::optional<Symmetry> axis = SymmetryAxis(*tmpl, opt.symmetry_eigen_ratio);
     const RevolutionAxis revolution = FindRevolutionAxis(*tmpl, centre_obj, opt.revolution_keep_fraction);
+    // The principal axes only say where the mass is: a cup with its handle has two near-equal variances
+    // about a horizontal axis. Where the normals give a revolution axis, a principal symmetry axis must
+    // agree with it (within ~10 deg), or the template is not symmetric about it.
+    if (axis && revolution.constraint < 1.0 && std::abs(axis->axis.dot(revolution.axis)) < std::cos(10.0 * M_PI / 180))
+      axis.reset();
     if (!axis && revolution.constraint < opt.revolution_constraint) axis = Symmetry{revolution.axis, false};
     // The pose of a result: symmetric templates take their twist from the prior.
     double twist_deg = 0;

@@ -169,9 +169,12 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   Prepare("s01");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s01"), "run"));
-  // Measured (v3): 6/6 within 5 mm / 3 deg, worst 2.92 mm (t01 bottle) / 2.89 deg (t02 bottle), worst offset
-  // 3.50 mm (t02 bottle). Was (v2): 5/6 (t01 cup 0.5 mm 5.25 deg), floor 5.0 mm / 5.8 deg / offset 4.4 mm.
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 3.5, 3.0, 4.0));
+  // Measured (v4, with scan_fusion v3's thin-wall cup cloud): 6/6 within 5 mm / 3 deg, worst 4.49 mm (t01 cup,
+  // its prior: ICP turned it 8.5 deg and the gate sent it back) / 2.89 deg (t02 bottle), worst offset 3.76 mm
+  // (t01 cup). v3 on the old cup cloud: worst 2.92 mm / 2.89 deg / offset 3.50 mm; v3 on the new cloud took the
+  // cup as symmetric about a horizontal principal axis (9.6 deg off), which v4 rejects. Was (v2): 5/6 (t01 cup
+  // 0.5 mm 5.25 deg), floor 5.0 mm / 5.8 deg / offset 4.4 mm.
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 4.7, 3.0, 4.0));
 
   // Take 1 starts from the scan. Take 2 starts from take 1's offset where take 1 was confident: its prior is
   // then exactly world_from_marker(t02) * inverse(object_from_marker(t01)); a low-confidence take-1 offset is
