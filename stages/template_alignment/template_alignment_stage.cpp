@@ -121,6 +121,9 @@ struct StageOptions {
   // An elongated symmetric template (bottle) also takes the position of its centre along the axis
   // from the prior. Off: on the sample bottle it was mixed (t01 2.3 -> 1.4 mm, t02 2.7 -> 3.3 mm).
   bool axial_from_prior = false;
+  // Drop the template points that lie below floor_distance_m at the prior (or manual) pose before ICP, as
+  // the scene's floor cut dropped the scene's: without it the template's lowest band pulls it upwards.
+  bool cut_template_at_floor = true;
   // A template whose revolution constraint (see FindRevolutionAxis) is below this is taken as symmetric
   // about its revolution axis too: the turn about it comes from the prior. Measured on the sample
   // templates: bottle 0.0025, pen 0.001, cup 0.027 (its handle), box 0.090. The cup's handle is a
@@ -153,7 +156,7 @@ const char* kStageKeys[] = {"frames", "camera_frames", "min_depth_m", "max_depth
                             "motion_distance_m", "motion_margin_ms", "remove_hands", "hand_radius_m",
                             "finger_radius_m", "forearm_radius_m", "forearm_extension_m", "latency_ms",
                             "correct_orientations", "refinement", "min_markers", "max_rms_px",
-                            "symmetry_eigen_ratio", "axial_from_prior", "revolution_constraint", "revolution_keep_fraction", "min_thickness_m", "max_prior_deviation_m", "max_prior_deviation_deg"};
+                            "symmetry_eigen_ratio", "axial_from_prior", "cut_template_at_floor", "revolution_constraint", "revolution_keep_fraction", "min_thickness_m", "max_prior_deviation_m", "max_prior_deviation_deg"};
 
 Result<StageOptions> ParseOptions(const json& o) {
   StageOptions s;
@@ -182,6 +185,7 @@ Result<StageOptions> ParseOptions(const json& o) {
     s.max_rms_px = o.at("max_rms_px").get<double>();
     s.symmetry_eigen_ratio = o.at("symmetry_eigen_ratio").get<double>();
     s.axial_from_prior = o.at("axial_from_prior").get<bool>();
+    s.cut_template_at_floor = o.at("cut_template_at_floor").get<bool>();
     s.revolution_constraint = o.at("revolution_constraint").get<double>();
     s.revolution_keep_fraction = o.at("revolution_keep_fraction").get<double>();
     s.min_thickness_m = o.at("min_thickness_m").get<double>();
@@ -462,6 +466,7 @@ struct ObjectResult {
   std::string prior_from_take;
   AlignmentResult align;
   int scene_points = 0;
+  int template_points_below_floor = 0;  // cut from the template before ICP (cut_template_at_floor)
   std::string marker_how;
   size_t frames = 0;  // leading Kinect frames fused for this object
   std::vector<int64_t> kinect_frames;
@@ -474,7 +479,7 @@ struct ObjectResult {
 class TemplateAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "template_alignment"; }
-  int Version() const override { return 4; }
+  int Version() const override { return 5; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
@@ -513,6 +518,7 @@ class TemplateAlignmentStage : public Stage {
     j["max_rms_px"] = s.max_rms_px;
     j["symmetry_eigen_ratio"] = s.symmetry_eigen_ratio;
     j["axial_from_prior"] = s.axial_from_prior;
+    j["cut_template_at_floor"] = s.cut_template_at_floor;
     j["revolution_constraint"] = s.revolution_constraint;
     j["revolution_keep_fraction"] = s.revolution_keep_fraction;
     j["min_thickness_m"] = s.min_thickness_m;
@@ -867,6 +873,23 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       scene.points = object_scene.points;
     }
     res.scene_points = static_cast<int>(scene.points.size());
+    // The scene lost everything below floor_distance_m; cut the template the same way at the predicted pose,
+    // or its lowest band (kept by the scan's own floor cut) finds its neighbours above the cut and lifts the
+    // object: +2.5 mm on every sample bottle before this.
+    PointCloudData tmpl_cut;
+    const PointCloudData* icp_template = &*tmpl;
+    if (opt.cut_template_at_floor && (res.has_prior || priors.manual_scene_from_template)) {
+      const Rigid3 guess = priors.manual_scene_from_template
+                               ? Rigid3::FromMatrix(*priors.manual_scene_from_template)
+                               : res.prior_world_from_object;
+      tmpl_cut.has_normals = tmpl->has_normals;
+      tmpl_cut.has_colour = tmpl->has_colour;
+      tmpl_cut.viewpoint = tmpl->viewpoint;
+      for (const auto& p : tmpl->points)
+        if ((guess * p.position.cast<double>()).z() >= opt.floor_distance_m) tmpl_cut.points.push_back(p);
+      if (tmpl_cut.points.size() >= 10) icp_template = &tmpl_cut;
+    }
+    res.template_points_below_floor = static_cast<int>(tmpl->points.size() - icp_template->points.size());
     if (scene.points.size() < 10)
       return FailedPrecondition(ow + ": only " + std::to_string(scene.points.size()) +
                                 " scene points near the predicted pose (object out of view or occluded?)");
@@ -874,7 +897,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       TemplateAlignmentOptions o = opt.align;
       o.method = method;
       std::lock_guard<std::mutex> lock(g_align_mutex);
-      return AlignTemplate(*tmpl, scene, pr, o);
+      return AlignTemplate(*icp_template, scene, pr, o);
     };
     // A template thinner than min_thickness_m cannot be told from the floor band and the depth noise:
     // with a prior, the prior is used as is (scored, not confident) and no alignment runs.
@@ -953,6 +976,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     json q = {{"template", tmpl_in->path.filename().string()},
               {"template_points", al->template_points},
               {"scene_points_cropped", res.scene_points},
+              {"template_points_below_floor", res.template_points_below_floor},
               {"kinect_frames_fused", res.frames},
               {"motion_start_host_ns", moves ? json(*moves) : json(nullptr)},
               {"hand_points_removed", res.hand_points_removed},
