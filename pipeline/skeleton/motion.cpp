@@ -246,6 +246,14 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     for (const IkDof& d : leg_dofs) idle[d.joint] = legs.angles[d.joint];
   }
 
+  // Hands resting on the support (filled below when MotionOptions::rest_hands_on_support applies):
+  // rest[0] the grasping hand (pinned while idle), rest[1] the other hand (on the support all take).
+  struct RestHand {
+    HandModel model;
+    std::vector<IkDof> dofs;
+    Rigid3 world_from_hand;
+  };
+  std::vector<RestHand> rest;
   IkOptions ik_opt;
   CLOSECAP_ASSIGN_OR_RETURN(std::vector<IkDof> dofs, FreeDofs(sk, hm.arm_joints));
   if (opt.full_body) {
@@ -268,8 +276,18 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     // posture when it does not; otherwise the smaller residual wins.
     IkResult best;
     bool have = false;
+    // With the hands resting on the support the other hand stays on it (the
+    // spine may only lean as far as that allows); when it cannot, it lifts.
+    std::vector<IkDof> d_pin = dofs;
+    std::vector<IkGoal> g_pin = {goal};
+    if (rest.size() == 2) {
+      d_pin.insert(d_pin.end(), rest[1].dofs.begin(), rest[1].dofs.end());
+      g_pin.push_back(IkGoal{rest[1].model.hand, rest[1].world_from_hand});
+    }
+    for (int pinned = rest.size() == 2 ? 1 : 0; pinned >= 0; --pinned) {
     for (const JointAngles* s : std::vector<const JointAngles*>{&start, &reach_seed}) {
-      CLOSECAP_ASSIGN_OR_RETURN(IkResult r, SolveIk(sk, world_from_root, *s, dofs, {goal}, ik_opt));
+      CLOSECAP_ASSIGN_OR_RETURN(IkResult r, pinned ? SolveIk(sk, world_from_root, *s, d_pin, g_pin, ik_opt)
+                                                   : SolveIk(sk, world_from_root, *s, dofs, {goal}, ik_opt));
       const double cost = r.position_error_m + 0.1 * r.rotation_error_rad;
       const double best_cost = best.position_error_m + 0.1 * best.rotation_error_rad;
       if (!have || cost < best_cost - 1e-9) {
@@ -277,6 +295,12 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
         have = true;
       }
       if (best.position_error_m < 1e-4 && best.rotation_error_rad < 1e-3) break;
+    }
+    // Pinned: only an exact solution (a compromise would leave the grasping hand off its target).
+    if (pinned ? best.position_error_m <= 2e-4 && best.rotation_error_rad <= 0.2 * kDeg
+               : best.position_error_m <= 0.005 && best.rotation_error_rad <= 3 * kDeg)
+      break;
+    have = false;
     }
     if (best.position_error_m > 0.005 || best.rotation_error_rad > 3 * kDeg) {
       const Vec3 shoulder = ForwardKinematics(sk, world_from_root, idle)[sk.Find(hand + "Arm")].translation;
@@ -361,7 +385,9 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     if (object.world_support) d = std::min(d, object.world_support(p));
     return d;
   };
-  auto close_fingers = [&](const JointAngles& grasp_open, const FkFn& fk_of, std::vector<FingerContact>* contacts) {
+  using DistFn = std::function<double(const Vec3&)>;
+  auto close_fingers_with = [&](const HandModel& hm, const DistFn& probe_distance, const JointAngles& grasp_open,
+                                const FkFn& fk_of, std::vector<FingerContact>* contacts) {
   JointAngles grasp_closed = grasp_open;
   // Closing works like an "autograsp": all three joints of a chain flex together
   // along the open->closed synergy until a point of the finger (knuckles, tip,
@@ -469,6 +495,9 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
   }
   return grasp_closed;
   };
+  auto close_fingers = [&](const JointAngles& grasp_open, const FkFn& fk_of, std::vector<FingerContact>* contacts) {
+    return close_fingers_with(hm, probe_distance, grasp_open, fk_of, contacts);
+  };
 
   // Pinch grasp from above (thin objects lying on a surface): the fingers run
   // across the object's axis (turned `yaw` about the vertical), the palm faces
@@ -521,6 +550,205 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
                                 std::to_string(best * 1000) + " mm)");
     return std::make_pair(best_pose, up);
   };
+
+  // ---- Hands resting on the support (MotionOptions::rest_hands_on_support).
+  // rest[0]: the grasping hand (pinned while idle), rest[1]: the other hand (pinned all take).
+  if (opt.rest_hands_on_support && opt.full_body && object.world_support && !stepping) {
+    const auto& support = object.world_support;
+    // Where the object may be put down (the full place offset, either turn).
+    const Vec3 shift = place_r * (std::cos(place_dir) * fwd + std::sin(place_dir) * up.cross(fwd));
+    const Rigid3 place_full[2] = {Translation(shift) * RotationAbout(center, up, place_rot) * world_from_object0,
+                                  Translation(shift) * RotationAbout(center, up, -place_rot) * world_from_object0};
+    // First point of the support straight below `p` (from 0.7 m above it, 1.5 m down).
+    auto drop = [&](const Vec3& p, Vec3* hit) {
+      const Vec3 start = p + (0.7 - p.dot(up) + world_from_root.translation.dot(up)) * up;
+      for (double t = 0; t < 1.5;) {
+        const double d = support(start - t * up);
+        if (d < 1e-6) {
+          *hit = start - t * up;
+          return true;
+        }
+        t += std::max(d, 5e-4);
+      }
+      return false;
+    };
+    // The support's edge in front of the pelvis and its top height there.
+    const Vec3 base = world_from_root.translation;
+    double lo = -1, hi = -1;
+    Vec3 hit;
+    for (double d = 0; d <= 1.2 + 1e-9; d += 0.01) {
+      if (drop(base + d * fwd, &hit)) {
+        hi = d;
+        break;
+      }
+      lo = d;
+    }
+    const auto other = MakeHand(sk, hand == "Right" ? "Left" : "Right");
+    if (hi > 0 && lo >= 0 && other.ok()) {
+      for (int i = 0; i < 30; ++i) {
+        const double mid = 0.5 * (lo + hi);
+        (drop(base + mid * fwd, &hit) ? hi : lo) = mid;
+      }
+      const double edge = hi;
+      drop(base + (edge + 0.1) * fwd, &hit);
+      const double top = hit.dot(up);
+      // Finger postures laid from extended (MCP slightly hyperextended) towards relaxed.
+      const FingerPosture extended = {{{0, -10, -10}, {0, 0, 0}, {0, 0, 0}}, {{0, 0, -15}, {0, 0, 0}, {0, 0, 0}}};
+      const FingerPosture curled = {{{0, 0, 15}, {0, 0, 25}, {0, 0, 25}}, {{0, 0, 30}, {0, 0, 45}, {0, 0, 30}}};
+      // Each finger flexes along extended -> curled until its surface (bone line
+      // minus its radius) touches the support: it lies on the surface.
+      auto lay_fingers = [&](const HandModel& H, const Rigid3& trial_root, JointAngles* a) {
+        for (size_t c = 0; c < H.chains.size(); ++c) {
+          const FingerChain& ch = H.chains[c];
+          const Vec3* e = c == 0 ? extended.thumb : extended.finger;
+          const Vec3* r = c == 0 ? curled.thumb : curled.finger;
+          const double radius = c == 0 ? 0.0115 : 0.0095;
+          auto set = [&](double u) {
+            for (int k = 0; k < 3; ++k) {
+              const Vec3 deg = e[k] + u * (r[k] - e[k]);
+              (*a)[ch.joints[k]] = Side(H, deg.x(), deg.y(), deg.z());
+            }
+            ClampToLimits(sk, a);
+          };
+          auto gap = [&](double u) {
+            set(u);
+            const std::vector<Rigid3> fk = ForwardKinematics(sk, trial_root, *a);
+            const int ends[4] = {ch.joints[0], ch.joints[1], ch.joints[2], ch.tip_joint};
+            double g = 1e9;
+            for (int k = 0; k < 3; ++k)
+              for (double t : {0.0, 0.25, 0.5, 0.75, 1.0}) {
+                if (k == 0 && t == 0.0) continue;  // the knuckle is inside the palm
+                const Vec3 p = fk[ends[k]].translation + t * (fk[ends[k + 1]].translation - fk[ends[k]].translation);
+                g = std::min(g, support(p) - radius);
+              }
+            return g;
+          };
+          double u_lo = 0, u_hi = -1;
+          if (gap(0) > 0) {
+            for (double u = 0.02; u <= 1.0 + 1e-9; u += 0.02) {
+              if (gap(std::min(u, 1.0)) <= 0) {
+                u_hi = std::min(u, 1.0);
+                break;
+              }
+              u_lo = std::min(u, 1.0);
+            }
+            if (u_hi > 0)
+              for (int i = 0; i < 30; ++i) {
+                const double mid = 0.5 * (u_lo + u_hi);
+                (gap(mid) > 0 ? u_lo : u_hi) = mid;
+              }
+          }
+          set(u_hi > 0 ? u_lo : (gap(0) > 0 ? 1.0 : 0.0));
+        }
+      };
+      // A resting hand: wrist `inset` past the edge, `lateral` out from the
+      // midline, fingers turned `yaw` towards the midline and pitched down so
+      // that the front of the palm touches the surface with the wrist raised.
+      auto rest_pose_for = [&](const HandModel& H, double lateral, double inset, double yaw, JointAngles* a) -> Result<Rigid3> {
+        const Vec3 out = root_q * Vec3(H.side, 0, 0);
+        const double pitch = 8 * kDeg;
+        const Vec3 f = std::cos(yaw) * fwd - std::sin(yaw) * out;
+        const Vec3 fp = std::cos(pitch) * f - std::sin(pitch) * up;
+        const Vec3 n = std::cos(pitch) * up + std::sin(pitch) * f;
+        Mat3 r;
+        r.col(0) = H.side < 0 ? Vec3(-fp) : fp;
+        r.col(1) = n;
+        r.col(2) = r.col(0).cross(r.col(1));
+        const Quat q(r);
+        Vec3 p = base + (edge + inset) * fwd + lateral * out;
+        p += (top + 0.03 - p.dot(up)) * up;
+        // Palm surface points (wrist to knuckles, across the knuckles): the lowest touches.
+        const double kx = H.palm_point.x() / 0.58;
+        double zmin = 1e9, zmax = -1e9;
+        for (size_t c = 1; c < H.chains.size(); ++c) {
+          zmin = std::min(zmin, sk.joints[H.chains[c].joints[0]].offset.z());
+          zmax = std::max(zmax, sk.joints[H.chains[c].joints[0]].offset.z());
+        }
+        double low = 1e9;
+        for (double ux : {0.0, 0.5, 1.0})
+          for (double z : {zmin - 0.009, zmax + 0.009})
+            low = std::min(low, support(Rigid3(q, p) * Vec3(ux * kx, H.palm_point.y(), z)));
+        p -= low * up;
+        const Rigid3 world_from_hand(q, p);
+        JointAngles open = *a;
+        SetFingers(H, kOpen, &open);
+        const std::vector<Rigid3> fk_open = ForwardKinematics(sk, Rigid3(), open);
+        const Rigid3 trial_root = world_from_hand * fk_open[H.hand].Inverse();
+        lay_fingers(H, trial_root, a);
+        // Clear of the object where it rests and where it is put down.
+        const std::vector<Rigid3> fk = ForwardKinematics(sk, trial_root, *a);
+        for (int j : sk.Subtree(H.hand))
+          if (sdf_world(world_from_object0, fk[j].translation) < 0.03 ||
+              sdf_world(place_full[0], fk[j].translation) < 0.03 || sdf_world(place_full[1], fk[j].translation) < 0.03)
+            return FailedPrecondition("rest too close to the object");
+        return world_from_hand;
+      };
+      // Placements, most natural first: in front of the shoulder, then nearer
+      // the midline (the grasped object is usually in front of its hand).
+      // The other hand: in front of its shoulder, or further out when the grasping hand rests near the midline.
+      const std::vector<double> laterals[2] = {{0.17, 0.12, 0.07, 0.03, -0.01, -0.05}, {0.17, 0.22, 0.12, 0.27}};
+      const double insets[] = {0.02, -0.03};
+      JointAngles rest_idle = idle;
+      bool ok = true;
+      std::vector<Vec3> placed;
+      for (int k = 0; k < 2 && ok; ++k) {
+        RestHand rh;
+        rh.model = k == 0 ? hm : *other;
+        const std::vector<std::string>& arm = rh.model.arm_joints;
+        auto d = FreeDofs(sk, arm);
+        if (!d.ok()) { ok = false; break; }
+        rh.dofs = *d;
+        JointAngles seed_fwd = rest_idle;
+        seed_fwd[sk.Find(arm[1])] = Side(rh.model, 0, 55, 25);
+        seed_fwd[sk.Find(arm[2])] = Side(rh.model, -40, 60, 0);
+        ClampToLimits(sk, &seed_fwd);
+        bool found = false;
+        for (double lateral : laterals[k]) {
+          for (double inset : insets) {
+            JointAngles a = rest_idle;
+            auto w = rest_pose_for(rh.model, lateral, inset, 15 * kDeg, &a);
+            if (!w.ok()) continue;
+            bool apart = true;
+            for (const Vec3& o : placed) apart &= (o - w->translation).norm() > 0.13;
+            if (!apart) continue;
+            IkGoal g{rh.model.hand, *w};
+            IkResult best;
+            bool have = false;
+            for (const JointAngles* s : {&a, &seed_fwd}) {
+              JointAngles start = *s;
+              for (const FingerChain& ch : rh.model.chains)
+                for (int j : ch.joints) start[j] = a[j];
+              auto r = SolveIk(sk, world_from_root, start, rh.dofs, {g});
+              if (r.ok() && (!have || r->position_error_m < best.position_error_m)) {
+                best = *r;
+                have = true;
+              }
+            }
+            if (!have || best.position_error_m > 0.002 || best.rotation_error_rad > 2 * kDeg) continue;
+            rest_idle = best.angles;
+            rh.world_from_hand = *w;
+            placed.push_back(w->translation);
+            found = true;
+            break;
+          }
+          if (found) break;
+        }
+        if (!found) ok = false;
+        else rest.push_back(rh);
+      }
+      if (ok) {
+        idle = rest_idle;
+        ClampToLimits(sk, &idle);
+        // The reach starts with the other arm already resting.
+        for (const IkDof& d : rest[1].dofs) reach_seed[d.joint] = idle[d.joint];
+        for (const FingerChain& ch : rest[1].model.chains)
+          for (int j : ch.joints) reach_seed[j] = idle[j];
+      } else {
+        rest.clear();
+      }
+    }
+  }
+  const bool resting = !rest.empty();
 
   // The seeded approach angle first; when the wrist cannot take that
   // orientation, other angles in 15 degree steps (closest first), so objects
@@ -630,6 +858,7 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
       solve_hand(Translation(opt.approach_distance_m * palm_normal_place) * world_from_hand_place, release, "retreat"));
   SetFingers(hm, kOpen, &retreat);
 
+
   // ---- Segments.
   struct Segment {
     MotionPhase phase;
@@ -737,8 +966,13 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
       for (const MotionFrame& f : frames) {
         // Between idle and the pre-grasp (at the object the fingers may rest on the support).
         if (f.phase != MotionPhase::kIdle && f.phase != MotionPhase::kReach && f.phase != MotionPhase::kReturn) continue;
+        // A resting hand is pinned to its (clear) rest pose while idle, below.
+        if (resting && f.phase == MotionPhase::kIdle) continue;
         const std::vector<Rigid3> fk = ForwardKinematics(sk, f.world_from_root, f.angles);
-        for (const auto& [j, r] : parts) worst = std::min(worst, object.world_support(fk[j].translation) - r);
+        for (const auto& [j, r] : parts) {
+          const double c = object.world_support(fk[j].translation) - r;
+          worst = std::min(worst, c);
+        }
       }
       return worst;
     };
@@ -748,6 +982,7 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     best = clearance(best_frames);
     const Rigid3 pre_hand = ForwardKinematics(sk, world_from_root, pre)[hm.hand];
     const Quat idle_hand = ForwardKinematics(sk, world_from_root, idle)[hm.hand].rotation;
+    const Vec3 rest_hand = ForwardKinematics(sk, world_from_root, idle)[hm.hand].translation;
     Vec3 horiz = pre_hand.translation - world_from_root.translation;
     horiz = (horiz - horiz.dot(up) * up).normalized();
     const std::vector<IkDof> all_dofs = dofs;
@@ -755,8 +990,25 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     // Candidate paths: raised poses (distance in front of the pelvis, height
     // above the support, fingers hanging down as at idle or turned as at the
     // pre-grasp), passed in order on the reach and in reverse on the return.
+    // With the hands resting on the support (`resting`): `forward` is the
+    // fraction of the way from the resting hand to the pre-grasp instead, the
+    // hand first lifts off the surface, and the direct path is not used (it
+    // would drag the hand over the surface).
     struct Via { double forward, height; bool fingers_down; };
-    const std::vector<std::vector<Via>> paths = {
+    const std::vector<std::vector<Via>> rest_paths = {
+        {{0.0, 0.06, true}},
+        {{0.0, 0.06, true}, {0.5, 0.12, false}},
+        {{0.0, 0.1, true}},
+        {{0.0, 0.08, true}, {0.4, 0.18, false}},
+        {{0.0, 0.1, true}, {0.5, 0.25, false}},
+    };
+    const double direct = best;
+    std::vector<MotionFrame> direct_frames;
+    if (resting) {
+      direct_frames = best_frames;
+      best = -1e9;
+    }
+    const std::vector<std::vector<Via>> paths = resting ? rest_paths : std::vector<std::vector<Via>>{
         {{0.15, 0.25, true}, {0.25, 0.2, false}},
         {{0.05, 0.2, true}, {0.2, 0.25, false}},
         {{0.0, 0.15, true}, {0.1, 0.3, true}, {0.25, 0.25, false}},
@@ -772,6 +1024,7 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
       for (size_t k = 0; k < path.size() && ok; ++k) {
         const Via& v = path[k];
         Vec3 p = world_from_root.translation + v.forward * horiz;
+        if (resting) p = rest_hand + v.forward * (pre_hand.translation - rest_hand);
         p += (v.height - object.world_support(p)) * up;
         dofs = arm_dofs;  // the spine keeps the pre-grasp lean: a twist would swing the other arm
         auto r = solve_hand(Rigid3(v.fingers_down ? idle_hand : pre_hand.rotation, p), start, "raised");
@@ -780,7 +1033,12 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
         else {
           raised[k] = *r;
           raised_back[k] = raised[k];
-          SetFingers(hm, kRelaxed, &raised_back[k]);
+          if (resting) {
+            for (const FingerChain& ch : hm.chains)
+              for (int j : ch.joints) raised_back[k][j] = idle[j];
+          } else {
+            SetFingers(hm, kRelaxed, &raised_back[k]);
+          }
           start = raised[k];
         }
       }
@@ -804,10 +1062,40 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
         best_frames = std::move(frames);
       }
     }
+    if (resting && best < 0 && direct > best) {
+      best = direct;
+      best_frames = std::move(direct_frames);
+    }
     if (best < 0)
       return FailedPrecondition("object '" + object.name + "': the " + hand + " hand cannot reach it without passing " +
                                 std::to_string(-best * 1000) + " mm into the support");
     motion.frames = std::move(best_frames);
+  }
+  if (resting) {
+    // The resting hands stay put on the support while the spine sways or
+    // leans: the other hand all take, the grasping hand while idle (its pose
+    // there differs from the rest only by the sway). Each frame's arm angles by
+    // IK from the previous frame's.
+    std::vector<JointAngles> pin_prev(rest.size(), idle);
+    IkOptions o;
+    o.max_iterations = 30;
+    for (MotionFrame& f : motion.frames) {
+      for (size_t k = 0; k < rest.size(); ++k) {
+        if (k == 0 && f.phase != MotionPhase::kIdle) {
+          pin_prev[k] = f.angles;
+          continue;
+        }
+        JointAngles start = f.angles;
+        for (const IkDof& d : rest[k].dofs) start[d.joint] = pin_prev[k][d.joint];
+        IkGoal g{rest[k].model.hand, rest[k].world_from_hand};
+        CLOSECAP_ASSIGN_OR_RETURN(IkResult r, SolveIk(sk, f.world_from_root, start, rest[k].dofs, {g}, o));
+        for (const IkDof& d : rest[k].dofs) f.angles[d.joint] = r.angles[d.joint];
+        pin_prev[k] = f.angles;
+        if (k == 1)  // its fingers keep lying on the surface (the keyframes were planned with relaxed ones)
+          for (const FingerChain& ch : rest[k].model.chains)
+            for (int j : ch.joints) f.angles[j] = idle[j];
+      }
+    }
   }
   motion.world_from_object_placed = motion.frames.empty() ? object_rest : motion.frames.back().world_from_object;
   return motion;

@@ -104,6 +104,15 @@ struct MotionOptions {
   // Duration of the step, seconds (jittered like the others), and foot lift, metres.
   double step_s = 0.9;
   double step_height_m = 0.05;
+  // Full body beside a support (GraspObject::world_support, a table top whose
+  // edge is in front of the actor): at idle, before the reach and after the
+  // return, both hands rest on the support near its edge in front of the body
+  // (palm down, heel of the hand slightly raised, fingers flexed until they
+  // lie on the surface) instead of hanging beside it; the hand that does not
+  // grasp stays there the whole take. Placements that keep the hand 3 cm off
+  // the object (at rest and where it is put down) are searched; without one
+  // (or with a step) the arms hang as usual.
+  bool rest_hands_on_support = false;
   // Nominal phase durations, seconds; each is scaled by 1 +- duration_jitter.
   double idle_s = 0.8;
   double reach_s = 1.0;

@@ -340,6 +340,67 @@ TEST(Motion, FullBodyStepsTowardsAFarObject) {
   EXPECT_LT(max_step, 0.03);
 }
 
+TEST(Motion, FullBodyHandsRestOnTheTable) {
+  // The actor stands beside a 0.95 m high table whose edge is 0.27 m in front
+  // of the pelvis; a 9 x 6 x 12 cm box stands on it 0.16 m in from the edge,
+  // in front of the right hand (sample session s02's layout). At idle both hands rest on the table top near the edge
+  // (not below it), the left hand stays there all take, and no hand part goes
+  // into the table.
+  Scene s = CylinderScene();
+  const Vec3 table_half(0.75, 0.5, 0.02), table_center(0.0, 0.77, 0.95 - 0.02);
+  const SignedDistanceFn table_box = BoxSdf(table_half);
+  s.object.name = "box";
+  s.object.signed_distance = BoxSdf(Vec3(0.045, 0.03, 0.06));
+  s.object.world_from_object.translation = Vec3(0.12, 0.43, 0.95 + 0.06);
+  s.object.world_support = [table_box, table_center](const Vec3& p) { return table_box(p - table_center); };
+  MotionOptions opt;
+  opt.full_body = true;
+  opt.rest_hands_on_support = true;
+  Motion m = Generate(s, opt);
+  int touching = 0;
+  for (const FingerContact& c : m.contacts) touching += c.touching;
+  EXPECT_GE(touching, 3);
+  const int lhand = s.sk.Find("LeftHand"), rhand = s.sk.Find("RightHand");
+  const auto fk0 = ForwardKinematics(s.sk, m.frames[0].world_from_root, m.frames[0].angles);
+  const auto fk_end = ForwardKinematics(s.sk, m.frames.back().world_from_root, m.frames.back().angles);
+  // At rest: both hands on the table top (above it, inside its footprint), in front of the body.
+  for (int h : {lhand, rhand}) {
+    const Vec3 wrist = fk0[h].translation;
+    EXPECT_GT(wrist.y(), 0.15);
+    EXPECT_LT(wrist.y(), 0.35);
+    EXPECT_NEAR(wrist.z(), 0.95 + 0.03, 0.01);
+    EXPECT_LT((fk_end[h].translation - wrist).norm(), 0.002) << "the take ends in the rest pose";
+  }
+  double lowest = 1e9, left_drift = 0;
+  int tips_on_table = 0;
+  for (const char* side : {"Left", "Right"}) {
+    auto chains = HandFingerChains(s.sk, side);
+    ASSERT_TRUE(chains.ok());
+    for (const FingerChain& c : *chains) {
+      // The tip end site is the skin's end: 9.5-11.5 mm above the table when the pulp lies on it.
+      const double d = s.object.world_support(fk0[c.tip_joint].translation);
+      std::printf("rest %s: %.1f mm above the table\n", c.tip.c_str(), d * 1000);
+      tips_on_table += d < 0.016;
+    }
+  }
+  EXPECT_GE(tips_on_table, 8);
+  for (const MotionFrame& f : m.frames) {
+    ASSERT_EQ(MaxLimitViolation(s.sk, f.angles), 0.0);
+    const auto fk = ForwardKinematics(s.sk, f.world_from_root, f.angles);
+    left_drift = std::max(left_drift, (fk[lhand].translation - fk0[lhand].translation).norm());
+    // Finger bones are >= 7 mm thick (radius): joint centres stay that far above the top (1 mm tolerance);
+    // the right hand between the rest and the pre-grasp (at the box its fingers may close onto the table).
+    const bool free_phase = f.phase == MotionPhase::kIdle || f.phase == MotionPhase::kReach || f.phase == MotionPhase::kReturn;
+    for (int h : {lhand, rhand})
+      for (int j : s.sk.Subtree(h))
+        if (h == lhand || free_phase) lowest = std::min(lowest, s.object.world_support(fk[j].translation) - 0.007);
+  }
+  std::printf("rest: left hand drift %.2f mm, deepest hand joint %.2f mm (finger radius 7 mm)\n", left_drift * 1000,
+              -lowest * 1000);
+  EXPECT_LT(left_drift, 0.001);
+  EXPECT_GT(lowest, -0.001);
+}
+
 TEST(Motion, RejectsBadInput) {
   Scene s = CylinderScene();
   MotionOptions bad;

@@ -256,6 +256,8 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
                                 : StreamKey(scene.seed, "actor/" + take.id, attempt);
         mo.hand = to.hand == "right" ? "Right" : "Left";
         mo.full_body = st->full_body;
+        // Beside the table the idle hands rest on its top (inside the field-calibration grid), not below it.
+        mo.rest_hands_on_support = st->full_body;
         // The two arms are planned separately: no spine sway, which would move the other hand.
         if (take.two_hand) mo.idle_sway_deg = 0.0;
         // Fit the nominal ~8.2 s of phases (+-15 % jitter) into the take.
@@ -267,6 +269,16 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
         if (!motion.ok()) {
           ok = motion.status();
           break;
+        }
+        if (st->full_body) {
+          // From beside the table some stances end with the fingers closed short of
+          // the object (its corner in the palm): another stance is tried instead.
+          int touching = 0;
+          for (const auto& c : motion->contacts) touching += c.touching;
+          if (touching < 4) {
+            ok = FailedPrecondition("object " + to.id + ": only " + std::to_string(touching) + " fingertips touch it");
+            break;
+          }
         }
         ActorState::Grasp g;
         g.object = to.id;
