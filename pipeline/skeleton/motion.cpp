@@ -683,10 +683,11 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
             return FailedPrecondition("rest too close to the object");
         return world_from_hand;
       };
-      // Placements, most natural first: in front of the shoulder, then nearer
-      // the midline (the grasped object is usually in front of its hand).
+      // Placements, most natural first: in front of the shoulder, then further
+      // out (beside the grasped object, which is usually in front of its hand:
+      // the reach need not pass over it), then nearer the midline.
       // The other hand: in front of its shoulder, or further out when the grasping hand rests near the midline.
-      const std::vector<double> laterals[2] = {{0.17, 0.12, 0.07, 0.03, -0.01, -0.05}, {0.17, 0.22, 0.12, 0.27}};
+      const std::vector<double> laterals[2] = {{0.17, 0.22, 0.27, 0.12, 0.07, 0.03, -0.01, -0.05}, {0.17, 0.22, 0.12, 0.27}};
       const double insets[] = {0.02, -0.03};
       JointAngles rest_idle = idle;
       bool ok = true;
@@ -970,7 +971,9 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
         if (resting && f.phase == MotionPhase::kIdle) continue;
         const std::vector<Rigid3> fk = ForwardKinematics(sk, f.world_from_root, f.angles);
         for (const auto& [j, r] : parts) {
-          const double c = object.world_support(fk[j].translation) - r;
+          double c = object.world_support(fk[j].translation) - r;
+          // From a rest beside the object the hand must not sweep through it either.
+          if (resting) c = std::min(c, sdf_world(f.world_from_object, fk[j].translation) - r);
           worst = std::min(worst, c);
         }
       }
@@ -1001,6 +1004,9 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
         {{0.0, 0.1, true}},
         {{0.0, 0.08, true}, {0.4, 0.18, false}},
         {{0.0, 0.1, true}, {0.5, 0.25, false}},
+        {{0.0, 0.1, true}, {1.0, 0.22, false}},
+        {{0.0, 0.08, true}, {0.6, 0.2, false}, {1.0, 0.2, false}},
+        {{0.0, 0.12, true}, {0.5, 0.3, false}, {1.0, 0.25, false}},
     };
     const double direct = best;
     std::vector<MotionFrame> direct_frames;
@@ -1032,6 +1038,9 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
         if (!r.ok()) ok = false;
         else {
           raised[k] = *r;
+          if (resting && v.fingers_down)  // lifting off: the fingers open only once the hand is clear
+            for (const FingerChain& ch : hm.chains)
+              for (int j : ch.joints) raised[k][j] = idle[j];
           raised_back[k] = raised[k];
           if (resting) {
             for (const FingerChain& ch : hm.chains)
@@ -1068,7 +1077,7 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
     }
     if (best < 0)
       return FailedPrecondition("object '" + object.name + "': the " + hand + " hand cannot reach it without passing " +
-                                std::to_string(-best * 1000) + " mm into the support");
+                                std::to_string(-best * 1000) + (resting ? " mm into the support or the object" : " mm into the support"));
     motion.frames = std::move(best_frames);
   }
   if (resting) {

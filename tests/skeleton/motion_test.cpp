@@ -356,7 +356,26 @@ TEST(Motion, FullBodyHandsRestOnTheTable) {
   MotionOptions opt;
   opt.full_body = true;
   opt.rest_hands_on_support = true;
-  Motion m = Generate(s, opt);
+  // Some stances have no reach from the rest that keeps off the table and the
+  // box (the generator then fails and closecap-synth tries the next stance):
+  // the actor shifts sideways like closecap-synth's stances until one works.
+  std::optional<Motion> found;
+  double shift_used = 0;
+  for (double shift : {0.0, 0.03, -0.03, 0.06, -0.06, 0.09}) {
+    Scene t = s;
+    t.world_from_root = Rigid3(Quat::Identity(), Vec3(shift, 0, 0)) * s.world_from_root;
+    auto r = GenerateGraspMotion(t.sk, t.world_from_root, t.object, opt);
+    if (r.ok()) {
+      found = std::move(*r);
+      shift_used = shift;
+      s = t;
+      break;
+    }
+    std::printf("stance shifted %.2f m: %s\n", shift, r.status().ToString().c_str());
+  }
+  ASSERT_TRUE(found.has_value());
+  std::printf("stance shifted %.2f m: planned\n", shift_used);
+  const Motion& m = *found;
   int touching = 0;
   for (const FingerContact& c : m.contacts) touching += c.touching;
   EXPECT_GE(touching, 3);
@@ -393,9 +412,14 @@ TEST(Motion, FullBodyHandsRestOnTheTable) {
     const bool free_phase = f.phase == MotionPhase::kIdle || f.phase == MotionPhase::kReach || f.phase == MotionPhase::kReturn;
     for (int h : {lhand, rhand})
       for (int j : s.sk.Subtree(h))
-        if (h == lhand || free_phase) lowest = std::min(lowest, s.object.world_support(fk[j].translation) - 0.007);
+        if (h == lhand || free_phase) {
+          lowest = std::min(lowest, s.object.world_support(fk[j].translation) - 0.007);
+          // Nor does the reach from the rest pass through the box.
+          if (f.phase != MotionPhase::kIdle)
+            lowest = std::min(lowest, s.object.signed_distance(f.world_from_object.Inverse() * fk[j].translation) - 0.007);
+        }
   }
-  std::printf("rest: left hand drift %.2f mm, deepest hand joint %.2f mm (finger radius 7 mm)\n", left_drift * 1000,
+  std::printf("rest: left hand drift %.2f mm, deepest hand joint in table or box %.2f mm (finger radius 7 mm)\n", left_drift * 1000,
               -lowest * 1000);
   EXPECT_LT(left_drift, 0.001);
   EXPECT_GT(lowest, -0.001);
