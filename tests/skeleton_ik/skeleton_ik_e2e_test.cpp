@@ -113,21 +113,20 @@ void CheckSessionTargets(const PipelineRun& run, const std::string& session) {
       ASSERT_TRUE(t[k].is_number()) << k << " is " << t[k].dump();
     // Targets (docs/skeleton_ik.md). The fingertip error is the sensors' world error (field-corrected to
     // 1.3 mm RMS inside the calibrated volume, world alignment < 1 mm) plus the IK's: 3 mm for s01 (measured
-    // 1.7-2.3 mm). s02 (target 5 mm) is NOT met since the actor stands beside the table (synth5): 68% of the
-    // right fingertip samples lie inside the calibrated volume (1.3 mm there), but the other 32% (idle and
-    // passing hands hanging 0.2-0.3 m below the table top and beside its edge) are extrapolated, 9.6-11.9 mm
-    // RMS there (5.5 mm with the old stance inside the table's footprint): measured 6.01 / 6.61 / 5.22 mm
-    // (t01-t03; was 3.7-4.2 mm). Regression floor 7 mm until the field correction or the stance improve.
+    // 1.7-2.3 mm). s02: 5 mm. Its actor stands beside the table (synth5) and, since synth6, rests its idle
+    // and non-grasping hands on the table top instead of hanging them below it, so 97-100% of the hand
+    // samples lie inside the calibrated volume (58% before): measured 1.40 / 1.57 / 1.45 mm (t01-t03;
+    // 6.01 / 6.61 / 5.22 mm with the hanging hands).
     // The finger angles follow from one sensor
     // 1-3 cm from their joints, so 1.3 mm of sensor error is 2-5 deg of the middle/distal flexion split:
-    // measured 4.4-5.2 deg (s01), 8.0-8.6 deg (s02; 7.6-8.3 before synth5); targets 6 and 10 deg.
+    // measured 4.4-5.2 deg (s01), 3.1-7.7 deg (s02; 8.0-8.6 before synth6); targets 6 and 10 deg.
     const bool s01 = session == "s01";
-    EXPECT_LE(t["fingertip_rms_mm"].get<double>(), s01 ? 3.0 : 7.0);
+    EXPECT_LE(t["fingertip_rms_mm"].get<double>(), s01 ? 3.0 : 5.0);
     EXPECT_LE(t["joint_angle_rms_deg"].get<double>(), s01 ? 6.0 : 10.0);
     // Observed joints, world (docs/eval.md). s01, hands-only rig with the root estimated from the hands: both
     // hands' wrist and finger joints, each within 1-3 cm of a sensor: measured 1.95-2.53 mm; target 4 mm.
     // s02, all joints: the arms are redundant for hand-back sensors (elbow swivel) and the spine is split
-    // from the pelvis by a prior: measured 17.9-21.1 mm (18-20 mm before synth5); target 25 mm.
+    // from the pelvis by a prior: measured 14.3-22.7 mm (17.9-21.1 mm before synth6); target 25 mm.
     EXPECT_LE(t["joint_position_rms_mm"].get<double>(), s01 ? 4.0 : 25.0);
     // No object_motion input (no template_alignment in this pipeline): penetration is missing, not 0.
     EXPECT_TRUE(t["max_penetration_mm"].is_null());
