@@ -681,6 +681,9 @@ Result<Motion> GenerateGraspMotion(const Skeleton& sk, const Rigid3& world_from_
           if (sdf_world(world_from_object0, fk[j].translation) < 0.03 ||
               sdf_world(place_full[0], fk[j].translation) < 0.03 || sdf_world(place_full[1], fk[j].translation) < 0.03)
             return FailedPrecondition("rest too close to the object");
+        for (const auto& other_object : object.keep_clear)
+          for (int j : sk.Subtree(H.hand))
+            if (other_object(fk[j].translation) < 0.10) return FailedPrecondition("rest too close to another object");
         return world_from_hand;
       };
       // Placements, most natural first: in front of the shoulder, then further

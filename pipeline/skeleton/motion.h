@@ -54,6 +54,10 @@ struct GraspObject {
   // Signed distance (metres, world point) of what the object rests on, e.g. the
   // table top; closing fingers stop on it as on the object. Empty = none.
   std::function<double(const Vec3& world)> world_support;
+  // Other objects on the support (signed distance, world point): hands resting
+  // on the support (MotionOptions::rest_hands_on_support) keep 10 cm from them,
+  // so they neither touch nor crowd them.
+  std::vector<std::function<double(const Vec3& world)>> keep_clear;
 };
 
 enum class MotionPhase { kIdle, kReach, kApproach, kGrasp, kManipulate, kPlace, kRelease, kRetreat, kReturn, kStep };

@@ -226,6 +226,14 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
       objs.push_back(g);
     }
     const size_t n_grasps = take.two_hand ? 2 : 1;
+    if (scene.actor.kind == "full_body")
+      for (size_t a = 0; a < objs.size(); ++a)
+        for (size_t b = 0; b < objs.size(); ++b) {
+          if (a == b) continue;
+          const skeleton::SignedDistanceFn f = objs[b].signed_distance;
+          const Rigid3 object_from_world = objs[b].world_from_object.Inverse();
+          objs[a].keep_clear.push_back([f, object_from_world](const Vec3& p) { return f(object_from_world * p); });
+        }
     // The actor steps where the object is in reach (between both objects for a
     // two-hand take); a few deterministic stances and seeds are tried when the
     // generator finds a grasp out of reach or, with two hands, when the hands or
