@@ -226,6 +226,14 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
       objs.push_back(g);
     }
     const size_t n_grasps = take.two_hand ? 2 : 1;
+    if (scene.actor.kind == "full_body")
+      for (size_t a = 0; a < objs.size(); ++a)
+        for (size_t b = 0; b < objs.size(); ++b) {
+          if (a == b) continue;
+          const skeleton::SignedDistanceFn f = objs[b].signed_distance;
+          const Rigid3 object_from_world = objs[b].world_from_object.Inverse();
+          objs[a].keep_clear.push_back([f, object_from_world](const Vec3& p) { return f(object_from_world * p); });
+        }
     // The actor steps where the object is in reach (between both objects for a
     // two-hand take); a few deterministic stances and seeds are tried when the
     // generator finds a grasp out of reach or, with two hands, when the hands or
@@ -256,6 +264,8 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
                                 : StreamKey(scene.seed, "actor/" + take.id, attempt);
         mo.hand = to.hand == "right" ? "Right" : "Left";
         mo.full_body = st->full_body;
+        // Beside the table the idle hands rest on its top (inside the field-calibration grid), not below it.
+        mo.rest_hands_on_support = st->full_body;
         // The two arms are planned separately: no spine sway, which would move the other hand.
         if (take.two_hand) mo.idle_sway_deg = 0.0;
         // Fit the nominal ~8.2 s of phases (+-15 % jitter) into the take.
@@ -267,6 +277,16 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
         if (!motion.ok()) {
           ok = motion.status();
           break;
+        }
+        if (st->full_body) {
+          // From beside the table some stances end with the fingers closed short of
+          // the object (its corner in the palm): another stance is tried instead.
+          int touching = 0;
+          for (const auto& c : motion->contacts) touching += c.touching;
+          if (touching < 4) {
+            ok = FailedPrecondition("object " + to.id + ": only " + std::to_string(touching) + " fingertips touch it");
+            break;
+          }
         }
         ActorState::Grasp g;
         g.object = to.id;
