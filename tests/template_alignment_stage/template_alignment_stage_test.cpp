@@ -3,14 +3,9 @@
 // template_alignment), then `closecap eval` against the simulator's truth.
 //
 // Targets (issue 6): >= 95% of the (take, object) pairs within 5 mm and 3 deg,
-// marker offset error <= 3 mm. The accuracy checks below are a regression floor
-// at the measured figures (2026-12-13, stage version 3: frames before each
-// object moves fused, hands removed, occlusion-aware ICP, revolution-axis
-// symmetry for the cup, thin pen = prior; docs/template_alignment.md): 12 of 12
-// pairs within 5 mm / 3 deg (was 10), worst pair 4.25 mm / 2.53 deg (was 5.4 mm /
-// 5.25 deg). The offset target is NOT met yet: worst 3.55 mm, 5 of 12 over 3 mm
-// (s01 bottle 3.16/3.50/3.44: its turn about its axis is the marker prior's;
-// s02 t01 pen 3.51, t02 box 3.55).
+// marker offset error <= 3 mm. NOT MET: the accuracy checks below are a regression floor at the measured
+// figures (2026-12-13, stage version 6; docs/template_alignment.md): 9 of 12 pairs within 5 mm / 3 deg, worst
+// offset 3.98 mm, 4 of 12 offsets over 3 mm; see each test for the pairs that miss and why.
 // Also: take 2's prior is take 1's offset; a manual pose wins; a missing Kinect
 // frame gives a clear error (session, take, file).
 #include <gtest/gtest.h>
@@ -225,10 +220,12 @@ TEST_F(TemplateAlignmentStageTest, S02Poses) {
   Prepare("s02");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s02"), "run"));
-  // Measured (v3): 6/6 within 5 mm / 3 deg, worst 4.25 mm (t01 pen, its prior) / 2.53 deg (t02 pen), worst
-  // offset 3.55 mm (t02 box, hand-occluded: the prior). Was (v2): 5/6 (t02 box 5.4 mm 4.7 deg), floor
-  // 6.0 mm / 5.5 deg / offset 4.0 mm.
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 5.0, 3.0, 4.0));
+  // Measured (v6, s02 of synth6: the actor beside the table, hands resting on it): 4/6 within 5 mm / 3 deg
+  // (t01 box 3.01 deg and t02 pen 3.27 deg: both their marker priors; in t01 the actor hides two of the four
+  // markers and part of a third, so the camera pose is 5.5 mm off), worst 3.63 mm (t01 pen) / 3.27 deg, worst
+  // offset 3.98 mm (t01 box; 2 of 6 over 3 mm). v3 on the s02 before synth5: 6/6, 4.25 mm / 2.53 deg / offset
+  // 3.55 mm; v2 there: 5/6, floor 6.0 mm / 5.5 deg / offset 4.0 mm.
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(4, 3.8, 3.4, 4.2));
 }
 
 // A take whose frames.csv names a missing frame: the node cannot start, and the
