@@ -297,6 +297,23 @@ std::vector<Capsule> HandShapes(const std::map<int, std::string>& rig, const std
   return out;
 }
 
+// The template's centroid and the eigen decomposition of its point covariance (eigenvalues ascending).
+struct Principal {
+  Vec3 centroid;
+  Eigen::SelfAdjointEigenSolver<Mat3> axes;
+};
+Principal PrincipalAxes(const PointCloudData& t) {
+  Vec3 c = Vec3::Zero();
+  for (const auto& p : t.points) c += p.position.cast<double>();
+  c /= static_cast<double>(t.points.size());
+  Mat3 cov = Mat3::Zero();
+  for (const auto& p : t.points) {
+    const Vec3 d = p.position.cast<double>() - c;
+    cov += d * d.transpose();
+  }
+  return {c, Eigen::SelfAdjointEigenSolver<Mat3>(cov)};
+}
+
 // The symmetry axis (object frame, unit) of a template whose principal
 // variances show one: two smaller ones within `ratio` (elongated: bottle, pen)
 // -> the largest axis; two larger ones (flat: plate, disc) -> the smallest.
@@ -306,15 +323,8 @@ struct Symmetry {
 };
 std::optional<Symmetry> SymmetryAxis(const PointCloudData& t, double ratio) {
   if (ratio <= 0 || t.points.size() < 10) return std::nullopt;
-  Vec3 c = Vec3::Zero();
-  for (const auto& p : t.points) c += p.position.cast<double>();
-  c /= static_cast<double>(t.points.size());
-  Mat3 cov = Mat3::Zero();
-  for (const auto& p : t.points) {
-    const Vec3 d = p.position.cast<double>() - c;
-    cov += d * d.transpose();
-  }
-  Eigen::SelfAdjointEigenSolver<Mat3> es(cov);
+  const Principal pa = PrincipalAxes(t);
+  const auto& es = pa.axes;
   const Vec3 l = es.eigenvalues();  // ascending
   if (l(0) > 0 && l(0) / l(1) >= ratio && l(1) / l(2) < ratio) return Symmetry{Vec3(es.eigenvectors().col(2)), true};
   if (l(1) > 0 && l(1) / l(2) >= ratio && l(0) / l(1) < ratio) return Symmetry{Vec3(es.eigenvectors().col(0)), false};
@@ -381,16 +391,9 @@ RevolutionAxis FindRevolutionAxis(const PointCloudData& t, const Vec3& centre, d
 // Full extent (metres) of the template along its smallest principal axis.
 double ThinnestExtent(const PointCloudData& t) {
   if (t.points.size() < 3) return 0.0;
-  Vec3 c = Vec3::Zero();
-  for (const auto& p : t.points) c += p.position.cast<double>();
-  c /= static_cast<double>(t.points.size());
-  Mat3 cov = Mat3::Zero();
-  for (const auto& p : t.points) {
-    const Vec3 d = p.position.cast<double>() - c;
-    cov += d * d.transpose();
-  }
-  Eigen::SelfAdjointEigenSolver<Mat3> es(cov);
-  const Vec3 a = es.eigenvectors().col(0);
+  const Principal pa = PrincipalAxes(t);
+  const Vec3& c = pa.centroid;
+  const Vec3 a = pa.axes.eigenvectors().col(0);
   double lo = 1e300, hi = -1e300;
   for (const auto& p : t.points) {
     const double v = a.dot(p.position.cast<double>() - c);
