@@ -15,6 +15,7 @@
 #include "pipeline/fs.h"
 #include "pipeline/geometry.h"
 #include "tests/common/child_process.h"
+#include "tests/common/sample_config.h"
 
 namespace closecap {
 namespace {
@@ -43,12 +44,7 @@ Quat FirstStationOrientation(const fs::path& csv) {
 // s01 only, paths made absolute; the pole survey (pole_sensor_rotation and
 // yaw_deg) derived from the gt when the sample config lacks it.
 std::string S01Config(const fs::path& gt) {
-  YAML::Node root = YAML::LoadFile((kSrc / "configs" / "sample.yaml").string());
-  YAML::Node s01;
-  for (const auto& s : root["sessions"])
-    if (s["id"].as<std::string>() == "s01") s01 = YAML::Clone(s);
-  for (const char* key : {"path", "marker_set", "skeleton", "marker_layout"})
-    if (s01[key]) s01[key] = ((kSrc / "configs") / s01[key].as<std::string>()).lexically_normal().string();
+  YAML::Node s01 = testing::SampleSession("s01", kSrc);
   YAML::Node fc = s01["field_calibration"];
   bool has_yaw = false;
   for (const auto& p : fc["positions"]) has_yaw |= static_cast<bool>(p["yaw_deg"]);

@@ -25,6 +25,7 @@
 #include "pipeline/fs.h"
 #include "pipeline/stage.h"
 #include "stages/eval_command/eval_report.h"
+#include "tests/common/sample_config.h"
 
 namespace closecap {
 namespace {
@@ -53,11 +54,7 @@ void PrintTo(const Case& c, std::ostream* os) { *os << c.session << "/" << c.obj
 // configs/sample.yaml's session SESSION with only OBJECT, no takes, paths absolute.
 std::string OneObjectConfig(const std::string& session, const std::string& object, const sfs::path& out) {
   YAML::Node root = YAML::LoadFile((kSrc / "configs" / "sample.yaml").string());
-  YAML::Node s;
-  for (const auto& n : root["sessions"])
-    if (n["id"].as<std::string>() == session) s = YAML::Clone(n);
-  for (const char* key : {"path", "marker_set", "skeleton", "marker_layout"})
-    if (s[key]) s[key] = ((kSrc / "configs") / s[key].as<std::string>()).lexically_normal().string();
+  YAML::Node s = testing::SampleSession(session, kSrc);
   YAML::Node objects(YAML::NodeType::Sequence);
   for (const auto& o : s["objects"])
     if (o["id"].as<std::string>() == object) objects.push_back(o);

@@ -18,6 +18,7 @@
 #include "pipeline/geometry.h"
 #include "stages/object_motion/object_motion.h"
 #include "tests/common/child_process.h"
+#include "tests/common/sample_config.h"
 
 namespace closecap {
 namespace {
@@ -41,8 +42,7 @@ std::string Config(const std::vector<std::string>& sessions, void (*edit)(YAML::
   for (const auto& s : root["sessions"]) {
     if (std::find(sessions.begin(), sessions.end(), s["id"].as<std::string>()) == sessions.end()) continue;
     YAML::Node c = YAML::Clone(s);
-    for (const char* key : {"path", "marker_set", "skeleton", "marker_layout"})
-      if (c[key]) c[key] = ((kSrc / "configs") / c[key].as<std::string>()).lexically_normal().string();
+    testing::MakeSessionPathsAbsolute(&c, kSrc);
     if (edit) edit(&c);
     out["sessions"].push_back(c);
   }
