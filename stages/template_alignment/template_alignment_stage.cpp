@@ -113,9 +113,6 @@ struct StageOptions {
   // ArUco corner refinement: edge lines (world_alignment's default): take camera poses 0.3-0.6 mm / 0.03 deg
   // from the truth on the samples against 0.7-3.1 mm / 0.11 deg with contour.
   std::string refinement = "lines";
-  // A camera pose over all markers with a larger RMS reprojection error (px) drops its most inconsistent
-  // marker (3 or more in view); lines-refined corners fit to 0.10-0.19 px on the samples.
-  double consistent_rms_px = 0.5;
   int min_markers = 2;
   double max_rms_px = 3.0;
   // A template whose two smaller (or two larger) principal variances are within
@@ -160,7 +157,7 @@ const char* kStageKeys[] = {"frames", "camera_frames", "min_depth_m", "max_depth
                             "fusion_band_ratio", "floor_distance_m", "scene_crop_margin_m", "marker_window_ms",
                             "motion_distance_m", "motion_margin_ms", "remove_hands", "hand_radius_m",
                             "finger_radius_m", "forearm_radius_m", "forearm_extension_m", "latency_ms",
-                            "correct_orientations", "refinement", "consistent_rms_px", "min_markers", "max_rms_px",
+                            "correct_orientations", "refinement", "min_markers", "max_rms_px",
                             "symmetry_eigen_ratio", "axial_from_prior", "cut_template_at_floor", "revolution_constraint", "revolution_keep_fraction", "min_thickness_m", "max_prior_deviation_m", "max_prior_deviation_deg"};
 
 Result<StageOptions> ParseOptions(const json& o) {
@@ -188,7 +185,6 @@ Result<StageOptions> ParseOptions(const json& o) {
     s.refinement = o.at("refinement").get<std::string>();
     s.min_markers = o.at("min_markers").get<int>();
     s.max_rms_px = o.at("max_rms_px").get<double>();
-    s.consistent_rms_px = o.at("consistent_rms_px").get<double>();
     s.symmetry_eigen_ratio = o.at("symmetry_eigen_ratio").get<double>();
     s.axial_from_prior = o.at("axial_from_prior").get<bool>();
     s.cut_template_at_floor = o.at("cut_template_at_floor").get<bool>();
@@ -212,7 +208,6 @@ Result<StageOptions> ParseOptions(const json& o) {
   if (!(s.revolution_keep_fraction > 0 && s.revolution_keep_fraction <= 1))
     return InvalidArgument("template_alignment.revolution_keep_fraction must be in (0, 1]");
   if (!(s.revolution_constraint >= 0)) return InvalidArgument("template_alignment.revolution_constraint must be >= 0");
-  if (!(s.consistent_rms_px > 0)) return InvalidArgument("template_alignment.consistent_rms_px must be > 0");
   if (s.camera_frames < 1) return InvalidArgument("template_alignment.camera_frames must be >= 1");
   if (!(s.min_depth_m > 0 && s.max_depth_m > s.min_depth_m))
     return InvalidArgument("template_alignment: need 0 < min_depth_m < max_depth_m");
@@ -526,7 +521,6 @@ class TemplateAlignmentStage : public Stage {
     j["refinement"] = s.refinement;
     j["min_markers"] = s.min_markers;
     j["max_rms_px"] = s.max_rms_px;
-    j["consistent_rms_px"] = s.consistent_rms_px;
     j["symmetry_eigen_ratio"] = s.symmetry_eigen_ratio;
     j["axial_from_prior"] = s.axial_from_prior;
     j["cut_template_at_floor"] = s.cut_template_at_floor;
@@ -669,12 +663,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     }
     auto det = world::DetectMarkers(gray, det_opt);
     if (!det.ok()) return det.status().WithContext(fw);
-    // First with a tight RMS, so that a marker the actor partly hides (its corners off by a pixel or more) is
-    // dropped as inconsistent while 3 or more are seen; then with the lenient max_rms_px.
-    world::CameraPoseOptions strict = pose_opt;
-    strict.max_rms_px = std::min(opt.consistent_rms_px, opt.max_rms_px);
-    auto pose = world::EstimateCameraPose(*det, *layout, *intr, strict);
-    if (!pose.ok()) pose = world::EstimateCameraPose(*det, *layout, *intr, pose_opt);
+    auto pose = world::EstimateCameraPose(*det, *layout, *intr, pose_opt);
     json t = {{"frame", r.index}, {"markers_detected", det->size()}};
     if (pose.ok()) {
       t["rms_px"] = pose->rms_px;

@@ -25,6 +25,7 @@
 #include "pipeline/stage.h"
 #include "stages/eval_command/eval_report.h"
 #include "tests/common/child_process.h"
+#include "tests/common/sample_config.h"
 
 namespace closecap {
 namespace {
@@ -55,12 +56,7 @@ Rigid3 Pose(const json& j) {
 // template_alignment; `manual` adds a take's manual_pose (object -> 16 numbers).
 std::string MakeConfig(const std::string& session, const std::string& take_with_manual = "",
                           const std::string& manual_object = "", const std::vector<double>& manual = {}) {
-  YAML::Node root = YAML::LoadFile((kSrc / "configs" / "sample.yaml").string());
-  YAML::Node s;
-  for (const auto& n : root["sessions"])
-    if (n["id"].as<std::string>() == session) s = YAML::Clone(n);
-  for (const char* key : {"path", "marker_set", "skeleton", "marker_layout"})
-    if (s[key]) s[key] = ((kSrc / "configs") / s[key].as<std::string>()).lexically_normal().string();
+  YAML::Node s = testing::SampleSession(session, kSrc);
   if (!take_with_manual.empty())
     for (auto t : s["takes"])
       if (t["id"].as<std::string>() == take_with_manual) t["manual_pose"][manual_object] = manual;
@@ -170,6 +166,24 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   // v5 (contour corners): 6/6, worst 4.49 mm / 2.89 deg / offset 3.76 mm. v3 on the old cup cloud: 6/6,
   // 2.92 mm / 2.89 deg / offset 3.50 mm. v2: 5/6 (t01 cup 5.25 deg), 5.0 mm / 5.8 deg / offset 4.4 mm.
   ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 2.6, 4.3, 3.3));
+
+  // cut_template_at_floor: the template loses its band below the scene's floor cut (8 mm) at the prior pose
+  // before ICP. Measured: 2.4-7.9 % of the fused cloud (bottle 252-499 of 10567 points, cup 568-2088 of
+  // 26508): every object loses some points and none loses more than its lowest ~13 mm.
+  for (const std::string take : {"t01", "t02", "t03"}) {
+    const json qa = ReadJson(TakeDir(take) / "qa.json");
+    for (const auto& [id, o] : qa["objects"].items()) {
+      const sfs::path cloud = dir_ / "out" / "database" / session_ / "objects" / id / "scan_fusion" / "cloud.ply";
+      auto text = ReadFile(cloud);
+      ASSERT_TRUE(text.ok()) << cloud;
+      const size_t at = text->find("element vertex ");
+      ASSERT_NE(at, std::string::npos) << cloud;
+      const double n = std::stod(text->substr(at + 15, 12));
+      const double cut = o.at("template_points_below_floor").get<double>();
+      EXPECT_GT(cut, 0.01 * n) << take << " " << id;
+      EXPECT_LT(cut, 0.15 * n) << take << " " << id;
+    }
+  }
 
   // Take 1 starts from the scan. Take 2 starts from take 1's offset where take 1 was confident: its prior is
   // then exactly world_from_marker(t02) * inverse(object_from_marker(t01)); a low-confidence take-1 offset is
