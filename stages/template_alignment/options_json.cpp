@@ -45,6 +45,9 @@ void ForEachField(TemplateAlignmentOptions& o, Fn&& fn) {
   fn("twist_score_distance", o.twist_score_distance);
   fn("icp_median_rejection_factor", o.icp_median_rejection_factor);
   fn("prior_crop_margin", o.prior_crop_margin);
+  fn("planar_search_deg", o.planar_search_deg);
+  fn("planar_search_step_deg", o.planar_search_step_deg);
+  fn("planar_search_m", o.planar_search_m);
 }
 
 }  // namespace

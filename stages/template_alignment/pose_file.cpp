@@ -59,6 +59,10 @@ Status TemplateAlignmentOptions::Check() const {
   if (!(occlusion_bin_rad >= 0.0) || !(occlusion_tolerance > 0.0)) {
     return InvalidArgument("template_alignment: occlusion_bin_rad must be >= 0 and occlusion_tolerance > 0");
   }
+  if (!(planar_search_deg >= 0.0) || !(planar_search_step_deg > 0.0) || !(planar_search_m >= 0.0)) {
+    return InvalidArgument("template_alignment: planar_search_deg and planar_search_m must be >= 0, "
+                           "planar_search_step_deg > 0");
+  }
   if (!(twist_search_deg >= 0.0) || !(twist_search_step_deg > 0.0) || !(twist_score_distance > 0.0)) {
     return InvalidArgument("template_alignment: twist_search_deg must be >= 0, twist_search_step_deg and "
                            "twist_score_distance > 0");

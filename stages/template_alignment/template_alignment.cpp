@@ -345,6 +345,82 @@ Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eigen::Vec
   return pose.cast<double>();
 }
 
+// Resting motion (AlignmentPriors::planar_normal): point-to-plane ICP over a turn
+// about the support normal and a shift across it, 3 parameters solved by
+// linear least squares per iteration (Gauss-Newton). The same facing/hidden
+// template points, coarse-to-fine distances and median rejection as RefineIcp.
+// A template lying on the floor shows a strip of itself (a pen: 2-5 mm above the
+// floor cut): 6-DOF ICP slides and tilts it into the floor band, while its yaw
+// and position across the floor are well fixed by the strip.
+Mat4 RefineIcpPlanar(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eigen::Vector3f& eye,
+                     const OcclusionMap& occlusion, const Mat4& initial, const Vec3& normal,
+                     const TemplateAlignmentOptions& o) {
+  pcl::KdTreeFLANN<PointT> tree;
+  tree.setInputCloud(scene);
+  const Vec3 n = normal.normalized();
+  const Vec3 e1 = n.unitOrthogonal();
+  const Vec3 e2 = n.cross(e1);
+  Mat4 pose = initial;
+  std::vector<int> idx(1);
+  std::vector<float> d2(1);
+  struct Pair {
+    Vec3 q, s, ns;
+    double d2;
+  };
+  std::vector<Pair> pairs;
+  for (double dmax : o.icp_max_correspondence_distances) {
+    for (int it = 0; it < o.icp_max_iterations_per_level; ++it) {
+      const Mat3 r = pose.block<3, 3>(0, 0);
+      const Vec3 t = pose.block<3, 1>(0, 3);
+      pairs.clear();
+      for (const PointT& p : *tmpl) {
+        const Vec3 q = r * p.getVector3fMap().cast<double>() + t;
+        if (o.icp_facing_only) {
+          const Vec3 nq = r * p.getNormalVector3fMap().cast<double>();
+          if (nq.dot(eye.cast<double>() - q) <= 0 || occlusion.Hidden(q.cast<float>())) continue;
+        }
+        PointT qp;
+        qp.getVector3fMap() = q.cast<float>();
+        if (tree.nearestKSearch(qp, 1, idx, d2) != 1 || d2[0] > dmax * dmax) continue;
+        const PointT& sp = (*scene)[idx[0]];
+        pairs.push_back({q, sp.getVector3fMap().cast<double>(), sp.getNormalVector3fMap().cast<double>(), d2[0]});
+      }
+      if (o.icp_median_rejection_factor > 0 && !pairs.empty()) {
+        std::vector<double> ds(pairs.size());
+        for (size_t i = 0; i < pairs.size(); ++i) ds[i] = pairs[i].d2;
+        std::nth_element(ds.begin(), ds.begin() + ds.size() / 2, ds.end());
+        // PCL's median rejector compares distances (not squared) with factor x median.
+        const double lim = o.icp_median_rejection_factor * std::sqrt(ds[ds.size() / 2]);
+        pairs.erase(std::remove_if(pairs.begin(), pairs.end(), [&](const Pair& a) { return std::sqrt(a.d2) > lim; }),
+                    pairs.end());
+      }
+      if (pairs.size() < 10) return pose;
+      Vec3 c = Vec3::Zero();
+      for (const Pair& a : pairs) c += a.q;
+      c /= static_cast<double>(pairs.size());
+      // r_i = ns . (q - s); d r / d[theta, a, b] = ns . [n x (q - c), e1, e2].
+      Mat3 ata = Mat3::Zero();
+      Vec3 atb = Vec3::Zero();
+      for (const Pair& a : pairs) {
+        const Vec3 j(a.ns.dot(n.cross(a.q - c)), a.ns.dot(e1), a.ns.dot(e2));
+        const double res = a.ns.dot(a.q - a.s);
+        ata += j * j.transpose();
+        atb -= j * res;
+      }
+      const Vec3 x = ata.ldlt().solve(atb);
+      if (!x.allFinite()) return pose;
+      Mat4 step = Mat4::Identity();
+      const Mat3 rot = Eigen::AngleAxisd(x(0), n).toRotationMatrix();
+      step.block<3, 3>(0, 0) = rot;
+      step.block<3, 1>(0, 3) = c - rot * c + x(1) * e1 + x(2) * e2;
+      pose = step * pose;
+      // Same stopping rule as RefineIcp: a step below ~1e-5 m and ~0.01 deg.
+      if (std::abs(x(0)) < 1.5e-4 && std::hypot(x(1), x(2)) < 1e-5) break;
+    }
+  }
+  return pose;
+}
+
 bool Accept(const Score& s, const TemplateAlignmentOptions& o) {
   return s.fitness >= o.min_fitness && s.rmse <= o.max_inlier_rmse;
 }
@@ -446,8 +522,11 @@ Mat4 TwistSearch(const TemplateData& t, const PointCloudData& scene, const Occlu
 // ICP from `initial` against the scene points in a ball around where `initial`
 // puts the template (so a full frame is never preprocessed at the fine
 // resolution), then scores the result against the full-resolution scene.
-Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const OcclusionMap& occlusion, const Mat4& initial,
-                     AlignmentSource source, const TemplateAlignmentOptions& o, std::string* note) {
+Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const OcclusionMap& occlusion, Mat4 initial,
+                     AlignmentSource source, const AlignmentPriors& pr, const TemplateAlignmentOptions& o,
+                     std::string* note) {
+  if (pr.planar_normal)
+    initial = ProjectToPlanarMotion(initial, pr.planar_reference, *pr.planar_normal, t.centre.cast<double>());
   const Eigen::Vector3f posed_centre =
       initial.block<3, 3>(0, 0).cast<float>() * t.centre + initial.block<3, 1>(0, 3).cast<float>();
   const float r = t.radius + static_cast<float>(o.prior_crop_margin + o.icp_max_correspondence_distances[0]);
@@ -465,7 +544,9 @@ Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const O
     *note = crop.status().message();
     return c;
   }
-  c.pose = RefineIcp(t.fine.points, crop->points, scene.viewpoint.cast<float>(), occlusion, initial, o);
+  c.pose = pr.planar_normal ? RefineIcpPlanar(t.fine.points, crop->points, scene.viewpoint.cast<float>(), occlusion,
+                                               initial, *pr.planar_normal, o)
+                            : RefineIcp(t.fine.points, crop->points, scene.viewpoint.cast<float>(), occlusion, initial, o);
   c.pose = TwistSearch(t, scene, occlusion, c.pose, o);
   c.score = ScorePose(*t.fine.points, scene, occlusion, c.pose, o);
   c.confident = Accept(c.score, o);
@@ -562,11 +643,42 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
   if (try_prior) {
     std::string note;
     Candidate c = RefineNear(t, scene, occlusion, priors.prior_scene_from_template.value_or(Mat4::Identity()),
-                             AlignmentSource::kPriorIcp, o, &note);
+                             AlignmentSource::kPriorIcp, priors, o, &note);
     result.attempts.push_back(note.empty() ? Describe("prior_icp", c.score, c.confident) : "prior_icp: " + note);
     spdlog::debug("template_alignment: prior ICP done, {:.3f} s", SecondsSince(t0));
     Keep(c, &best);
     if (c.confident || o.method == AlignmentMethod::kIcp) return finish(*best);
+    if (priors.planar_normal && o.method == AlignmentMethod::kAuto && o.planar_search_deg > 0) {
+      const Vec3 n = priors.planar_normal->normalized();
+      const Vec3 e1 = n.unitOrthogonal(), e2 = n.cross(e1);
+      const Mat4 start = ProjectToPlanarMotion(*priors.prior_scene_from_template, priors.planar_reference, n,
+                                               t.centre.cast<double>());
+      const Vec3 pc = (start * t.centre.cast<double>().homogeneous()).head<3>();
+      const int steps = static_cast<int>(std::floor(o.planar_search_deg / o.planar_search_step_deg + 1e-9));
+      const double d = o.planar_search_m;
+      const Vec3 shifts[5] = {Vec3::Zero(), d * e1, -d * e1, d * e2, -d * e2};
+      int starts = 0;
+      std::optional<Candidate> local;
+      for (int k = -steps; k <= steps; ++k)
+        for (const Vec3& sh : shifts) {
+          if (k == 0 && sh.isZero()) continue;  // the prior itself: done above
+          Mat4 m = Mat4::Identity();
+          const Mat3 r = Eigen::AngleAxisd(k * o.planar_search_step_deg * M_PI / 180.0, n).toRotationMatrix();
+          m.block<3, 3>(0, 0) = r;
+          m.block<3, 1>(0, 3) = pc - r * pc + sh;
+          std::string ignored;
+          Candidate lc = RefineNear(t, scene, occlusion, m * start, AlignmentSource::kPriorIcp, priors, o, &ignored);
+          ++starts;
+          Keep(lc, &local);
+        }
+      if (local) {
+        result.attempts.push_back(Describe("prior_icp local search", local->score, local->confident) + " (best of " +
+                                  std::to_string(starts) + " starts)");
+        Keep(*local, &best);
+        if (local->confident || local->score.fitness >= o.min_fitness) return finish(*best);
+      }
+      spdlog::debug("template_alignment: planar local search done, {:.3f} s", SecondsSince(t0));
+    }
   }
 
   // Global search over the whole scene, at the coarse resolution.
@@ -600,7 +712,7 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
       Eigen::Matrix4f coarse;
       if (!GlobalRound(method, n, t.coarse, full, o, &coarse)) continue;
       std::string note;
-      Candidate c = RefineNear(t, scene, occlusion, coarse.cast<double>(), method, o, &note);
+      Candidate c = RefineNear(t, scene, occlusion, coarse.cast<double>(), method, priors, o, &note);
       result.attempts.push_back(note.empty() ? Describe(name, c.score, c.confident) + " after " +
                                                    std::to_string(done) + " iterations"
                                              : std::string(name) + ": " + note);
@@ -622,6 +734,71 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
 }
 
 }  // namespace
+
+Mat4 ProjectToPlanarMotion(const Mat4& pose, const Mat4& reference, const Vec3& normal, const Vec3& centre) {
+  const Vec3 n = normal.normalized();
+  const Mat4 m = pose * reference.inverse();
+  const Quat q(Mat3(m.block<3, 3>(0, 0)));
+  // Twist of q about n: the rotation part along n of the quaternion's vector.
+  const Vec3 v = q.vec().dot(n) * n;
+  Quat twist(q.w(), v.x(), v.y(), v.z());
+  if (twist.norm() < 1e-12) twist = Quat::Identity();
+  twist.normalize();
+  const Vec3 c_ref = (reference * centre.homogeneous()).head<3>();
+  const Vec3 c_pose = (pose * centre.homogeneous()).head<3>();
+  const Vec3 c_new = c_pose - n * n.dot(c_pose - c_ref);
+  Mat4 out = Mat4::Identity();
+  out.block<3, 3>(0, 0) = twist.toRotationMatrix();
+  out.block<3, 1>(0, 3) = c_new - twist.toRotationMatrix() * c_ref;
+  return out * reference;
+}
+
+Status ReestimateNormals(PointCloudData* cloud, double radius) {
+  if (!(radius > 0)) return InvalidArgument("ReestimateNormals: radius must be > 0");
+  if (cloud->points.size() < 3) return FailedPrecondition("ReestimateNormals: fewer than 3 points");
+  pcl::PointCloud<pcl::PointXYZ>::Ptr pts(new pcl::PointCloud<pcl::PointXYZ>);
+  pts->reserve(cloud->points.size());
+  for (const CloudPoint& p : cloud->points) pts->push_back(pcl::PointXYZ(p.position.x(), p.position.y(), p.position.z()));
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
+  tree.setInputCloud(pts);
+  std::vector<int> idx;
+  std::vector<float> d2;
+  for (size_t i = 0; i < cloud->points.size(); ++i) {
+    CloudPoint& p = cloud->points[i];
+    if (tree.radiusSearch((*pts)[i], radius, idx, d2) < 3) continue;
+    Vec3 c = Vec3::Zero();
+    for (int k : idx) c += cloud->points[static_cast<size_t>(k)].position.cast<double>();
+    c /= static_cast<double>(idx.size());
+    Mat3 cov = Mat3::Zero();
+    for (int k : idx) {
+      const Vec3 d = cloud->points[static_cast<size_t>(k)].position.cast<double>() - c;
+      cov += d * d.transpose();
+    }
+    Vec3 n = Eigen::SelfAdjointEigenSolver<Mat3>(cov).eigenvectors().col(0);
+    const Vec3 ref = p.normal.squaredNorm() > 0.5f ? Vec3(p.normal.cast<double>())
+                                                   : Vec3(cloud->viewpoint - p.position.cast<double>());
+    if (n.dot(ref) < 0) n = -n;
+    if (n.allFinite()) p.normal = n.normalized().cast<float>();
+  }
+  cloud->has_normals = true;
+  return Status::Ok();
+}
+
+std::vector<int> VisibleTemplatePoints(const PointCloudData& template_cloud, const PointCloudData& scene,
+                                       const Mat4& scene_from_template, const TemplateAlignmentOptions& options) {
+  const OcclusionMap occlusion(scene, options.occlusion_bin_rad, options.occlusion_tolerance);
+  const Mat3 r = scene_from_template.block<3, 3>(0, 0);
+  const Vec3 t = scene_from_template.block<3, 1>(0, 3);
+  std::vector<int> out;
+  for (size_t i = 0; i < template_cloud.points.size(); ++i) {
+    const CloudPoint& p = template_cloud.points[i];
+    const Vec3 q = r * p.position.cast<double>() + t;
+    if (template_cloud.has_normals && (r * p.normal.cast<double>()).dot(scene.viewpoint - q) <= 0) continue;
+    if (occlusion.Hidden(q.cast<float>())) continue;
+    out.push_back(static_cast<int>(i));
+  }
+  return out;
+}
 
 Result<AlignmentResult> AlignTemplate(const PointCloudData& template_cloud, const PointCloudData& scene,
                                       const AlignmentPriors& priors, const TemplateAlignmentOptions& options) {

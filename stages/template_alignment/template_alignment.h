@@ -167,6 +167,15 @@ struct TemplateAlignmentOptions {
   // distance of where the start pose puts the template centre (keeps a full
   // frame cheap: the prior path never preprocesses the whole scene).
   double prior_crop_margin = 0.05;
+  // Resting objects (AlignmentPriors::planar_normal), method auto: when prior ICP is not confident, planar
+  // ICP from the prior turned by -planar_search_deg..+planar_search_deg (planar_search_step_deg steps)
+  // and shifted by +-planar_search_m along each floor axis (5 places x 5 turns = 25 starts by default);
+  // the best is kept. The global searches run only when none of them reaches min_fitness: the stage's
+  // prior gate (10 mm / 9 deg) refuses anything global outside this region, and on the sample takes the
+  // global searches cost 5-15 s per such object. 0 = no local search.
+  double planar_search_deg = 8.0;
+  double planar_search_step_deg = 4.0;
+  double planar_search_m = 0.006;
 
   Status Check() const;
 };
@@ -181,7 +190,31 @@ struct AlignmentPriors {
   std::optional<Mat4> manual_scene_from_template;
   // Prior from the magnetic sensor and the previous take's offset: ICP starts here.
   std::optional<Mat4> prior_scene_from_template;
+  // Resting (planar) motion: the template rests on a support plane of the scene as it rested in its own
+  // frame, so every pose is M * planar_reference with M a turn about `planar_normal` (scene frame, unit)
+  // and a shift across it. ICP then solves 3 parameters instead of 6, and every start (prior, global
+  // hypothesis) is first projected onto such poses. Unset: free 6-DOF ICP.
+  std::optional<Vec3> planar_normal;
+  Mat4 planar_reference = Mat4::Identity();
 };
+
+// The pose of the resting family (M * reference, M a turn about `normal` and a shift across it) nearest
+// to `pose` at the template point `centre` (template frame): the turn of pose * reference^-1 about the
+// normal (swing-twist split), and where pose puts the centre less its shift along the normal.
+Mat4 ProjectToPlanarMotion(const Mat4& pose, const Mat4& reference, const Vec3& normal, const Vec3& centre);
+
+// Re-estimates every normal of `cloud` by PCA over the points within `radius` (at least 3), each flipped
+// to agree with the point's previous normal (so a full model keeps its outward orientation; points
+// without a previous normal are oriented towards cloud.viewpoint). A fused scan's normals come from
+// few neighbours (a thin wall: 16 points within ~3 mm) and scatter by ~30 deg on the sample cup; the
+// revolution test and the facing test need them to ~10 deg.
+Status ReestimateNormals(PointCloudData* cloud, double radius);
+
+// Template points (indices into template_cloud) that a single view of `scene` can see at the pose: the
+// posed normal faces the scene's viewpoint and no scene point lies in front of it by more than the
+// occlusion tolerance (the same test as ICP and the fitness; options.occlusion_bin_rad 0 = facing only).
+std::vector<int> VisibleTemplatePoints(const PointCloudData& template_cloud, const PointCloudData& scene,
+                                       const Mat4& scene_from_template, const TemplateAlignmentOptions& options);
 
 struct AlignmentResult {
   Mat4 scene_from_template = Mat4::Identity();

@@ -109,7 +109,9 @@ struct StageOptions {
   double forearm_radius_m = 0.04;
   double forearm_extension_m = 0.15;
   double latency_ms = 3.5;            // LIBERTY latency for the scan recordings' import
-  bool correct_orientations = false;  // field-correct sensor orientations too (world_alignment's default)
+  // Field-correct sensor orientations too. On the sample takes the object sensors' orientation error falls
+  // from 0.83-1.39 deg to 0.04-0.11 deg (positions alone are corrected otherwise).
+  bool correct_orientations = true;
   // ArUco corner refinement: edge lines (world_alignment's default): take camera poses 0.3-0.6 mm / 0.03 deg
   // from the truth on the samples against 0.7-3.1 mm / 0.11 deg with contour.
   std::string refinement = "lines";
@@ -150,6 +152,26 @@ struct StageOptions {
   // along the thin pen (10.5 deg) went beyond; 20 mm / 15 deg let both through.
   double max_prior_deviation_m = 0.010;
   double max_prior_deviation_deg = 9.0;
+  // Resting objects: an object standing on the floor at the start of a take, as it stood on the floor in
+  // its scan (the template frame is the scan's world), differs from its template by a turn about the
+  // vertical and a shift along the floor. Then ICP solves only those 3 parameters: the floor fixes height
+  // and tilt, which a partial view of a low object (a lying pen) or a camera pose error (it tilts the
+  // scene) otherwise get wrong. Resting: the prior tilts the template's up by at most planar_max_tilt_deg
+  // and puts its lowest point within planar_max_floor_gap_m of the floor, and the template's own lowest
+  // point is within planar_max_floor_gap_m of its frame's floor (z = 0). false = always 6-DOF.
+  bool planar_resting = true;
+  double planar_max_tilt_deg = 10.0;
+  double planar_max_floor_gap_m = 0.015;
+  // A template whose full revolution constraint is above revolution_constraint (a cup: its handle) is
+  // still symmetric in a take whose view shows no handle: the constraint over the template points visible
+  // at the found pose is below this -> the turn about the axis comes from the prior. 0 = never.
+  double visible_revolution_constraint = 0.02;
+  // The template's normals are re-estimated over this radius (PCA, orientation kept) before anything
+  // uses them: the fused cloud's own come from 16 neighbours and scatter by 29 deg (RMS, tangential) on
+  // the sample cup's thin wall, 8 deg on the bottle. 0 = keep them.
+  double template_normal_radius_m = 0.008;
+  // ... and ICP's turn about the axis is kept only within this of the prior's, degrees.
+  double max_twist_deviation_deg = 5.0;
   TemplateAlignmentOptions align;
 };
 
@@ -158,7 +180,8 @@ const char* kStageKeys[] = {"frames", "camera_frames", "min_depth_m", "max_depth
                             "motion_distance_m", "motion_margin_ms", "remove_hands", "hand_radius_m",
                             "finger_radius_m", "forearm_radius_m", "forearm_extension_m", "latency_ms",
                             "correct_orientations", "refinement", "min_markers", "max_rms_px",
-                            "symmetry_eigen_ratio", "axial_from_prior", "cut_template_at_floor", "revolution_constraint", "revolution_keep_fraction", "min_thickness_m", "max_prior_deviation_m", "max_prior_deviation_deg"};
+                            "symmetry_eigen_ratio", "axial_from_prior", "cut_template_at_floor", "revolution_constraint", "revolution_keep_fraction", "min_thickness_m", "max_prior_deviation_m", "max_prior_deviation_deg", "planar_resting", "planar_max_tilt_deg",
+                            "planar_max_floor_gap_m", "visible_revolution_constraint", "template_normal_radius_m", "max_twist_deviation_deg"};
 
 Result<StageOptions> ParseOptions(const json& o) {
   StageOptions s;
@@ -193,6 +216,12 @@ Result<StageOptions> ParseOptions(const json& o) {
     s.min_thickness_m = o.at("min_thickness_m").get<double>();
     s.max_prior_deviation_m = o.at("max_prior_deviation_m").get<double>();
     s.max_prior_deviation_deg = o.at("max_prior_deviation_deg").get<double>();
+    s.planar_resting = o.at("planar_resting").get<bool>();
+    s.planar_max_tilt_deg = o.at("planar_max_tilt_deg").get<double>();
+    s.planar_max_floor_gap_m = o.at("planar_max_floor_gap_m").get<double>();
+    s.visible_revolution_constraint = o.at("visible_revolution_constraint").get<double>();
+    s.template_normal_radius_m = o.at("template_normal_radius_m").get<double>();
+    s.max_twist_deviation_deg = o.at("max_twist_deviation_deg").get<double>();
   } catch (const std::exception& e) {
     return InvalidArgument(std::string("template_alignment options: ") + e.what());
   }
@@ -209,6 +238,14 @@ Result<StageOptions> ParseOptions(const json& o) {
     return InvalidArgument("template_alignment.revolution_keep_fraction must be in (0, 1]");
   if (!(s.revolution_constraint >= 0)) return InvalidArgument("template_alignment.revolution_constraint must be >= 0");
   if (s.camera_frames < 1) return InvalidArgument("template_alignment.camera_frames must be >= 1");
+  if (!(s.planar_max_tilt_deg >= 0 && s.planar_max_floor_gap_m >= 0))
+    return InvalidArgument("template_alignment: planar_max_tilt_deg and planar_max_floor_gap_m must be >= 0");
+  if (!(s.max_twist_deviation_deg >= 0))
+    return InvalidArgument("template_alignment.max_twist_deviation_deg must be >= 0");
+  if (!(s.template_normal_radius_m >= 0))
+    return InvalidArgument("template_alignment.template_normal_radius_m must be >= 0");
+  if (!(s.visible_revolution_constraint >= 0))
+    return InvalidArgument("template_alignment.visible_revolution_constraint must be >= 0");
   if (!(s.min_depth_m > 0 && s.max_depth_m > s.min_depth_m))
     return InvalidArgument("template_alignment: need 0 < min_depth_m < max_depth_m");
   if (!(s.depth_edge_ratio > 0)) return InvalidArgument("template_alignment.depth_edge_ratio must be > 0");
@@ -315,6 +352,7 @@ Principal PrincipalAxes(const PointCloudData& t) {
 struct Symmetry {
   Vec3 axis;
   bool elongated;  // the axis is the largest principal axis (bottle, pen), else the smallest (plate)
+  std::optional<Vec3> point;  // a point on the axis (object frame); unset: the template centre
 };
 std::optional<Symmetry> SymmetryAxis(const PointCloudData& t, double ratio) {
   if (ratio <= 0 || t.points.size() < 10) return std::nullopt;
@@ -334,8 +372,25 @@ std::optional<Symmetry> SymmetryAxis(const PointCloudData& t, double ratio) {
 // bottle; a cup's handle adds a little; a box's faces a lot).
 struct RevolutionAxis {
   Vec3 axis = Vec3::UnitZ();
+  Vec3 point = Vec3::Zero();  // on the axis
   double constraint = 1.0;
 };
+
+// The revolution constraint (as in FindRevolutionAxis) of the given points about a fixed axis.
+double RevolutionConstraint(const PointCloudData& t, const std::vector<int>& subset, const RevolutionAxis& ra) {
+  double tau2 = 0, r2 = 0;
+  int n = 0;
+  for (int i : subset) {
+    const auto& p = t.points[static_cast<size_t>(i)];
+    if (p.normal.squaredNorm() < 0.5) continue;
+    const Vec3 arm = p.position.cast<double>() - ra.point;
+    const double tau = arm.cross(p.normal.cast<double>().normalized()).dot(ra.axis);
+    tau2 += tau * tau;
+    r2 += arm.squaredNorm();
+    ++n;
+  }
+  return n >= 10 && r2 > 0 ? tau2 / r2 : 1.0;
+}
 RevolutionAxis FindRevolutionAxis(const PointCloudData& t, const Vec3& centre, double keep_fraction) {
   std::vector<std::pair<Vec3, Vec3>> pn;  // position, unit normal
   for (const auto& p : t.points)
@@ -372,6 +427,7 @@ RevolutionAxis FindRevolutionAxis(const PointCloudData& t, const Vec3& centre, d
     // Rank 2 (any point along the axis fits): regularise towards the centre.
     const Vec3 c_new = (ata + 1e-6 * Mat3::Identity()).ldlt().solve(atb + 1e-6 * centre);
     if (c_new.allFinite()) c = c_new;
+    out.point = c;
     // Drop the points that least fit a surface of revolution (a cup's handle) for the next round.
     std::vector<double> res(pn.size());
     for (size_t i = 0; i < pn.size(); ++i) res[i] = std::abs((pn[i].first - c).cross(pn[i].second).dot(a));
@@ -478,13 +534,15 @@ struct ObjectResult {
   int64_t kinect_host_ns = 0;
   int hand_points_removed = 0;
   bool unrefined_prior = false;  // the gate fell back to the prior itself
+  bool planar = false;           // resting: 3-DOF alignment on the floor (planar_resting)
+  Rigid3 marker_prior_world_from_object;  // the prior before its projection onto resting poses
   const char* Method() const { return unrefined_prior ? "prior" : AlignmentSourceName(align.source); }
 };
 
 class TemplateAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "template_alignment"; }
-  int Version() const override { return 6; }
+  int Version() const override { return 7; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
@@ -529,6 +587,12 @@ class TemplateAlignmentStage : public Stage {
     j["min_thickness_m"] = s.min_thickness_m;
     j["max_prior_deviation_m"] = s.max_prior_deviation_m;
     j["max_prior_deviation_deg"] = s.max_prior_deviation_deg;
+    j["planar_resting"] = s.planar_resting;
+    j["planar_max_tilt_deg"] = s.planar_max_tilt_deg;
+    j["planar_max_floor_gap_m"] = s.planar_max_floor_gap_m;
+    j["visible_revolution_constraint"] = s.visible_revolution_constraint;
+    j["template_normal_radius_m"] = s.template_normal_radius_m;
+    j["max_twist_deviation_deg"] = s.max_twist_deviation_deg;
     return j;
   }
   Status CheckOptions(const json& o) const override { return ParseOptions(o).status(); }
@@ -787,6 +851,10 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     if (!tmpl.ok()) return tmpl.status().WithContext(ow + ", template");
     if (!tmpl->has_normals)
       return FailedPrecondition(ow + ": template " + tmpl_in->path.string() + " has no unit normals");
+    if (opt.template_normal_radius_m > 0) {
+      Status st = ReestimateNormals(&*tmpl, opt.template_normal_radius_m);
+      if (!st.ok()) return st.WithContext(ow + ", template " + tmpl_in->path.string());
+    }
 
     ObjectResult res;
     res.id = id;
@@ -853,6 +921,26 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       res.has_prior = true;
       priors.prior_scene_from_template = res.prior_world_from_object.ToMatrix();
     }
+    // Resting: the template stood on its frame's floor, and the prior puts it upright on the take's floor.
+    // Then the prior itself becomes its nearest resting pose (height and tilt from the floor).
+    double template_min_z = 1e300, prior_min_z = 1e300;
+    for (const auto& p : tmpl->points) {
+      template_min_z = std::min(template_min_z, static_cast<double>(p.position.z()));
+      prior_min_z = std::min(prior_min_z, (res.prior_world_from_object * p.position.cast<double>()).z());
+    }
+    const double prior_tilt_deg =
+        std::acos(std::clamp((res.prior_world_from_object.rotation * Vec3::UnitZ()).z(), -1.0, 1.0)) * 180.0 / M_PI;
+    res.planar = opt.planar_resting && res.has_prior && prior_tilt_deg <= opt.planar_max_tilt_deg &&
+                 std::abs(template_min_z) <= opt.planar_max_floor_gap_m &&
+                 std::abs(prior_min_z) <= opt.planar_max_floor_gap_m;
+    res.marker_prior_world_from_object = res.prior_world_from_object;
+    if (res.planar) {
+      res.prior_world_from_object = Rigid3::FromMatrix(ProjectToPlanarMotion(
+          res.prior_world_from_object.ToMatrix(), Mat4::Identity(), Vec3::UnitZ(), centre_obj));
+      priors.prior_scene_from_template = res.prior_world_from_object.ToMatrix();
+      priors.planar_normal = Vec3::UnitZ();
+      priors.planar_reference = Mat4::Identity();
+    }
     if (auto it = take.manual_pose.find(id); it != take.manual_pose.end()) {
       Mat4 m;
       for (int r = 0; r < 4; ++r)
@@ -908,7 +996,9 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     // A template thinner than min_thickness_m cannot be told from the floor band and the depth noise:
     // with a prior, the prior is used as is (scored, not confident) and no alignment runs.
     const double thickness = ThinnestExtent(*tmpl);
-    const bool too_thin = thickness < opt.min_thickness_m && res.has_prior && !priors.manual_scene_from_template;
+    // Resting on the floor, a thin template keeps its height and tilt: only its yaw and place are aligned.
+    const bool too_thin = thickness < opt.min_thickness_m && res.has_prior && !priors.manual_scene_from_template &&
+                          !res.planar;
     Result<AlignmentResult> al = Result<AlignmentResult>(AlignmentResult());
     if (too_thin) {
       AlignmentPriors score_only;
@@ -929,13 +1019,41 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     // agree with it (within ~10 deg), or the template is not symmetric about it.
     if (axis && revolution.constraint < 1.0 && std::abs(axis->axis.dot(revolution.axis)) < std::cos(10.0 * M_PI / 180))
       axis.reset();
-    if (!axis && revolution.constraint < opt.revolution_constraint) axis = Symmetry{revolution.axis, false};
+    // A near-revolution template (the fit drops the 10 % of points that least fit: a cup's handle) is
+    // symmetric in a take only when the template points visible at the found pose, all of them, do not
+    // constrain the turn about the axis: a cup seen with its handle keeps ICP's turn.
+    std::optional<double> visible_constraint;
+    if (!axis && revolution.constraint < opt.revolution_constraint) {
+      axis = Symmetry{revolution.axis, false, revolution.point};
+      if (opt.visible_revolution_constraint > 0 && al->source != AlignmentSource::kManual && !too_thin) {
+        const std::vector<int> visible = VisibleTemplatePoints(*tmpl, scene, al->scene_from_template, opt.align);
+        visible_constraint = RevolutionConstraint(*tmpl, visible, revolution);
+        // Seen, the handle is still a small part of the view: a turn far from the prior's is ICP sliding
+        // (s01 t01 cup: 9.8 deg, the marker's slip was 0.6 deg), not the marker slipping.
+        double tw = 0;
+        TwistFromPrior(Rigid3::FromMatrix(al->scene_from_template), res.prior_world_from_object, revolution.axis,
+                       revolution.point, false, &tw);
+        if (*visible_constraint >= opt.visible_revolution_constraint && tw <= opt.max_twist_deviation_deg)
+          axis.reset();
+      }
+    }
+    // Resting, the only free turn is about the vertical: a symmetry axis near it makes that turn the
+    // twist (from the prior); any other axis (a lying pen) leaves the turn to the geometry, the resting
+    // pose having fixed the roll about it.
+    std::optional<Vec3> symmetry_axis_scan;
+    if (axis) symmetry_axis_scan = axis->axis;
+    if (axis && res.planar) {
+      if (std::abs(axis->axis.z()) >= std::cos(20.0 * M_PI / 180.0))
+        axis->axis = Vec3::UnitZ();
+      else
+        axis.reset();
+    }
     // The pose of a result: symmetric templates take their twist from the prior.
     double twist_deg = 0;
     auto posed = [&](const AlignmentResult& a, double* twist) {
       Rigid3 w = Rigid3::FromMatrix(a.scene_from_template);
       if (axis && res.has_prior && a.source != AlignmentSource::kManual)
-        w = TwistFromPrior(w, res.prior_world_from_object, axis->axis, centre_obj,
+        w = TwistFromPrior(w, res.prior_world_from_object, axis->axis, axis->point.value_or(centre_obj),
                            opt.axial_from_prior && axis->elongated, twist);
       return w;
     };
@@ -994,6 +1112,10 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     if (!gate.empty()) q["gate"] = gate;
     q["revolution_axis_object"] = {revolution.axis.x(), revolution.axis.y(), revolution.axis.z()};
     q["revolution_constraint"] = revolution.constraint;
+    if (visible_constraint) q["visible_revolution_constraint"] = *visible_constraint;
+    q["planar"] = res.planar;
+    if (res.has_prior) q["marker_prior_world_from_object"] = PoseJson(res.marker_prior_world_from_object);
+    if (symmetry_axis_scan && !axis) q["symmetry_axis_resting"] = "roll fixed by the resting pose";
     if (axis) {
       q["symmetry_axis_object"] = {axis->axis.x(), axis->axis.y(), axis->axis.z()};
       q["axial_position_from_prior"] = opt.axial_from_prior && axis->elongated;

@@ -4,6 +4,8 @@
 // centroid (so a large rotation does not inflate it through a far origin).
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
+
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -150,6 +152,72 @@ TEST(TemplateAlignmentMilk, WrongPriorFallsBackToGlobal) {
   ASSERT_FALSE(r->attempts.empty());
   EXPECT_NE(r->attempts[0].find("prior_icp"), std::string::npos);
   EXPECT_NE(r->attempts[0].find("rejected"), std::string::npos);
+}
+
+// The milk carton stands on the table of the Kinect scene. Moved by a turn about the table's normal and a
+// shift along the table (a resting motion), it is found again from a prior that is also tilted 5 deg and
+// lifted 4 mm (a marker prior), with ICP restricted to resting motions: the result keeps the template's
+// height and tilt exactly and recovers the turn and shift.
+Vec3 TableNormal() {
+  // The table: the scene points below the carton's base, fitted by least squares (smallest PCA axis).
+  Vec3 lo = Vec3::Constant(1e9), hi = -lo;
+  for (const auto& p : Milk().points) lo = lo.cwiseMin(p.position.cast<double>()), hi = hi.cwiseMax(p.position.cast<double>());
+  const Vec3 c = 0.5 * (lo + hi);
+  std::vector<Vec3> table;
+  for (const auto& p : Scene().points) {
+    const Vec3 q = p.position.cast<double>();
+    if ((q - c).norm() < 0.25 && (q - c).norm() > 0.12) table.push_back(q);
+  }
+  Vec3 m = Vec3::Zero();
+  for (const Vec3& q : table) m += q;
+  m /= static_cast<double>(table.size());
+  Mat3 cov = Mat3::Zero();
+  for (const Vec3& q : table) cov += (q - m) * (q - m).transpose();
+  Vec3 n = Eigen::SelfAdjointEigenSolver<Mat3>(cov).eigenvectors().col(0);
+  return n.dot(Scene().viewpoint - m) < 0 ? -n : n;
+}
+
+TEST(TemplateAlignmentMilk, PlanarIcpKeepsTheRestingPose) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  const Vec3 n = TableNormal();
+  const Vec3 c0 = Centroid(Milk());
+  // Resting motion of the template away from its place: 25 deg about the normal through its centre, 30 mm across.
+  Mat4 moved_from_object = Mat4::Identity();
+  const Mat3 r = Eigen::AngleAxisd(25.0 * M_PI / 180.0, n).toRotationMatrix();
+  moved_from_object.block<3, 3>(0, 0) = r;
+  moved_from_object.block<3, 1>(0, 3) = c0 - r * c0 + 0.03 * n.unitOrthogonal();
+  PointCloudData tmpl = TransformPointCloud(Milk(), moved_from_object);
+  const Mat4 truth = moved_from_object.inverse();
+  const Vec3 c = Centroid(tmpl);
+  // Prior: the truth turned 6 deg about the normal and 5 deg about a horizontal axis, 8 mm across, 4 mm up.
+  const Vec3 h = n.unitOrthogonal();
+  Mat4 wrong = Mat4::Identity();
+  const Mat3 rw = Eigen::AngleAxisd(5.0 * M_PI / 180.0, h).toRotationMatrix() *
+                  Eigen::AngleAxisd(6.0 * M_PI / 180.0, n).toRotationMatrix();
+  const Vec3 cs = (truth * c.homogeneous()).head<3>();
+  wrong.block<3, 3>(0, 0) = rw;
+  wrong.block<3, 1>(0, 3) = cs - rw * cs + 0.008 * n.cross(h) + 0.004 * n;
+  AlignmentPriors priors;
+  priors.prior_scene_from_template = wrong * truth;
+  priors.planar_normal = n;
+  priors.planar_reference = truth;  // the resting family: M * truth, M a resting motion
+  // The projection drops the tilt and the lift exactly.
+  const Mat4 projected = ProjectToPlanarMotion(*priors.prior_scene_from_template, truth, n, c);
+  const PoseError pe = Error(projected, truth, c);
+  EXPECT_NEAR(pe.rot_deg, 6.0, 1e-6);
+  EXPECT_NEAR(pe.trans_m, 0.008, 1e-9);
+  Result<AlignmentResult> res = AlignTemplate(tmpl, Scene(), priors, {});
+  ASSERT_TRUE(res.ok()) << res.status().ToString();
+  ExpectRecovered(*res, truth, c, "milk planar ICP");
+  EXPECT_EQ(res->source, AlignmentSource::kPriorIcp);
+  const PoseError e = Error(res->scene_from_template, truth, c);
+  EXPECT_LT(e.rot_deg, 0.5);
+  EXPECT_LT(e.trans_m, 0.0015);
+  // Still a resting pose: no tilt of the normal, no height change of the centre.
+  const Mat4 m = res->scene_from_template * truth.inverse();
+  EXPECT_NEAR((m.block<3, 3>(0, 0) * n).dot(n), 1.0, 1e-12);
+  EXPECT_NEAR(n.dot((res->scene_from_template * c.homogeneous()).head<3>() - cs), 0.0, 1e-9);
 }
 
 TEST(TemplateAlignmentMilk, ManualPoseWins) {

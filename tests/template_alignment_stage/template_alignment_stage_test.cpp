@@ -202,7 +202,8 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
     ASSERT_EQ(o["prior"], "previous_take") << id;
     EXPECT_EQ(q2["objects"][id]["prior_from_take"], "t01");
     const Rigid3 expect = Pose(q2["objects"][id]["world_from_marker"]) * Pose(p1["objects"][id]["object_from_marker"]).Inverse();
-    const Rigid3 prior = Pose(q2["objects"][id]["prior_world_from_object"]);
+    // The marker's prior (prior_world_from_object is its nearest resting pose when the object rests).
+    const Rigid3 prior = Pose(q2["objects"][id]["marker_prior_world_from_object"]);
     EXPECT_LT((prior.translation - expect.translation).norm(), 1e-9) << id;
     EXPECT_LT(RotationErrorDeg(prior.rotation, expect.rotation), 1e-6) << id;
   }
