@@ -3,6 +3,7 @@
 add_library(closecap_world_alignment STATIC
   aruco.cpp
   camera.cpp
+  floor_refinement.cpp
   qa_image.cpp
   magnetic_alignment.cpp
 )

@@ -1,0 +1,123 @@
+// Refines a marker (PnP) camera pose with the floor plane seen in depth.
+//
+// Why: PnP on a few small floor markers 1-1.5 m away is weak in range (the
+// distance along the viewing direction): on sample s02 t01 two of four markers
+// are hidden and the pose is 5.5 mm off, shifting the back-projected scene ~5 mm
+// along the view. The markers lie on the world plane z = 0 and the registered
+// depth sees thousands of points of that plane, which pin the camera's height
+// over it and its tilt; together with the marker bearings that fixes the range.
+//
+// Method:
+//  1. Floor points: valid depth pixels (no depth edge) whose back-projection with
+//     the current pose lies within `band_m` of z = 0 and, in x/y, within the
+//     markers' circle (centroid of the layout markers' corners, radius = farthest
+//     corner + `region_margin_m`): the floor the markers lie on, not a far-away
+//     part of it or of another surface. Optionally restricted further to discs
+//     around `region_points_world` (e.g. the objects' expected positions).
+//  2. Robust plane fit in the camera frame (PCA, then repeatedly trimmed to
+//     residuals within `trim_sigmas` robust sigmas): objects standing on the
+//     floor, resting hands and mixed pixels at the floor's edges fall out.
+//  3. Joint least squares over the 6 pose parameters (Ceres, one thread,
+//     deterministic): every kept marker corner's reprojection error (the undistorted
+//     detections, pinhole), weighted by the PnP corner RMS, plus three floor
+//     residuals: the world height of the floor points' centroid and the tilt of
+//     the fitted normal from world +z along the plane's two principal axes, each
+//     weighted by its standard error from the fit, floored at `min_offset_sigma_m`
+//     / `min_tilt_sigma_rad` (depth noise is spatially correlated and a real
+//     Kinect has a systematic depth error, so N points are not N measurements).
+//     A marker whose corners disagree with the joint solution by more than
+//     `marker_outlier_px` RMS is dropped and the solve repeated; the corner
+//     noise is then re-estimated from the kept corners and the solve run once more.
+//  4. Steps 1-3 run `passes` times, re-selecting the floor with the refined pose.
+// Falls back to the PnP pose (refined = false, fallback_reason set; not an error)
+// when too few floor points are found, the plane is implausible or the markers
+// disagree with the floor (corner RMS rises by more than `max_corner_rms_increase_px`).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "pipeline/geometry.h"
+#include "pipeline/status.h"
+#include "stages/world_alignment/aruco.h"
+#include "stages/world_alignment/camera.h"
+
+namespace closecap::world {
+
+struct FloorRefinementOptions {
+  // Floor candidates lie within this distance of z = 0 under the current pose, metres:
+  // wide enough for a PnP range error of a centimetre at the floor's far side.
+  double band_m = 0.02;
+  // The floor region extends this far beyond the markers' bounding circle (x/y), metres.
+  // Negative: no region restriction (any depth pixel in the band).
+  double region_margin_m = 0.15;
+  // Optional extra restriction: keep only floor points within region_radius_m (x/y)
+  // of one of these world points (e.g. where the objects stand). Empty: unused.
+  std::vector<Vec3> region_points_world;
+  double region_radius_m = 0.3;
+  // Depth range of usable pixels, metres (the Kinect v1 working range).
+  double min_depth_m = 0.4;
+  double max_depth_m = 4.0;
+  // A pixel whose 4-neighbour depth differs by more than this fraction is a depth edge (mixed pixel).
+  double depth_edge_ratio = 0.03;
+  // Trim: plane residuals beyond this many robust sigmas (1.4826 MAD) are dropped; trim_iterations refits.
+  double trim_sigmas = 2.5;
+  int trim_iterations = 5;
+  // Fewer floor points than this (after trimming): fall back to the PnP pose.
+  int min_floor_points = 500;
+  // The floor points' spread along the plane's shorter principal axis must reach this (RMS, metres),
+  // or the tilt is not observable: fall back.
+  double min_spread_m = 0.05;
+  // Floors on the floor term's standard errors: centroid height (metres) and tilt (radians).
+  // 0.3 mm and 0.03 deg: what a depth camera's systematic error leaves after averaging
+  // thousands of points (the fit's own standard errors are ~20x smaller).
+  double min_offset_sigma_m = 0.0003;
+  double min_tilt_sigma_rad = 0.03 * M_PI / 180.0;
+  // Floor on the corner noise (per image coordinate), pixels: the RMS of 8 corners can be tiny by chance.
+  double min_corner_sigma_px = 0.05;
+  // A marker whose corner RMS under the joint solution exceeds this is dropped (worst first, then
+  // re-solved) while more than min_markers_kept remain: the floor pins height and tilt, so one marker
+  // suffices, and a partly covered or misdetected marker (s02 t01: 1.5 px, the others <= 0.35 px)
+  // would otherwise drag the pose. Pixels.
+  double marker_outlier_px = 0.6;
+  int min_markers_kept = 1;
+  // Select floor -> fit -> joint solve, this many times (the second pass re-selects with the refined pose).
+  int passes = 2;
+  // Sanity: a refinement that moves the camera more than this (metres / radians) or raises the
+  // corner RMS by more than max_corner_rms_increase_px means the floor and markers disagree: fall back.
+  double max_correction_m = 0.05;
+  double max_correction_rad = 2.0 * M_PI / 180.0;
+  double max_corner_rms_increase_px = 0.5;
+  Status Check() const;
+};
+
+struct FloorRefinement {
+  CameraPose pose;  // refined pose (rms_px / max_px over the kept markers), or the PnP pose on fallback
+  bool refined = false;         // false: fallback, see fallback_reason
+  std::string fallback_reason;  // empty when refined
+  int floor_candidates = 0;     // pixels in the band and region before trimming (last pass)
+  int floor_points = 0;         // after trimming (last pass)
+  double plane_rms_m = 0;       // RMS point-to-plane residual of the floor points
+  double offset_sigma_m = 0;    // standard error used for the centroid height (after the floor)
+  double tilt_sigma_rad = 0;    // larger of the two tilt standard errors used (after the floor)
+  double floor_spread_m = 0;    // RMS spread of the floor points along the plane's shorter axis
+  // The fitted floor under the PnP pose and under the result: the world height of the
+  // floor points' centroid (metres) and the angle of its normal from world +z (radians).
+  double pnp_floor_height_m = 0, pnp_floor_tilt_rad = 0;
+  double floor_height_m = 0, floor_tilt_rad = 0;
+  std::vector<int> floor_rejected_ids;  // markers dropped here (also appended to pose.rejected_ids)
+  double corner_rms_px_pnp = 0;  // corner RMS of all the PnP pose's markers under the PnP pose
+  double correction_mm = 0;      // |translation change| of world_from_camera
+  double correction_deg = 0;     // rotation change
+};
+
+// `depth_m`: width x height metres per pixel (0 = invalid), registered to the colour
+// camera of `intrinsics` (e.g. the per-pixel fusion of a take's first frames).
+// `pnp` must come from EstimateCameraPose on `detections` (its marker_ids say which are used).
+// Errors only for bad input (sizes, options, intrinsics); weak data gives a fallback.
+Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const std::vector<MarkerDetection>& detections,
+                                                  const MarkerLayout& layout, const CameraIntrinsics& intrinsics,
+                                                  const std::vector<float>& depth_m, int width, int height,
+                                                  const FloorRefinementOptions& options);
+
+}  // namespace closecap::world
