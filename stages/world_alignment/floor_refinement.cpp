@@ -29,6 +29,8 @@ Status FloorRefinementOptions::Check() const {
   if (!(min_offset_sigma_m > 0) || !(min_tilt_sigma_rad > 0))
     return InvalidArgument("floor refinement: min_offset_sigma_m and min_tilt_sigma_rad must be > 0");
   if (!(min_corner_sigma_px > 0)) return InvalidArgument("floor refinement: min_corner_sigma_px must be > 0");
+  if (!(max_pnp_floor_height_m > 0) || max_pnp_floor_height_m > band_m)
+    return InvalidArgument("floor refinement: max_pnp_floor_height_m must be in (0, band_m]");
   if (!(marker_outlier_px > 0)) return InvalidArgument("floor refinement: marker_outlier_px must be > 0");
   if (min_markers_kept < 1) return InvalidArgument("floor refinement: min_markers_kept must be >= 1");
   if (passes < 1) return InvalidArgument("floor refinement: passes must be >= 1");
@@ -329,6 +331,13 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
     if (pass == 0) {
       out.pnp_floor_height_m = (pnp.world_from_camera * plane.centroid).z();
       out.pnp_floor_tilt_rad = AngleFromUp(pnp.world_from_camera, plane.normal);
+    }
+    if (pass == 0 && std::abs(out.pnp_floor_height_m) > options.max_pnp_floor_height_m) {
+      std::snprintf(buf, sizeof(buf),
+                    "the floor seen in depth lies %.1f mm from z = 0 under the PnP pose (limit %.1f mm): floor and "
+                    "markers disagree",
+                    out.pnp_floor_height_m * 1e3, options.max_pnp_floor_height_m * 1e3);
+      return fallback(buf);
     }
     if (plane.points < options.min_floor_points) {
       std::snprintf(buf, sizeof(buf), "%d floor points after trimming (of %zu candidates), need %d", plane.points,

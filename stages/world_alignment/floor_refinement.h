@@ -88,6 +88,10 @@ struct FloorRefinementOptions {
   double max_correction_m = 0.05;
   double max_correction_rad = 2.0 * M_PI / 180.0;
   double max_corner_rms_increase_px = 0.5;
+  // Under the PnP pose the fitted floor's centroid must lie within this of z = 0, metres: PnP range
+  // errors of a few mm move it ~1-3 mm (s02 t01: 1.7 mm); more means the depth sees another surface
+  // than the markers' (a mat, a table below markers on a board) and the floor would drag the range.
+  double max_pnp_floor_height_m = 0.008;
   Status Check() const;
 };
 

@@ -7,7 +7,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -140,20 +139,6 @@ std::optional<TakeFigures> RunTake(const std::string& session, const std::string
   EXPECT_NE(it, truth.end()) << "gt camera.csv has no row " << best_frame;
   if (it == truth.end()) return std::nullopt;
   const Rigid3& gt = it->second;
-  if (std::getenv("FLOOR_DEBUG")) {
-    for (const auto& d : best_det) {
-      if (!layout->corners_world.count(d.id)) continue;
-      for (int k = 0; k < 4; ++k) {
-        Eigen::Vector2d pg, pp, pr;
-        ProjectPoint(*intr, gt, layout->corners_world.at(d.id)[k], &pg);
-        ProjectPoint(*intr, best->world_from_camera, layout->corners_world.at(d.id)[k], &pp);
-        ProjectPoint(*intr, r->pose.world_from_camera, layout->corners_world.at(d.id)[k], &pr);
-        std::printf("  id %d c%d det-gt (%.2f %.2f) det-pnp (%.2f %.2f) det-ref (%.2f %.2f)\n", d.id, k,
-                    d.corners[k].x() - pg.x(), d.corners[k].y() - pg.y(), d.corners[k].x() - pp.x(),
-                    d.corners[k].y() - pp.y(), d.corners[k].x() - pr.x(), d.corners[k].y() - pr.y());
-      }
-    }
-  }
   TakeFigures t;
   t.r = *r;
   t.refined = r->refined;
@@ -163,12 +148,14 @@ std::optional<TakeFigures> RunTake(const std::string& session, const std::string
   t.ref_mm = (r->pose.world_from_camera.translation - gt.translation).norm() * 1e3;
   t.ref_deg = RotationErrorDeg(r->pose.world_from_camera.rotation, gt.rotation);
   t.ref_shift_mm = SceneShiftMm(r->pose.world_from_camera, gt, objects);
+  std::string dropped = "-";
+  for (int id : r->floor_rejected_ids) dropped = (dropped == "-" ? "" : dropped + ",") + std::to_string(id);
   std::printf(
       "[ measured ] %s %s markers %zu  PnP %.2f mm %.3f deg shift %.2f mm | floor %.2f mm %.3f deg shift %.2f mm | "
-      "refined %d%s%s  pts %d/%d rms %.2f mm  pnp floor h %.2f mm tilt %.3f deg  corr %.2f mm %.3f deg  corners "
+      "refined %d%s%s  dropped %s  pts %d/%d rms %.2f mm  pnp floor h %.2f mm tilt %.3f deg  corr %.2f mm %.3f deg  corners "
       "%.3f -> %.3f px\n",
       session.c_str(), take.c_str(), best->marker_ids.size(), t.pnp_mm, t.pnp_deg, t.pnp_shift_mm, t.ref_mm,
-      t.ref_deg, t.ref_shift_mm, r->refined, r->refined ? "" : " ", r->fallback_reason.c_str(), r->floor_points,
+      t.ref_deg, t.ref_shift_mm, r->refined, r->refined ? "" : " ", r->fallback_reason.c_str(), dropped.c_str(), r->floor_points,
       r->floor_candidates, r->plane_rms_m * 1e3, r->pnp_floor_height_m * 1e3, r->pnp_floor_tilt_rad * 180 / M_PI,
       r->correction_mm, r->correction_deg, r->corner_rms_px_pnp, r->pose.rms_px);
   return t;
@@ -178,11 +165,32 @@ bool HaveSamples() { return fs::exists(kSource / "sample_sessions" / "s02" / "ki
 
 }  // namespace
 
-TEST(FloorRefinementSamples, AllTakes) {
+// Measured (PnP -> refined): camera mm / scene shift at the objects mm
+//   s01 t01 0.31/0.16 -> 0.29/0.17   t02 0.60/0.21 -> 0.44/0.20   t03 0.64/0.46 -> 0.49/0.37
+//   s02 t01 5.48/5.87 -> 0.67/0.70 (marker 6 dropped: 1.5 px RMS)   t02 0.36/0.20 -> 0.23/0.10   t03 3.60/1.90 -> 0.68/0.76
+TEST(FloorRefinementSamples, CameraAndSceneShiftAgainstGt) {
   if (!HaveSamples()) GTEST_SKIP() << "sample_sessions missing under " << kSource;
   for (const char* s : {"s01", "s02"})
     for (const char* t : {"t01", "t02", "t03"}) {
+      SCOPED_TRACE(std::string(s) + " " + t);
       auto f = RunTake(s, t);
-      ASSERT_TRUE(f.has_value()) << s << " " << t;
+      ASSERT_TRUE(f.has_value());
+      ASSERT_TRUE(f->refined) << f->r.fallback_reason;
+      // Thousands of table points, fitted down to the depth noise (objects, hands, edges trimmed).
+      EXPECT_GT(f->r.floor_points, 20000);
+      EXPECT_LT(f->r.plane_rms_m, 0.002);
+      // Never worse than PnP by more than 0.3 mm, and within 1.2 mm / 0.06 deg of the truth everywhere.
+      EXPECT_LT(f->ref_shift_mm, f->pnp_shift_mm + 0.3);
+      EXPECT_LT(f->ref_mm, f->pnp_mm + 0.3);
+      EXPECT_LT(f->ref_shift_mm, 1.2);
+      EXPECT_LT(f->ref_mm, 1.2);
+      EXPECT_LT(f->ref_deg, 0.06);
+      if (std::string(s) == "s02" && std::string(t) == "t01") {
+        // Two markers visible, marker 6's corners 1-2.5 px off (partly covered): dropped; the rest is marker 7 + floor.
+        EXPECT_EQ(f->r.floor_rejected_ids, std::vector<int>{6});
+        EXPECT_LT(f->ref_shift_mm, 1.0);
+      } else {
+        EXPECT_TRUE(f->r.floor_rejected_ids.empty());
+      }
     }
 }
