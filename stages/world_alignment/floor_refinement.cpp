@@ -3,13 +3,11 @@
 #include <ceres/ceres.h>
 #include <ceres/rotation.h>
 
-#include <opencv2/calib3d.hpp>
-
 #include <Eigen/Eigenvalues>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <opencv2/calib3d.hpp>
 #include <set>
 
 namespace closecap::world {
@@ -35,7 +33,8 @@ Status FloorRefinementOptions::Check() const {
   if (min_markers_kept < 1) return InvalidArgument("floor refinement: min_markers_kept must be >= 1");
   if (passes < 1) return InvalidArgument("floor refinement: passes must be >= 1");
   if (!(max_correction_m > 0) || !(max_correction_rad > 0) || !(max_corner_rms_increase_px > 0))
-    return InvalidArgument("floor refinement: max_correction_m, max_correction_rad, max_corner_rms_increase_px must be > 0");
+    return InvalidArgument(
+        "floor refinement: max_correction_m, max_correction_rad, max_corner_rms_increase_px must be > 0");
   return Status::Ok();
 }
 
@@ -45,7 +44,13 @@ namespace {
 struct CornerCost {
   CornerCost(const Mat3& r0, const Vec3& world_minus_t0, const Eigen::Vector2d& pixel, const CameraIntrinsics& k,
              double sigma)
-      : m(r0.transpose()), b(r0.transpose() * world_minus_t0), obs(pixel), fx(k.fx), fy(k.fy), cx(k.cx), cy(k.cy),
+      : m(r0.transpose()),
+        b(r0.transpose() * world_minus_t0),
+        obs(pixel),
+        fx(k.fx),
+        fy(k.fy),
+        cx(k.cx),
+        cy(k.cy),
         inv_sigma(1.0 / sigma) {}
   template <typename T>
   bool operator()(const T* omega, const T* dt, T* residual) const {
@@ -69,8 +74,15 @@ struct CornerCost {
 struct FloorCost {
   FloorCost(const Mat3& r0, const Vec3& t0, const Vec3& c, const Vec3& u1, const Vec3& u2, double sigma_h,
             double sigma_t1, double sigma_t2)
-      : r0z(r0.row(2).transpose()), t0z(t0.z()), nz(r0.transpose() * Vec3::UnitZ()), c(c), u1(u1), u2(u2),
-        inv_h(1.0 / sigma_h), inv_t1(1.0 / sigma_t1), inv_t2(1.0 / sigma_t2) {}
+      : r0z(r0.row(2).transpose()),
+        t0z(t0.z()),
+        nz(r0.transpose() * Vec3::UnitZ()),
+        c(c),
+        u1(u1),
+        u2(u2),
+        inv_h(1.0 / sigma_h),
+        inv_t1(1.0 / sigma_t1),
+        inv_t2(1.0 / sigma_t2) {}
   template <typename T>
   bool operator()(const T* omega, const T* dt, T* residual) const {
     const T cc[3] = {T(c.x()), T(c.y()), T(c.z())};
@@ -198,11 +210,13 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
   if (corner_world.size() < 8)
     return InvalidArgument("floor refinement: the detections hold " + std::to_string(corner_world.size() / 4) +
                            " of the PnP pose's markers; pass the detections the pose came from");
-  const cv::Mat K = (cv::Mat_<double>(3, 3) << intrinsics.fx, 0, intrinsics.cx, 0, intrinsics.fy, intrinsics.cy, 0, 0, 1);
+  const cv::Mat K =
+      (cv::Mat_<double>(3, 3) << intrinsics.fx, 0, intrinsics.cx, 0, intrinsics.fy, intrinsics.cy, 0, 0, 1);
   cv::Mat dist = cv::Mat::zeros(1, 5, CV_64F);
   if (!intrinsics.distortion.empty()) {
     dist = cv::Mat(1, static_cast<int>(intrinsics.distortion.size()), CV_64F);
-    for (size_t i = 0; i < intrinsics.distortion.size(); ++i) dist.at<double>(0, static_cast<int>(i)) = intrinsics.distortion[i];
+    for (size_t i = 0; i < intrinsics.distortion.size(); ++i)
+      dist.at<double>(0, static_cast<int>(i)) = intrinsics.distortion[i];
   }
   std::vector<Eigen::Vector2d> corner_px(corner_raw.size());
   {
@@ -424,15 +438,17 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
   double max_px = 0;
   const double rms = corner_rms(current, &max_px);
   if (corr_m > options.max_correction_m || corr_rad > options.max_correction_rad) {
-    std::snprintf(buf, sizeof(buf),
-                  "the floor moves the camera by %.1f mm / %.2f deg (limits %.1f mm / %.2f deg): floor and markers disagree",
-                  corr_m * 1e3, corr_rad * 180 / M_PI, options.max_correction_m * 1e3, options.max_correction_rad * 180 / M_PI);
+    std::snprintf(
+        buf, sizeof(buf),
+        "the floor moves the camera by %.1f mm / %.2f deg (limits %.1f mm / %.2f deg): floor and markers disagree",
+        corr_m * 1e3, corr_rad * 180 / M_PI, options.max_correction_m * 1e3, options.max_correction_rad * 180 / M_PI);
     return fallback(buf);
   }
   if (rms > out.corner_rms_px_pnp + options.max_corner_rms_increase_px) {
-    std::snprintf(buf, sizeof(buf),
-                  "with the floor the marker corner RMS rises from %.2f to %.2f px (limit +%.2f): floor and markers disagree",
-                  out.corner_rms_px_pnp, rms, options.max_corner_rms_increase_px);
+    std::snprintf(
+        buf, sizeof(buf),
+        "with the floor the marker corner RMS rises from %.2f to %.2f px (limit +%.2f): floor and markers disagree",
+        out.corner_rms_px_pnp, rms, options.max_corner_rms_increase_px);
     return fallback(buf);
   }
   out.pose.world_from_camera = current;

@@ -96,7 +96,7 @@ struct FloorRefinementOptions {
 };
 
 struct FloorRefinement {
-  CameraPose pose;  // refined pose (rms_px / max_px over the kept markers), or the PnP pose on fallback
+  CameraPose pose;              // refined pose (rms_px / max_px over the kept markers), or the PnP pose on fallback
   bool refined = false;         // false: fallback, see fallback_reason
   std::string fallback_reason;  // empty when refined
   int floor_candidates = 0;     // pixels in the band and region before trimming (last pass)
@@ -110,9 +110,9 @@ struct FloorRefinement {
   double pnp_floor_height_m = 0, pnp_floor_tilt_rad = 0;
   double floor_height_m = 0, floor_tilt_rad = 0;
   std::vector<int> floor_rejected_ids;  // markers dropped here (also appended to pose.rejected_ids)
-  double corner_rms_px_pnp = 0;  // corner RMS of all the PnP pose's markers under the PnP pose
-  double correction_mm = 0;      // |translation change| of world_from_camera
-  double correction_deg = 0;     // rotation change
+  double corner_rms_px_pnp = 0;         // corner RMS of all the PnP pose's markers under the PnP pose
+  double correction_mm = 0;             // |translation change| of world_from_camera
+  double correction_deg = 0;            // rotation change
 };
 
 // `depth_m`: width x height metres per pixel (0 = invalid), registered to the colour

@@ -3,21 +3,20 @@
 // PnP (as the template_alignment stage does it) vs refined with the floor.
 #include <gtest/gtest.h>
 
-#include <opencv2/imgcodecs.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <opencv2/imgcodecs.hpp>
 #include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
 
-#include "pipeline/fs.h"
 #include "gt_camera.h"
+#include "pipeline/fs.h"
 #include "stages/world_alignment/aruco.h"
 #include "stages/world_alignment/camera.h"
 #include "stages/world_alignment/floor_refinement.h"
@@ -65,7 +64,11 @@ std::vector<Vec3> GtObjectPositions(const fs::path& csv) {
 
 // The template_alignment stage's camera: DetectMarkers ("lines", grey 0.299/0.587/0.114) on the first
 // 3 frames, lowest RMS; depth: per pixel the median of the valid depths of the first 12 frames.
-std::optional<TakeFigures> RunTake(const std::string& session, const std::string& take) {
+// Depth fusion over the first 12 frames (all the sample takes hold): the per-pixel median, or the
+// template_alignment stage's (valid in more than half, the mean of the depths within 1 % of the median).
+enum class Fusion { kMedian, kStageMean };
+
+std::optional<TakeFigures> RunTake(const std::string& session, const std::string& take, Fusion fusion) {
   const fs::path sdir = kSource / "sample_sessions" / session;
   const fs::path kdir = sdir / "kinect" / take;
   auto intr = ReadIntrinsicsYaml(sdir / "kinect" / "intrinsics.yaml");
@@ -129,8 +132,17 @@ std::optional<TakeFigures> RunTake(const std::string& session, const std::string
       for (const cv::Mat& d : depths)
         if (d.at<uint16_t>(y, x) > 0) vals.push_back(d.at<uint16_t>(y, x));
       if (vals.size() * 2 <= depths.size()) continue;
-      std::nth_element(vals.begin(), vals.begin() + vals.size() / 2, vals.end());
-      depth[static_cast<size_t>(y) * w + x] = vals[vals.size() / 2] * 1e-3f;
+      std::sort(vals.begin(), vals.end());
+      const double med = vals[vals.size() / 2];
+      double z = med;
+      if (fusion == Fusion::kStageMean) {
+        double sum = 0;
+        int cnt = 0;
+        for (uint16_t v : vals)
+          if (std::abs(v - med) <= 0.01 * med) sum += v, ++cnt;
+        z = sum / cnt;
+      }
+      depth[static_cast<size_t>(y) * w + x] = static_cast<float>(z * 1e-3);
     }
   auto r = RefineCameraPoseWithFloor(*best, best_det, *layout, *intr, depth, w, h, FloorRefinementOptions{});
   EXPECT_TRUE(r.ok()) << r.status().ToString();
@@ -151,13 +163,15 @@ std::optional<TakeFigures> RunTake(const std::string& session, const std::string
   std::string dropped = "-";
   for (int id : r->floor_rejected_ids) dropped = (dropped == "-" ? "" : dropped + ",") + std::to_string(id);
   std::printf(
-      "[ measured ] %s %s markers %zu  PnP %.2f mm %.3f deg shift %.2f mm | floor %.2f mm %.3f deg shift %.2f mm | "
-      "refined %d%s%s  dropped %s  pts %d/%d rms %.2f mm  pnp floor h %.2f mm tilt %.3f deg  corr %.2f mm %.3f deg  corners "
+      "[ measured ] %s %s %s markers %zu  PnP %.2f mm %.3f deg shift %.2f mm | floor %.2f mm %.3f deg shift %.2f mm | "
+      "refined %d%s%s  dropped %s  pts %d/%d rms %.2f mm  pnp floor h %.2f mm tilt %.3f deg  corr %.2f mm %.3f deg  "
+      "corners "
       "%.3f -> %.3f px\n",
-      session.c_str(), take.c_str(), best->marker_ids.size(), t.pnp_mm, t.pnp_deg, t.pnp_shift_mm, t.ref_mm,
-      t.ref_deg, t.ref_shift_mm, r->refined, r->refined ? "" : " ", r->fallback_reason.c_str(), dropped.c_str(), r->floor_points,
-      r->floor_candidates, r->plane_rms_m * 1e3, r->pnp_floor_height_m * 1e3, r->pnp_floor_tilt_rad * 180 / M_PI,
-      r->correction_mm, r->correction_deg, r->corner_rms_px_pnp, r->pose.rms_px);
+      session.c_str(), take.c_str(), fusion == Fusion::kMedian ? "median" : "stagemean", best->marker_ids.size(),
+      t.pnp_mm, t.pnp_deg, t.pnp_shift_mm, t.ref_mm, t.ref_deg, t.ref_shift_mm, r->refined, r->refined ? "" : " ",
+      r->fallback_reason.c_str(), dropped.c_str(), r->floor_points, r->floor_candidates, r->plane_rms_m * 1e3,
+      r->pnp_floor_height_m * 1e3, r->pnp_floor_tilt_rad * 180 / M_PI, r->correction_mm, r->correction_deg,
+      r->corner_rms_px_pnp, r->pose.rms_px);
   return t;
 }
 
@@ -165,32 +179,37 @@ bool HaveSamples() { return fs::exists(kSource / "sample_sessions" / "s02" / "ki
 
 }  // namespace
 
-// Measured (PnP -> refined): camera mm / scene shift at the objects mm
+// Measured (PnP -> refined, median depth; stage-mean depth within 0.3 mm of it): camera mm / scene shift at the objects
+// mm
 //   s01 t01 0.31/0.16 -> 0.29/0.17   t02 0.60/0.21 -> 0.44/0.20   t03 0.64/0.46 -> 0.49/0.37
-//   s02 t01 5.48/5.87 -> 0.67/0.70 (marker 6 dropped: 1.5 px RMS)   t02 0.36/0.20 -> 0.23/0.10   t03 3.60/1.90 -> 0.68/0.76
+//   s02 t01 5.48/5.87 -> 0.67/0.70 (marker 6 dropped: 1.5 px RMS)   t02 0.36/0.20 -> 0.23/0.10   t03 3.60/1.90 ->
+//   0.68/0.76
+// Without dropping marker 6 (marker_outlier_px large), s02 t01 ends at 4.3 mm / 2.8 mm shift.
 TEST(FloorRefinementSamples, CameraAndSceneShiftAgainstGt) {
   if (!HaveSamples()) GTEST_SKIP() << "sample_sessions missing under " << kSource;
-  for (const char* s : {"s01", "s02"})
-    for (const char* t : {"t01", "t02", "t03"}) {
-      SCOPED_TRACE(std::string(s) + " " + t);
-      auto f = RunTake(s, t);
-      ASSERT_TRUE(f.has_value());
-      ASSERT_TRUE(f->refined) << f->r.fallback_reason;
-      // Thousands of table points, fitted down to the depth noise (objects, hands, edges trimmed).
-      EXPECT_GT(f->r.floor_points, 20000);
-      EXPECT_LT(f->r.plane_rms_m, 0.002);
-      // Never worse than PnP by more than 0.3 mm, and within 1.2 mm / 0.06 deg of the truth everywhere.
-      EXPECT_LT(f->ref_shift_mm, f->pnp_shift_mm + 0.3);
-      EXPECT_LT(f->ref_mm, f->pnp_mm + 0.3);
-      EXPECT_LT(f->ref_shift_mm, 1.2);
-      EXPECT_LT(f->ref_mm, 1.2);
-      EXPECT_LT(f->ref_deg, 0.06);
-      if (std::string(s) == "s02" && std::string(t) == "t01") {
-        // Two markers visible, marker 6's corners 1-2.5 px off (partly covered): dropped; the rest is marker 7 + floor.
-        EXPECT_EQ(f->r.floor_rejected_ids, std::vector<int>{6});
-        EXPECT_LT(f->ref_shift_mm, 1.0);
-      } else {
-        EXPECT_TRUE(f->r.floor_rejected_ids.empty());
+  for (Fusion fusion : {Fusion::kMedian, Fusion::kStageMean})
+    for (const char* s : {"s01", "s02"})
+      for (const char* t : {"t01", "t02", "t03"}) {
+        SCOPED_TRACE(std::string(s) + " " + t + (fusion == Fusion::kMedian ? " median" : " stage mean"));
+        auto f = RunTake(s, t, fusion);
+        ASSERT_TRUE(f.has_value());
+        ASSERT_TRUE(f->refined) << f->r.fallback_reason;
+        // Thousands of table points, fitted down to the depth noise (objects, hands, edges trimmed).
+        EXPECT_GT(f->r.floor_points, 20000);
+        EXPECT_LT(f->r.plane_rms_m, 0.002);
+        // Never worse than PnP by more than 0.3 mm, and within 1.2 mm / 0.06 deg of the truth everywhere.
+        EXPECT_LT(f->ref_shift_mm, f->pnp_shift_mm + 0.3);
+        EXPECT_LT(f->ref_mm, f->pnp_mm + 0.3);
+        EXPECT_LT(f->ref_shift_mm, 1.2);
+        EXPECT_LT(f->ref_mm, 1.2);
+        EXPECT_LT(f->ref_deg, 0.06);
+        if (std::string(s) == "s02" && std::string(t) == "t01") {
+          // Two markers visible, marker 6's corners 1-2.5 px off (partly covered): dropped; the rest is marker 7 +
+          // floor.
+          EXPECT_EQ(f->r.floor_rejected_ids, std::vector<int>{6});
+          EXPECT_LT(f->ref_shift_mm, 1.0);
+        } else {
+          EXPECT_TRUE(f->r.floor_rejected_ids.empty());
+        }
       }
-    }
 }

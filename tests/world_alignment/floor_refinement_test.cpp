@@ -3,6 +3,8 @@
 // quantisation (median of 12 frames, as the stages fuse them), clutter on the floor
 // (a resting hand, a flat book inside the band, the table's edge), and a PnP pose
 // pushed along the viewing direction (the direction PnP on small markers is weak in).
+#include "stages/world_alignment/floor_refinement.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -11,9 +13,8 @@
 #include <random>
 #include <vector>
 
-#include "stages/world_alignment/camera.h"
-#include "stages/world_alignment/floor_refinement.h"
 #include "gt_camera.h"
+#include "stages/world_alignment/camera.h"
 
 using namespace closecap;
 using namespace closecap::world;
@@ -147,8 +148,8 @@ TEST(FloorRefinement, RecoversARangeErrorAlongTheView) {
   double worst_mm = 0, worst_shift = 0, worst_range = 0;
   for (uint32_t seed : {1u, 2u, 3u}) {
     Case c = MakeCase(seed, 0.008, /*clutter=*/true);
-    auto r = RefineCameraPoseWithFloor(c.pnp, c.detections, layout, k, c.depth, k.width, k.height,
-                                       FloorRefinementOptions{});
+    auto r =
+        RefineCameraPoseWithFloor(c.pnp, c.detections, layout, k, c.depth, k.width, k.height, FloorRefinementOptions{});
     ASSERT_TRUE(r.ok()) << r.status().ToString();
     ASSERT_TRUE(r->refined) << r->fallback_reason;
     const double before_mm = (c.pnp.world_from_camera.translation - truth.translation).norm() * 1e3;
@@ -160,10 +161,11 @@ TEST(FloorRefinement, RecoversARangeErrorAlongTheView) {
     const double before_shift = ShiftMm(c.pnp.world_from_camera, truth);
     const double after_shift = ShiftMm(r->pose.world_from_camera, truth);
     std::printf(
-        "[ measured ] seed %u  camera %.2f -> %.2f mm (%.3f deg)  range %.2f -> %.2f mm  shift %.2f -> %.2f mm  floor pts %d of %d  plane rms "
+        "[ measured ] seed %u  camera %.2f -> %.2f mm (%.3f deg)  range %.2f -> %.2f mm  shift %.2f -> %.2f mm  floor "
+        "pts %d of %d  plane rms "
         "%.2f mm  pnp floor height %.2f mm  corners %.3f -> %.3f px\n",
-        seed, before_mm, after_mm, after_deg, before_range, after_range, before_shift, after_shift, r->floor_points, r->floor_candidates,
-        r->plane_rms_m * 1e3, r->pnp_floor_height_m * 1e3, r->corner_rms_px_pnp, r->pose.rms_px);
+        seed, before_mm, after_mm, after_deg, before_range, after_range, before_shift, after_shift, r->floor_points,
+        r->floor_candidates, r->plane_rms_m * 1e3, r->pnp_floor_height_m * 1e3, r->corner_rms_px_pnp, r->pose.rms_px);
     EXPECT_GT(before_shift, 6.0);  // the perturbation is real
     worst_mm = std::max(worst_mm, after_mm);
     worst_shift = std::max(worst_shift, after_shift);
@@ -195,8 +197,8 @@ TEST(FloorRefinement, DropsAMisdetectedMarker) {
     }
   auto pnp = EstimateCameraPose(c.detections, layout, k, CameraPoseOptions{});
   ASSERT_TRUE(pnp.ok()) << pnp.status().ToString();
-  auto r = RefineCameraPoseWithFloor(*pnp, c.detections, layout, k, c.depth, k.width, k.height,
-                                     FloorRefinementOptions{});
+  auto r =
+      RefineCameraPoseWithFloor(*pnp, c.detections, layout, k, c.depth, k.width, k.height, FloorRefinementOptions{});
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   ASSERT_TRUE(r->refined) << r->fallback_reason;
   const double before = ShiftMm(pnp->world_from_camera, truth), after = ShiftMm(r->pose.world_from_camera, truth);
@@ -215,7 +217,8 @@ TEST(FloorRefinement, FallsBackWithoutFloorPoints) {
   const CameraIntrinsics k = test::KinectV1();
   Case c = MakeCase(3, 0.0, false);
   std::vector<float> empty(c.depth.size(), 0.0f);
-  auto r = RefineCameraPoseWithFloor(c.pnp, c.detections, layout, k, empty, k.width, k.height, FloorRefinementOptions{});
+  auto r =
+      RefineCameraPoseWithFloor(c.pnp, c.detections, layout, k, empty, k.width, k.height, FloorRefinementOptions{});
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_FALSE(r->refined);
   EXPECT_NE(r->fallback_reason.find("depth pixels"), std::string::npos) << r->fallback_reason;
@@ -240,7 +243,8 @@ TEST(FloorRefinement, FloorAndMarkersThatDisagreeFallBack) {
   lifted.translation.z() -= 0.015;  // the floor seen 15 mm higher relative to the camera
   std::mt19937 rng(9);
   const std::vector<float> depth = Depth(lifted, rng, false);
-  auto r = RefineCameraPoseWithFloor(c.pnp, c.detections, layout, k, depth, k.width, k.height, FloorRefinementOptions{});
+  auto r =
+      RefineCameraPoseWithFloor(c.pnp, c.detections, layout, k, depth, k.width, k.height, FloorRefinementOptions{});
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   std::printf("[ measured ] floor 15 mm off: refined %d (%s), pnp floor height %.1f mm\n", r->refined,
               r->fallback_reason.c_str(), r->pnp_floor_height_m * 1e3);
