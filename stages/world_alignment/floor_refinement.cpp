@@ -30,6 +30,7 @@ Status FloorRefinementOptions::Check() const {
   if (!(max_pnp_floor_height_m > 0) || max_pnp_floor_height_m > band_m)
     return InvalidArgument("floor refinement: max_pnp_floor_height_m must be in (0, band_m]");
   if (!(marker_outlier_px > 0)) return InvalidArgument("floor refinement: marker_outlier_px must be > 0");
+  if (!(marker_outlier_ratio >= 1)) return InvalidArgument("floor refinement: marker_outlier_ratio must be >= 1");
   if (min_markers_kept < 1) return InvalidArgument("floor refinement: min_markers_kept must be >= 1");
   if (passes < 1) return InvalidArgument("floor refinement: passes must be >= 1");
   if (!(max_correction_m > 0) || !(max_correction_rad > 0) || !(max_corner_rms_increase_px > 0))
@@ -405,30 +406,56 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
     // The floor pins height and tilt, so even one marker gives a full pose: a marker whose corners
     // disagree with the joint solution (partly covered, misdetected) can be dropped, worst first,
     // which PnP on two markers cannot do.
-    Rigid3 start = current;
+    const Rigid3 start = current;
+    out.kept_excess_px = 0;
+    Rigid3 sol = start;
+    Status st = solve(SigmaOf(start), &sol);
+    if (!st.ok()) return fallback(st.message());
+    // Squared corner errors (pixels^2) summed over the kept markers.
+    auto ssr = [&](const Rigid3& pose) {
+      double sum = 0;
+      for (size_t i = 0; i < corner_world.size(); ++i)
+        if (kept[corner_marker[i]]) sum += sq_error(pose, i);
+      return sum;
+    };
     while (true) {
-      Rigid3 sol = start;
-      Status st = solve(SigmaOf(start), &sol);
-      if (!st.ok()) return fallback(st.message());
-      int worst = -1;
-      double worst_rms = 0;
       int n_kept = 0;
+      for (bool k : kept) n_kept += k;
+      if (n_kept <= options.min_markers_kept) break;
+      const double ssr_all = ssr(sol);
+      // Leave each marker out in turn; the candidate is the one whose removal fits the rest best.
+      int cand = -1;
+      double cand_ssr = 1e18, cand_rest_rms = 0;
+      Rigid3 cand_sol;
       for (size_t m = 0; m < marker_ids.size(); ++m) {
         if (!kept[m]) continue;
-        ++n_kept;
-        const double e = MarkerRms(sol, static_cast<int>(m));
-        if (e > worst_rms) worst_rms = e, worst = static_cast<int>(m);
+        kept[m] = false;
+        Rigid3 p = start;
+        st = solve(SigmaOf(start), &p);
+        const double rest = st.ok() ? ssr(p) : 1e18;
+        if (rest < cand_ssr) {
+          cand = static_cast<int>(m);
+          cand_ssr = rest;
+          cand_rest_rms = corner_rms(p, nullptr);
+          cand_sol = p;
+        }
+        kept[m] = true;
       }
-      if (worst >= 0 && worst_rms > options.marker_outlier_px && n_kept > options.min_markers_kept) {
-        kept[worst] = false;
-        continue;  // re-solve from the same start without it
+      // Its excess error: how much worse per corner the fit gets by keeping it. Noise alone gives
+      // about the rest's RMS; a misdetection gives more than marker_outlier_px and ratio x that.
+      const double excess = cand < 0 ? 0.0 : std::sqrt(std::max(0.0, ssr_all - cand_ssr) / 4.0);
+      if (cand < 0 || excess <= std::max(options.marker_outlier_px, options.marker_outlier_ratio * cand_rest_rms)) {
+        out.kept_excess_px = excess;
+        break;
       }
-      // Corner noise from the kept corners under the joint solution, then one final solve with it.
-      current = sol;
-      st = solve(SigmaOf(sol), &current);
-      if (!st.ok()) return fallback(st.message());
-      break;
+      out.dropped_excess_px = std::max(out.dropped_excess_px, excess);
+      kept[cand] = false;
+      sol = cand_sol;
     }
+    // Corner noise from the kept corners under the joint solution, then one final solve with it.
+    current = sol;
+    st = solve(SigmaOf(sol), &current);
+    if (!st.ok()) return fallback(st.message());
     out.floor_height_m = (current * plane.centroid).z();
     out.floor_tilt_rad = AngleFromUp(current, plane.normal);
   }
@@ -464,6 +491,8 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
     }
   }
   std::sort(out.pose.rejected_ids.begin(), out.pose.rejected_ids.end());
+  for (size_t m = 0; m < marker_ids.size(); ++m)
+    out.marker_rms_px.emplace_back(marker_ids[m], MarkerRms(current, static_cast<int>(m)));
   std::sort(out.floor_rejected_ids.begin(), out.floor_rejected_ids.end());
   out.refined = true;
   out.correction_mm = corr_m * 1e3;

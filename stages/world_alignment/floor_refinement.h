@@ -25,9 +25,9 @@
 //     weighted by its standard error from the fit, floored at `min_offset_sigma_m`
 //     / `min_tilt_sigma_rad` (depth noise is spatially correlated and a real
 //     Kinect has a systematic depth error, so N points are not N measurements).
-//     A marker whose corners disagree with the joint solution by more than
-//     `marker_outlier_px` RMS is dropped and the solve repeated; the corner
-//     noise is then re-estimated from the kept corners and the solve run once more.
+//     A marker whose corners cost the fit more than `marker_outlier_px` per corner
+//     (and `marker_outlier_ratio` x the others' RMS) is dropped (leave-one-out); the
+//     corner noise is then re-estimated from the kept corners and the solve run once more.
 //  4. Steps 1-3 run `passes` times, re-selecting the floor with the refined pose.
 // Falls back to the PnP pose (refined = false, fallback_reason set; not an error)
 // when too few floor points are found, the plane is implausible or the markers
@@ -35,6 +35,7 @@
 #pragma once
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "pipeline/geometry.h"
@@ -75,11 +76,16 @@ struct FloorRefinementOptions {
   double min_tilt_sigma_rad = 0.03 * M_PI / 180.0;
   // Floor on the corner noise (per image coordinate), pixels: the RMS of 8 corners can be tiny by chance.
   double min_corner_sigma_px = 0.05;
-  // A marker whose corner RMS under the joint solution exceeds this is dropped (worst first, then
-  // re-solved) while more than min_markers_kept remain: the floor pins height and tilt, so one marker
-  // suffices, and a partly covered or misdetected marker (s02 t01: 1.5 px, the others <= 0.35 px)
-  // would otherwise drag the pose. Pixels.
+  // Outlier markers: each kept marker is left out in turn and the joint solve repeated; the marker
+  // whose removal fits the rest best is dropped if keeping it costs more than this per corner
+  // (sqrt of the rise in summed squared corner error / 4, pixels) AND more than marker_outlier_ratio
+  // x the rest's RMS; repeated while more than min_markers_kept remain. The floor pins height and
+  // tilt, so one marker suffices, and a partly covered or misdetected marker (s02 t01: marker 6,
+  // corners 1-2.5 px off, excess 1.5 px; noise alone: <= 0.3 px) would otherwise drag the pose;
+  // EstimateCameraPose cannot tell which of two markers is wrong.
   double marker_outlier_px = 0.6;
+  // (ratio: in blurry views, where every marker's corners are ~0.5 px off, all markers stay)
+  double marker_outlier_ratio = 4.0;
   int min_markers_kept = 1;
   // Select floor -> fit -> joint solve, this many times (the second pass re-selects with the refined pose).
   int passes = 2;
@@ -109,10 +115,14 @@ struct FloorRefinement {
   // floor points' centroid (metres) and the angle of its normal from world +z (radians).
   double pnp_floor_height_m = 0, pnp_floor_tilt_rad = 0;
   double floor_height_m = 0, floor_tilt_rad = 0;
-  std::vector<int> floor_rejected_ids;  // markers dropped here (also appended to pose.rejected_ids)
-  double corner_rms_px_pnp = 0;         // corner RMS of all the PnP pose's markers under the PnP pose
-  double correction_mm = 0;             // |translation change| of world_from_camera
-  double correction_deg = 0;            // rotation change
+  std::vector<std::pair<int, double>> marker_rms_px;  // (id, corner RMS px) under the result, dropped ones too
+  std::vector<int> floor_rejected_ids;
+  // Outlier test figures, pixels: the excess of the most suspect marker kept (last pass; 0 when only
+  // min_markers_kept were left to test) and the largest excess of a dropped one.
+  double kept_excess_px = 0, dropped_excess_px = 0;  // markers dropped here (also appended to pose.rejected_ids)
+  double corner_rms_px_pnp = 0;                      // corner RMS of all the PnP pose's markers under the PnP pose
+  double correction_mm = 0;                          // |translation change| of world_from_camera
+  double correction_deg = 0;                         // rotation change
 };
 
 // `depth_m`: width x height metres per pixel (0 = invalid), registered to the colour

@@ -160,18 +160,22 @@ std::optional<TakeFigures> RunTake(const std::string& session, const std::string
   t.ref_mm = (r->pose.world_from_camera.translation - gt.translation).norm() * 1e3;
   t.ref_deg = RotationErrorDeg(r->pose.world_from_camera.rotation, gt.rotation);
   t.ref_shift_mm = SceneShiftMm(r->pose.world_from_camera, gt, objects);
+  std::string per_marker;
+  for (const auto& [id, e] : r->marker_rms_px)
+    per_marker += " " + std::to_string(id) + ":" + std::to_string(e).substr(0, 4);
   std::string dropped = "-";
   for (int id : r->floor_rejected_ids) dropped = (dropped == "-" ? "" : dropped + ",") + std::to_string(id);
   std::printf(
       "[ measured ] %s %s %s markers %zu  PnP %.2f mm %.3f deg shift %.2f mm | floor %.2f mm %.3f deg shift %.2f mm | "
-      "refined %d%s%s  dropped %s  pts %d/%d rms %.2f mm  pnp floor h %.2f mm tilt %.3f deg  corr %.2f mm %.3f deg  "
+      "refined %d%s%s  dropped %s (marker rms px%s; excess kept %.2f dropped %.2f)  pts %d/%d rms %.2f mm  pnp floor h "
+      "%.2f mm tilt %.3f deg  corr %.2f mm %.3f deg  "
       "corners "
       "%.3f -> %.3f px\n",
       session.c_str(), take.c_str(), fusion == Fusion::kMedian ? "median" : "stagemean", best->marker_ids.size(),
       t.pnp_mm, t.pnp_deg, t.pnp_shift_mm, t.ref_mm, t.ref_deg, t.ref_shift_mm, r->refined, r->refined ? "" : " ",
-      r->fallback_reason.c_str(), dropped.c_str(), r->floor_points, r->floor_candidates, r->plane_rms_m * 1e3,
-      r->pnp_floor_height_m * 1e3, r->pnp_floor_tilt_rad * 180 / M_PI, r->correction_mm, r->correction_deg,
-      r->corner_rms_px_pnp, r->pose.rms_px);
+      r->fallback_reason.c_str(), dropped.c_str(), per_marker.c_str(), r->kept_excess_px, r->dropped_excess_px,
+      r->floor_points, r->floor_candidates, r->plane_rms_m * 1e3, r->pnp_floor_height_m * 1e3,
+      r->pnp_floor_tilt_rad * 180 / M_PI, r->correction_mm, r->correction_deg, r->corner_rms_px_pnp, r->pose.rms_px);
   return t;
 }
 
@@ -207,6 +211,7 @@ TEST(FloorRefinementSamples, CameraAndSceneShiftAgainstGt) {
           // Two markers visible, marker 6's corners 1-2.5 px off (partly covered): dropped; the rest is marker 7 +
           // floor.
           EXPECT_EQ(f->r.floor_rejected_ids, std::vector<int>{6});
+          EXPECT_GT(f->r.dropped_excess_px, 1.0);  // measured 1.50 px (the limit is 0.6; noise gives <= 0.4)
           EXPECT_LT(f->ref_shift_mm, 1.0);
         } else {
           EXPECT_TRUE(f->r.floor_rejected_ids.empty());

@@ -163,9 +163,10 @@ TEST(FloorRefinement, RecoversARangeErrorAlongTheView) {
     std::printf(
         "[ measured ] seed %u  camera %.2f -> %.2f mm (%.3f deg)  range %.2f -> %.2f mm  shift %.2f -> %.2f mm  floor "
         "pts %d of %d  plane rms "
-        "%.2f mm  pnp floor height %.2f mm  corners %.3f -> %.3f px\n",
+        "%.2f mm  pnp floor height %.2f mm  corners %.3f -> %.3f px  outlier excess kept %.2f px\n",
         seed, before_mm, after_mm, after_deg, before_range, after_range, before_shift, after_shift, r->floor_points,
-        r->floor_candidates, r->plane_rms_m * 1e3, r->pnp_floor_height_m * 1e3, r->corner_rms_px_pnp, r->pose.rms_px);
+        r->floor_candidates, r->plane_rms_m * 1e3, r->pnp_floor_height_m * 1e3, r->corner_rms_px_pnp, r->pose.rms_px,
+        r->kept_excess_px);
     EXPECT_GT(before_shift, 6.0);  // the perturbation is real
     worst_mm = std::max(worst_mm, after_mm);
     worst_shift = std::max(worst_shift, after_shift);
@@ -202,8 +203,10 @@ TEST(FloorRefinement, DropsAMisdetectedMarker) {
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   ASSERT_TRUE(r->refined) << r->fallback_reason;
   const double before = ShiftMm(pnp->world_from_camera, truth), after = ShiftMm(r->pose.world_from_camera, truth);
-  std::printf("[ measured ] misdetected marker 6: PnP rms %.2f px shift %.2f mm -> floor shift %.2f mm, rms %.3f px\n",
-              pnp->rms_px, before, after, r->pose.rms_px);
+  std::printf(
+      "[ measured ] misdetected marker 6: PnP rms %.2f px shift %.2f mm -> floor shift %.2f mm, rms %.3f px, excess "
+      "%.2f px\n",
+      pnp->rms_px, before, after, r->pose.rms_px, r->dropped_excess_px);
   EXPECT_EQ(r->floor_rejected_ids, std::vector<int>{6});
   EXPECT_EQ(r->pose.marker_ids, std::vector<int>{7});
   EXPECT_LT(r->pose.rms_px, 0.4);
