@@ -232,21 +232,22 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
     if (!ProjectPoint(intrinsics, world_from_camera, corner_world[i], &p)) return 1e18;
     return (p - Eigen::Vector2d(corner_raw[i].x, corner_raw[i].y)).squaredNorm();
   };
-  auto MarkerRms = [&](const Rigid3& world_from_camera, int m) {
+  auto marker_rms = [&](const Rigid3& world_from_camera, int m) {
     double sum = 0;
     int n = 0;
     for (size_t i = 0; i < corner_world.size(); ++i)
       if (corner_marker[i] == m) sum += sq_error(world_from_camera, i), ++n;
     return std::sqrt(sum / std::max(1, n));
   };
-  // Corner noise per image coordinate: RMS of the kept corners under a pose (dof-corrected), floored.
-  auto SigmaOf = [&](const Rigid3& world_from_camera) {
+  // Corner noise per image coordinate: RMS of the kept corners under a pose, floored; degrees of
+  // freedom: 2 per corner + 3 floor residuals - 6 pose parameters.
+  auto sigma_of = [&](const Rigid3& world_from_camera) {
     double sum = 0;
     int n = 0;
     for (size_t i = 0; i < corner_world.size(); ++i)
       if (kept[corner_marker[i]]) sum += sq_error(world_from_camera, i), ++n;
     const double n2 = 2.0 * n;
-    return std::max(options.min_corner_sigma_px, std::sqrt(sum / std::max(1.0, n2 - 6.0)));
+    return std::max(options.min_corner_sigma_px, std::sqrt(sum / std::max(1.0, n2 - 3.0)));
   };
 
   // --- pixel rays (undistorted), once ---
@@ -404,12 +405,12 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
       return Status::Ok();
     };
     // The floor pins height and tilt, so even one marker gives a full pose: a marker whose corners
-    // disagree with the joint solution (partly covered, misdetected) can be dropped, worst first,
-    // which PnP on two markers cannot do.
+    // disagree with the others' (partly covered, misdetected) can be dropped, which PnP on two
+    // markers cannot do (it cannot tell which one is wrong).
     const Rigid3 start = current;
     out.kept_excess_px = 0;
     Rigid3 sol = start;
-    Status st = solve(SigmaOf(start), &sol);
+    Status st = solve(sigma_of(start), &sol);
     if (!st.ok()) return fallback(st.message());
     // Squared corner errors (pixels^2) summed over the kept markers.
     auto ssr = [&](const Rigid3& pose) {
@@ -431,7 +432,7 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
         if (!kept[m]) continue;
         kept[m] = false;
         Rigid3 p = start;
-        st = solve(SigmaOf(start), &p);
+        st = solve(sigma_of(start), &p);
         const double rest = st.ok() ? ssr(p) : 1e18;
         if (rest < cand_ssr) {
           cand = static_cast<int>(m);
@@ -454,7 +455,7 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
     }
     // Corner noise from the kept corners under the joint solution, then one final solve with it.
     current = sol;
-    st = solve(SigmaOf(sol), &current);
+    st = solve(sigma_of(sol), &current);
     if (!st.ok()) return fallback(st.message());
     out.floor_height_m = (current * plane.centroid).z();
     out.floor_tilt_rad = AngleFromUp(current, plane.normal);
@@ -492,7 +493,7 @@ Result<FloorRefinement> RefineCameraPoseWithFloor(const CameraPose& pnp, const s
   }
   std::sort(out.pose.rejected_ids.begin(), out.pose.rejected_ids.end());
   for (size_t m = 0; m < marker_ids.size(); ++m)
-    out.marker_rms_px.emplace_back(marker_ids[m], MarkerRms(current, static_cast<int>(m)));
+    out.marker_rms_px.emplace_back(marker_ids[m], marker_rms(current, static_cast<int>(m)));
   std::sort(out.floor_rejected_ids.begin(), out.floor_rejected_ids.end());
   out.refined = true;
   out.correction_mm = corr_m * 1e3;

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -144,7 +145,9 @@ std::optional<TakeFigures> RunTake(const std::string& session, const std::string
       }
       depth[static_cast<size_t>(y) * w + x] = static_cast<float>(z * 1e-3);
     }
+  const auto t0 = std::chrono::steady_clock::now();
   auto r = RefineCameraPoseWithFloor(*best, best_det, *layout, *intr, depth, w, h, FloorRefinementOptions{});
+  const double refine_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_TRUE(r.ok()) << r.status().ToString();
   if (!r.ok()) return std::nullopt;
   const auto it = truth.find(best_frame);
@@ -170,12 +173,13 @@ std::optional<TakeFigures> RunTake(const std::string& session, const std::string
       "refined %d%s%s  dropped %s (marker rms px%s; excess kept %.2f dropped %.2f)  pts %d/%d rms %.2f mm  pnp floor h "
       "%.2f mm tilt %.3f deg  corr %.2f mm %.3f deg  "
       "corners "
-      "%.3f -> %.3f px\n",
+      "%.3f -> %.3f px  (%.0f ms)\n",
       session.c_str(), take.c_str(), fusion == Fusion::kMedian ? "median" : "stagemean", best->marker_ids.size(),
       t.pnp_mm, t.pnp_deg, t.pnp_shift_mm, t.ref_mm, t.ref_deg, t.ref_shift_mm, r->refined, r->refined ? "" : " ",
       r->fallback_reason.c_str(), dropped.c_str(), per_marker.c_str(), r->kept_excess_px, r->dropped_excess_px,
       r->floor_points, r->floor_candidates, r->plane_rms_m * 1e3, r->pnp_floor_height_m * 1e3,
-      r->pnp_floor_tilt_rad * 180 / M_PI, r->correction_mm, r->correction_deg, r->corner_rms_px_pnp, r->pose.rms_px);
+      r->pnp_floor_tilt_rad * 180 / M_PI, r->correction_mm, r->correction_deg, r->corner_rms_px_pnp, r->pose.rms_px,
+      refine_ms);
   return t;
 }
 
@@ -183,11 +187,11 @@ bool HaveSamples() { return fs::exists(kSource / "sample_sessions" / "s02" / "ki
 
 }  // namespace
 
-// Measured (PnP -> refined, median depth; stage-mean depth within 0.3 mm of it): camera mm / scene shift at the objects
-// mm
-//   s01 t01 0.31/0.16 -> 0.29/0.17   t02 0.60/0.21 -> 0.44/0.20   t03 0.64/0.46 -> 0.49/0.37
-//   s02 t01 5.48/5.87 -> 0.67/0.70 (marker 6 dropped: 1.5 px RMS)   t02 0.36/0.20 -> 0.23/0.10   t03 3.60/1.90 ->
-//   0.68/0.76
+// Measured (PnP -> refined; median depth | stage-mean depth): camera mm / scene shift at the objects mm
+//   s01 t01 0.31/0.16 -> 0.29/0.17 | 0.26/0.14   t02 0.60/0.21 -> 0.45/0.20 | 0.42/0.17
+//   s01 t03 0.64/0.46 -> 0.50/0.38 | 0.50/0.41   s02 t02 0.36/0.20 -> 0.24/0.10 | 0.25/0.13
+//   s02 t01 5.48/5.87 -> 0.63/0.63 | 0.59/0.38 (marker 6 dropped, excess 1.50 px)
+//   s02 t03 3.60/1.90 -> 0.73/0.77 | 0.46/0.61
 // Without dropping marker 6 (marker_outlier_px large), s02 t01 ends at 4.3 mm / 2.8 mm shift.
 TEST(FloorRefinementSamples, CameraAndSceneShiftAgainstGt) {
   if (!HaveSamples()) GTEST_SKIP() << "sample_sessions missing under " << kSource;

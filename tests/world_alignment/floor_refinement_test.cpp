@@ -255,6 +255,27 @@ TEST(FloorRefinement, FloorAndMarkersThatDisagreeFallBack) {
   EXPECT_NE(r->fallback_reason.find("disagree"), std::string::npos) << r->fallback_reason;
 }
 
+TEST(FloorRefinement, RegionPointsRestrictTheFloor) {
+  const MarkerLayout layout = Layout();
+  const Rigid3 truth = TrueCamera();
+  const CameraIntrinsics k = test::KinectV1();
+  Case c = MakeCase(6, 0.008, true);
+  auto all = RefineCameraPoseWithFloor(c.pnp, c.detections, layout, k, c.depth, k.width, k.height, {});
+  FloorRefinementOptions near;
+  near.region_points_world = {Vec3(0.5, -0.2, 0)};
+  near.region_radius_m = 0.2;
+  auto disc = RefineCameraPoseWithFloor(c.pnp, c.detections, layout, k, c.depth, k.width, k.height, near);
+  ASSERT_TRUE(all.ok() && disc.ok());
+  ASSERT_TRUE(all->refined && disc->refined) << all->fallback_reason << " / " << disc->fallback_reason;
+  std::printf("[ measured ] floor points: markers' region %d, 0.2 m disc %d; shift %.2f / %.2f mm\n", all->floor_points,
+              disc->floor_points, ShiftMm(all->pose.world_from_camera, truth),
+              ShiftMm(disc->pose.world_from_camera, truth));
+  // A 0.2 m disc of the 1.3 m-wide table region: a small fraction of the points, still enough.
+  EXPECT_LT(disc->floor_points, all->floor_points / 4);
+  EXPECT_GT(disc->floor_points, 5000);
+  EXPECT_LT(ShiftMm(disc->pose.world_from_camera, truth), 1.0);
+}
+
 TEST(FloorRefinement, DeterministicAndBadInputIsAnError) {
   const MarkerLayout layout = Layout();
   const CameraIntrinsics k = test::KinectV1();
