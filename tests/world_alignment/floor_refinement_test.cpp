@@ -276,6 +276,40 @@ TEST(FloorRefinement, RegionPointsRestrictTheFloor) {
   EXPECT_LT(ShiftMm(disc->pose.world_from_camera, truth), 1.0);
 }
 
+// A depth scale error (a real Kinect's is a few 0.1 %) moves the refined camera with it: the floor
+// fixes the camera's height over the floor as the depth sees it. The depth scene at the objects,
+// est * (scaled depth point), which is what the stages back-project, then lands closer to the
+// truth than even with the true camera pose (which leaves the full scale error, ~1.5 mm per 0.1 %).
+// Measured (seed 1; depth scene at the objects: PnP / true camera / floor-refined, mm):
+//   0 %: 3.85 / 0 / 0.76   0.1 %: 2.77 / 1.47 / 0.86   0.2 %: 2.06 / 2.93 / 1.32   0.5 %: 4.27 / 7.34 / 3.09
+//   1 %: 11.4 / 14.7 / 6.1   (the refined camera itself: 0.76, 1.86, 2.94, 6.2, 12.2 mm shift)
+TEST(FloorRefinement, DepthScaleErrorKeepsTheDepthSceneOnTheFloor) {
+  const MarkerLayout layout = Layout();
+  const Rigid3 truth = TrueCamera();
+  const CameraIntrinsics k = test::KinectV1();
+  for (double scale : {0.0, 0.001, 0.002, 0.005, 0.01}) {
+    Case c = MakeCase(1, 0.0, true);
+    for (float& d : c.depth) d *= static_cast<float>(1 + scale);
+    auto r = RefineCameraPoseWithFloor(c.pnp, c.detections, layout, k, c.depth, k.width, k.height, {});
+    ASSERT_TRUE(r.ok()) << r.status().ToString();
+    ASSERT_TRUE(r->refined) << r->fallback_reason;
+    auto depth_scene_mm = [&](const Rigid3& est) {
+      double m = 0;
+      for (const Vec3& p : {Vec3(0.45, -0.25, 0), Vec3(0.55, -0.1, 0), Vec3(0.5, -0.2, 0.05)})
+        m = std::max(m, (est * ((1 + scale) * (truth.Inverse() * p)) - p).norm() * 1e3);
+      return m;
+    };
+    const double pnp_mm = depth_scene_mm(c.pnp.world_from_camera), true_mm = depth_scene_mm(truth),
+                 floor_mm = depth_scene_mm(r->pose.world_from_camera);
+    std::printf(
+        "[ measured ] depth scale %+.1f %%: depth scene at the objects PnP %.2f, true camera %.2f, floor %.2f mm; "
+        "camera shift %.2f mm\n",
+        scale * 100, pnp_mm, true_mm, floor_mm, ShiftMm(r->pose.world_from_camera, truth));
+    // Within about half the raw scale error at the objects, + the 0.8 mm the markers leave at scale 0.
+    EXPECT_LT(floor_mm, 1.0 + 0.5 * true_mm);
+  }
+}
+
 TEST(FloorRefinement, DeterministicAndBadInputIsAnError) {
   const MarkerLayout layout = Layout();
   const CameraIntrinsics k = test::KinectV1();
