@@ -19,7 +19,7 @@
 //     floor, resting hands and mixed pixels at the floor's edges fall out.
 //  3. Joint least squares over the 6 pose parameters (Ceres, one thread,
 //     deterministic): every kept marker corner's reprojection error (the undistorted
-//     detections, pinhole), weighted by the PnP corner RMS, plus three floor
+//     detections, pinhole), weighted by the corner RMS, plus three floor
 //     residuals: the world height of the floor points' centroid and the tilt of
 //     the fitted normal from world +z along the plane's two principal axes, each
 //     weighted by its standard error from the fit, floored at `min_offset_sigma_m`
@@ -30,8 +30,16 @@
 //     corner noise is then re-estimated from the kept corners and the solve run once more.
 //  4. Steps 1-3 run `passes` times, re-selecting the floor with the refined pose.
 // Falls back to the PnP pose (refined = false, fallback_reason set; not an error)
-// when too few floor points are found, the plane is implausible or the markers
-// disagree with the floor (corner RMS rises by more than `max_corner_rms_increase_px`).
+// when too few floor points are found (or they span too little to fix the tilt), or
+// the floor and the markers disagree: the floor lies more than `max_pnp_floor_height_m`
+// off z = 0 under the PnP pose, the correction exceeds `max_correction_m` / `_rad`, or
+// the corner RMS rises by more than `max_corner_rms_increase_px`.
+//
+// Figures (tests/world_alignment/floor_refinement_samples_test.cpp, gt of the samples):
+// s02 t01 camera 5.5 -> 0.6 mm, scene shift at the objects 5.9 -> 0.4-0.6 mm; s02 t03
+// 3.6 -> 0.5-0.7 mm, 1.9 -> 0.6-0.8 mm; the takes where PnP is good stay within 0.1 mm.
+// A depth scale error moves the refined camera with it (~1.2 mm per 0.1 %) but keeps the
+// depth scene on the floor (floor_refinement_test.cpp, DepthScaleError...).
 #pragma once
 
 #include <string>
@@ -71,7 +79,8 @@ struct FloorRefinementOptions {
   double min_spread_m = 0.05;
   // Floors on the floor term's standard errors: centroid height (metres) and tilt (radians).
   // 0.3 mm and 0.03 deg: what a depth camera's systematic error leaves after averaging
-  // thousands of points (the fit's own standard errors are ~20x smaller).
+  // thousands of points (the fit's own standard errors are 30-100x smaller). On the samples the
+  // result moves < 0.3 mm for floors from 0.1 to 2 mm and 0.01 to 0.1 deg.
   double min_offset_sigma_m = 0.0003;
   double min_tilt_sigma_rad = 0.03 * M_PI / 180.0;
   // Floor on the corner noise (per image coordinate), pixels: the RMS of 8 corners can be tiny by chance.
@@ -81,7 +90,7 @@ struct FloorRefinementOptions {
   // (sqrt of the rise in summed squared corner error / 4, pixels) AND more than marker_outlier_ratio
   // x the rest's RMS; repeated while more than min_markers_kept remain. The floor pins height and
   // tilt, so one marker suffices, and a partly covered or misdetected marker (s02 t01: marker 6,
-  // corners 1-2.5 px off, excess 1.5 px; noise alone: <= 0.3 px) would otherwise drag the pose;
+  // corners 1-2.5 px off, excess 1.5 px; noise alone: <= 0.4 px) would otherwise drag the pose;
   // EstimateCameraPose cannot tell which of two markers is wrong.
   double marker_outlier_px = 0.6;
   // (ratio: in blurry views, where every marker's corners are ~0.5 px off, all markers stay)
@@ -116,13 +125,13 @@ struct FloorRefinement {
   double pnp_floor_height_m = 0, pnp_floor_tilt_rad = 0;
   double floor_height_m = 0, floor_tilt_rad = 0;
   std::vector<std::pair<int, double>> marker_rms_px;  // (id, corner RMS px) under the result, dropped ones too
-  std::vector<int> floor_rejected_ids;
+  std::vector<int> floor_rejected_ids;                // markers dropped here (also appended to pose.rejected_ids)
   // Outlier test figures, pixels: the excess of the most suspect marker kept (last pass; 0 when only
   // min_markers_kept were left to test) and the largest excess of a dropped one.
-  double kept_excess_px = 0, dropped_excess_px = 0;  // markers dropped here (also appended to pose.rejected_ids)
-  double corner_rms_px_pnp = 0;                      // corner RMS of all the PnP pose's markers under the PnP pose
-  double correction_mm = 0;                          // |translation change| of world_from_camera
-  double correction_deg = 0;                         // rotation change
+  double kept_excess_px = 0, dropped_excess_px = 0;
+  double corner_rms_px_pnp = 0;  // corner RMS of all the PnP pose's markers under the PnP pose
+  double correction_mm = 0;      // |translation change| of world_from_camera
+  double correction_deg = 0;     // rotation change
 };
 
 // `depth_m`: width x height metres per pixel (0 = invalid), registered to the colour
