@@ -80,7 +80,7 @@ struct FloorRefinementOptions {
   // Floors on the floor term's standard errors: centroid height (metres) and tilt (radians).
   // 0.3 mm and 0.03 deg: what a depth camera's systematic error leaves after averaging
   // thousands of points (the fit's own standard errors are 30-100x smaller). On the samples the
-  // result moves < 0.3 mm for floors from 0.1 to 2 mm and 0.01 to 0.1 deg.
+  // scene shift at the objects stays <= 1.05 mm (default: <= 0.77) for floors of 0.1-2 mm and 0.01-0.1 deg.
   double min_offset_sigma_m = 0.0003;
   double min_tilt_sigma_rad = 0.03 * M_PI / 180.0;
   // Floor on the corner noise (per image coordinate), pixels: the RMS of 8 corners can be tiny by chance.
