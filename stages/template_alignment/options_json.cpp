@@ -48,6 +48,9 @@ void ForEachField(TemplateAlignmentOptions& o, Fn&& fn) {
   fn("planar_search_deg", o.planar_search_deg);
   fn("planar_search_step_deg", o.planar_search_step_deg);
   fn("planar_search_m", o.planar_search_m);
+  fn("planar_point_weight", o.planar_point_weight);
+  fn("removed_point_radius", o.removed_point_radius);
+  fn("max_incidence_deg", o.max_incidence_deg);
 }
 
 }  // namespace

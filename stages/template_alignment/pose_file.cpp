@@ -59,6 +59,12 @@ Status TemplateAlignmentOptions::Check() const {
   if (!(occlusion_bin_rad >= 0.0) || !(occlusion_tolerance > 0.0)) {
     return InvalidArgument("template_alignment: occlusion_bin_rad must be >= 0 and occlusion_tolerance > 0");
   }
+  if (!(max_incidence_deg > 0.0 && max_incidence_deg <= 90.0)) {
+    return InvalidArgument("template_alignment.max_incidence_deg must be in (0, 90]");
+  }
+  if (!(planar_point_weight >= 0.0) || !(removed_point_radius >= 0.0)) {
+    return InvalidArgument("template_alignment: planar_point_weight and removed_point_radius must be >= 0");
+  }
   if (!(planar_search_deg >= 0.0) || !(planar_search_step_deg > 0.0) || !(planar_search_m >= 0.0)) {
     return InvalidArgument("template_alignment: planar_search_deg and planar_search_m must be >= 0, "
                            "planar_search_step_deg > 0");

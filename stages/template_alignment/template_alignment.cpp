@@ -185,13 +185,31 @@ Status ComputeFeatures(Prepared* prep, const TemplateAlignmentOptions& o, const 
   return Status::Ok();
 }
 
+// A posed template normal n at q faces the sensor at eye when the incidence angle is below the
+// options' max_incidence_deg (90: any front-facing point): a depth sensor loses grazing surfaces
+// (Kinect v1: beyond ~80 deg), and template points there would pair with what it did see.
+template <typename V>
+bool Facing(const V& n, const V& q, const V& eye, double cos_min) {
+  const V v = eye - q;
+  const double d = static_cast<double>(n.dot(v));
+  return d > 0 && d > cos_min * static_cast<double>(n.norm() * v.norm());
+}
+double CosMin(const TemplateAlignmentOptions& o) { return std::cos(o.max_incidence_deg * M_PI / 180.0); }
+
 // Nearest scene range per viewing direction seen from the scene's viewpoint
 // (gnomonic projection onto the plane across the mean viewing direction, bins
 // of `bin` rad): a template point far behind the scene in its direction is hidden.
 class OcclusionMap {
  public:
-  OcclusionMap(const PointCloudData& scene, double bin, double tolerance)
+  OcclusionMap(const PointCloudData& scene, double bin, double tolerance,
+               const std::vector<Eigen::Vector3f>& removed = {}, double removed_radius = 0)
       : eye_(scene.viewpoint.cast<float>()), bin_(static_cast<float>(bin)), tol_(static_cast<float>(tolerance)) {
+    if (!removed.empty() && removed_radius > 0) {
+      removed_.reset(new pcl::PointCloud<pcl::PointXYZ>);
+      for (const auto& r : removed) removed_->push_back(pcl::PointXYZ(r.x(), r.y(), r.z()));
+      removed_tree_.setInputCloud(removed_);
+      removed_r2_ = static_cast<float>(removed_radius * removed_radius);
+    }
     if (bin <= 0 || scene.points.empty()) return;
     Eigen::Vector3f f = Eigen::Vector3f::Zero();
     for (const CloudPoint& p : scene.points) f += (p.position - eye_).normalized();
@@ -209,6 +227,13 @@ class OcclusionMap {
     enabled_ = true;
   }
   bool Hidden(const Eigen::Vector3f& q) const {
+    if (removed_) {
+      // Where the scene lost points (a hand removed), the template cannot be matched.
+      std::vector<int> idx(1);
+      std::vector<float> d2(1);
+      if (removed_tree_.nearestKSearch(pcl::PointXYZ(q.x(), q.y(), q.z()), 1, idx, d2) == 1 && d2[0] <= removed_r2_)
+        return true;
+    }
     if (!enabled_) return false;
     int64_t key;
     float range;
@@ -232,6 +257,9 @@ class OcclusionMap {
   float bin_, tol_;
   bool enabled_ = false;
   std::unordered_map<int64_t, float> nearest_;
+  pcl::PointCloud<pcl::PointXYZ>::Ptr removed_;
+  pcl::KdTreeFLANN<pcl::PointXYZ> removed_tree_;
+  float removed_r2_ = 0.f;
 };
 
 struct Score {
@@ -256,7 +284,7 @@ Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const OcclusionM
     const Eigen::Vector3f q = m.block<3, 3>(0, 0) * p.getVector3fMap() + m.block<3, 1>(0, 3);
     if (o.fitness_facing_only) {
       const Eigen::Vector3f n = m.block<3, 3>(0, 0) * p.getNormalVector3fMap();
-      if (n.dot(eye - q) <= 0.f) continue;
+      if (!Facing(n, q, eye, CosMin(o))) continue;
       if (occlusion.Hidden(q)) continue;
     }
     posed.push_back(q);
@@ -322,7 +350,8 @@ Mat4 RefineIcp(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eigen::Vec
       const Eigen::Vector3f t = pose.block<3, 1>(0, 3);
       for (const PointT& p : *tmpl) {
         const Eigen::Vector3f q = r * p.getVector3fMap() + t;
-        if ((r * p.getNormalVector3fMap()).dot(eye - q) > 0.f && !occlusion.Hidden(q)) facing->push_back(p);
+        if (Facing(Eigen::Vector3f(r * p.getNormalVector3fMap()), q, eye, CosMin(o)) && !occlusion.Hidden(q))
+          facing->push_back(p);
       }
       // Too few facing points (a pose turned away): ICP on the whole template.
       icp.setInputSource(facing->size() >= 10 ? facing : tmpl);
@@ -377,7 +406,7 @@ Mat4 RefineIcpPlanar(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eige
         const Vec3 q = r * p.getVector3fMap().cast<double>() + t;
         if (o.icp_facing_only) {
           const Vec3 nq = r * p.getNormalVector3fMap().cast<double>();
-          if (nq.dot(eye.cast<double>() - q) <= 0 || occlusion.Hidden(q.cast<float>())) continue;
+          if (!Facing(nq, q, Vec3(eye.cast<double>()), CosMin(o)) || occlusion.Hidden(q.cast<float>())) continue;
         }
         PointT qp;
         qp.getVector3fMap() = q.cast<float>();
@@ -398,14 +427,28 @@ Mat4 RefineIcpPlanar(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eige
       Vec3 c = Vec3::Zero();
       for (const Pair& a : pairs) c += a.q;
       c /= static_cast<double>(pairs.size());
-      // r_i = ns . (q - s); d r / d[theta, a, b] = ns . [n x (q - c), e1, e2].
+      // r_i = nh . (q - s); d r / d[theta, a, b] = nh . [n x (q - c), e1, e2]. Plus, weighted by
+      // planar_point_weight, the in-plane point-to-point residuals (e1, e2) . (q - s): a low object's
+      // visible strip (a lying pen's top) has normals along the support normal, which leave its turn and
+      // place unconstrained by point-to-plane terms alone.
       Mat3 ata = Mat3::Zero();
       Vec3 atb = Vec3::Zero();
+      const double w2 = o.planar_point_weight * o.planar_point_weight;
       for (const Pair& a : pairs) {
-        const Vec3 j(a.ns.dot(n.cross(a.q - c)), a.ns.dot(e1), a.ns.dot(e2));
-        const double res = a.ns.dot(a.q - a.s);
+        // Only the normal's part across the support normal: the allowed motions never change a pair's
+        // separation along the support normal, so that part of the residual is model error (a fused
+        // cloud's top flattened by 1.6-2.7 mm on the sample pen) and would only tilt the solve sideways.
+        const Vec3 nh = a.ns - n * n.dot(a.ns);
+        const Vec3 j(nh.dot(n.cross(a.q - c)), nh.dot(e1), nh.dot(e2));
+        const double res = nh.dot(a.q - a.s);
         ata += j * j.transpose();
         atb -= j * res;
+        if (w2 > 0) {
+          const Vec3 dq = n.cross(a.q - c);
+          const Vec3 j1(dq.dot(e1), 1.0, 0.0), j2(dq.dot(e2), 0.0, 1.0);
+          ata += w2 * (j1 * j1.transpose() + j2 * j2.transpose());
+          atb -= w2 * (j1 * e1.dot(a.q - a.s) + j2 * e2.dot(a.q - a.s));
+        }
       }
       const Vec3 x = ata.ldlt().solve(atb);
       if (!x.allFinite()) return pose;
@@ -492,7 +535,7 @@ Mat4 TwistSearch(const TemplateData& t, const PointCloudData& scene, const Occlu
     int n = 0;
     for (const PointT& p : *t.fine.points) {
       const Eigen::Vector3f q = rot * p.getVector3fMap() + tr;
-      if ((rot * p.getNormalVector3fMap()).dot(eye - q) <= 0.f || occlusion.Hidden(q)) continue;
+      if (!Facing(Eigen::Vector3f(rot * p.getNormalVector3fMap()), q, eye, CosMin(o)) || occlusion.Hidden(q)) continue;
       ++n;
       if (tree.nearestKSearch(pcl::PointXYZ(q.x(), q.y(), q.z()), 1, idx, d2) == 1 && d2[0] < s2)
         sum += 1.0 - d2[0] / s2;
@@ -616,7 +659,8 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
   spdlog::debug("template_alignment: template {} -> {} points in {:.3f} s", template_cloud.points.size(),
                 t.fine.points->size(), SecondsSince(t0));
 
-  const OcclusionMap occlusion(scene, o.occlusion_bin_rad, o.occlusion_tolerance);
+  const OcclusionMap occlusion(scene, o.occlusion_bin_rad, o.occlusion_tolerance, priors.scene_removed_points,
+                               o.removed_point_radius);
 
   auto finish = [&](const Candidate& c) {
     result.scene_from_template = c.pose;
@@ -785,15 +829,18 @@ Status ReestimateNormals(PointCloudData* cloud, double radius) {
 }
 
 std::vector<int> VisibleTemplatePoints(const PointCloudData& template_cloud, const PointCloudData& scene,
-                                       const Mat4& scene_from_template, const TemplateAlignmentOptions& options) {
-  const OcclusionMap occlusion(scene, options.occlusion_bin_rad, options.occlusion_tolerance);
+                                       const Mat4& scene_from_template, const TemplateAlignmentOptions& options,
+                                       const std::vector<Eigen::Vector3f>& scene_removed_points) {
+  const OcclusionMap occlusion(scene, options.occlusion_bin_rad, options.occlusion_tolerance, scene_removed_points,
+                               options.removed_point_radius);
   const Mat3 r = scene_from_template.block<3, 3>(0, 0);
   const Vec3 t = scene_from_template.block<3, 1>(0, 3);
   std::vector<int> out;
   for (size_t i = 0; i < template_cloud.points.size(); ++i) {
     const CloudPoint& p = template_cloud.points[i];
     const Vec3 q = r * p.position.cast<double>() + t;
-    if (template_cloud.has_normals && (r * p.normal.cast<double>()).dot(scene.viewpoint - q) <= 0) continue;
+    if (template_cloud.has_normals && !Facing(Vec3(r * p.normal.cast<double>()), q, scene.viewpoint, CosMin(options)))
+      continue;
     if (occlusion.Hidden(q.cast<float>())) continue;
     out.push_back(static_cast<int>(i));
   }

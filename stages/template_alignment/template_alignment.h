@@ -176,6 +176,16 @@ struct TemplateAlignmentOptions {
   double planar_search_deg = 8.0;
   double planar_search_step_deg = 4.0;
   double planar_search_m = 0.006;
+  // Weight of the in-plane point-to-point residuals against the point-to-plane ones in resting ICP
+  // (see RefineIcpPlanar); 0 = point-to-plane only.
+  double planar_point_weight = 0.3;
+  // Template points within this of a removed scene point (AlignmentPriors::scene_removed_points) count
+  // as hidden: neither matched nor scored. Metres.
+  double removed_point_radius = 0.01;
+  // Template points count as facing the sensor (ICP, fitness, visibility) only below this incidence
+  // angle, degrees: a Kinect loses surfaces beyond ~80 deg, so a template point there has no partner
+  // and pairs with what the sensor saw next to it (the sample pen's far top: 2-4 mm towards the camera).
+  double max_incidence_deg = 75.0;
 
   Status Check() const;
 };
@@ -196,6 +206,9 @@ struct AlignmentPriors {
   // hypothesis) is first projected onto such poses. Unset: free 6-DOF ICP.
   std::optional<Vec3> planar_normal;
   Mat4 planar_reference = Mat4::Identity();
+  // Scene points removed before alignment (the stage's hands): the template is not expected to be seen
+  // within options.removed_point_radius of them (it is neither matched nor scored there), as if hidden.
+  std::vector<Eigen::Vector3f> scene_removed_points;
 };
 
 // The pose of the resting family (M * reference, M a turn about `normal` and a shift across it) nearest
@@ -214,7 +227,8 @@ Status ReestimateNormals(PointCloudData* cloud, double radius);
 // posed normal faces the scene's viewpoint and no scene point lies in front of it by more than the
 // occlusion tolerance (the same test as ICP and the fitness; options.occlusion_bin_rad 0 = facing only).
 std::vector<int> VisibleTemplatePoints(const PointCloudData& template_cloud, const PointCloudData& scene,
-                                       const Mat4& scene_from_template, const TemplateAlignmentOptions& options);
+                                       const Mat4& scene_from_template, const TemplateAlignmentOptions& options,
+                                       const std::vector<Eigen::Vector3f>& scene_removed_points = {});
 
 struct AlignmentResult {
   Mat4 scene_from_template = Mat4::Identity();

@@ -49,6 +49,7 @@
 #include "stages/tracker_import/tracker_import.h"
 #include "stages/world_alignment/aruco.h"
 #include "stages/world_alignment/camera.h"
+#include "stages/world_alignment/floor_refinement.h"
 
 namespace closecap {
 namespace {
@@ -172,6 +173,9 @@ struct StageOptions {
   double template_normal_radius_m = 0.008;
   // ... and ICP's turn about the axis is kept only within this of the prior's, degrees.
   double max_twist_deviation_deg = 5.0;
+  // Refine the take camera's marker pose with the floor seen in depth (world::RefineCameraPoseWithFloor,
+  // its default options): s02 t01 5.5 -> 0.6 mm, t03 3.6 -> 0.5 mm from the truth.
+  bool floor_refinement = true;
   TemplateAlignmentOptions align;
 };
 
@@ -181,7 +185,7 @@ const char* kStageKeys[] = {"frames", "camera_frames", "min_depth_m", "max_depth
                             "finger_radius_m", "forearm_radius_m", "forearm_extension_m", "latency_ms",
                             "correct_orientations", "refinement", "min_markers", "max_rms_px",
                             "symmetry_eigen_ratio", "axial_from_prior", "cut_template_at_floor", "revolution_constraint", "revolution_keep_fraction", "min_thickness_m", "max_prior_deviation_m", "max_prior_deviation_deg", "planar_resting", "planar_max_tilt_deg",
-                            "planar_max_floor_gap_m", "visible_revolution_constraint", "template_normal_radius_m", "max_twist_deviation_deg"};
+                            "planar_max_floor_gap_m", "visible_revolution_constraint", "template_normal_radius_m", "max_twist_deviation_deg", "floor_refinement"};
 
 Result<StageOptions> ParseOptions(const json& o) {
   StageOptions s;
@@ -222,6 +226,7 @@ Result<StageOptions> ParseOptions(const json& o) {
     s.visible_revolution_constraint = o.at("visible_revolution_constraint").get<double>();
     s.template_normal_radius_m = o.at("template_normal_radius_m").get<double>();
     s.max_twist_deviation_deg = o.at("max_twist_deviation_deg").get<double>();
+    s.floor_refinement = o.at("floor_refinement").get<bool>();
   } catch (const std::exception& e) {
     return InvalidArgument(std::string("template_alignment options: ") + e.what());
   }
@@ -593,6 +598,7 @@ class TemplateAlignmentStage : public Stage {
     j["visible_revolution_constraint"] = s.visible_revolution_constraint;
     j["template_normal_radius_m"] = s.template_normal_radius_m;
     j["max_twist_deviation_deg"] = s.max_twist_deviation_deg;
+    j["floor_refinement"] = s.floor_refinement;
     return j;
   }
   Status CheckOptions(const json& o) const override { return ParseOptions(o).status(); }
@@ -698,6 +704,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
   pose_opt.min_markers = opt.min_markers;
   pose_opt.max_rms_px = opt.max_rms_px;
   std::optional<world::CameraPose> camera;
+  std::vector<world::MarkerDetection> camera_detections;
   int64_t camera_frame = -1;
   json camera_tries = json::array();
   for (size_t i = 0; i < nframes; ++i) {
@@ -735,6 +742,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       if (!pose->rejected_ids.empty()) t["rejected_ids"] = pose->rejected_ids;
       if (!camera || pose->rms_px < camera->rms_px) {
         camera = *pose;
+        camera_detections = *det;
         camera_frame = r.index;
       }
     } else {
@@ -750,24 +758,11 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
                               std::to_string(std::min<size_t>(nframes, opt.camera_frames)) + " frames of " + kdir + " (first: " +
                               camera_tries[0].value("error", std::string("?")) + "); layout " +
                               sess.marker_layout.string());
-  const Rigid3 world_from_camera = camera->world_from_camera;
-
-  // --- scenes: the first n frames fused per pixel, back-projected into the world, floor and hands removed.
-  // One per distinct n (objects that start moving early use fewer frames). ---
-  struct Scene {
-    PointCloudData cloud;
-    int hand_points_removed = 0;
-    int hand_shapes = 0;
-  };
-  std::map<size_t, Scene> scenes;
-  auto scene_of = [&](size_t n) -> const Scene& {
-    auto it = scenes.find(n);
-    if (it != scenes.end()) return it->second;
-    Scene& sc = scenes[n];
-    PointCloudData& cloud = sc.cloud;
-    cloud.viewpoint = world_from_camera.translation;
-    const int w = images[0].width, h = images[0].height;
-    std::vector<float> depth(static_cast<size_t>(w) * h, 0.0f);
+  // Per-pixel fusion of the first n frames (metres, 0 = invalid): the mean of the valid depths near their
+  // median, valid in more than half of the frames.
+  const int img_w = images[0].width, img_h = images[0].height;
+  auto fuse_depth = [&](size_t n) {
+    std::vector<float> depth(static_cast<size_t>(img_w) * img_h, 0.0f);
     std::vector<uint16_t> vals;
     for (size_t p = 0; p < depth.size(); ++p) {
       vals.clear();
@@ -788,6 +783,51 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       }
       depth[p] = static_cast<float>(z * 1e-3);
     }
+    return depth;
+  };
+  // The markers fix the camera's bearings well but its range poorly (two or three small markers 1.3 m
+  // away); the floor in depth pins its height and tilt, and with them the range (world_alignment's
+  // RefineCameraPoseWithFloor). The resting alignment relies on the floor being at z = 0 in the scene.
+  json floor_qa;
+  if (opt.floor_refinement) {
+    auto fr = world::RefineCameraPoseWithFloor(*camera, camera_detections, *layout, *intr, fuse_depth(images.size()),
+                                               img_w, img_h, world::FloorRefinementOptions());
+    if (!fr.ok()) return fr.status().WithContext(where + ", camera floor refinement");
+    floor_qa = {{"refined", fr->refined},
+                {"floor_points", fr->floor_points},
+                {"plane_rms_mm", fr->plane_rms_m * 1e3},
+                {"pnp_floor_height_mm", fr->pnp_floor_height_m * 1e3},
+                {"pnp_floor_tilt_deg", fr->pnp_floor_tilt_rad * 180.0 / M_PI},
+                {"correction_mm", fr->correction_mm},
+                {"correction_deg", fr->correction_deg},
+                {"floor_rejected_ids", fr->floor_rejected_ids}};
+    if (fr->refined) {
+      floor_qa["world_from_camera_pnp"] = PoseJson(camera->world_from_camera);
+      camera = fr->pose;
+    } else {
+      floor_qa["fallback_reason"] = fr->fallback_reason;
+      ctx.Warn("camera pose not refined with the floor: " + fr->fallback_reason);
+    }
+  }
+  const Rigid3 world_from_camera = camera->world_from_camera;
+
+  // --- scenes: the first n frames fused per pixel, back-projected into the world, floor and hands removed.
+  // One per distinct n (objects that start moving early use fewer frames). ---
+  struct Scene {
+    PointCloudData cloud;
+    int hand_points_removed = 0;
+    int hand_shapes = 0;
+    std::vector<Eigen::Vector3f> hand_points;  // the removed ones (the template is not expected there)
+  };
+  std::map<size_t, Scene> scenes;
+  auto scene_of = [&](size_t n) -> const Scene& {
+    auto it = scenes.find(n);
+    if (it != scenes.end()) return it->second;
+    Scene& sc = scenes[n];
+    PointCloudData& cloud = sc.cloud;
+    cloud.viewpoint = world_from_camera.translation;
+    const int w = img_w, h = img_h;
+    const std::vector<float> depth = fuse_depth(n);
     std::vector<Capsule> hands;
     if (opt.remove_hands) {
       std::vector<int64_t> times(frame_host_ns.begin(), frame_host_ns.begin() + n);
@@ -821,6 +861,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
           }
         if (hand) {
           ++sc.hand_points_removed;
+          sc.hand_points.push_back(cp.position);
           continue;
         }
         const auto& c = images[0].color[static_cast<size_t>(y) * w + x];
@@ -963,6 +1004,8 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       const float r2 = static_cast<float>(std::pow(radius + opt.scene_crop_margin_m, 2));
       for (const auto& p : object_scene.points)
         if ((p.position - c).squaredNorm() <= r2) scene.points.push_back(p);
+      for (const auto& p : sc.hand_points)
+        if ((p - c).squaredNorm() <= r2) priors.scene_removed_points.push_back(p);
     } else {
       scene.points = object_scene.points;
     }
@@ -1001,7 +1044,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
                           !res.planar;
     Result<AlignmentResult> al = Result<AlignmentResult>(AlignmentResult());
     if (too_thin) {
-      AlignmentPriors score_only;
+      AlignmentPriors score_only = priors;  // scored as ICP would score it (hands, resting)
       score_only.manual_scene_from_template = priors.prior_scene_from_template;
       al = align(score_only, AlignmentMethod::kAuto);
       if (!al.ok()) return al.status().WithContext(ow);
@@ -1026,7 +1069,8 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     if (!axis && revolution.constraint < opt.revolution_constraint) {
       axis = Symmetry{revolution.axis, false, revolution.point};
       if (opt.visible_revolution_constraint > 0 && al->source != AlignmentSource::kManual && !too_thin) {
-        const std::vector<int> visible = VisibleTemplatePoints(*tmpl, scene, al->scene_from_template, opt.align);
+        const std::vector<int> visible =
+          VisibleTemplatePoints(*tmpl, scene, al->scene_from_template, opt.align, priors.scene_removed_points);
         visible_constraint = RevolutionConstraint(*tmpl, visible, revolution);
         // Seen, the handle is still a small part of the view: a turn far from the prior's is ICP sliding
         // (s01 t01 cup: 9.8 deg, the marker's slip was 0.6 deg), not the marker slipping.
@@ -1069,8 +1113,8 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     std::string gate;
     if (!too_thin && al->source != AlignmentSource::kManual && !plausible(res.world_from_object)) {
       gate = std::string(AlignmentSourceName(al->source)) + " result beyond the prior gate";
-      AlignmentPriors only_prior;
-      only_prior.prior_scene_from_template = priors.prior_scene_from_template;
+      AlignmentPriors only_prior = priors;
+      only_prior.manual_scene_from_template.reset();
       auto icp = al->source == AlignmentSource::kPriorIcp ? al : align(only_prior, AlignmentMethod::kIcp);
       if (!icp.ok()) return icp.status().WithContext(ow);
       double tw = 0;
@@ -1082,7 +1126,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
         twist_deg = tw;
       } else {
         gate += "; prior_icp beyond it too: the prior as is";
-        AlignmentPriors score_only;
+        AlignmentPriors score_only = priors;
         score_only.manual_scene_from_template = priors.prior_scene_from_template;
         auto scored = align(score_only, AlignmentMethod::kAuto);
         if (!scored.ok()) return scored.status().WithContext(ow);
@@ -1226,6 +1270,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
                          {"world_from_camera", PoseJson(world_from_camera)},
                          {"rms_px", camera->rms_px},
                          {"marker_ids", camera->marker_ids},
+                         {"floor_refinement", floor_qa},
                          {"tries", camera_tries}}},
              {"scene_points", scene_all.points.size()},
              {"field_corrected", corr != nullptr},

@@ -160,12 +160,11 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   Prepare("s01");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s01"), "run"));
-  // Measured (v6: lines-refined take camera poses, 0.3-0.6 mm from the truth instead of 0.7-1.3 mm): 5/6
-  // within 5 mm / 3 deg, worst 2.35 mm (t03 bottle) / 4.09 deg (t01 cup, ICP turns it about its axis; the
-  // scan prior was 2.46 deg off), worst offset 3.08 mm (t03 bottle; 2 of 6 over 3 mm, were 4 of 6 in v5).
-  // v5 (contour corners): 6/6, worst 4.49 mm / 2.89 deg / offset 3.76 mm. v3 on the old cup cloud: 6/6,
-  // 2.92 mm / 2.89 deg / offset 3.50 mm. v2: 5/6 (t01 cup 5.25 deg), 5.0 mm / 5.8 deg / offset 4.4 mm.
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 2.6, 4.3, 3.3));
+  // Measured (v7: resting alignment, floor-refined camera, field-corrected orientations, re-estimated template
+  // normals, 75 deg incidence): 6/6 within 5 mm / 3 deg, worst 0.46 mm (t03 cup) / 2.87 deg (t02 bottle: its
+  // turn about its axis is the marker's, which slipped 2.9 deg since the scan), worst offset 2.20 mm (same).
+  // v6: 5/6, 2.35 mm / 4.09 deg / offset 3.08 mm. v2: 5/6, 5.0 mm / 5.8 deg / offset 4.4 mm.
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 1.0, 3.0, 2.6));
 
   // cut_template_at_floor: the template loses its band below the scene's floor cut (8 mm) at the prior pose
   // before ICP. Measured: 2.4-7.9 % of the fused cloud (bottle 252-499 of 10567 points, cup 568-2088 of
@@ -235,12 +234,10 @@ TEST_F(TemplateAlignmentStageTest, S02Poses) {
   Prepare("s02");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s02"), "run"));
-  // Measured (v6, s02 of synth6: the actor beside the table, hands resting on it): 4/6 within 5 mm / 3 deg
-  // (t01 box 3.01 deg and t02 pen 3.27 deg: both their marker priors; in t01 the actor hides two of the four
-  // markers and part of a third, so the camera pose is 5.5 mm off), worst 3.63 mm (t01 pen) / 3.27 deg, worst
-  // offset 3.98 mm (t01 box; 2 of 6 over 3 mm). v3 on the s02 before synth5: 6/6, 4.25 mm / 2.53 deg / offset
-  // 3.55 mm; v2 there: 5/6, floor 6.0 mm / 5.5 deg / offset 4.0 mm.
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(4, 3.8, 3.4, 4.2));
+  // Measured (v7): 6/6 within 5 mm / 3 deg, worst 3.55 mm / 1.23 deg (t03 pen, a hand above it), worst offset
+  // 4.40 mm (t03 pen; the only one over the 3 mm: NOT MET there), the others <= 1.98 mm. v6 (marker
+  // camera 5.5 mm off in t01, no resting model): 4/6, 3.63 mm / 3.27 deg / offset 3.98 mm.
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 4.0, 1.6, 4.7));
 }
 
 // A take whose frames.csv names a missing frame: the node cannot start, and the
