@@ -15,3 +15,8 @@ max_prior_deviation_m: 0.010
 max_prior_deviation_deg: 9.0
 # Scene points near the rig's hand sensors (<side>_hand_back, <side>_*_tip, <side>_forearm) are dropped.
 remove_hands: true
+# Objects standing on the floor as in their scan are aligned by a turn about the vertical and a shift along
+# the floor only (height and tilt from the floor).
+planar_resting: true
+# Refine the take camera's marker pose with the floor seen in depth.
+floor_refinement: true

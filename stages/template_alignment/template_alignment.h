@@ -14,6 +14,12 @@
 //   3. otherwise global: SampleConsensusPrerejective, then SAC-IA if that is not
 //      confident either; each candidate is refined with the same ICP and the best
 //      by fitness is returned.
+// A resting object (AlignmentPriors::planar_normal: it stands on the scene's
+// support plane as it stood in its template frame) moves only by a turn about the
+// plane's normal and a shift along the plane: every ICP then solves those 3
+// parameters, and before going global a local search of planar ICPs around the
+// prior runs (planar_search_*); the global searches run only when it finds no
+// pose with min_fitness.
 // Determinism: PCL samples with the C library's rand(); AlignTemplate calls
 // srand(options.seed) right before each global search and runs single-threaded,
 // so the same inputs and seed give bit-identical poses. rand() is process

@@ -9,7 +9,8 @@
 //
 // Per take:
 //   1. world_from_camera: ArUco floor markers in the take's initial colour
-//      frames (one PnP per frame, the lowest RMS wins; the camera is static).
+//      frames (one PnP per frame, the lowest RMS wins; the camera is static),
+//      refined with the floor seen in depth (world::RefineCameraPoseWithFloor).
 //   2. scene: per-pixel median depth of the initial frames (the median drops a
 //      hand passing through in a minority of them), back-projected into the
 //      world, floor (z < floor_distance_m) removed, viewpoint = camera centre.
@@ -19,7 +20,9 @@
 //      with object_from_marker from the previous take that had the object
 //      (Relation::kPreviousTake, confident results only) else the scan;
 //      scene cropped to a ball around the predicted centre; AlignTemplate
-//      (manual > prior ICP > prerejective > SAC-IA, see template_alignment.h).
+//      (manual > prior ICP > prerejective > SAC-IA, see template_alignment.h);
+//      an object standing on the floor as in its scan is aligned with resting
+//      (3-DOF) motions only (planar_resting).
 //   4. poses.json, qa.png (template projected onto the first colour frame,
 //      coloured by distance to the scene), qa.json.
 // Determinism: AlignTemplate seeds PCL's rand() itself; the engine runs nodes
