@@ -20,9 +20,10 @@ closecap_add_gtest(world_magnetic_alignment_test
 # Camera pose refined with the floor plane seen in depth: synthetic recovery (unit)
 # and the sample sessions' takes against their gt camera (integration).
 closecap_add_gtest(world_floor_refinement_test
-  SOURCES floor_refinement_test.cpp
-  LIBS closecap_world_alignment
+  SOURCES floor_refinement_test.cpp render.cpp
+  LIBS closecap_world_alignment ${OpenCV_LIBS}
   LABEL unit)
+target_include_directories(world_floor_refinement_test PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 closecap_add_gtest(world_floor_refinement_samples_test
   SOURCES floor_refinement_samples_test.cpp

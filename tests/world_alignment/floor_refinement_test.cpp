@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "gt_camera.h"
+#include "render.h"
 #include "stages/world_alignment/camera.h"
 
 using namespace closecap;
@@ -27,16 +28,7 @@ double Gauss(std::mt19937& rng) {
   return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
 }
 
-Rigid3 LookAt(const Vec3& eye, const Vec3& target) {
-  const Vec3 z = (target - eye).normalized();
-  const Vec3 x = z.cross(Vec3::UnitZ()).normalized();  // OpenCV camera: x right, y down
-  const Vec3 y = z.cross(x);
-  Mat3 r;
-  r.col(0) = x;
-  r.col(1) = y;
-  r.col(2) = z;
-  return Rigid3(Quat(r), eye);
-}
+using world::test::LookAt;  // render.h: OpenCV camera (x right, y down), world up +z
 
 // The s02 layout (4 markers of 0.12 m on the table, z = 0).
 MarkerLayout Layout() {
