@@ -143,7 +143,8 @@ struct StageOptions {
   // ~7 mm strip above the scan's floor cut, of which ~2 mm stand above the take's floor cut) cannot be
   // told from the floor band and depth noise (sigma ~2.4 mm at 1.2 m): its prior is used as is.
   // The sample pen measures 16 mm (its fused strip with noise), every other sample object >= 70 mm.
-  // 0 = always align.
+  // A resting template (planar_resting) is aligned anyway: the floor holds its height and tilt, which
+  // were what went wrong. 0 = always align.
   double min_thickness_m = 0.02;
   // A non-manual result farther than this from the prior (template centre,
   // metres / rotation, degrees) is implausible: the marker prior is good to a
