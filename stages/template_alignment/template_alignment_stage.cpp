@@ -53,6 +53,7 @@
 #include "stages/world_alignment/aruco.h"
 #include "stages/world_alignment/camera.h"
 #include "stages/world_alignment/floor_refinement.h"
+#include "stages/template_alignment/colour_refinement.h"
 
 namespace closecap {
 namespace {
@@ -179,6 +180,12 @@ struct StageOptions {
   // Refine the take camera's marker pose with the floor seen in depth (world::RefineCameraPoseWithFloor,
   // its default options): s02 t01 5.5 -> 0.6 mm, t03 3.6 -> 0.5 mm from the truth.
   bool floor_refinement = true;
+  // Resting objects (planar, not manual, not the prior as is): refine the turn about the vertical and the
+  // shift along the floor against the silhouette in the first colour frame (colour_refinement.h).
+  bool colour_refinement = false;
+  // ... only for templates thinner than this (metres): thicker ones are fixed by depth to <= 1 mm on the
+  // samples, and colour moved them by 0.5-3 mm (their scans' silhouettes are off by about that much).
+  double colour_refinement_max_thickness_m = 0.02;
   TemplateAlignmentOptions align;
 };
 
@@ -188,7 +195,8 @@ const char* kStageKeys[] = {"frames", "camera_frames", "min_depth_m", "max_depth
                             "finger_radius_m", "forearm_radius_m", "forearm_extension_m", "latency_ms",
                             "correct_orientations", "refinement", "min_markers", "max_rms_px",
                             "symmetry_eigen_ratio", "axial_from_prior", "cut_template_at_floor", "revolution_constraint", "revolution_keep_fraction", "min_thickness_m", "max_prior_deviation_m", "max_prior_deviation_deg", "planar_resting", "planar_max_tilt_deg",
-                            "planar_max_floor_gap_m", "visible_revolution_constraint", "template_normal_radius_m", "max_twist_deviation_deg", "floor_refinement"};
+                            "planar_max_floor_gap_m", "visible_revolution_constraint", "template_normal_radius_m", "max_twist_deviation_deg", "floor_refinement",
+                            "colour_refinement", "colour_refinement_max_thickness_m"};
 
 Result<StageOptions> ParseOptions(const json& o) {
   StageOptions s;
@@ -230,6 +238,9 @@ Result<StageOptions> ParseOptions(const json& o) {
     s.template_normal_radius_m = o.at("template_normal_radius_m").get<double>();
     s.max_twist_deviation_deg = o.at("max_twist_deviation_deg").get<double>();
     s.floor_refinement = o.at("floor_refinement").get<bool>();
+    s.colour_refinement = o.value("colour_refinement", s.colour_refinement);
+    s.colour_refinement_max_thickness_m =
+        o.value("colour_refinement_max_thickness_m", s.colour_refinement_max_thickness_m);
   } catch (const std::exception& e) {
     return InvalidArgument(std::string("template_alignment options: ") + e.what());
   }
@@ -602,6 +613,8 @@ class TemplateAlignmentStage : public Stage {
     j["template_normal_radius_m"] = s.template_normal_radius_m;
     j["max_twist_deviation_deg"] = s.max_twist_deviation_deg;
     j["floor_refinement"] = s.floor_refinement;
+    j["colour_refinement"] = s.colour_refinement;
+    j["colour_refinement_max_thickness_m"] = s.colour_refinement_max_thickness_m;
     return j;
   }
   Status CheckOptions(const json& o) const override { return ParseOptions(o).status(); }
@@ -1142,6 +1155,30 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       res.align.attempts.insert(res.align.attempts.begin(), al->attempts.begin(), al->attempts.end());
       res.align.attempts.push_back(gate);
     }
+    json colour_qa;
+    if (opt.colour_refinement && res.planar && !res.unrefined_prior && res.align.source != AlignmentSource::kManual &&
+        thickness < opt.colour_refinement_max_thickness_m) {
+      TemplateAlignmentOptions vis_opt = opt.align;
+      vis_opt.max_incidence_deg = 89.0;  // the whole silhouette, not only what depth keeps
+      // Hands hide what lies behind them in the view (occluders in the scene), not what is near them.
+      PointCloudData occluders = scene;
+      for (const auto& p : priors.scene_removed_points) occluders.points.push_back(CloudPoint{p, {}, {}});
+      const std::vector<int> visible = VisibleTemplatePoints(*tmpl, occluders, res.world_from_object.ToMatrix(), vis_opt);
+      ColourRefinementOptions copt;
+      copt.refine_yaw = !axis;  // a symmetric object's turn about the vertical is the prior's
+      const RgbImageView view{images[0].width, images[0].height,
+                              reinterpret_cast<const uint8_t*>(images[0].color.data())};
+      auto cr = RefineRestingPoseWithColour(*tmpl, visible, res.world_from_object, world_from_camera, *intr, view,
+                                            priors.scene_removed_points, copt);
+      if (!cr.ok()) return cr.status().WithContext(ow + ", colour refinement");
+      colour_qa = {{"applied", cr->applied}, {"reason", cr->reason}, {"cost_before", cr->cost_before},
+                   {"cost_after", cr->cost_after}, {"shift_mm", cr->shift_m * 1e3},
+                   {"shift_xy_mm", {cr->shift_x_m * 1e3, cr->shift_y_m * 1e3}}, {"yaw_deg", cr->yaw_deg},
+                   {"points", cr->points}, {"region_pixels", cr->region_pixels},
+                   {"object_samples", cr->object_samples}, {"background_samples", cr->background_samples},
+                   {"colour_separation", cr->colour_separation}};
+      if (cr->applied) res.world_from_object = cr->world_from_object;
+    }
     res.object_from_marker = res.world_from_object.Inverse() * world_from_marker;
 
     json q = {{"template", tmpl_in->path.filename().string()},
@@ -1161,6 +1198,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     q["revolution_constraint"] = revolution.constraint;
     if (visible_constraint) q["visible_revolution_constraint"] = *visible_constraint;
     q["planar"] = res.planar;
+    if (!colour_qa.is_null()) q["colour_refinement"] = colour_qa;
     if (res.has_prior) q["marker_prior_world_from_object"] = PoseJson(res.marker_prior_world_from_object);
     if (symmetry_axis_scan && !axis) q["symmetry_axis_resting"] = "roll fixed by the resting pose";
     if (axis) {
