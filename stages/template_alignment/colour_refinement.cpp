@@ -19,6 +19,7 @@ Status ColourRefinementOptions::Check() const {
   if (!(mask_radius_px >= 0)) return InvalidArgument("colour refinement: mask_radius_px must be >= 0");
   if (!(min_colour_separation >= 0 && min_relative_gain >= 0))
     return InvalidArgument("colour refinement: min_colour_separation and min_relative_gain must be >= 0");
+  if (!(weight > 0 && weight <= 1)) return InvalidArgument("colour refinement: weight must be in (0, 1]");
   if (max_points < 10) return InvalidArgument("colour refinement: max_points must be >= 10");
   return Status::Ok();
 }
@@ -348,9 +349,10 @@ Result<ColourRefinement> RefineRestingPoseWithColour(const PointCloudData& templ
     return out;
   }
   // world_from_object' = [Rz(yaw) about the centre, then the shift] * world_from_object.
-  const Quat rz(Eigen::AngleAxisd(best.yaw, Vec3::UnitZ()));
+  const double w = options.weight;
+  const Quat rz(Eigen::AngleAxisd(w * best.yaw, Vec3::UnitZ()));
   const Vec3 c2(centre.x(), centre.y(), 0.0);
-  const Rigid3 delta(rz, c2 + Vec3(best.dx, best.dy, 0.0) - (rz * c2));
+  const Rigid3 delta(rz, c2 + w * Vec3(best.dx, best.dy, 0.0) - (rz * c2));
   out.world_from_object = delta * world_from_object;
   out.applied = true;
   out.reason = "applied";

@@ -55,6 +55,7 @@ struct ColourRefinementOptions {
   double min_colour_separation = 0.08;  // median RGB distance object -> nearest background sample, [0,1] units
   double min_relative_gain = 0.02;  // keep the result only when it lowers the cost by this fraction
   int max_points = 3000;            // visible points used (evenly subsampled beyond)
+  double weight = 1.0;              // fraction of the found turn and shift applied (1 = the colour pose)
   Status Check() const;
 };
 

@@ -1165,7 +1165,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       for (const auto& p : priors.scene_removed_points) occluders.points.push_back(CloudPoint{p, {}, {}});
       const std::vector<int> visible = VisibleTemplatePoints(*tmpl, occluders, res.world_from_object.ToMatrix(), vis_opt);
       ColourRefinementOptions copt;
-      copt.refine_yaw = !axis;  // a symmetric object's turn about the vertical is the prior's
+      copt.refine_yaw = !axis;
       const RgbImageView view{images[0].width, images[0].height,
                               reinterpret_cast<const uint8_t*>(images[0].color.data())};
       auto cr = RefineRestingPoseWithColour(*tmpl, visible, res.world_from_object, world_from_camera, *intr, view,
