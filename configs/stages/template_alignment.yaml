@@ -21,7 +21,7 @@ planar_resting: true
 # Refine the take camera's marker pose with the floor seen in depth.
 floor_refinement: true
 # Resting objects thinner than colour_refinement_max_thickness_m: refine the turn about the vertical and the
-# shift across the viewing ray against the silhouette in the first colour frame (off: on the samples it fixes
-# the s02 t03 pen, 4.40 -> 0.76 mm offset, but moves the t01 pen 0.8 mm the wrong way; docs/template_alignment.md).
-colour_refinement: false
+# shift across the viewing ray against the silhouette in the first colour frame (on the samples it fixes the
+# s02 t03 pen, 4.40 -> 0.76 mm offset, and moves the t01 pen 0.8 mm the wrong way; docs/template_alignment.md).
+colour_refinement: true
 colour_refinement_max_thickness_m: 0.02

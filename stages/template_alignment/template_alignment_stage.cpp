@@ -182,8 +182,11 @@ struct StageOptions {
   // its default options): s02 t01 5.5 -> 0.6 mm, t03 3.6 -> 0.5 mm from the truth.
   bool floor_refinement = true;
   // Resting objects (planar, not manual, not the prior as is): refine the turn about the vertical and the
-  // shift along the floor against the silhouette in the first colour frame (colour_refinement.h).
-  bool colour_refinement = false;
+  // shift along the floor against the silhouette in the first colour frame (colour_refinement.h). A thin
+  // object's visible strip fixes its place across the view poorly in depth; its outline in colour does.
+  // Sample pens (translation / offset mm, off -> on): t01 1.77 / 1.98 -> 2.55 / 2.23, t02 0.95 / 0.92 ->
+  // 0.50 / 0.54, t03 (a hand above it) 3.55 / 4.40 -> 0.87 / 0.76.
+  bool colour_refinement = true;
   // ... only for templates thinner than this (metres): thicker ones are fixed by depth to <= 1 mm on the
   // samples, and colour moved them by 0.5-3 mm (their scans' silhouettes are off by about that much).
   double colour_refinement_max_thickness_m = 0.02;
@@ -239,9 +242,8 @@ Result<StageOptions> ParseOptions(const json& o) {
     s.template_normal_radius_m = o.at("template_normal_radius_m").get<double>();
     s.max_twist_deviation_deg = o.at("max_twist_deviation_deg").get<double>();
     s.floor_refinement = o.at("floor_refinement").get<bool>();
-    s.colour_refinement = o.value("colour_refinement", s.colour_refinement);
-    s.colour_refinement_max_thickness_m =
-        o.value("colour_refinement_max_thickness_m", s.colour_refinement_max_thickness_m);
+    s.colour_refinement = o.at("colour_refinement").get<bool>();
+    s.colour_refinement_max_thickness_m = o.at("colour_refinement_max_thickness_m").get<double>();
   } catch (const std::exception& e) {
     return InvalidArgument(std::string("template_alignment options: ") + e.what());
   }

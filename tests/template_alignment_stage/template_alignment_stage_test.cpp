@@ -234,10 +234,11 @@ TEST_F(TemplateAlignmentStageTest, S02Poses) {
   Prepare("s02");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s02"), "run"));
-  // Measured (v7): 6/6 within 5 mm / 3 deg, worst 3.55 mm / 1.23 deg (t03 pen, a hand above it), worst offset
-  // 4.40 mm (t03 pen; the only one over the 3 mm: NOT MET there), the others <= 1.98 mm. v6 (marker
-  // camera 5.5 mm off in t01, no resting model): 4/6, 3.63 mm / 3.27 deg / offset 3.98 mm.
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 4.0, 1.6, 4.7));
+  // Measured (v7, with the colour refinement of the thin pen): 6/6 within 5 mm / 3 deg, worst 2.55 mm (t01 pen)
+  // / 1.23 deg (t01 box), worst offset 2.23 mm (t01 pen): every offset within the 3 mm. Without colour
+  // the t03 pen (a hand above it) was 3.55 mm / offset 4.40 mm. v6 (marker camera 5.5 mm off in t01, no resting
+  // model): 4/6, 3.63 mm / 3.27 deg / offset 3.98 mm.
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 2.8, 1.4, 2.6));
 }
 
 // A take whose frames.csv names a missing frame: the node cannot start, and the
