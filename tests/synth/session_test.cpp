@@ -260,6 +260,9 @@ std::string GenerateError(const std::string& scene_text, const std::string& tag)
   EXPECT_TRUE(scene.ok()) << scene.status().message();
   if (!scene.ok()) return "";
   auto r = GenerateSession(*scene, dir / "out");
+  // Written into out.partial and renamed once complete: a refused scene leaves nothing behind.
+  EXPECT_FALSE(fs::exists(dir / "out")) << tag;
+  EXPECT_FALSE(fs::exists(dir / "out.partial")) << tag;
   fs::remove_all(dir);
   EXPECT_FALSE(r.ok()) << tag << ": generated although a sensor is behind or near the hemisphere plane";
   return r.ok() ? "" : r.status().message();

@@ -739,26 +739,42 @@ Result<GenerateReport> GenerateSession(const Scene& scene, const fs::path& out_d
   CLOSECAP_RETURN_IF_ERROR(options.Check());
   CLOSECAP_RETURN_IF_ERROR(scene.Check());
   std::error_code ec;
-  if (fs::exists(out_dir)) {
+  const bool replace = fs::exists(out_dir);
+  if (replace) {
     if (!fs::is_directory(out_dir)) return InvalidArgument(out_dir.string() + ": exists and is not a folder");
     if (!fs::is_empty(out_dir)) {
       if (!options.force)
         return FailedPrecondition(out_dir.string() + ": folder is not empty (use --force to replace a session folder)");
       if (!fs::exists(out_dir / "session.yaml"))
         return FailedPrecondition(out_dir.string() + ": refusing to replace a folder that holds no session.yaml");
-      fs::remove_all(out_dir, ec);
-      if (ec) return IoError(out_dir.string() + ": cannot remove: " + ec.message());
     }
   }
-  fs::create_directories(out_dir, ec);
-  if (ec) return IoError(out_dir.string() + ": cannot create: " + ec.message());
+  // The session is written into a sibling folder and renamed into place once complete: a failed or killed
+  // generation leaves the old session (or nothing), never a half-written folder without session.yaml.
+  const fs::path target = out_dir.filename().empty() ? out_dir.parent_path() : out_dir;  // "s01/" -> "s01"
+  const fs::path partial = target.parent_path() / (target.filename().string() + ".partial");
+  fs::remove_all(partial, ec);  // a killed earlier generation's
+  if (ec) return IoError(partial.string() + ": cannot remove: " + ec.message());
+  fs::create_directories(partial, ec);
+  if (ec) return IoError(partial.string() + ": cannot create: " + ec.message());
   std::unique_ptr<tbb::global_control> limit;
   if (options.threads > 0)
     limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, options.threads);
-  Simulator sim(scene, out_dir, options);
   GenerateReport report;
-  Status st = sim.Run(&report);
-  if (!st.ok()) return st.WithContext("closecap-synth " + scene.file.string() + " -> " + out_dir.string());
+  {
+    Simulator sim(scene, partial, options);
+    Status st = sim.Run(&report);
+    if (!st.ok()) {
+      fs::remove_all(partial, ec);
+      return st.WithContext("closecap-synth " + scene.file.string() + " -> " + out_dir.string());
+    }
+  }
+  if (replace) {
+    fs::remove_all(out_dir, ec);
+    if (ec) return IoError(out_dir.string() + ": cannot remove: " + ec.message());
+  }
+  fs::rename(partial, target, ec);
+  if (ec) return IoError(partial.string() + " -> " + target.string() + ": cannot rename: " + ec.message());
   return report;
 }
 
