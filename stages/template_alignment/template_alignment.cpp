@@ -418,7 +418,10 @@ Mat4 RefineIcpPlanar(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eige
         std::vector<double> ds(pairs.size());
         for (size_t i = 0; i < pairs.size(); ++i) ds[i] = pairs[i].d2;
         std::nth_element(ds.begin(), ds.begin() + ds.size() / 2, ds.end());
-        // PCL's median rejector compares distances (not squared) with factor x median.
+        // Distances (not squared, unlike PCL's rejector in RefineIcp, whose ICP correspondences carry squared
+        // distances): a pair is dropped beyond factor x the median distance, i.e. factor^2 x the median
+        // squared distance. Measured: PCL's tighter rule (factor x median squared) moves the s02 t03 pen, a
+        // hand above it, from 0.87 / 0.84 to 3.98 mm / 2.32 deg.
         const double lim = o.icp_median_rejection_factor * std::sqrt(ds[ds.size() / 2]);
         pairs.erase(std::remove_if(pairs.begin(), pairs.end(), [&](const Pair& a) { return std::sqrt(a.d2) > lim; }),
                     pairs.end());

@@ -11,9 +11,10 @@
 //   1. world_from_camera: ArUco floor markers in the take's initial colour
 //      frames (one PnP per frame, the lowest RMS wins; the camera is static),
 //      refined with the floor seen in depth (world::RefineCameraPoseWithFloor).
-//   2. scene: per-pixel median depth of the initial frames (the median drops a
-//      hand passing through in a minority of them), back-projected into the
-//      world, floor (z < floor_distance_m) removed, viewpoint = camera centre.
+//   2. scene: per pixel, the mean depth of the initial frames near their median
+//      (the median drops a hand passing through in a minority of them),
+//      back-projected into the world, floor (z < floor_distance_m) and hands
+//      removed, viewpoint = camera centre.
 //   3. per object: world_from_marker at the frames' host time (tracker
 //      samples of the take, averaged over marker_window_ms, else interpolated),
 //      prior world_from_object = world_from_marker * inverse(object_from_marker)
@@ -135,9 +136,9 @@ struct StageOptions {
   bool cut_template_at_floor = true;
   // A template whose revolution constraint (see FindRevolutionAxis) is below this is taken as symmetric
   // about its revolution axis too: the turn about it comes from the prior. Measured on the sample
-  // templates: bottle 0.0025, pen 0.001, cup 0.027 (its handle), box 0.090. The cup's handle is a
-  // small part of a partial view: ICP turned it 3.7-4.2 deg about its axis while the prior's turn was
-  // within 0.3-1.4 deg. 0 = never.
+  // templates (normals re-estimated, template_normal_radius_m): bottle 0.0006, pen 0.0007, cup 0.003 (the
+  // fit drops its handle), box 0.074. The cup's handle is a small part of a partial view: ICP turned it
+  // 3.7-9.8 deg about its axis while the prior's turn was within 0.3-1.4 deg. 0 = never.
   double revolution_constraint = 0.05;
   double revolution_keep_fraction = 0.9;  // the axis fit keeps the points that best fit a revolution
   // A template thinner than this along its smallest principal axis (the sample pen's fused cloud: a
@@ -168,9 +169,11 @@ struct StageOptions {
   bool planar_resting = true;
   double planar_max_tilt_deg = 10.0;
   double planar_max_floor_gap_m = 0.015;
-  // A template whose full revolution constraint is above revolution_constraint (a cup: its handle) is
-  // still symmetric in a take whose view shows no handle: the constraint over the template points visible
-  // at the found pose is below this -> the turn about the axis comes from the prior. 0 = never.
+  // A near-revolution template (below revolution_constraint) keeps ICP's turn about its axis in a take
+  // that sees what breaks its symmetry (a cup's handle): the constraint over all the template points
+  // visible at the found pose reaches this (sample cup: t01 0.037, t02 0.010, t03 0.045; bottle ~0) and
+  // ICP's turn is within max_twist_deviation_deg of the prior's. Otherwise the turn comes from the prior.
+  // 0 = always from the prior.
   double visible_revolution_constraint = 0.02;
   // The template's normals are re-estimated over this radius (PCA, orientation kept) before anything
   // uses them: the fused cloud's own come from 16 neighbours and scatter by 29 deg (RMS, tangential) on
@@ -778,10 +781,14 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
                               camera_tries[0].value("error", std::string("?")) + "); layout " +
                               sess.marker_layout.string());
   // Per-pixel fusion of the first n frames (metres, 0 = invalid): the mean of the valid depths near their
-  // median, valid in more than half of the frames.
+  // median, valid in more than half of the frames. Kept per n: the floor refinement and the scene of all
+  // frames use the same one.
   const int img_w = images[0].width, img_h = images[0].height;
-  auto fuse_depth = [&](size_t n) {
-    std::vector<float> depth(static_cast<size_t>(img_w) * img_h, 0.0f);
+  std::map<size_t, std::vector<float>> fused_depths;
+  auto fuse_depth = [&](size_t n) -> const std::vector<float>& {
+    if (auto it = fused_depths.find(n); it != fused_depths.end()) return it->second;
+    std::vector<float>& depth = fused_depths[n];
+    depth.assign(static_cast<size_t>(img_w) * img_h, 0.0f);
     std::vector<uint16_t> vals;
     for (size_t p = 0; p < depth.size(); ++p) {
       vals.clear();
@@ -846,7 +853,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     PointCloudData& cloud = sc.cloud;
     cloud.viewpoint = world_from_camera.translation;
     const int w = img_w, h = img_h;
-    const std::vector<float> depth = fuse_depth(n);
+    const std::vector<float>& depth = fuse_depth(n);
     std::vector<Capsule> hands;
     if (opt.remove_hands) {
       std::vector<int64_t> times(frame_host_ns.begin(), frame_host_ns.begin() + n);

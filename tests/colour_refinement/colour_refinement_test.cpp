@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "stages/template_alignment/colour_refinement.h"
+#include "tests/world_alignment/render.h"
 
 namespace closecap {
 namespace {
@@ -24,17 +25,8 @@ world::CameraIntrinsics Intrinsics() {
   return k;
 }
 
-// Camera at `eye` looking at the origin, x right (world +x), y down.
-Rigid3 WorldFromCamera(const Vec3& eye) {
-  const Vec3 z = (-eye).normalized();
-  const Vec3 x = z.cross(Vec3::UnitZ()).normalized();
-  const Vec3 y = z.cross(x);
-  Mat3 r;
-  r.col(0) = x;
-  r.col(1) = y;
-  r.col(2) = z;
-  return Rigid3(Quat(r), eye);
-}
+// Camera at `eye` looking at the origin (OpenCV axes, world up +z).
+Rigid3 WorldFromCamera(const Vec3& eye) { return world::test::LookAt(eye, Vec3::Zero()); }
 
 Rigid3 Resting(double yaw_deg, double x, double y) {
   return Rigid3(Quat(Eigen::AngleAxisd(yaw_deg * M_PI / 180.0, Vec3::UnitZ())), Vec3(x, y, 0));

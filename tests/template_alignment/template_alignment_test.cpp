@@ -409,5 +409,82 @@ TEST(TemplateAlignmentCli, AlignWritesPoseFile) {
   fs::remove_all(dir);
 }
 
+// A cylinder wall (radius 40 mm, 4 mm thick like the sample cup: outer and inner face) sampled every 1.5 mm,
+// positions with 0.7 mm noise and normals scattered ~26 deg RMS (a fused scan's): re-estimated over 8 mm they
+// are within a few degrees of radial, and keep their side (outer faces out, inner faces in).
+TEST(TemplateAlignmentNormals, ReestimatedNormalsOfAThinWallAreRadialAndKeepTheirSide) {
+  PointCloudData c;
+  c.has_normals = true;
+  uint32_t state = 12345;
+  auto uniform = [&]() { state = state * 1664525u + 1013904223u; return (state >> 8) / 16777216.0 - 0.5; };
+  for (double radius : {0.040, 0.036}) {
+    const double sign = radius > 0.038 ? 1.0 : -1.0;  // outward on the outer face, inward on the inner
+    for (double z = 0.0; z <= 0.06; z += 0.0015)
+      for (double a = 0.0; a < 2 * M_PI; a += 0.0015 / radius) {
+        const Vec3 radial(std::cos(a), std::sin(a), 0.0);
+        CloudPoint p;
+        p.position = (radial * radius + Vec3(0, 0, z) + 0.0014 * Vec3(uniform(), uniform(), uniform())).cast<float>();
+        const Vec3 noisy = (sign * radial + 1.1 * Vec3(uniform(), uniform(), uniform())).normalized();
+        p.normal = noisy.cast<float>();
+        c.points.push_back(p);
+      }
+  }
+  auto tangential_rms_deg = [](const PointCloudData& cloud, int* wrong_side) {
+    double sum = 0;
+    int n = 0;
+    *wrong_side = 0;
+    for (const auto& p : cloud.points) {
+      const Vec3 q = p.position.cast<double>();
+      if (q.z() < 0.01 || q.z() > 0.05) continue;  // away from the rims
+      const Vec3 radial = Vec3(q.x(), q.y(), 0).normalized();
+      const double r = Vec3(q.x(), q.y(), 0).norm();
+      const Vec3 expect = r > 0.038 ? radial : -radial;
+      const double ang = std::acos(std::clamp(p.normal.cast<double>().dot(expect), -1.0, 1.0));
+      if (ang > M_PI / 2) ++*wrong_side;
+      sum += ang * ang;
+      ++n;
+    }
+    return std::sqrt(sum / n) * 180.0 / M_PI;
+  };
+  int wrong_before = 0, wrong_after = 0;
+  const double before = tangential_rms_deg(c, &wrong_before);
+  ASSERT_TRUE(ReestimateNormals(&c, 0.008).ok());
+  const double after = tangential_rms_deg(c, &wrong_after);
+  std::printf("[measured] thin wall normals: %.1f deg RMS -> %.1f deg, wrong side %d -> %d of %zu\n", before, after,
+              wrong_before, wrong_after, c.points.size());
+  EXPECT_GT(before, 20.0);
+  EXPECT_LT(after, 6.0);
+  EXPECT_EQ(wrong_after, 0);
+  EXPECT_FALSE(ReestimateNormals(&c, 0.0).ok());
+}
+
+// Scene points removed before alignment (a hand) hide the template next to them: a flat patch whose scene lost
+// half of its points scores ~0.5 without them and ~1 with them as removed points.
+TEST(TemplateAlignmentOcclusion, RemovedScenePointsAreNotCountedAgainstTheTemplate) {
+  PointCloudData tmpl, scene;
+  tmpl.has_normals = scene.has_normals = true;
+  scene.viewpoint = Vec3(0, 0, 1.0);
+  std::vector<Eigen::Vector3f> removed;
+  for (double x = -0.05; x <= 0.05; x += 0.002)
+    for (double y = -0.05; y <= 0.05; y += 0.002) {
+      CloudPoint p;
+      p.position = Eigen::Vector3f(x, y, 0.0f);
+      p.normal = Eigen::Vector3f::UnitZ();
+      tmpl.points.push_back(p);
+      if (x < 0) scene.points.push_back(p);
+      else removed.push_back(p.position);
+    }
+  AlignmentPriors priors;
+  priors.manual_scene_from_template = Mat4::Identity();  // scored only
+  Result<AlignmentResult> without = AlignTemplate(tmpl, scene, priors, {});
+  priors.scene_removed_points = removed;
+  Result<AlignmentResult> with = AlignTemplate(tmpl, scene, priors, {});
+  ASSERT_TRUE(without.ok() && with.ok());
+  std::printf("[measured] half-removed patch: fitness %.3f without the removed points, %.3f with\n", without->fitness,
+              with->fitness);
+  EXPECT_LT(without->fitness, 0.6);
+  EXPECT_GT(with->fitness, 0.95);
+}
+
 }  // namespace
 }  // namespace closecap
