@@ -409,6 +409,44 @@ TEST(TemplateAlignmentCli, AlignWritesPoseFile) {
   fs::remove_all(dir);
 }
 
+// Resting local search: a prior turned 8 deg and shifted 6 mm along the table from the carton's place, outside
+// the (narrowed) basin of prior ICP; one of the search's starts (the prior turned by up to 8 deg and shifted by
+// 6 mm) lies in it and is confident, before any global search.
+TEST(TemplateAlignmentMilk, PlanarLocalSearchRecoversAPriorThatIcpMisses) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  const Vec3 n = TableNormal();
+  const PointCloudData& tmpl = Milk();
+  const Vec3 c = Centroid(tmpl);
+  const Mat4 truth = Mat4::Identity();
+  const Vec3 h = n.unitOrthogonal();
+  Mat4 wrong = Mat4::Identity();
+  const Mat3 rw = Eigen::AngleAxisd(8.0 * M_PI / 180.0, n).toRotationMatrix();
+  wrong.block<3, 3>(0, 0) = rw;
+  wrong.block<3, 1>(0, 3) = c - rw * c + 0.006 * h;
+  AlignmentPriors priors;
+  priors.prior_scene_from_template = wrong;
+  priors.planar_normal = n;
+  priors.planar_reference = truth;
+  TemplateAlignmentOptions o;
+  // A narrow basin: ICP gets 2 steps of 4 mm pairs, and only a pose within ~1.2 mm RMSE (the carton's own
+  // 0.82 mm at its place) is confident. From the prior that ends 2.8 deg / 2.5 mm off, 1.63 mm RMSE.
+  o.icp_max_correspondence_distances = {0.004};
+  o.icp_max_iterations_per_level = 2;
+  o.max_inlier_rmse = 0.0012;
+  Result<AlignmentResult> r = AlignTemplate(tmpl, Scene(), priors, o);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  ExpectRecovered(*r, truth, c, "milk planar local search");
+  ASSERT_GE(r->attempts.size(), 2u);
+  EXPECT_NE(r->attempts[0].find("rejected"), std::string::npos) << r->attempts[0];
+  EXPECT_NE(r->attempts[1].find("prior_icp local search"), std::string::npos) << r->attempts[1];
+  EXPECT_NE(r->attempts[1].find("accepted"), std::string::npos) << r->attempts[1];
+  EXPECT_EQ(r->source, AlignmentSource::kPriorIcp);
+  const PoseError e = Error(r->scene_from_template, truth, c);
+  EXPECT_LT(e.rot_deg, 0.5);  // measured 0.27
+  EXPECT_LT(e.trans_m, 0.001);  // measured 0.56 mm
+}
+
 // A cylinder wall (radius 40 mm, 4 mm thick like the sample cup: outer and inner face) sampled every 1.5 mm,
 // positions with 0.7 mm noise and normals scattered ~26 deg RMS (a fused scan's): re-estimated over 8 mm they
 // are within a few degrees of radial, and keep their side (outer faces out, inner faces in).
