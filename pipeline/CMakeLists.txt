@@ -14,7 +14,10 @@ add_library(closecap_core STATIC
   polygon2d.cpp
 )
 target_include_directories(closecap_core PUBLIC ${CMAKE_SOURCE_DIR})
-target_compile_definitions(closecap_core PUBLIC CLOSECAP_VERSION="${CLOSECAP_GIT_DESCRIBE}")
+# The version string reaches only the two files that print or record it: as a PUBLIC definition it was on
+# every compile line of the project, so each commit (a new `git describe`) recompiled everything.
+set_source_files_properties(cli.cpp engine_run.cpp PROPERTIES
+  COMPILE_DEFINITIONS "CLOSECAP_VERSION=\"${CLOSECAP_GIT_DESCRIBE}\"")
 target_link_libraries(closecap_core PUBLIC
   Eigen3::Eigen TBB::tbb yaml-cpp nlohmann_json::nlohmann_json spdlog::spdlog
   CLI11::CLI11 OpenSSL::Crypto Threads::Threads)

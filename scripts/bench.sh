@@ -5,6 +5,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/build.sh
 mkdir -p build/bench/results
+# export_bench also times every take of the sample database when scripts/run.sh has made it.
+if [ -d out/sample/database ]; then export CLOSECAP_EXPORT_BENCH_DB="$PWD/out/sample/database"; fi
 for b in build/bench/*_bench; do
   [ -x "$b" ] || continue
   name=$(basename "$b")

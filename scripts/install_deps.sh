@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
-# Installs closecap's build and test dependencies from Debian packages.
+# Installs closecap's build and test dependencies from Debian packages, and the
+# npm packages of tools/clients/ (the Khronos glTF validator; three.js, which
+# `closecap publish` bundles into a release's viewer; playwright-core for the
+# site test).
 # Idempotent: only packages that are missing are installed.
 set -euo pipefail
+cd "$(dirname "$0")/.."
 
 PACKAGES=(
   build-essential cmake ninja-build pkg-config ccache git
@@ -11,7 +15,17 @@ PACKAGES=(
   libpcl-dev libcgal-dev libceres-dev
   libtinygltf-dev libstb-dev
   libpng-dev
+  # export test clients: Blender 3.4 (glTF, FBX and BVH importers; its glTF importer needs
+  # numpy, which Debian's blender package does not pull in), assimp (library and CLI)
+  blender python3-numpy assimp-utils libassimp-dev
+  # publish site test: Playwright (npm playwright-core, tools/clients/) drives Debian's Chromium headless
+  chromium
 )
+
+# Packages wanted only when their command is missing: a node from another
+# source (e.g. nodesource's nodejs, which provides and conflicts with Debian's
+# npm) must not be replaced by Debian's.
+declare -A COMMAND_PACKAGES=( [node]=nodejs [npm]=npm )
 
 missing=()
 for p in "${PACKAGES[@]}"; do
@@ -19,15 +33,33 @@ for p in "${PACKAGES[@]}"; do
     missing+=("$p")
   fi
 done
+for cmd in node npm; do
+  if ! command -v "$cmd" >/dev/null 2>&1; then
+    missing+=("${COMMAND_PACKAGES[$cmd]}")
+  fi
+done
 
-if [ ${#missing[@]} -eq 0 ]; then
-  echo "install_deps: all ${#PACKAGES[@]} packages present"
-  exit 0
-fi
-
-echo "install_deps: installing ${missing[*]}"
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install_deps: all $(( ${#PACKAGES[@]} + ${#COMMAND_PACKAGES[@]} )) packages present"
+else
+  echo "install_deps: installing ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  # Wait for another apt/dpkg run (up to 15 min) instead of failing on its lock.
+  APT=(apt-get -o DPkg::Lock::Timeout=900)
+  $SUDO "${APT[@]}" update -qq
+  $SUDO "${APT[@]}" install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# npm test clients: installed from the committed lock, only when node_modules is
+# missing or older than the lock. Nothing is fetched at run time.
+CLIENTS=tools/clients
+if [ ! -d "$CLIENTS/node_modules" ] || [ "$CLIENTS/package-lock.json" -nt "$CLIENTS/node_modules" ]; then
+  echo "install_deps: npm ci in $CLIENTS"
+  (cd "$CLIENTS" && npm ci --no-audit --no-fund --loglevel=error)
+  touch "$CLIENTS/node_modules"
+else
+  echo "install_deps: $CLIENTS/node_modules up to date"
+fi
