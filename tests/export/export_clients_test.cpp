@@ -11,8 +11,11 @@
 //     skeleton_ik's joints.csv) and object_motion's objects.csv;
 //   - assimp (a second, independent reader, tests/export/assimp_check.cpp):
 //     both files give the same bone count and the same key count;
+//   - Blender imports motion.bvh (the 'rU' shim) with every joint at the stage's
+//     forward kinematics within 0.5 mm;
 //   - `closecap export` on plain files with an object that has no mesh: exit 0,
-//     a warning naming it, and a take.glb the validator still accepts.
+//     a warning naming it, and a take.glb the validator still accepts;
+//   - a take whose IK failed: its export node is skipped, naming the failed node.
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
@@ -257,6 +260,52 @@ TEST_F(ExportClients, BlenderImportsTheFbxAtTheStagePositions) {
                  dir_ / "out" / "database" / c.session);
 }
 
+// motion.bvh through Blender's BVH importer: BVH frame i is scene frame 1 + i.
+TEST_F(ExportClients, BlenderImportsTheBvhAtTheStagePositions) {
+  const std::string blender = Which("blender");
+  ASSERT_FALSE(blender.empty()) << "blender is not installed (scripts/install_deps.sh installs it)";
+  for (const auto& c : Cases()) {
+    SCOPED_TRACE(c.session + "/" + c.take);
+    const Reference ref = LoadReference(TakeDir(c, "skeleton_ik"), TakeDir(c, "object_motion"),
+                                        dir_ / "out" / "database" / c.session);
+    const std::vector<size_t> picks = {0, ref.rows.size() / 2, ref.rows.size() - 1};
+    std::string frames, joints;
+    for (size_t i : picks) frames += (frames.empty() ? "" : ",") + std::to_string(i + 1);
+    for (const auto& j : c.joints) joints += (joints.empty() ? "" : ",") + j;
+    const fs::path out = dir_ / (c.session + "_bvh.json");
+    Child b = Spawn({blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python",
+                     (kSrc / "tests" / "export" / "blender_check.py").string(), "--", "--bvh",
+                     (TakeDir(c, "export") / "motion.bvh").string(), "--out", out.string(), "--fps", "240",
+                     "--sample-frames", frames, "--joints", joints},
+                    dir_ / (c.session + "_bvh"));
+    ASSERT_TRUE(WaitFor(&b, 300)) << "blender hung";
+    const auto r = ReadJson(out);
+    ASSERT_TRUE(r.is_object()) << b.Stderr();
+    ASSERT_FALSE(r.contains("error")) << r["error"].get<std::string>();
+    ASSERT_EQ(r["armatures"].size(), 1u);
+    // BVH has no end-site bones of its own names: every joint with channels is a bone.
+    size_t with_channels = 0;
+    for (const auto& j : ref.sk.joints) with_channels += j.end_site ? 0 : 1;
+    EXPECT_EQ(r["armatures"][0]["num_bones"].get<size_t>(), with_channels);
+    double worst = 0;
+    for (size_t s = 0; s < picks.size(); ++s) {
+      const auto& row = ref.rows[picks[s]];
+      const auto fk = skeleton::ForwardKinematics(ref.sk, row.world_from_root, row.angles);
+      for (const auto& j : c.joints) {
+        const auto& p = r["samples"][s]["joints"][j];
+        if (ref.sk.joints[static_cast<size_t>(ref.sk.Find(j))].end_site) continue;  // not a BVH bone
+        ASSERT_TRUE(p.is_array()) << j << ": " << r["samples"][s].dump();
+        const Vec3 got(p[0].get<double>(), p[1].get<double>(), p[2].get<double>());
+        const double e = (got - fk[static_cast<size_t>(ref.sk.Find(j))].translation).norm();
+        worst = std::max(worst, e);
+        EXPECT_LT(e, 0.5e-3) << j << " at frame " << row.frame;
+      }
+    }
+    std::cout << "motion.bvh " << c.session << "/" << c.take << ": Blender " << r["armatures"][0]["num_bones"]
+              << " bones; worst position error " << worst * 1e3 << " mm\n";
+  }
+}
+
 // assimp reads both files back: the same bones and the same keys as each other and as the stage's report.
 TEST_F(ExportClients, AssimpReadsBothFilesWithTheSameBonesAndKeys) {
   const std::string tool = (kTests / "assimp_check").string();
@@ -318,6 +367,39 @@ TEST_F(ExportClients, PlainFilesWithAMeshlessObjectStillExport) {
   EXPECT_EQ(bad.ExitCode(), 1);
   EXPECT_NE(bad.Stderr().find("bad_joints.csv"), std::string::npos) << bad.Stderr();
   EXPECT_NE(bad.Stderr().find("Tail_x"), std::string::npos) << bad.Stderr();
+}
+
+// s01 with the right thumb's sensor on station 15, which the recording lacks: skeleton_ik fails, and export
+// (which needs its outputs) is skipped with a message naming the failed node.
+TEST(ExportSkips, TakeWhoseIkFailedIsSkippedNamingTheFailedNode) {
+  const fs::path dir = fs::temp_directory_path() / ("cc_export_ikfail_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  YAML::Node s = testing::SampleSession("s01", kSrc);
+  YAML::Node rig = s["rig"];
+  rig.remove(1);
+  rig[15] = "right_thumb_tip";
+  YAML::Node takes(YAML::NodeType::Sequence);
+  takes.push_back(s["takes"][0]);
+  s["takes"] = takes;
+  YAML::Node cfg;
+  cfg["database"] = "export_ikfail";
+  cfg["stage_defaults"] = (kSrc / "configs" / "stages").string();
+  cfg["pipeline"] = std::vector<std::string>{"tracker_import", "world_alignment", "skeleton_ik", "export"};
+  cfg["sessions"].push_back(s);
+  YAML::Emitter em;
+  em << cfg;
+  std::ofstream(dir / "db.yaml") << em.c_str() << "\n";
+  Child run = Spawn({kBin + "/closecap", "run", (dir / "db.yaml").string(), "--output", (dir / "out").string(),
+                     "--no-progress", "--jobs", "2"},
+                    dir / "run");
+  ASSERT_TRUE(WaitFor(&run, 600)) << "closecap run hung";
+  EXPECT_EQ(run.ExitCode(), 1);
+  const std::string all = run.Stdout() + run.Stderr();
+  EXPECT_NE(all.find("upstream skeleton_ik@s01/t01 did not finish"), std::string::npos) << all;
+  EXPECT_NE(all.find("station 15"), std::string::npos) << all;
+  EXPECT_FALSE(fs::exists(dir / "out" / "database" / "s01" / "takes" / "t01" / "export" / "take.glb"));
+  if (!::testing::Test::HasFailure()) fs::remove_all(dir);
 }
 
 }  // namespace
