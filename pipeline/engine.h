@@ -69,6 +69,10 @@ struct RunOptions {
   std::filesystem::path log_json;      // JSON-lines event log, optional
   int progress = -1;                   // -1 auto (terminal), 0 log lines, 1 progress bar
   bool quiet = false;                  // no per-node log lines
+  // Hash every output of a cached entry before trusting it (what `closecap
+  // verify` does) instead of only checking that the declared outputs exist and
+  // are listed: catches changed bytes, costs reading the whole cache.
+  bool verify_cached = false;
 };
 
 struct RunSummary {
@@ -95,7 +99,16 @@ Result<std::vector<NodeState>> PlanDag(const Dag& dag, const std::filesystem::pa
 struct CleanSummary { int removed = 0, kept = 0; uint64_t bytes_freed = 0; };
 Result<CleanSummary> CleanCache(const Dag& dag, const std::filesystem::path& output, bool dry_run);
 
-// Re-runs the node of a manifest into `scratch` and compares every output.
+// Checks every cache entry in full (see internal::VerifyEntry): hashes every
+// output against outputs.sha256 and the manifest, and the key against key_parts.
+struct VerifySummary { int entries = 0, files = 0; std::vector<std::string> problems; };
+Result<VerifySummary> VerifyCache(const std::filesystem::path& output, const StageRegistry& registry);
+
+// Re-runs the node of <output>/cache/<key>/manifest.json into `scratch`/<key>
+// (created fresh; refused if it exists) and compares every output with the
+// manifest, and the stored entry with the manifest. The manifest must pass
+// internal::CheckManifest(); every path read is derived from the config and the
+// checked key and names.
 struct ReproduceResult { bool identical = false; std::vector<std::string> differing; int outputs = 0; };
 Result<ReproduceResult> Reproduce(const std::filesystem::path& manifest, const StageRegistry& registry,
                                   const std::filesystem::path& scratch);

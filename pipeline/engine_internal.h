@@ -44,6 +44,45 @@ inline constexpr const char* kWarningsFile = "warnings.txt";
 // Reads cache/<key>/manifest.json's outputs (file -> sha256).
 Result<std::map<std::string, std::string>> ReadManifestOutputs(const std::filesystem::path& entry);
 
+// A SHA-256 in the form the engine writes: 64 lower-case hex digits. Cache keys
+// are checked with this before they become a path.
+bool IsSha256Hex(const std::string& s);
+
+// The cheap check a run and plan make before trusting a cache entry: its
+// outputs.sha256 (or manifest) parses and lists every output the stage declares,
+// and each of those files exists. It does not hash anything (see "Trust model"
+// in docs/engine.md; `closecap verify` does); it catches deleted outputs and an
+// emptied or truncated outputs.sha256. Returns the entry's outputs.
+Result<std::map<std::string, std::string>> CheckEntryCheap(const std::filesystem::path& entry,
+                                                           const std::vector<std::string>& declared);
+
+// A manifest's schema (every field the engine reads, with its type) and its
+// self-consistency: key == SHA-256 of key_parts, seed derived from the key, and
+// stage, version, scope, options and input hashes equal to what key_parts says.
+// Errors name the field.
+Status CheckManifest(const nlohmann::json& m);
+
+// The full check of one cache entry (`closecap verify`): the folder name is the
+// manifest's key, the manifest passes CheckManifest(), outputs.sha256 and the
+// manifest list the same files and hashes, every file hashes to it, and nothing
+// else is in the entry; with a registry, every output the stage declares is
+// recorded. Appends "file: problem" strings; returns the number of files hashed.
+int VerifyEntry(const std::filesystem::path& entry, const StageRegistry* registry, std::vector<std::string>* problems);
+
+// Exclusive lock on <output>/.lock, held by every command that writes to or
+// deletes from an output folder (run, clean), so they never overlap.
+class OutputLock {
+ public:
+  OutputLock() = default;
+  OutputLock(const OutputLock&) = delete;
+  OutputLock& operator=(const OutputLock&) = delete;
+  Status Acquire(const std::filesystem::path& output);
+  ~OutputLock();
+
+ private:
+  int fd_ = -1;
+};
+
 std::string NowIso8601();
 std::string Hostname();
 

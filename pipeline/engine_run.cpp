@@ -119,11 +119,16 @@ Result<std::map<std::string, std::string>> ReadManifestOutputs(const fs::path& e
   if (auto side = ReadFile(entry / kOutputsFile); side.ok()) {
     std::map<std::string, std::string> out;
     size_t pos = 0;
+    int line = 0;
     const std::string& t = *side;
     while (pos < t.size()) {
       size_t nl = t.find('\n', pos);
       if (nl == std::string::npos) nl = t.size();
-      if (nl - pos > 66) out[t.substr(pos + 66, nl - pos - 66)] = t.substr(pos, 64);
+      ++line;
+      // A damaged line must not silently drop an output: the entry is then not trusted.
+      if (nl - pos <= 66 || !IsSha256Hex(t.substr(pos, 64)) || t.compare(pos + 64, 2, "  ") != 0)
+        return DataLoss((entry / kOutputsFile).string() + ":" + std::to_string(line) + ": malformed line");
+      out[t.substr(pos + 66, nl - pos - 66)] = t.substr(pos, 64);
       pos = nl + 1;
     }
     return out;
@@ -137,6 +142,30 @@ Result<std::map<std::string, std::string>> ReadManifestOutputs(const fs::path& e
     return DataLoss("corrupt manifest " + (entry / "manifest.json").string() + ": " + e.what());
   }
   return out;
+}
+
+Result<std::map<std::string, std::string>> CheckEntryCheap(const fs::path& entry,
+                                                           const std::vector<std::string>& declared) {
+  CLOSECAP_ASSIGN_OR_RETURN(auto outs, ReadManifestOutputs(entry));
+  for (const auto& o : declared) {
+    if (!outs.count(o)) return DataLoss("cache entry " + entry.string() + ": " + kOutputsFile + " does not list " + o);
+    std::error_code ec;
+    if (!fs::is_regular_file(entry / o, ec)) return DataLoss("cache entry " + entry.string() + ": " + o + " is missing");
+  }
+  return outs;
+}
+
+Status OutputLock::Acquire(const fs::path& output) {
+  fs::path p = output / ".lock";
+  fd_ = ::open(p.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) return IoError("cannot open " + p.string() + ": " + std::strerror(errno));
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0)
+    return FailedPrecondition("output folder " + output.string() + " is in use by another closecap run");
+  return Status::Ok();
+}
+
+OutputLock::~OutputLock() {
+  if (fd_ >= 0) ::close(fd_);
 }
 
 }  // namespace internal
@@ -281,25 +310,6 @@ class Reporter {
   std::atomic<bool> stop_{false};
 };
 
-// Holds an exclusive lock on <output>/.lock for the run.
-class OutputLock {
- public:
-  Status Acquire(const fs::path& output) {
-    fs::path p = output / ".lock";
-    fd_ = ::open(p.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-    if (fd_ < 0) return IoError("cannot open " + p.string() + ": " + std::strerror(errno));
-    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0)
-      return FailedPrecondition("output folder " + output.string() + " is in use by another closecap run");
-    return Status::Ok();
-  }
-  ~OutputLock() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-
- private:
-  int fd_ = -1;
-};
-
 std::vector<fs::path> ListFiles(const fs::path& dir) {
   std::vector<fs::path> files;
   for (auto it = fs::recursive_directory_iterator(dir); it != fs::recursive_directory_iterator(); ++it)
@@ -319,7 +329,7 @@ class Runner {
     fs::create_directories(opt_.output / "logs", ec);
     fs::create_directories(opt_.output / "state", ec);
     if (ec) return IoError("cannot create output folder " + opt_.output.string() + ": " + ec.message());
-    OutputLock lock;
+    internal::OutputLock lock;
     CLOSECAP_RETURN_IF_ERROR(lock.Acquire(opt_.output));
     // Anything left in .tmp is from a killed run: never part of the cache.
     for (auto& e : fs::directory_iterator(opt_.output / "cache" / ".tmp")) fs::remove_all(e.path(), ec);
@@ -484,9 +494,12 @@ class Runner {
     bool forced = false;
     for (const auto& g : opt_.force) forced |= GlobMatch(g, n.id);
     if (!forced && fs::exists(entry / "manifest.json")) {
-      // Outputs are only needed by dependents.
-      auto outs = n.dependents.empty() ? Result<std::map<std::string, std::string>>(std::map<std::string, std::string>{})
-                                       : internal::ReadManifestOutputs(entry);
+      auto outs = internal::CheckEntryCheap(entry, n.stage->Outputs());
+      if (outs.ok() && opt_.verify_cached) {
+        std::vector<std::string> problems;
+        internal::VerifyEntry(entry, nullptr, &problems);
+        if (!problems.empty()) outs = DataLoss("cache entry " + entry.string() + ": " + problems.front());
+      }
       if (outs.ok()) {
         r->outputs = *outs;
         r->status = NodeStatus::kCached;

@@ -1,9 +1,11 @@
-// The engine's commands: check, plan, run, status, clean, reproduce.
+// The engine's commands: check, plan, run, status, clean, reproduce, verify.
 // Exit status: 0 ok, 1 a node failed (or reproduction differs), 2 bad config
 // or arguments, 130 interrupted.
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <iostream>
 #include <memory>
 
@@ -147,6 +149,8 @@ void AddRun(CLI::App& app) {
   cmd->add_flag("--no-progress", *no_bar, "one log line per node event even on a terminal");
   cmd->add_flag("--progress", *bar, "progress bar even when stderr is not a terminal");
   cmd->add_flag("--quiet,-q", opt->quiet, "only failures and the summary");
+  cmd->add_flag("--verify", opt->verify_cached,
+                "hash every cached output before using it; recompute entries that fail (reads the whole cache)");
   cmd->callback([=] {
     auto l = LoadOrExit(*file);
     RunOptions ro = *opt;
@@ -245,21 +249,56 @@ void AddReproduce(CLI::App& app) {
   cmd->add_option("manifest", *file, "a node's manifest.json (cache/<key>/manifest.json)")->required();
   cmd->add_option("--scratch", *scratch, "folder for the re-run (default: a temporary folder)");
   cmd->callback([=] {
-    fs::path dir = scratch->empty() ? fs::temp_directory_path() / ("closecap-reproduce-" + std::to_string(::getpid()))
-                                    : fs::path(*scratch);
+    // Without --scratch the re-run goes to a fresh mkdtemp folder that is removed
+    // whatever happens; with --scratch, into <scratch>/<key>, created fresh and kept.
+    fs::path dir;
+    if (scratch->empty()) {
+      std::string tmpl = (fs::temp_directory_path() / "closecap-reproduce-XXXXXX").string();
+      if (!::mkdtemp(tmpl.data())) {
+        std::fprintf(stderr, "reproduce: cannot create a temporary folder %s: %s\n", tmpl.c_str(), std::strerror(errno));
+        ExitWith(2);
+      }
+      dir = tmpl;
+    } else {
+      dir = fs::absolute(*scratch);
+    }
     auto r = Reproduce(*file, StageRegistry::Global(), dir);
+    if (scratch->empty()) {
+      std::error_code ec;
+      fs::remove_all(dir, ec);
+    }
     if (!r.ok()) {
       std::fprintf(stderr, "reproduce: %s\n", r.status().message().c_str());
       ExitWith(2);
     }
-    if (scratch->empty()) fs::remove_all(dir);
     if (r->identical) {
-      std::printf("reproduced: all %d outputs identical (SHA-256)\n", r->outputs);
+      std::printf("reproduced: all %d outputs identical (SHA-256), re-run and stored\n", r->outputs);
       return;
     }
     std::printf("NOT reproduced: %zu of %d outputs differ:\n", r->differing.size(), r->outputs);
     for (const auto& d : r->differing) std::printf("  %s\n", d.c_str());
     ExitWith(1);
+  });
+}
+
+void AddVerify(CLI::App& app) {
+  auto* cmd = app.add_subcommand("verify", "Check every cache entry: outputs against outputs.sha256 and the manifest, "
+                                           "the key against its parts");
+  auto out = std::make_shared<std::string>(".");
+  cmd->add_option("output", *out, "output folder, or a database YAML for its default output (default: .)");
+  cmd->callback([=] {
+    fs::path output = fs::absolute(*out).lexically_normal();
+    if (fs::is_regular_file(output)) output = OutputOf(*LoadOrExit(*out), "");
+    auto s = VerifyCache(output, StageRegistry::Global());
+    if (!s.ok()) {
+      std::fprintf(stderr, "verify: %s\n", s.status().message().c_str());
+      ExitWith(2);
+    }
+    for (const auto& p : s->problems) std::printf("%s\n", p.c_str());
+    std::printf("verify: %d entries, %d files hashed: %s\n", s->entries, s->files,
+                s->problems.empty() ? "OK" : (std::to_string(s->problems.size()) + " problems").c_str());
+    std::fflush(stdout);
+    if (!s->problems.empty()) ExitWith(1);
   });
 }
 
@@ -270,6 +309,7 @@ void AddEngineCommands(CLI::App& app) {
   AddStatus(app);
   AddClean(app);
   AddReproduce(app);
+  AddVerify(app);
 }
 
 }  // namespace

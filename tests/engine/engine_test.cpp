@@ -375,6 +375,135 @@ TEST_F(EngineTest, ReproduceVerifiesAndDetectsTampering) {
   EXPECT_NE(out.find("s01/takes/t01.txt (content changed)"), std::string::npos) << out;
 }
 
+// Writes `j` as the manifest of its (write-protected) cache entry.
+void RewriteManifest(const fs::path& entry, const nlohmann::json& j) {
+  fs::permissions(entry / "manifest.json", fs::perms::owner_write, fs::perm_options::add);
+  ASSERT_TRUE(WriteFileAtomic(entry / "manifest.json", j.dump(2)).ok());
+}
+
+TEST_F(EngineTest, ReproduceRefusesMalformedManifestsAndNeverTouchesForeignFolders) {
+  Run(WriteConfig("[t_ingest]"));
+  fs::path entry = fs::canonical(root_ / "out/database/s01/takes/t01/t_ingest");
+  const nlohmann::json good = nlohmann::json::parse(*ReadFile(entry / "manifest.json"));
+  fs::create_directories(root_ / "victim");
+  std::ofstream(root_ / "victim" / "keep.txt") << "precious";
+  fs::create_directories(root_ / "tmp");
+  // TMPDIR: the default scratch folder must not outlive the command.
+  const std::string cmd = "TMPDIR=" + (root_ / "tmp").string() + " " + Bin() + " reproduce " +
+                          (entry / "manifest.json").string();
+  auto expect_refused = [&](const nlohmann::json& m, const std::string& why, const std::string& extra = "") {
+    RewriteManifest(entry, m);
+    auto [rc, out] = Sh(cmd + extra);
+    EXPECT_EQ(rc, 2) << why << ": " << out;
+    EXPECT_NE(out.find(why), std::string::npos) << out;
+    EXPECT_TRUE(fs::exists(root_ / "victim" / "keep.txt")) << why;
+    EXPECT_TRUE(fs::is_empty(root_ / "tmp")) << why;
+  };
+  nlohmann::json m = good;
+  m["key"] = (root_ / "victim").string();
+  expect_refused(m, "field 'key': expected a SHA-256", " --scratch " + root_.string());
+  m["key"] = "../victim";
+  expect_refused(m, "field 'key': expected a SHA-256", " --scratch " + (root_ / "tmp").string());
+  m = good;
+  m.erase("seed");
+  expect_refused(m, "missing field 'seed'");
+  m = good;
+  m["version"] = "1";
+  expect_refused(m, "field 'version': expected an integer");
+  m = good;
+  m["outputs"][0]["file"] = "../../../victim/keep.txt";
+  expect_refused(m, "field 'outputs[0].file': expected a relative path");
+  m = good;
+  m["inputs"][0]["path"] = (root_ / "victim" / "keep.txt").string();  // raw paths come from the config
+  RewriteManifest(entry, m);
+  auto [rc, out] = Sh(cmd);
+  EXPECT_EQ(rc, 0) << out;
+
+  // An existing scratch entry is refused, not emptied; a fresh one is kept for inspection.
+  RewriteManifest(entry, good);
+  fs::create_directories(root_ / "scratch" / good["key"].get<std::string>());
+  std::ofstream(root_ / "scratch" / good["key"].get<std::string>() / "mine.txt") << "mine";
+  std::tie(rc, out) = Sh(cmd + " --scratch " + (root_ / "scratch").string());
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("it exists"), std::string::npos) << out;
+  EXPECT_TRUE(fs::exists(root_ / "scratch" / good["key"].get<std::string>() / "mine.txt"));
+  std::tie(rc, out) = Sh(cmd + " --scratch " + (root_ / "scratch2").string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_TRUE(fs::exists(root_ / "scratch2" / good["key"].get<std::string>() / "data.txt"));
+  EXPECT_TRUE(fs::is_empty(root_ / "tmp"));
+}
+
+TEST_F(EngineTest, VerifyAndReproduceCheckStoredOutputsAndTheKey) {
+  fs::path cfg = WriteConfig(kAll);
+  Run(cfg);
+  auto [rc, out] = Sh(Bin() + " verify " + (root_ / "out").string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("verify: 17 entries, 17 files hashed: OK"), std::string::npos) << out;
+
+  // One changed byte in a stored output (same size).
+  fs::path entry = fs::canonical(root_ / "out/database/s01/takes/t02/t_ingest");
+  const std::string key = entry.filename().string();
+  fs::permissions(entry / "data.txt", fs::perms::owner_write, fs::perm_options::add);
+  std::ofstream(entry / "data.txt") << "S01 TAKE 9";
+  std::tie(rc, out) = Sh(Bin() + " verify " + (root_ / "out").string());
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_NE(out.find("cache/" + key + " (t_ingest@s01/t02): data.txt: content differs from its recorded SHA-256"),
+            std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " reproduce " + (entry / "manifest.json").string());
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_NE(out.find("stored data.txt: content differs"), std::string::npos) << out;
+  // A plain run only makes the cheap check (the entry stays cached); --verify
+  // hashes cached outputs and recomputes the damaged entry.
+  std::tie(rc, out) = Sh(Bin() + " run " + cfg.string() + " -q");
+  EXPECT_NE(out.find("summary: executed 0, cached 17"), std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " run " + cfg.string() + " -q --verify");
+  EXPECT_NE(out.find("summary: executed 1, cached 16"), std::string::npos) << out;
+  EXPECT_EQ(*ReadFile(entry / "data.txt"), "S01 TAKE 2");
+
+  // An edited manifest no longer matches its key.
+  const nlohmann::json good = nlohmann::json::parse(*ReadFile(entry / "manifest.json"));
+  nlohmann::json m = good;
+  m["key_parts"]["options"]["suffix"] = "!";
+  m["options"]["suffix"] = "!";
+  RewriteManifest(entry, m);
+  std::tie(rc, out) = Sh(Bin() + " reproduce " + (entry / "manifest.json").string());
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("is not the SHA-256 of key_parts"), std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " verify " + (root_ / "out").string());
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_NE(out.find("is not the SHA-256 of key_parts"), std::string::npos) << out;
+  m = good;
+  m["seed"] = good["seed"].get<uint64_t>() + 1;
+  RewriteManifest(entry, m);
+  std::tie(rc, out) = Sh(Bin() + " reproduce " + (entry / "manifest.json").string());
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("seed is not the one derived from the key"), std::string::npos) << out;
+  RewriteManifest(entry, good);
+
+  // An emptied outputs.sha256 or a deleted output: run recomputes the entry
+  // (cheap check), plan says why, and the consumers still run.
+  fs::permissions(entry / "outputs.sha256", fs::perms::owner_write, fs::perm_options::add);
+  ASSERT_TRUE(WriteFileAtomic(entry / "outputs.sha256", "").ok());
+  auto l = Load(cfg);
+  auto states = PlanDag(l->dag, root_ / "out");
+  ASSERT_TRUE(states.ok());
+  const NodeState& s = (*states)[l->dag.by_id.at("t_ingest@s01/t02")];
+  EXPECT_EQ(s.kind, NodeState::kStale);
+  EXPECT_NE(s.reason.find("damaged, will be recomputed"), std::string::npos) << s.reason;
+  RunSummary r = Run(cfg);
+  EXPECT_EQ(r.failed, 0);
+  EXPECT_EQ(r.executed, 1);
+  EXPECT_EQ(r.cached, 16);
+  fs::path again = fs::canonical(root_ / "out/database/s01/takes/t02/t_ingest");
+  fs::permissions(again / "data.txt", fs::perms::owner_write, fs::perm_options::add);
+  fs::remove(again / "data.txt");
+  r = Run(cfg);
+  EXPECT_EQ(r.failed, 0);
+  EXPECT_EQ(r.executed, 1);
+  std::tie(rc, out) = Sh(Bin() + " verify " + (root_ / "out").string());
+  EXPECT_EQ(rc, 0) << out;
+}
+
 TEST_F(EngineTest, KillNineMidRunLeavesNoPartialArtifactAndResumes) {
   // 12 slow take nodes on one thread: the kill lands mid-run.
   fs::path cfg = WriteConfig("[t_ingest, t_session_sum]", "", "db.yaml", 150);
