@@ -33,6 +33,20 @@ const SessionConfig* DatabaseConfig::FindSession(const std::string& sid) const {
   return nullptr;
 }
 
+Status CheckRecordingLabel(std::string_view label) {
+  if (label.empty()) return InvalidArgument("empty recording label");
+  if (label.size() > 100) return InvalidArgument("recording label too long: " + std::string(label));
+  for (char c : label) {
+    bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' ||
+              c == '-' || c == '.';
+    if (!ok)
+      return InvalidArgument("recording label '" + std::string(label) +
+                             "' may only use letters, digits, '_', '-' and '.'");
+  }
+  if (label[0] == '.') return InvalidArgument("recording label '" + std::string(label) + "' starts with '.'");
+  return Status::Ok();
+}
+
 namespace {
 
 // Reads YAML with a key path, collecting errors that name file:line:col and key.
@@ -90,6 +104,16 @@ class Reader {
       return def;
     }
     return n.Scalar();
+  }
+
+  // A recording label (see CheckRecordingLabel): it becomes a path inside the session.
+  std::string Label(const YAML::Node& parent, const std::string& key, const std::string& path, bool required,
+                    const std::string& def = "") {
+    std::string s = Str(parent, key, path, required, def);
+    if (!s.empty())
+      if (Status st = CheckRecordingLabel(s); !st.ok())
+        Error(parent[key].IsDefined() ? parent[key] : parent, Join(path, key), st.message());
+    return s;
   }
 
   template <typename T>
@@ -269,7 +293,7 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
           std::string pp = p + ".positions[" + std::to_string(i) + "]";
           if (!r->Map(pos[i], pp, {"recording", "cell", "base_m", "yaw_deg"})) continue;
           FieldCalibrationPosition fp;
-          fp.recording = r->Str(pos[i], "recording", pp, true);
+          fp.recording = r->Label(pos[i], "recording", pp, true);
           std::array<double, 2> cell{0, 0};
           if (r->Doubles(pos[i]["cell"], pp + ".cell", &cell)) {
             fp.row = static_cast<int>(cell[0]);
@@ -290,12 +314,12 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
     std::string p = path + ".landmarks";
     LandmarkConfig l;
     if (r->Map(lm, p, {"recording", "stations"})) {
-      l.recording = r->Str(lm, "recording", p, true);
+      l.recording = r->Label(lm, "recording", p, true);
       l.stations = ReadStationMap(r, lm["stations"], p + ".stations");
     }
     s->landmarks = l;
   }
-  s->world_scan = r->Str(n, "world_scan", path, false);
+  s->world_scan = r->Label(n, "world_scan", path, false);
 
   if (YAML::Node objs = n["objects"]; objs.IsDefined()) {
     if (!objs.IsSequence()) r->Error(objs, path + ".objects", "expected a list of objects");
@@ -306,7 +330,7 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
       o.where = r->Where(objs[i], p);
       o.id = r->Str(objs[i], "id", p, true);
       if (!o.id.empty() && !ValidId(o.id)) r->Error(objs[i]["id"], p + ".id", "invalid object id");
-      o.scan = r->Str(objs[i], "scan", p, false);
+      o.scan = r->Label(objs[i], "scan", p, false);
       o.station = r->Int(objs[i], "station", p, false);
       o.mesh = r->File(objs[i], "mesh", p, base, true).string();
       o.options = ReadOptions(r, objs[i]["options"], p + ".options");
@@ -324,7 +348,7 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
       t.where = r->Where(takes[i], p);
       t.id = r->Str(takes[i], "id", p, true);
       if (!t.id.empty() && !ValidId(t.id)) r->Error(takes[i]["id"], p + ".id", "invalid take id");
-      t.recording = r->Str(takes[i], "recording", p, false, t.id);
+      t.recording = r->Label(takes[i], "recording", p, false, t.id);
       if (YAML::Node ob = takes[i]["objects"]; ob.IsDefined()) {
         if (!ob.IsSequence()) {
           r->Error(ob, p + ".objects", "expected a list of object ids");

@@ -12,6 +12,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "pipeline/status.h"
@@ -100,6 +101,12 @@ struct DatabaseConfig {
 
   const SessionConfig* FindSession(const std::string& id) const;
 };
+
+// A recording label names files and folders of a session (liberty/<label>.txt,
+// kinect/<label>/), so it must be a plain file-name stem: letters, digits, '_',
+// '-', '.', not starting with '.', at most 100 characters. The recorder
+// (session::CheckLabel) and the config share this rule.
+Status CheckRecordingLabel(std::string_view label);
 
 // Loads and validates a database config (not the stage options: those are
 // checked against the stages by the engine, see ResolveOptions()).

@@ -205,6 +205,10 @@ Result<Dag> BuildDag(const DatabaseConfig& db, const StageRegistry& registry) {
       auto raw = s->RawInputs(ctx);
       if (raw.ok()) n.raw_inputs = *raw;
       else n.raw_inputs_error = raw.status().message();
+      // Raw files are read from (and hashed in) the session folder only.
+      for (const auto& rel : n.raw_inputs)
+        if (!internal::IsPlainRelative(rel) && n.raw_inputs_error.empty())
+          n.raw_inputs_error = "raw input '" + rel + "' is not a path inside the session folder";
       n.config_inputs = internal::ScopeConfigJson(db, sc);
       dag.by_id[n.id] = n.index;
       dag.nodes.push_back(std::move(n));

@@ -48,6 +48,9 @@ Result<std::map<std::string, std::string>> ReadManifestOutputs(const std::filesy
 // are checked with this before they become a path.
 bool IsSha256Hex(const std::string& s);
 
+// A path that stays inside the folder it is joined to: relative, no "..", no ".".
+bool IsPlainRelative(const std::string& s);
+
 // The cheap check a run and plan make before trusting a cache entry: its
 // outputs.sha256 (or manifest) parses and lists every output the stage declares,
 // and each of those files exists. It does not hash anything (see "Trust model"

@@ -187,9 +187,6 @@ bool IsSha256Hex(const std::string& s) {
   return true;
 }
 
-namespace {
-
-// A path that stays inside the folder it is joined to: relative, no "..", no ".".
 bool IsPlainRelative(const std::string& s) {
   if (s.empty() || s.front() == '/') return false;
   for (const auto& part : fs::path(s)) {
@@ -198,6 +195,8 @@ bool IsPlainRelative(const std::string& s) {
   }
   return true;
 }
+
+namespace {
 
 using Pred = bool (*)(const nlohmann::json&);
 bool IsString(const nlohmann::json& j) { return j.is_string(); }

@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include "pipeline/config.h"
 #include "pipeline/fs.h"
 
 namespace closecap::session {
@@ -95,19 +96,7 @@ Recording* Session::FindRecording(std::string_view label) {
   return nullptr;
 }
 
-Status CheckLabel(std::string_view label) {
-  if (label.empty()) return InvalidArgument("empty recording label");
-  if (label.size() > 100) return InvalidArgument("recording label too long: " + std::string(label));
-  for (char c : label) {
-    bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' ||
-              c == '-' || c == '.';
-    if (!ok)
-      return InvalidArgument("recording label '" + std::string(label) +
-                             "' may only use letters, digits, '_', '-' and '.'");
-  }
-  if (label[0] == '.') return InvalidArgument("recording label '" + std::string(label) + "' starts with '.'");
-  return Status::Ok();
-}
+Status CheckLabel(std::string_view label) { return CheckRecordingLabel(label); }
 
 // ---------------------------------------------------------------- session.yaml
 

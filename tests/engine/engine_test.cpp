@@ -504,6 +504,25 @@ TEST_F(EngineTest, VerifyAndReproduceCheckStoredOutputsAndTheKey) {
   EXPECT_EQ(rc, 0) << out;
 }
 
+TEST_F(EngineTest, CheckRefusesLabelsThatAreNotRecordingsOfTheSession) {
+  // A real session folder lists its recordings in session.yaml.
+  const fs::path s01 = fs::path(CLOSECAP_SOURCE_DIR) / "sample_sessions" / "s01";
+  std::string y = "database: test\noutput: out\npipeline: [t_ingest]\nsessions:\n  - id: s01\n    path: " +
+                  s01.string() + "\n    world_scan: no_such_scan\n    objects:\n      - {id: pole, scan: fieldcal_r0c0}\n" +
+                  "    takes:\n      - {id: t01, recording: fieldcal_r0c1}\n      - {id: t02, recording: missing_take}\n";
+  std::ofstream(root_ / "labels.yaml") << y;
+  for (const char* cmd : {" check ", " plan ", " run "}) {
+    auto [rc, out] = Sh(Bin() + cmd + (root_ / "labels.yaml").string());
+    EXPECT_EQ(rc, 2) << cmd << out;
+    EXPECT_NE(out.find("labels.yaml:5:5: sessions[0].world_scan: 'no_such_scan' is not a recording of session s01"),
+              std::string::npos) << out;
+    EXPECT_NE(out.find("sessions[0].takes[1].recording: 'missing_take' is not a recording of session s01"),
+              std::string::npos) << out;
+    EXPECT_EQ(out.find("fieldcal_r0c"), std::string::npos) << out;
+  }
+  EXPECT_FALSE(fs::exists(root_ / "out"));
+}
+
 TEST_F(EngineTest, KillNineMidRunLeavesNoPartialArtifactAndResumes) {
   // 12 slow take nodes on one thread: the kill lands mid-run.
   fs::path cfg = WriteConfig("[t_ingest, t_session_sum]", "", "db.yaml", 150);

@@ -93,5 +93,29 @@ TEST(MergeOptions, TypesFollowDefaults) {
   EXPECT_NE(st.message().find("expected an integer"), std::string::npos) << st.message();
 }
 
+TEST_F(ConfigTest, RecordingLabelsArePlainLabels) {
+  // Labels become paths inside the session (kinect/<label>/, liberty/<label>.txt).
+  auto r = LoadDatabaseConfig(Write(R"(database: demo
+sessions:
+  - id: s01
+    path: s01
+    landmarks: {recording: .hidden, stations: {1: a}}
+    world_scan: ../../../../elsewhere/scan
+    objects:
+      - {id: bottle, scan: "../../../../elsewhere/scan", station: 13}
+    takes:
+      - {id: t01, recording: "a/b"}
+      - {id: t02, recording: take_02.v2}
+)"));
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("sessions[0].landmarks.recording: recording label '.hidden' starts with '.'"), std::string::npos) << m;
+  EXPECT_NE(m.find("sessions[0].world_scan: recording label '../../../../elsewhere/scan' may only use letters"),
+            std::string::npos) << m;
+  EXPECT_NE(m.find("db.yaml:8:28: sessions[0].objects[0].scan: recording label '../../../../elsewhere/scan'"), std::string::npos) << m;
+  EXPECT_NE(m.find("sessions[0].takes[0].recording: recording label 'a/b'"), std::string::npos) << m;
+  EXPECT_EQ(m.find("take_02.v2"), std::string::npos) << m;
+}
+
 }  // namespace
 }  // namespace closecap
