@@ -2,6 +2,11 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cerrno>
+#include <charconv>
+#include <climits>
+#include <cmath>
+#include <cstdlib>
 #include <set>
 #include <sstream>
 
@@ -31,6 +36,29 @@ const SessionConfig* DatabaseConfig::FindSession(const std::string& sid) const {
   for (const auto& s : sessions)
     if (s.id == sid) return &s;
   return nullptr;
+}
+
+Result<int64_t> ParseInteger(std::string_view text, int64_t lo, int64_t hi) {
+  const std::string t(text);
+  const std::string range = "an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+  std::string_view digits = text;
+  if (!digits.empty() && digits.front() == '+') digits.remove_prefix(1);
+  int64_t v = 0;
+  auto [end, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), v, 10);
+  bool whole = !digits.empty() && end == digits.data() + digits.size();
+  if (whole && ec == std::errc()) {
+    if (v < lo || v > hi) return InvalidArgument(t + " is out of range: expected " + range);
+    return v;
+  }
+  if (whole && ec == std::errc::result_out_of_range) return InvalidArgument(t + " is out of range: expected " + range);
+  char* dend = nullptr;
+  double d = t.empty() ? 0.0 : std::strtod(t.c_str(), &dend);
+  if (t.empty() || *dend != '\0' || !std::isfinite(d) || std::floor(d) != d)
+    return InvalidArgument("expected " + range + ", got '" + t + "'");
+  // Compared as doubles: lo and hi are exact in a double for every range used here.
+  if (d < static_cast<double>(lo) || d > static_cast<double>(hi))
+    return InvalidArgument(t + " is out of range: expected " + range);
+  return static_cast<int64_t>(d);
 }
 
 Status CheckRecordingLabel(std::string_view label) {
@@ -131,15 +159,30 @@ class Reader {
     }
   }
 
+  // An integer scalar in [lo, hi] (ParseInteger()); errors name the key and the range.
+  bool IntValue(const YAML::Node& n, const std::string& path, int64_t lo, int64_t hi, int* out) {
+    if (!n.IsScalar()) {
+      Error(n, path, "expected an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+      return false;
+    }
+    auto v = ParseInteger(n.Scalar(), lo, hi);
+    if (!v.ok()) {
+      Error(n, path, v.status().message());
+      return false;
+    }
+    *out = static_cast<int>(*v);
+    return true;
+  }
+
   int Int(const YAML::Node& parent, const std::string& key, const std::string& path, bool required,
-          int def = 0) {
+          int def = 0, int64_t lo = INT_MIN, int64_t hi = INT_MAX) {
     YAML::Node n = parent[key];
     if (!n.IsDefined() || n.IsNull()) {
       if (required) Error(parent, Join(path, key), "missing required key '" + key + "'");
       return def;
     }
     int v = def;
-    As(n, Join(path, key), "an integer", &v);
+    IntValue(n, Join(path, key), lo, hi, &v);
     return v;
   }
 
@@ -215,11 +258,7 @@ std::map<int, std::string> ReadStationMap(Reader* r, const YAML::Node& n, const 
   for (auto it = n.begin(); it != n.end(); ++it) {
     int st = 0;
     std::string key = it->first.as<std::string>();
-    if (!r->As(it->first, Reader::Join(path, key), "a station number (1-16)", &st)) continue;
-    if (st < 1 || st > 16) {
-      r->Error(it->first, Reader::Join(path, key), "station must be 1-16");
-      continue;
-    }
+    if (!r->IntValue(it->first, Reader::Join(path, key), 1, 16, &st)) continue;
     if (!it->second.IsScalar()) {
       r->Error(it->second, Reader::Join(path, key), "expected a name");
       continue;
@@ -273,7 +312,7 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
       if (YAML::Node ps = fc["pole_stations"]; ps.IsSequence()) {
         for (size_t i = 0; i < ps.size(); ++i) {
           int v = 0;
-          if (r->As(ps[i], p + ".pole_stations[" + std::to_string(i) + "]", "a station number", &v))
+          if (r->IntValue(ps[i], p + ".pole_stations[" + std::to_string(i) + "]", 1, 16, &v))
             f.pole_stations.push_back(v);
         }
       } else {
@@ -294,10 +333,11 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
           if (!r->Map(pos[i], pp, {"recording", "cell", "base_m", "yaw_deg"})) continue;
           FieldCalibrationPosition fp;
           fp.recording = r->Label(pos[i], "recording", pp, true);
-          std::array<double, 2> cell{0, 0};
-          if (r->Doubles(pos[i]["cell"], pp + ".cell", &cell)) {
-            fp.row = static_cast<int>(cell[0]);
-            fp.col = static_cast<int>(cell[1]);
+          if (YAML::Node cell = pos[i]["cell"]; !cell.IsSequence() || cell.size() != 2) {
+            r->Error(cell, pp + ".cell", "expected a list of 2 integers [row, col]");
+          } else {
+            r->IntValue(cell[0], pp + ".cell[0]", 0, INT_MAX, &fp.row);
+            r->IntValue(cell[1], pp + ".cell[1]", 0, INT_MAX, &fp.col);
           }
           if (pos[i]["base_m"].IsDefined()) {
             std::array<double, 3> b{};
@@ -331,7 +371,7 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
       o.id = r->Str(objs[i], "id", p, true);
       if (!o.id.empty() && !ValidId(o.id)) r->Error(objs[i]["id"], p + ".id", "invalid object id");
       o.scan = r->Label(objs[i], "scan", p, false);
-      o.station = r->Int(objs[i], "station", p, false);
+      o.station = r->Int(objs[i], "station", p, false, 0, 1, 16);
       o.mesh = r->File(objs[i], "mesh", p, base, true).string();
       o.options = ReadOptions(r, objs[i]["options"], p + ".options");
       for (const auto& prev : s->objects)
@@ -398,8 +438,11 @@ nlohmann::json YamlToJson(const void* yaml_node) {
       if (s == "true" || s == "True" || s == "yes") return true;
       if (s == "false" || s == "False" || s == "no") return false;
       char* end = nullptr;
+      errno = 0;
       long long iv = std::strtoll(s.c_str(), &end, 10);
-      if (!s.empty() && *end == '\0') return iv;
+      // An integer too large for 64 bits stays a number (a double), so that
+      // MergeOptions() reports it out of range instead of seeing LLONG_MAX.
+      if (!s.empty() && *end == '\0' && errno != ERANGE) return iv;
       double dv = std::strtod(s.c_str(), &end);
       if (!s.empty() && *end == '\0') return dv;
       return s;
@@ -435,7 +478,15 @@ Status MergeOptions(nlohmann::json* base, const nlohmann::json& overrides, const
       if (!src.is_number()) return InvalidArgument(key_where + ": expected a number, got " + src.dump());
       dst = src.get<double>();
     } else if (dst.is_number_integer()) {
+      // Stages read integer options as int: a wider value would wrap (4294967298 -> 2).
+      const std::string range = "an integer in [" + std::to_string(INT_MIN) + ", " + std::to_string(INT_MAX) + "]";
+      if (src.is_number_float() && std::isfinite(src.get<double>()) && std::floor(src.get<double>()) == src.get<double>() &&
+          std::fabs(src.get<double>()) > INT_MAX)
+        return InvalidArgument(key_where + ": " + src.dump() + " is out of range: expected " + range);
       if (!src.is_number_integer()) return InvalidArgument(key_where + ": expected an integer, got " + src.dump());
+      if (src.is_number_unsigned() ? src.get<uint64_t>() > static_cast<uint64_t>(INT_MAX)
+                                   : (src.get<int64_t>() < INT_MIN || src.get<int64_t>() > INT_MAX))
+        return InvalidArgument(key_where + ": " + src.dump() + " is out of range: expected " + range);
       dst = src;
     } else if (dst.is_boolean()) {
       if (!src.is_boolean()) return InvalidArgument(key_where + ": expected true or false, got " + src.dump());

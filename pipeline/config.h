@@ -102,6 +102,13 @@ struct DatabaseConfig {
   const SessionConfig* FindSession(const std::string& id) const;
 };
 
+// An integer written as text (a YAML scalar) in [lo, hi]: decimal, or a number
+// with an integral value ("1e3", "5.0"). The error says the range instead of
+// wrapping (4294967298 -> 2 as an int) or only "expected an integer"; the
+// caller prefixes the key. YAML's own conversion also reads "010" as octal 8,
+// which no config or session file means.
+Result<int64_t> ParseInteger(std::string_view text, int64_t lo, int64_t hi);
+
 // A recording label names files and folders of a session (liberty/<label>.txt,
 // kinect/<label>/), so it must be a plain file-name stem: letters, digits, '_',
 // '-', '.', not starting with '.', at most 100 characters. The recorder

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cstring>
+#include <limits>
 #include <set>
 #include <sstream>
 
@@ -56,11 +57,31 @@ class YamlReader {
     return Status::Ok();
   }
 
+  // An integer in [lo, hi] (closecap::ParseInteger): no silent wrap, no octal.
+  template <typename T>
+  Status GetInt(const YAML::Node& map, const std::string& key, const std::string& path, T* out, bool required,
+                int64_t lo, int64_t hi) {
+    YAML::Node n = map[key];
+    std::string full = path.empty() ? key : path + "." + key;
+    if (!n.IsDefined() || n.IsNull()) {
+      if (required) return NodeError(file_, map, full, "missing");
+      return Status::Ok();
+    }
+    if (!n.IsScalar()) return NodeError(file_, n, full, "expected an integer");
+    auto v = ParseInteger(n.Scalar(), lo, hi);
+    if (!v.ok()) return NodeError(file_, n, full, v.status().message());
+    *out = static_cast<T>(*v);
+    return Status::Ok();
+  }
+
   const std::string& file() const { return file_; }
 
  private:
   std::string file_;
 };
+
+constexpr int64_t kMaxI64 = std::numeric_limits<int64_t>::max();
+constexpr int64_t kMaxPixels = 65535;
 
 }  // namespace
 
@@ -111,7 +132,7 @@ Result<Session> ParseSessionYaml(std::string_view text, const std::string& file_
   YamlReader r(file_name);
   Session s;
   CLOSECAP_RETURN_IF_ERROR(r.Unknown(root, "", {"format_version", "id", "date", "notes", "devices", "recordings"}));
-  CLOSECAP_RETURN_IF_ERROR(r.Get(root, "format_version", "", &s.format_version, true));
+  CLOSECAP_RETURN_IF_ERROR(r.GetInt(root, "format_version", "", &s.format_version, true, 1, std::numeric_limits<int>::max()));
   if (s.format_version < 1 || s.format_version > kSessionFormatVersion)
     return NodeError(file_name, root["format_version"], "format_version",
                      "unsupported version " + std::to_string(s.format_version) + " (this build reads 1.." +
@@ -160,10 +181,10 @@ Result<Session> ParseSessionYaml(std::string_view text, const std::string& file_
       KinectDevice d;
       CLOSECAP_RETURN_IF_ERROR(r.Get(k, "source", p, &d.source, true));
       CLOSECAP_RETURN_IF_ERROR(r.Get(k, "serial", p, &d.serial, false));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(k, "color_width", p, &d.color_width, false));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(k, "color_height", p, &d.color_height, false));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(k, "depth_width", p, &d.depth_width, false));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(k, "depth_height", p, &d.depth_height, false));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(k, "color_width", p, &d.color_width, false, 1, kMaxPixels));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(k, "color_height", p, &d.color_height, false, 1, kMaxPixels));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(k, "depth_width", p, &d.depth_width, false, 1, kMaxPixels));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(k, "depth_height", p, &d.depth_height, false, 1, kMaxPixels));
       CLOSECAP_RETURN_IF_ERROR(r.Get(k, "fps", p, &d.fps, false));
       CLOSECAP_RETURN_IF_ERROR(r.Get(k, "intrinsics", p, &d.intrinsics, false));
       s.kinect = d;
@@ -192,19 +213,19 @@ Result<Session> ParseSessionYaml(std::string_view text, const std::string& file_
       auto k = ParseRecordingKind(kind);
       if (!k.ok()) return NodeError(file_name, n["kind"], p + ".kind", k.status().message());
       rec.kind = *k;
-      CLOSECAP_RETURN_IF_ERROR(r.Get(n, "start_host_ns", p, &rec.start_host_ns, true));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(n, "stop_host_ns", p, &rec.stop_host_ns, false));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(n, "start_wall_ns", p, &rec.start_wall_ns, false));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(n, "start_host_ns", p, &rec.start_host_ns, true, 0, kMaxI64));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(n, "stop_host_ns", p, &rec.stop_host_ns, false, 0, kMaxI64));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(n, "start_wall_ns", p, &rec.start_wall_ns, false, 0, kMaxI64));
       CLOSECAP_RETURN_IF_ERROR(r.Get(n, "complete", p, &rec.complete, true));
       CLOSECAP_RETURN_IF_ERROR(r.Get(n, "files", p, &rec.files, false));
       for (const auto& f : rec.files)
         if (f.empty() || f[0] == '/' || f.find("..") != std::string::npos)
           return NodeError(file_name, n["files"], p + ".files", "'" + f + "' is not a path inside the session");
       CLOSECAP_RETURN_IF_ERROR(r.Get(n, "stop_reason", p, &rec.stop_reason, false));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(n, "liberty_bytes", p, &rec.liberty_bytes, false));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(n, "kinect_frames_offered", p, &rec.kinect_frames_offered, false));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(n, "kinect_frames_written", p, &rec.kinect_frames_written, false));
-      CLOSECAP_RETURN_IF_ERROR(r.Get(n, "kinect_frames_dropped", p, &rec.kinect_frames_dropped, false));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(n, "liberty_bytes", p, &rec.liberty_bytes, false, 0, kMaxI64));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(n, "kinect_frames_offered", p, &rec.kinect_frames_offered, false, 0, kMaxI64));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(n, "kinect_frames_written", p, &rec.kinect_frames_written, false, 0, kMaxI64));
+      CLOSECAP_RETURN_IF_ERROR(r.GetInt(n, "kinect_frames_dropped", p, &rec.kinect_frames_dropped, false, 0, kMaxI64));
       CLOSECAP_RETURN_IF_ERROR(r.Get(n, "stations", p, &rec.stations, false));
       if (rec.complete && rec.stop_host_ns < rec.start_host_ns)
         return NodeError(file_name, n, p, "complete recording stops before it starts");
@@ -475,8 +496,8 @@ Result<KinectIntrinsics> ParseIntrinsicsYaml(std::string_view text, const std::s
   CLOSECAP_RETURN_IF_ERROR(r.Get(root, "fy", "", &k.fy, true));
   CLOSECAP_RETURN_IF_ERROR(r.Get(root, "cx", "", &k.cx, true));
   CLOSECAP_RETURN_IF_ERROR(r.Get(root, "cy", "", &k.cy, true));
-  CLOSECAP_RETURN_IF_ERROR(r.Get(root, "width", "", &k.width, true));
-  CLOSECAP_RETURN_IF_ERROR(r.Get(root, "height", "", &k.height, true));
+  CLOSECAP_RETURN_IF_ERROR(r.GetInt(root, "width", "", &k.width, true, 1, kMaxPixels));
+  CLOSECAP_RETURN_IF_ERROR(r.GetInt(root, "height", "", &k.height, true, 1, kMaxPixels));
   CLOSECAP_RETURN_IF_ERROR(r.Get(root, "depth_scale", "", &k.depth_scale, true));
   if (Status st = k.Check(); !st.ok()) return DataLoss(file_name + ": " + st.message());
   return k;

@@ -3,6 +3,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <yaml-cpp/yaml.h>
+
 #include "pipeline/config.h"
 
 namespace closecap {
@@ -65,7 +67,7 @@ TEST_F(ConfigTest, WrongTypeAndMissingFolderAreErrors) {
   ASSERT_FALSE(r.ok());
   const std::string& m = r.status().message();
   EXPECT_NE(m.find("sessions[0].path: file not found"), std::string::npos) << m;
-  EXPECT_NE(m.find("sessions[0].objects[0].station: expected an integer, got 'abc'"), std::string::npos) << m;
+  EXPECT_NE(m.find("sessions[0].objects[0].station: expected an integer in [1, 16], got 'abc'"), std::string::npos) << m;
 }
 
 TEST_F(ConfigTest, TakeNamingUnknownObjectIsAnError) {
@@ -115,6 +117,50 @@ sessions:
   EXPECT_NE(m.find("db.yaml:8:28: sessions[0].objects[0].scan: recording label '../../../../elsewhere/scan'"), std::string::npos) << m;
   EXPECT_NE(m.find("sessions[0].takes[0].recording: recording label 'a/b'"), std::string::npos) << m;
   EXPECT_EQ(m.find("take_02.v2"), std::string::npos) << m;
+}
+
+TEST_F(ConfigTest, IntegersAreRangeCheckedWithTheKeyAndRange) {
+  auto r = LoadDatabaseConfig(Write(R"(database: demo
+sessions:
+  - id: s01
+    path: s01
+    rig: {4294967298: right_thumb_tip}
+    field_calibration:
+      pole_stations: [1, 4294967298]
+      pole_spacing_m: 0.1
+      positions:
+        - {recording: fc0, cell: [1e12, 0]}
+        - {recording: fc1, cell: [0.5, 2]}
+    objects:
+      - {id: bottle, scan: scan_bottle, station: 99999999999999999999}
+)"));
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("sessions[0].rig.4294967298: 4294967298 is out of range: expected an integer in [1, 16]"),
+            std::string::npos) << m;
+  EXPECT_NE(m.find("field_calibration.pole_stations[1]: 4294967298 is out of range"), std::string::npos) << m;
+  EXPECT_NE(m.find("positions[0].cell[0]: 1e12 is out of range: expected an integer in [0, 2147483647]"),
+            std::string::npos) << m;
+  EXPECT_NE(m.find("positions[1].cell[0]: expected an integer in [0, 2147483647], got '0.5'"), std::string::npos) << m;
+  EXPECT_NE(m.find("objects[0].station: 99999999999999999999 is out of range: expected an integer in [1, 16]"),
+            std::string::npos) << m;
+}
+
+TEST(MergeOptions, IntegerOptionsDoNotWrap) {
+  nlohmann::json base = {{"frames", 30}, {"scale", 1.0}};
+  auto merge = [&](const std::string& yaml) {
+    nlohmann::json b = base;
+    YAML::Node n = YAML::Load(yaml);
+    return MergeOptions(&b, YamlToJson(&n), "options.s");
+  };
+  Status st = merge("{frames: 4294967298}");
+  EXPECT_NE(st.message().find("options.s.frames: 4294967298 is out of range: expected an integer in [-2147483648, "
+                              "2147483647]"),
+            std::string::npos) << st.message();
+  st = merge("{frames: 99999999999999999999}");
+  EXPECT_NE(st.message().find("options.s.frames: 1e+20 is out of range"), std::string::npos) << st.message();
+  st = merge("{frames: -2147483648}");
+  EXPECT_TRUE(st.ok()) << st.message();
 }
 
 }  // namespace

@@ -113,6 +113,32 @@ TEST(SessionYaml, ErrorsNameFileAndLine) {
   EXPECT_NE(r.status().message().find("s.yaml:3: bogus: unknown key"), std::string::npos) << r.status().message();
 }
 
+TEST(SessionYaml, IntegersAreRangeCheckedNotWrapped) {
+  const std::string text = cs::FormatSessionYaml(ExampleSession());
+  auto with = [&](const std::string& from, const std::string& to) {
+    std::string t = text;
+    t.replace(t.find(from), from.size(), to);
+    return cs::ParseSessionYaml(t, "s.yaml");
+  };
+  auto r = with("liberty_bytes: 987654", "liberty_bytes: 99999999999999999999");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("recordings[0].liberty_bytes: 99999999999999999999 is out of range: expected an "
+                                      "integer in [0, 9223372036854775807]"),
+            std::string::npos) << r.status().message();
+  r = with("liberty_bytes: 987654", "liberty_bytes: -5");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("liberty_bytes: -5 is out of range"), std::string::npos) << r.status().message();
+  r = with("color_width: 640", "color_width: 4294967936");  // 2^32 + 640
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("devices.kinect.color_width: 4294967936 is out of range: expected an integer in "
+                                      "[1, 65535]"),
+            std::string::npos) << r.status().message();
+  // YAML would read 0640 as octal 416.
+  r = with("color_width: 640", "color_width: 0640");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->kinect->color_width, 640);
+}
+
 TEST(SessionYaml, WriteIsAtomicAndReadable) {
   closecap::fs::path dir = closecap::fs::temp_directory_path() / ("cc_session_test_" + std::to_string(::getpid()));
   closecap::fs::create_directories(dir);
