@@ -157,6 +157,10 @@ Result<CleanSummary> CleanCache(const Dag& dag, const fs::path& output, bool dry
   CleanSummary sum;
   fs::path cache = output / "cache";
   if (!fs::is_directory(cache)) return sum;
+  // The run lock: a run commits entries and links them while it goes, so a clean
+  // walking at the same time would delete entries committed after it read the tree.
+  internal::OutputLock lock;
+  CLOSECAP_RETURN_IF_ERROR(lock.Acquire(output));
   std::set<std::string> referenced;
   std::error_code ec;
   for (const Node& n : dag.nodes) {

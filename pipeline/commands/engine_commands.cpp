@@ -272,8 +272,9 @@ void AddClean(CLI::App& app) {
     auto l = LoadOrExit(*file);
     auto s = CleanCache(l->dag, OutputOf(*l, *out), *dry);
     if (!s.ok()) {
-      std::fprintf(stderr, "%s\n", s.status().message().c_str());
-      ExitWith(1);
+      // Like run: the command could not start (the output folder is in use).
+      std::fprintf(stderr, "error: %s\n", s.status().message().c_str());
+      ExitWith(2);
     }
     std::printf("clean: %s %d entries (%.1f MB), kept %d\n", *dry ? "would remove" : "removed", s->removed,
                 s->bytes_freed / 1e6, s->kept);

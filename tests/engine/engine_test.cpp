@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -641,6 +642,31 @@ TEST_F(EngineTest, CleanDropsOnlyUnreferencedEntries) {
   EXPECT_EQ(s->kept, 17);
   RunSummary r = Run(cfg2);
   EXPECT_EQ(r.cached, 17);
+}
+
+TEST_F(EngineTest, CleanTakesTheRunLock) {
+  fs::path cfg = WriteConfig(kAll);
+  Run(cfg);
+  Run(WriteConfig(kAll, ", options: {t_ingest: {suffix: '#'}}"));
+  size_t entries = 0;
+  for (auto& e : fs::directory_iterator(root_ / "out" / "cache")) entries += e.path().filename() != ".tmp";
+  // A run in progress (here: its lock) stops clean before it reads anything.
+  int fd = ::open((root_ / "out" / ".lock").c_str(), O_RDWR);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX), 0);
+  auto l = Load(cfg);
+  auto s = CleanCache(l->dag, root_ / "out", false);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find("is in use by another closecap run"), std::string::npos) << s.status().message();
+  auto [rc, out] = Sh(Bin() + " clean " + cfg.string());
+  EXPECT_EQ(rc, 2) << out;
+  size_t after = 0;
+  for (auto& e : fs::directory_iterator(root_ / "out" / "cache")) after += e.path().filename() != ".tmp";
+  EXPECT_EQ(after, entries);
+  ::close(fd);
+  std::tie(rc, out) = Sh(Bin() + " clean " + cfg.string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("clean: removed 4 entries"), std::string::npos) << out;
 }
 
 }  // namespace
