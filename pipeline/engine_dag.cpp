@@ -24,11 +24,28 @@ nlohmann::json ObjectJson(const ObjectConfig& o) {
   return {{"id", o.id}, {"scan", o.scan}, {"station", o.station},
           {"mesh", o.mesh.empty() ? nlohmann::json(nullptr) : FileRef(o.mesh)}};
 }
+// The custom ArUco dictionary a marker layout names (`dictionary_file`, relative
+// to the layout; docs/world_frame.md), or an empty path. Every stage that reads
+// the layout reads this file too, so it must be in their keys.
+fs::path LayoutDictionary(const fs::path& layout) {
+  if (layout.empty()) return {};
+  try {
+    YAML::Node root = YAML::LoadFile(layout.string());
+    if (!root.IsMap() || !root["dictionary_file"] || !root["dictionary_file"].IsScalar()) return {};
+    fs::path f = root["dictionary_file"].Scalar();
+    return f.is_relative() ? layout.parent_path() / f : f;
+  } catch (const YAML::Exception&) {
+    return {};  // the layout's own hash is in the key; the stage reports the error
+  }
+}
 nlohmann::json SessionBaseJson(const SessionConfig& s) {
   nlohmann::json rig = nlohmann::json::object();
   for (const auto& [st, role] : s.rig) rig[std::to_string(st)] = role;
-  return {{"id", s.id}, {"rig", rig}, {"marker_set", FileRef(s.marker_set)}, {"skeleton", FileRef(s.skeleton)},
-          {"marker_layout", FileRef(s.marker_layout)}};
+  nlohmann::json j = {{"id", s.id}, {"rig", rig}, {"marker_set", FileRef(s.marker_set)},
+                      {"skeleton", FileRef(s.skeleton)}, {"marker_layout", FileRef(s.marker_layout)}};
+  // Only when present, so the keys of sessions whose layout names no file do not change.
+  if (fs::path dict = LayoutDictionary(s.marker_layout); !dict.empty()) j["marker_layout_dictionary"] = FileRef(dict);
+  return j;
 }
 }  // namespace
 

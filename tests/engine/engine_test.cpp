@@ -524,6 +524,27 @@ TEST_F(EngineTest, CheckRefusesLabelsThatAreNotRecordingsOfTheSession) {
   EXPECT_FALSE(fs::exists(root_ / "out"));
 }
 
+TEST_F(EngineTest, MarkerLayoutDictionaryFileIsInTheKeys) {
+  // world_alignment, scan_fusion and template_alignment read the layout's
+  // dictionary_file: changing it must make every node of the session stale.
+  std::ofstream(root_ / "layout.yaml") << "dictionary_file: dict.yml\nmarker_size: 0.1\nmarkers: []\n";
+  std::ofstream(root_ / "dict.yml") << "nmarkers: 1\nmarkersize: 4\nmarker_0: \"1010101010101010\"\n";
+  std::string y = *ReadFile(WriteConfig("[t_ingest, t_session_sum]"));
+  y.replace(y.find("    path: s01\n"), 14, "    path: s01\n    marker_layout: layout.yaml\n");
+  std::ofstream(root_ / "db.yaml") << y;
+  const fs::path cfg = root_ / "db.yaml";
+  Run(cfg);
+  auto [rc, out] = Sh(Bin() + " plan " + cfg.string());
+  EXPECT_NE(out.find("plan: 8 nodes: 8 cached, 0 stale"), std::string::npos) << out;
+  std::ofstream(root_ / "dict.yml") << "nmarkers: 1\nmarkersize: 4\nmarker_0: \"0101010101010101\"\n";
+  std::tie(rc, out) = Sh(Bin() + " plan " + cfg.string());
+  EXPECT_EQ(rc, 0) << out;
+  // s01's 3 takes and its session node; s02 has no layout.
+  EXPECT_NE(out.find("plan: 8 nodes: 4 cached, 3 stale, 1 pending"), std::string::npos) << out;
+  EXPECT_NE(out.find("stale  t_ingest@s01/t01  (config changed: /marker_layout_dictionary/sha256)"), std::string::npos)
+      << out;
+}
+
 TEST_F(EngineTest, KillNineMidRunLeavesNoPartialArtifactAndResumes) {
   // 12 slow take nodes on one thread: the kill lands mid-run.
   fs::path cfg = WriteConfig("[t_ingest, t_session_sum]", "", "db.yaml", 150);
