@@ -8,16 +8,21 @@
 
 namespace closecap::internal {
 
-// Remembers raw-file hashes by (path, size, mtime, inode) so that an unchanged
-// night of recordings is not re-read on every run.
+// Remembers raw-file hashes by (path, size, mtime, ctime, inode) so that an
+// unchanged night of recordings is not re-read on every run. Any difference
+// re-hashes the file. ctime is in the check because a writer can restore size
+// and mtime (touch -d, rsync --times, an in-place edit of equal length) but not
+// ctime, which only the kernel sets.
 class RawHashCache {
  public:
   void Load(const std::filesystem::path& file);
   Status Save(const std::filesystem::path& file) const;
-  Result<std::string> Get(const std::filesystem::path& path);
+  // `fresh`: hash the file even when its stat matches (run --force), and keep
+  // the new hash.
+  Result<std::string> Get(const std::filesystem::path& path, bool fresh = false);
 
  private:
-  struct Entry { uint64_t size = 0; int64_t mtime_ns = 0; uint64_t ino = 0; std::string sha; };
+  struct Entry { uint64_t size = 0; int64_t mtime_ns = 0, ctime_ns = 0; uint64_t ino = 0; std::string sha; };
   mutable std::mutex mu_;
   std::unordered_map<std::string, Entry> entries_;
   bool dirty_ = false;

@@ -52,15 +52,19 @@ std::string Hostname() {
   return buf;
 }
 
+// The state file's first line; files without it (the older size-mtime-inode
+// format) are ignored, so every raw file is hashed once more.
+constexpr const char* kRawHashesHeader = "# closecap raw hashes 2: size mtime_ns ctime_ns ino sha256 path";
+
 void RawHashCache::Load(const fs::path& file) {
   std::ifstream in(file);
   std::string line;
-  // One entry per line: size mtime_ns ino sha path
+  if (!std::getline(in, line) || line != kRawHashesHeader) return;
   while (std::getline(in, line)) {
     std::istringstream ss(line);
     Entry e;
     std::string path;
-    if (!(ss >> e.size >> e.mtime_ns >> e.ino >> e.sha)) continue;
+    if (!(ss >> e.size >> e.mtime_ns >> e.ctime_ns >> e.ino >> e.sha)) continue;
     std::getline(ss, path);
     if (!path.empty() && path[0] == ' ') path.erase(0, 1);
     entries_[path] = e;
@@ -73,29 +77,31 @@ Status RawHashCache::Save(const fs::path& file) const {
   std::vector<std::string> keys;
   for (const auto& [k, v] : entries_) keys.push_back(k);
   std::sort(keys.begin(), keys.end());
-  std::string out;
+  std::string out = std::string(kRawHashesHeader) + "\n";
   for (const auto& k : keys) {
     const Entry& e = entries_.at(k);
-    out += std::to_string(e.size) + " " + std::to_string(e.mtime_ns) + " " + std::to_string(e.ino) + " " + e.sha + " " + k + "\n";
+    out += std::to_string(e.size) + " " + std::to_string(e.mtime_ns) + " " + std::to_string(e.ctime_ns) + " " +
+           std::to_string(e.ino) + " " + e.sha + " " + k + "\n";
   }
   return WriteFileAtomic(file, out);
 }
 
-Result<std::string> RawHashCache::Get(const fs::path& path) {
+Result<std::string> RawHashCache::Get(const fs::path& path, bool fresh) {
   struct stat st;
   if (::stat(path.c_str(), &st) != 0) return NotFound("missing raw file " + path.string());
   if (!S_ISREG(st.st_mode)) return NotFound("not a regular file: " + path.string());
   int64_t mtime = static_cast<int64_t>(st.st_mtim.tv_sec) * 1000000000LL + st.st_mtim.tv_nsec;
-  {
+  int64_t ctime = static_cast<int64_t>(st.st_ctim.tv_sec) * 1000000000LL + st.st_ctim.tv_nsec;
+  if (!fresh) {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = entries_.find(path.string());
     if (it != entries_.end() && it->second.size == static_cast<uint64_t>(st.st_size) &&
-        it->second.mtime_ns == mtime && it->second.ino == st.st_ino)
+        it->second.mtime_ns == mtime && it->second.ctime_ns == ctime && it->second.ino == st.st_ino)
       return it->second.sha;
   }
   CLOSECAP_ASSIGN_OR_RETURN(std::string sha, Sha256File(path));
   std::lock_guard<std::mutex> lock(mu_);
-  entries_[path.string()] = Entry{static_cast<uint64_t>(st.st_size), mtime, static_cast<uint64_t>(st.st_ino), sha};
+  entries_[path.string()] = Entry{static_cast<uint64_t>(st.st_size), mtime, ctime, static_cast<uint64_t>(st.st_ino), sha};
   dirty_ = true;
   return sha;
 }
@@ -477,9 +483,12 @@ class Runner {
       ctx.inputs.push_back(f);
       in_hashes.push_back({si.name + "@" + f.from.Id(), f.sha256});
     }
+    bool forced = false;
+    for (const auto& g : opt_.force) forced |= GlobMatch(g, n.id);
     for (const auto& rel : n.raw_inputs) {
       fs::path p = ctx.session ? ctx.session->path / rel : dag_.config->base_dir / rel;
-      auto sha = hashes_.Get(p);
+      // --force recomputes what the key relies on, not only the outputs.
+      auto sha = hashes_.Get(p, forced);
       if (!sha.ok()) return NotFound(sha.status().message());
       InputFile f;
       f.name = "raw:" + rel;
@@ -491,8 +500,6 @@ class Runner {
     internal::KeyParts kp = internal::MakeKeyParts(n, in_hashes, raw_hashes);
     r->key = kp.Key();
     fs::path entry = opt_.output / "cache" / r->key;
-    bool forced = false;
-    for (const auto& g : opt_.force) forced |= GlobMatch(g, n.id);
     if (!forced && fs::exists(entry / "manifest.json")) {
       auto outs = internal::CheckEntryCheap(entry, n.stage->Outputs());
       if (outs.ok() && opt_.verify_cached) {
@@ -596,6 +603,26 @@ class Runner {
     CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(tmp / internal::kOutputsFile, sums));
     CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(tmp / "manifest.json", manifest.dump(2) + "\n"));
     FsyncDir(tmp);
+    // One key, one set of outputs: a rerun (--force, or an entry that failed its
+    // check) that writes other bytes than an intact entry of the same key shows a
+    // stage that is not deterministic; the entry is kept, the node fails.
+    if (fs::exists(entry / "manifest.json")) {
+      auto old_outs = internal::ReadManifestOutputs(entry);
+      std::vector<std::string> problems;
+      internal::VerifyEntry(entry, nullptr, &problems);
+      if (old_outs.ok() && problems.empty() && *old_outs != r->outputs) {
+        std::string files;
+        for (const auto& [file, sha] : r->outputs) {
+          auto it = old_outs->find(file);
+          if (it == old_outs->end() || it->second != sha) files += (files.empty() ? "" : ", ") + file;
+        }
+        for (const auto& [file, sha] : *old_outs)
+          if (!r->outputs.count(file)) files += (files.empty() ? "" : ", ") + file;
+        fs::remove_all(tmp, ec);
+        return FailedPrecondition("not deterministic: the rerun wrote other bytes than cache entry " + r->key +
+                                  " holds for the same key (" + files + "); the entry is kept");
+      }
+    }
     // Commit: one rename makes the entry appear complete.
     if (fs::exists(entry)) {
       fs::path trash = tmp.string() + ".old";

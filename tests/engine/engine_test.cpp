@@ -6,6 +6,7 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -543,6 +544,68 @@ TEST_F(EngineTest, MarkerLayoutDictionaryFileIsInTheKeys) {
   EXPECT_NE(out.find("plan: 8 nodes: 4 cached, 3 stale, 1 pending"), std::string::npos) << out;
   EXPECT_NE(out.find("stale  t_ingest@s01/t01  (config changed: /marker_layout_dictionary/sha256)"), std::string::npos)
       << out;
+}
+
+TEST_F(EngineTest, RawFilesAreRehashedWhenCtimeChangesAndOnForce) {
+  fs::path cfg = WriteConfig("[t_ingest, t_session_sum]");
+  Run(cfg);
+  // Same size, same inode, mtime restored: only ctime tells the file changed.
+  const fs::path raw = root_ / "s01" / "takes" / "t01.txt";
+  struct stat before;
+  ASSERT_EQ(::stat(raw.c_str(), &before), 0);
+  {
+    std::fstream f(raw, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(0);
+    f << "S";  // "s01 take 1" -> "S01 take 1"
+  }
+  const timespec times[2] = {before.st_atim, before.st_mtim};
+  ASSERT_EQ(::utimensat(AT_FDCWD, raw.c_str(), times, 0), 0);
+  struct stat after;
+  ASSERT_EQ(::stat(raw.c_str(), &after), 0);
+  ASSERT_EQ(after.st_ino, before.st_ino);
+  ASSERT_EQ(after.st_size, before.st_size);
+  auto l = Load(cfg);
+  auto states = PlanDag(l->dag, root_ / "out");
+  ASSERT_TRUE(states.ok());
+  const NodeState& s = (*states)[l->dag.by_id.at("t_ingest@s01/t01")];
+  EXPECT_EQ(s.kind, NodeState::kStale);
+  EXPECT_NE(s.reason.find("raw file changed: takes/t01.txt"), std::string::npos) << s.reason;
+  RunSummary r = Run(cfg);
+  // t_ingest@s01/t01 only: it upper-cases, so its output and everything downstream is unchanged.
+  EXPECT_EQ(r.executed, 1);
+  EXPECT_EQ(r.cached, 7);
+
+  // A lying stat cache (here: a wrong hash with matching stat fields) is what
+  // --force corrects: the forced node hashes its raw files again.
+  const std::string sha = *Sha256File(raw);
+  const fs::path state = root_ / "out" / "state" / "raw_hashes.txt";
+  std::string text = *ReadFile(state);
+  ASSERT_NE(text.find(sha + " " + raw.string()), std::string::npos) << text;
+  text.replace(text.find(sha + " " + raw.string()), 64, std::string(64, 'f'));
+  ASSERT_TRUE(WriteFileAtomic(state, text).ok());
+  r = Run(cfg, 2, {}, {"t_ingest@s01/t01"});
+  EXPECT_EQ(r.failed, 0);
+  EXPECT_NE(ReadFile(state)->find(sha + " " + raw.string()), std::string::npos);
+  auto m = nlohmann::json::parse(*ReadFile(root_ / "out/database/s01/takes/t01/t_ingest/manifest.json"));
+  EXPECT_EQ(m["inputs"][0]["sha256"], sha);
+}
+
+TEST_F(EngineTest, OneKeyNeverHoldsTwoDifferentOutputs) {
+  fs::path cfg = WriteConfig("[t_ingest, t_clock]");
+  Run(cfg);
+  fs::path entry = fs::canonical(root_ / "out/database/s01/t_clock");
+  const std::string before = *ReadFile(entry / "now.txt");
+  RunSummary r = Run(cfg, 2, {}, {"t_clock@s01"});
+  EXPECT_EQ(r.failed, 1);
+  ASSERT_EQ(r.failures.size(), 1u);
+  EXPECT_NE(r.failures[0].find("not deterministic: the rerun wrote other bytes than cache entry " +
+                               entry.filename().string() + " holds for the same key (now.txt); the entry is kept"),
+            std::string::npos) << r.failures[0];
+  EXPECT_EQ(*ReadFile(entry / "now.txt"), before);
+  // A deterministic forced node replaces its entry with the same bytes.
+  r = Run(cfg, 2, {}, {"t_ingest@*"});
+  EXPECT_EQ(r.failed, 0);
+  EXPECT_EQ(r.executed, 6);
 }
 
 TEST_F(EngineTest, KillNineMidRunLeavesNoPartialArtifactAndResumes) {
