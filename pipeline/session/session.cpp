@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <set>
@@ -118,6 +119,55 @@ Recording* Session::FindRecording(std::string_view label) {
 }
 
 Status CheckLabel(std::string_view label) { return CheckRecordingLabel(label); }
+
+Status CheckRecordingFiles(const fs::path& session_dir, const Recording& rec, int parts,
+                           std::vector<std::string>* warnings) {
+  auto listed = [&](const std::string& rel) {
+    return std::find(rec.files.begin(), rec.files.end(), rel) != rec.files.end();
+  };
+  const std::string txt_rel = "liberty/" + rec.label + ".txt";
+  const std::string csv_rel = "kinect/" + rec.label + "/frames.csv";
+  const bool liberty = (parts & kCheckLiberty) && listed(txt_rel);
+  const bool kinect = (parts & kCheckKinect) && listed(csv_rel);
+  if (!liberty && !kinect) return Status::Ok();
+  const std::string yaml = SessionYamlPath(session_dir).string();
+  if (!rec.complete) {
+    std::string what = liberty && kinect ? txt_rel + " and " + csv_rel : liberty ? txt_rel : csv_rel;
+    warnings->push_back("recording '" + rec.label + "' is incomplete (complete: false in " + yaml +
+                        ": the recorder did not close it); " + what + " used up to the last byte written");
+    return Status::Ok();
+  }
+  std::error_code ec;
+  if (liberty) {
+    const fs::path txt = session_dir / txt_rel;
+    const auto size = fs::file_size(txt, ec);
+    if (ec) return NotFound(txt.string() + ": " + ec.message());
+    if (static_cast<int64_t>(size) != rec.liberty_bytes) {
+      char pct[32];
+      std::snprintf(pct, sizeof pct, "%.1f", rec.liberty_bytes > 0 ? 100.0 * size / rec.liberty_bytes : 0.0);
+      return DataLoss(txt.string() + " has " + std::to_string(size) + " bytes but " + yaml + " records liberty_bytes: " +
+                      std::to_string(rec.liberty_bytes) + " for the complete recording '" + rec.label + "' (" + pct +
+                      " %): the file was cut or changed after recording");
+    }
+  }
+  if (kinect) {
+    const fs::path csv = session_dir / csv_rel;
+    CLOSECAP_ASSIGN_OR_RETURN(auto rows, ReadFramesCsv(csv));
+    if (static_cast<int64_t>(rows.size()) != rec.kinect_frames_written)
+      return DataLoss(csv.string() + " lists " + std::to_string(rows.size()) + " frames but " + yaml +
+                      " records kinect_frames_written: " + std::to_string(rec.kinect_frames_written) +
+                      " for the complete recording '" + rec.label + "': the file was cut or changed after recording");
+  }
+  return Status::Ok();
+}
+
+Status CheckRecordingFiles(const fs::path& session_dir, const std::string& label, int parts,
+                           std::vector<std::string>* warnings) {
+  CLOSECAP_ASSIGN_OR_RETURN(Session ses, ReadSessionYaml(SessionYamlPath(session_dir)));
+  const Recording* rec = ses.FindRecording(label);
+  if (!rec) return NotFound(SessionYamlPath(session_dir).string() + ": no recording '" + label + "'");
+  return CheckRecordingFiles(session_dir, *rec, parts, warnings);
+}
 
 // ---------------------------------------------------------------- session.yaml
 

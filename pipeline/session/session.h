@@ -109,6 +109,23 @@ Status WriteSessionYaml(const fs::path& path, const Session& session);
 // uses this; incomplete recordings are returned too (check `complete`).
 Result<Session> OpenSession(const fs::path& session_dir);
 
+// Cross-checks a recording's files with what session.yaml records for it
+// (docs/session_format.md, "Life cycle"). `parts` says which files the caller
+// reads (kCheckLiberty: liberty/<label>.txt, kCheckKinect: kinect/<label>/frames.csv);
+// only files the recording lists are checked. A complete recording's counters
+// are final, so a .txt that is not `liberty_bytes` long or a frames.csv without
+// `kinect_frames_written` rows was cut or changed after the recorder closed it:
+// DataLoss naming both numbers. An incomplete recording (`complete: false`, no
+// final counters) may be used up to its last written byte, but the pipeline must
+// say so: a sentence is appended to `warnings` for the stage's ctx.Warn().
+inline constexpr int kCheckLiberty = 1;
+inline constexpr int kCheckKinect = 2;
+Status CheckRecordingFiles(const fs::path& session_dir, const Recording& rec, int parts,
+                           std::vector<std::string>* warnings);
+// The same for recording `label` of <session_dir>/session.yaml (NotFound if it is not listed).
+Status CheckRecordingFiles(const fs::path& session_dir, const std::string& label, int parts,
+                           std::vector<std::string>* warnings);
+
 // ---- liberty/<label>.idx -------------------------------------------------
 // Text, one line per read() chunk of tracker bytes: the byte offset of the
 // chunk's first byte in the .txt file, the host monotonic time and the host

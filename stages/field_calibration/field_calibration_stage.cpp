@@ -77,6 +77,7 @@ class FieldCalibrationStage : public Stage {
       tracker::ImportReport rep;
       CLOSECAP_RETURN_IF_ERROR(
           tracker::ImportRecording(ctx.session->path, p.recording, iopt, &samples, &rep).WithContext(pw));
+      for (const auto& w : rep.warnings) ctx.Warn(pw + ": " + w);
       Vec3 base((*p.base_m)[0], (*p.base_m)[1], (*p.base_m)[2]);
       Quat rot = Quat(Eigen::AngleAxisd(p.yaw_deg * M_PI / 180.0, dir)) * rot0;
       nlohmann::json sensors = nlohmann::json::array();

@@ -12,4 +12,4 @@ closecap_add_plugin(closecap_fuse_command SOURCES fuse_command.cpp LIBS closecap
 # The pipeline stage (object scope): marker poses + fusion -> cloud.ply, qa.json.
 closecap_add_plugin(closecap_stage_scan_fusion
   SOURCES scan_fusion_stage.cpp
-  LIBS closecap_scan_fusion closecap_world_alignment closecap_ply)
+  LIBS closecap_scan_fusion closecap_world_alignment closecap_ply closecap_session)

@@ -17,6 +17,7 @@
 
 #include "pipeline/fs.h"
 #include "pipeline/ply/ply.h"
+#include "pipeline/session/session.h"
 #include "pipeline/stage.h"
 #include "stages/scan_fusion/scan_fusion.h"
 #include "stages/world_alignment/aruco.h"
@@ -147,6 +148,10 @@ class ScanFusionStage : public Stage {
   Status Run(const StageContext& ctx) const override {
     const std::string where = "session " + ctx.session->id + ", object " + ctx.object->id + ", scan_fusion";
     CLOSECAP_ASSIGN_OR_RETURN(Parsed opt, Parse(ctx.options));
+    std::vector<std::string> warnings;
+    CLOSECAP_RETURN_IF_ERROR(session::CheckRecordingFiles(ctx.session->path, ctx.object->scan, session::kCheckKinect,
+                                                          &warnings).WithContext(where));
+    for (const auto& w : warnings) ctx.Warn(where + ": " + w);
     opt.fusion.seed = static_cast<uint32_t>(ctx.seed ^ (ctx.seed >> 32));
     if (ctx.session->marker_layout.empty())
       return FailedPrecondition(where + ": the session has no marker_layout (needed for the camera poses)");

@@ -709,6 +709,10 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
   auto intr = world::ReadIntrinsicsYaml(intr_path);
   if (!intr.ok()) return intr.status().WithContext(where);
   const std::string kdir = "kinect/" + take.recording;
+  std::vector<std::string> kinect_warnings;
+  CLOSECAP_RETURN_IF_ERROR(session::CheckRecordingFiles(sess.path, take.recording, session::kCheckKinect,
+                                                        &kinect_warnings).WithContext(where));
+  for (const auto& w : kinect_warnings) ctx.Warn(where + ": " + w);
   auto rows = session::ReadFramesCsv(sess.path / kdir / "frames.csv");
   if (!rows.ok()) return rows.status().WithContext(where);
   const size_t nframes = std::min(rows->size(), static_cast<size_t>(opt.frames));
@@ -966,6 +970,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       iopt.latency_ms = opt.latency_ms;
       const std::string sw = ow + ", scan recording " + oc->scan;
       CLOSECAP_RETURN_IF_ERROR(tracker::ImportRecording(sess.path, oc->scan, iopt, &scan_samples, &rep).WithContext(sw));
+      for (const auto& w : rep.warnings) ctx.Warn(sw + ": " + w);
       std::vector<Rigid3> poses;
       for (const auto& s : scan_samples)
         if (s.station == oc->station) poses.push_back(Rigid3(s.orientation, s.position_m));

@@ -47,6 +47,8 @@ Status ImportRecording(const fs::path& session_dir, const std::string& label, co
   if (!rec) return NotFound(session::SessionYamlPath(session_dir).string() + ": no recording '" + label + "'");
   if (!ses.liberty) return NotFound(session::SessionYamlPath(session_dir).string() + ": no LIBERTY device entry");
   report->recording_complete = rec->complete;
+  report->warnings.clear();
+  CLOSECAP_RETURN_IF_ERROR(session::CheckRecordingFiles(session_dir, *rec, session::kCheckLiberty, &report->warnings));
 
   liberty::ParserOptions po;
   po.items = ses.liberty->items;

@@ -42,9 +42,15 @@ struct ImportReport {
   double clock_residual_p99_ms = 0;
   bool recording_complete = true;
   std::vector<std::string> events;  // parser reports (gaps, bad records), at most 100
+  // For the stage's ctx.Warn(): e.g. an incomplete recording was used
+  // (session::CheckRecordingFiles). Not written to qa.json.
+  std::vector<std::string> warnings;
 };
 
 // Parses liberty/<label>.txt with its .idx, using the items/units recorded in session.yaml.
+// The .txt is first cross-checked with session.yaml (session::CheckRecordingFiles):
+// a complete recording whose .txt is not `liberty_bytes` long is DataLoss; an
+// incomplete one adds a warning to the report.
 Status ImportRecording(const std::filesystem::path& session_dir, const std::string& label,
                        const ImportOptions& options, std::vector<TrackerSample>* samples, ImportReport* report);
 

@@ -32,6 +32,7 @@ class TrackerImportStage : public Stage {
     std::vector<TrackerSample> samples;
     ImportReport rep;
     CLOSECAP_RETURN_IF_ERROR(ImportRecording(ctx.session->path, ctx.take->recording, FromJson(ctx.options), &samples, &rep));
+    for (const auto& w : rep.warnings) ctx.Warn(w);
     CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "tracker.csv", FormatTrackerCsv(samples)));
     nlohmann::json qa = {{"recording", ctx.take->recording},   {"recording_complete", rep.recording_complete},
                          {"frames", rep.frames},               {"samples", rep.samples},

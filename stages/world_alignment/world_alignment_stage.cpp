@@ -189,6 +189,10 @@ class WorldAlignmentStage : public Stage {
       out["intrinsics"] = {{"source", intr_source}, {"fx", intr->fx}, {"fy", intr->fy}, {"cx", intr->cx},
                            {"cy", intr->cy}, {"distortion", intr->distortion}};
       const std::string dir = "kinect/" + s.world_scan;
+      std::vector<std::string> warnings;
+      CLOSECAP_RETURN_IF_ERROR(session::CheckRecordingFiles(s.path, s.world_scan, session::kCheckKinect, &warnings)
+                                   .WithContext(where + ", world scan"));
+      for (const auto& w : warnings) ctx.Warn(where + ", world scan: " + w);
       auto rows = session::ReadFramesCsv(s.path / dir / "frames.csv");
       if (!rows.ok()) return rows.status().WithContext(where);
       int ok_frames = 0;
@@ -277,6 +281,7 @@ class WorldAlignmentStage : public Stage {
     tracker::ImportReport rep;
     const std::string lw = where + ", landmarks recording " + lc.recording;
     CLOSECAP_RETURN_IF_ERROR(tracker::ImportRecording(s.path, lc.recording, iopt, &samples, &rep).WithContext(lw));
+    for (const auto& w : rep.warnings) ctx.Warn(lw + ": " + w);
     static const std::regex kName(R"(marker(\d+)_corner([0-3]))");
     std::vector<Landmark> landmarks;
     nlohmann::json lm_j = nlohmann::json::array();

@@ -229,6 +229,42 @@ TEST(Labels, RejectPathLikeLabels) {
   EXPECT_FALSE(cs::CheckLabel(".hidden").ok());
 }
 
+TEST(CheckRecordingFiles, CountersOfCompleteRecordingsAndIncompleteOnes) {
+  closecap::fs::path dir = closecap::fs::temp_directory_path() / ("cc_check_rec_" + std::to_string(::getpid()));
+  closecap::fs::remove_all(dir);
+  closecap::fs::create_directories(dir / "liberty");
+  closecap::fs::create_directories(dir / "kinect/take_01");
+  cs::Session s = ExampleSession();
+  cs::Recording& r = s.recordings[0];
+  r.files.push_back("kinect/take_01/frames.csv");
+  r.liberty_bytes = 10;
+  r.kinect_frames_written = 3;
+  ASSERT_TRUE(closecap::WriteFileAtomic(dir / "liberty/take_01.txt", std::string(10, 'x')).ok());
+  std::vector<cs::FrameRow> rows(3);
+  for (int i = 0; i < 3; ++i) rows[i] = {i, i, i, "color/a.png", "depth/a.png"};
+  ASSERT_TRUE(cs::WriteFramesCsv(dir / "kinect/take_01/frames.csv", rows).ok());
+  std::vector<std::string> w;
+  EXPECT_TRUE(cs::CheckRecordingFiles(dir, r, cs::kCheckLiberty | cs::kCheckKinect, &w).ok());
+  EXPECT_TRUE(w.empty());
+  // Cut files of a complete recording are data loss, naming both numbers.
+  ASSERT_TRUE(closecap::WriteFileAtomic(dir / "liberty/take_01.txt", std::string(4, 'x')).ok());
+  rows.pop_back();
+  ASSERT_TRUE(cs::WriteFramesCsv(dir / "kinect/take_01/frames.csv", rows).ok());
+  closecap::Status st = cs::CheckRecordingFiles(dir, r, cs::kCheckLiberty, &w);
+  EXPECT_NE(st.message().find("take_01.txt has 4 bytes but"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("liberty_bytes: 10 for the complete recording 'take_01' (40.0 %)"), std::string::npos)
+      << st.message();
+  st = cs::CheckRecordingFiles(dir, r, cs::kCheckKinect, &w);
+  EXPECT_NE(st.message().find("frames.csv lists 2 frames but"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("kinect_frames_written: 3"), std::string::npos) << st.message();
+  // An incomplete recording is used, with one warning.
+  r.complete = false;
+  EXPECT_TRUE(cs::CheckRecordingFiles(dir, r, cs::kCheckKinect, &w).ok());
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_NE(w[0].find("recording 'take_01' is incomplete (complete: false in"), std::string::npos) << w[0];
+  closecap::fs::remove_all(dir);
+}
+
 TEST(OpenSession, ChecksListedFiles) {
   closecap::fs::path dir = closecap::fs::temp_directory_path() / ("cc_open_session_" + std::to_string(::getpid()));
   closecap::fs::remove_all(dir);
