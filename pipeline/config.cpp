@@ -134,14 +134,40 @@ class Reader {
     return n.Scalar();
   }
 
-  // A recording label (see CheckRecordingLabel): it becomes a path inside the session.
+  // A recording label (see CheckRecordingLabel): it becomes a path inside the
+  // session. Remembered for the check against the session's recordings.
   std::string Label(const YAML::Node& parent, const std::string& key, const std::string& path, bool required,
                     const std::string& def = "") {
     std::string s = Str(parent, key, path, required, def);
-    if (!s.empty())
-      if (Status st = CheckRecordingLabel(s); !st.ok())
-        Error(parent[key].IsDefined() ? parent[key] : parent, Join(path, key), st.message());
+    if (s.empty()) return s;
+    const YAML::Node at = parent[key].IsDefined() ? parent[key] : parent;
+    if (Status st = CheckRecordingLabel(s); !st.ok()) Error(at, Join(path, key), st.message());
+    else labels_.push_back({at, Join(path, key), s});
     return s;
+  }
+
+  // Every label read since the last call must be a recording listed in
+  // <session>/session.yaml, when the session folder has one (the recorder writes
+  // it; hand-made test sessions may not).
+  void CheckLabelsAreRecordings(const fs::path& session_dir, const std::string& session_id) {
+    std::vector<LabelUse> used;
+    used.swap(labels_);
+    const fs::path yaml = session_dir / "session.yaml";
+    std::error_code ec;
+    if (session_dir.empty() || !fs::is_regular_file(yaml, ec)) return;
+    std::set<std::string> recordings;
+    try {
+      YAML::Node root = YAML::LoadFile(yaml.string());
+      if (YAML::Node recs = root["recordings"]; recs.IsSequence())
+        for (const auto& r : recs)
+          if (r.IsMap() && r["label"].IsScalar()) recordings.insert(r["label"].Scalar());
+    } catch (const YAML::Exception& e) {
+      errors_.push_back(yaml.string() + ": cannot read the session's recordings: " + e.what());
+      return;
+    }
+    for (const auto& u : used)
+      if (!recordings.count(u.label))
+        Error(u.node, u.path, "'" + u.label + "' is not a recording of session " + session_id + " (" + yaml.string() + ")");
   }
 
   template <typename T>
@@ -223,8 +249,13 @@ class Reader {
   const std::string& file() const { return file_; }
 
  private:
+  struct LabelUse {
+    YAML::Node node;
+    std::string path, label;
+  };
   std::string file_;
   std::vector<std::string> errors_;
+  std::vector<LabelUse> labels_;
 };
 
 // Stage overrides: a map stage -> map of options. Options are checked against
@@ -422,6 +453,7 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
     }
   }
   s->options = ReadOptions(r, n["options"], path + ".options");
+  r->CheckLabelsAreRecordings(s->path, s->id);
 }
 
 }  // namespace

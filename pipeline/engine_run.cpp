@@ -605,7 +605,8 @@ class Runner {
     FsyncDir(tmp);
     // One key, one set of outputs: a rerun (--force, or an entry that failed its
     // check) that writes other bytes than an intact entry of the same key shows a
-    // stage that is not deterministic; the entry is kept, the node fails.
+    // stage that is not deterministic (or whose code changed without a Version()
+    // bump); the entry is kept, the node fails.
     if (fs::exists(entry / "manifest.json")) {
       auto old_outs = internal::ReadManifestOutputs(entry);
       std::vector<std::string> problems;
@@ -620,7 +621,8 @@ class Runner {
           if (!r->outputs.count(file)) files += (files.empty() ? "" : ", ") + file;
         fs::remove_all(tmp, ec);
         return FailedPrecondition("not deterministic: the rerun wrote other bytes than cache entry " + r->key +
-                                  " holds for the same key (" + files + "); the entry is kept");
+                                  " holds for the same key (" + files + "); the entry is kept (a stage whose code changes its "
+                                  "outputs must bump its Version())");
       }
     }
     // Commit: one rename makes the entry appear complete.

@@ -1,2 +1,2 @@
 # closecap run | plan | check | status | clean | reproduce
-closecap_add_plugin(closecap_engine_commands SOURCES engine_commands.cpp LIBS closecap_session)
+closecap_add_plugin(closecap_engine_commands SOURCES engine_commands.cpp)

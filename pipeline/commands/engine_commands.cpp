@@ -12,7 +12,6 @@
 #include "pipeline/cli.h"
 #include "pipeline/engine.h"
 #include "pipeline/log.h"
-#include "pipeline/session/session.h"
 
 namespace closecap {
 namespace {
@@ -24,48 +23,11 @@ struct Loaded {
   Dag dag;
 };
 
-// Every recording label the config names must be a recording of its session,
-// where the session folder lists its recordings (session.yaml; the engine's test
-// sessions have none). One error per label, naming the config location.
-std::vector<std::string> CheckRecordingsExist(const DatabaseConfig& c) {
-  std::vector<std::string> errors;
-  for (const SessionConfig& s : c.sessions) {
-    fs::path yaml = session::SessionYamlPath(s.path);
-    if (!fs::exists(yaml)) continue;
-    auto ses = session::ReadSessionYaml(yaml);
-    if (!ses.ok()) {
-      errors.push_back(s.where.ToString() + ": " + ses.status().message());
-      continue;
-    }
-    auto need = [&](const Location& where, const std::string& key, const std::string& label) {
-      if (label.empty() || ses->FindRecording(label)) return;
-      Location l = where;
-      l.key_path += key;
-      errors.push_back(l.ToString() + ": '" + label + "' is not a recording of session " + s.id + " (" +
-                       yaml.string() + ")");
-    };
-    if (s.field_calibration)
-      for (size_t i = 0; i < s.field_calibration->positions.size(); ++i)
-        need(s.where, ".field_calibration.positions[" + std::to_string(i) + "].recording",
-             s.field_calibration->positions[i].recording);
-    if (s.landmarks) need(s.where, ".landmarks.recording", s.landmarks->recording);
-    need(s.where, ".world_scan", s.world_scan);
-    for (const auto& o : s.objects) need(o.where, ".scan", o.scan);
-    for (const auto& t : s.takes) need(t.where, ".recording", t.recording);
-  }
-  return errors;
-}
-
 // Loads the config and builds the DAG, or exits 2 with the errors.
 std::unique_ptr<Loaded> LoadOrExit(const std::string& file) {
   auto cfg = LoadDatabaseConfig(file);
   if (!cfg.ok()) {
     std::fprintf(stderr, "config error:\n%s\n", cfg.status().message().c_str());
-    ExitWith(2);
-  }
-  if (auto missing = CheckRecordingsExist(*cfg); !missing.empty()) {
-    std::fprintf(stderr, "config error:\n");
-    for (const auto& e : missing) std::fprintf(stderr, "%s\n", e.c_str());
     ExitWith(2);
   }
   auto l = std::make_unique<Loaded>();

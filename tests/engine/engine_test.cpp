@@ -516,7 +516,7 @@ TEST_F(EngineTest, CheckRefusesLabelsThatAreNotRecordingsOfTheSession) {
   for (const char* cmd : {" check ", " plan ", " run "}) {
     auto [rc, out] = Sh(Bin() + cmd + (root_ / "labels.yaml").string());
     EXPECT_EQ(rc, 2) << cmd << out;
-    EXPECT_NE(out.find("labels.yaml:5:5: sessions[0].world_scan: 'no_such_scan' is not a recording of session s01"),
+    EXPECT_NE(out.find("labels.yaml:7:17: sessions[0].world_scan: 'no_such_scan' is not a recording of session s01"),
               std::string::npos) << out;
     EXPECT_NE(out.find("sessions[0].takes[1].recording: 'missing_take' is not a recording of session s01"),
               std::string::npos) << out;

@@ -119,6 +119,31 @@ sessions:
   EXPECT_EQ(m.find("take_02.v2"), std::string::npos) << m;
 }
 
+TEST_F(ConfigTest, RecordingLabelsMustBeRecordingsOfTheSession) {
+  std::ofstream(dir_ / "s01" / "session.yaml")
+      << "format_version: 1\nid: s01\nrecordings:\n  - {label: scan_bottle, kind: object_scan}\n"
+      << "  - {label: t01, kind: take}\n";
+  auto r = LoadDatabaseConfig(Write(R"(database: demo
+sessions:
+  - id: s01
+    path: s01
+    objects:
+      - {id: bottle, scan: scan_bottle, station: 13}
+      - {id: cup, scan: scan_cup, station: 14}
+    takes:
+      - {id: t01}
+      - {id: t02}
+)"));
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("db.yaml:7:25: sessions[0].objects[1].scan: 'scan_cup' is not a recording of session s01"),
+            std::string::npos) << m;
+  // A take's recording defaults to its id.
+  EXPECT_NE(m.find("sessions[0].takes[1].recording: 't02' is not a recording of session s01"), std::string::npos) << m;
+  EXPECT_EQ(m.find("scan_bottle"), std::string::npos) << m;
+  EXPECT_EQ(m.find("'t01'"), std::string::npos) << m;
+}
+
 TEST_F(ConfigTest, IntegersAreRangeCheckedWithTheKeyAndRange) {
   auto r = LoadDatabaseConfig(Write(R"(database: demo
 sessions:
