@@ -8,16 +8,21 @@
 
 namespace closecap::internal {
 
-// Remembers raw-file hashes by (path, size, mtime, inode) so that an unchanged
-// night of recordings is not re-read on every run.
+// Remembers raw-file hashes by (path, size, mtime, ctime, inode) so that an
+// unchanged night of recordings is not re-read on every run. Any difference
+// re-hashes the file. ctime is in the check because a writer can restore size
+// and mtime (touch -d, rsync --times, an in-place edit of equal length) but not
+// ctime, which only the kernel sets.
 class RawHashCache {
  public:
   void Load(const std::filesystem::path& file);
   Status Save(const std::filesystem::path& file) const;
-  Result<std::string> Get(const std::filesystem::path& path);
+  // `fresh`: hash the file even when its stat matches (run --force), and keep
+  // the new hash.
+  Result<std::string> Get(const std::filesystem::path& path, bool fresh = false);
 
  private:
-  struct Entry { uint64_t size = 0; int64_t mtime_ns = 0; uint64_t ino = 0; std::string sha; };
+  struct Entry { uint64_t size = 0; int64_t mtime_ns = 0, ctime_ns = 0; uint64_t ino = 0; std::string sha; };
   mutable std::mutex mu_;
   std::unordered_map<std::string, Entry> entries_;
   bool dirty_ = false;
@@ -43,6 +48,48 @@ inline constexpr const char* kWarningsFile = "warnings.txt";
 
 // Reads cache/<key>/manifest.json's outputs (file -> sha256).
 Result<std::map<std::string, std::string>> ReadManifestOutputs(const std::filesystem::path& entry);
+
+// A SHA-256 in the form the engine writes: 64 lower-case hex digits. Cache keys
+// are checked with this before they become a path.
+bool IsSha256Hex(const std::string& s);
+
+// A path that stays inside the folder it is joined to: relative, no "..", no ".".
+bool IsPlainRelative(const std::string& s);
+
+// The cheap check a run and plan make before trusting a cache entry: its
+// outputs.sha256 (or manifest) parses and lists every output the stage declares,
+// and each of those files exists. It does not hash anything (see "Trust model"
+// in docs/engine.md; `closecap verify` does); it catches deleted outputs and an
+// emptied or truncated outputs.sha256. Returns the entry's outputs.
+Result<std::map<std::string, std::string>> CheckEntryCheap(const std::filesystem::path& entry,
+                                                           const std::vector<std::string>& declared);
+
+// A manifest's schema (every field the engine reads, with its type) and its
+// self-consistency: key == SHA-256 of key_parts, seed derived from the key, and
+// stage, version, scope, options and input hashes equal to what key_parts says.
+// Errors name the field.
+Status CheckManifest(const nlohmann::json& m);
+
+// The full check of one cache entry (`closecap verify`): the folder name is the
+// manifest's key, the manifest passes CheckManifest(), outputs.sha256 and the
+// manifest list the same files and hashes, every file hashes to it, and nothing
+// else is in the entry; with a registry, every output the stage declares is
+// recorded. Appends "file: problem" strings; returns the number of files hashed.
+int VerifyEntry(const std::filesystem::path& entry, const StageRegistry* registry, std::vector<std::string>* problems);
+
+// Exclusive lock on <output>/.lock, held by every command that writes to or
+// deletes from an output folder (run, clean), so they never overlap.
+class OutputLock {
+ public:
+  OutputLock() = default;
+  OutputLock(const OutputLock&) = delete;
+  OutputLock& operator=(const OutputLock&) = delete;
+  Status Acquire(const std::filesystem::path& output);
+  ~OutputLock();
+
+ private:
+  int fd_ = -1;
+};
 
 std::string NowIso8601();
 std::string Hostname();

@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -375,6 +377,237 @@ TEST_F(EngineTest, ReproduceVerifiesAndDetectsTampering) {
   EXPECT_NE(out.find("s01/takes/t01.txt (content changed)"), std::string::npos) << out;
 }
 
+// Writes `j` as the manifest of its (write-protected) cache entry.
+void RewriteManifest(const fs::path& entry, const nlohmann::json& j) {
+  fs::permissions(entry / "manifest.json", fs::perms::owner_write, fs::perm_options::add);
+  ASSERT_TRUE(WriteFileAtomic(entry / "manifest.json", j.dump(2)).ok());
+}
+
+TEST_F(EngineTest, ReproduceRefusesMalformedManifestsAndNeverTouchesForeignFolders) {
+  Run(WriteConfig("[t_ingest]"));
+  fs::path entry = fs::canonical(root_ / "out/database/s01/takes/t01/t_ingest");
+  const nlohmann::json good = nlohmann::json::parse(*ReadFile(entry / "manifest.json"));
+  fs::create_directories(root_ / "victim");
+  std::ofstream(root_ / "victim" / "keep.txt") << "precious";
+  fs::create_directories(root_ / "tmp");
+  // TMPDIR: the default scratch folder must not outlive the command.
+  const std::string cmd = "TMPDIR=" + (root_ / "tmp").string() + " " + Bin() + " reproduce " +
+                          (entry / "manifest.json").string();
+  auto expect_refused = [&](const nlohmann::json& m, const std::string& why, const std::string& extra = "") {
+    RewriteManifest(entry, m);
+    auto [rc, out] = Sh(cmd + extra);
+    EXPECT_EQ(rc, 2) << why << ": " << out;
+    EXPECT_NE(out.find(why), std::string::npos) << out;
+    EXPECT_TRUE(fs::exists(root_ / "victim" / "keep.txt")) << why;
+    EXPECT_TRUE(fs::is_empty(root_ / "tmp")) << why;
+  };
+  nlohmann::json m = good;
+  m["key"] = (root_ / "victim").string();
+  expect_refused(m, "field 'key': expected a SHA-256", " --scratch " + root_.string());
+  m["key"] = "../victim";
+  expect_refused(m, "field 'key': expected a SHA-256", " --scratch " + (root_ / "tmp").string());
+  m = good;
+  m.erase("seed");
+  expect_refused(m, "missing field 'seed'");
+  m = good;
+  m["version"] = "1";
+  expect_refused(m, "field 'version': expected an integer");
+  m = good;
+  m["outputs"][0]["file"] = "../../../victim/keep.txt";
+  expect_refused(m, "field 'outputs[0].file': expected a relative path");
+  m = good;
+  m["inputs"][0]["path"] = (root_ / "victim" / "keep.txt").string();  // raw paths come from the config
+  RewriteManifest(entry, m);
+  auto [rc, out] = Sh(cmd);
+  EXPECT_EQ(rc, 0) << out;
+
+  // An existing scratch entry is refused, not emptied; a fresh one is kept for inspection.
+  RewriteManifest(entry, good);
+  fs::create_directories(root_ / "scratch" / good["key"].get<std::string>());
+  std::ofstream(root_ / "scratch" / good["key"].get<std::string>() / "mine.txt") << "mine";
+  std::tie(rc, out) = Sh(cmd + " --scratch " + (root_ / "scratch").string());
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("it exists"), std::string::npos) << out;
+  EXPECT_TRUE(fs::exists(root_ / "scratch" / good["key"].get<std::string>() / "mine.txt"));
+  std::tie(rc, out) = Sh(cmd + " --scratch " + (root_ / "scratch2").string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_TRUE(fs::exists(root_ / "scratch2" / good["key"].get<std::string>() / "data.txt"));
+  EXPECT_TRUE(fs::is_empty(root_ / "tmp"));
+}
+
+TEST_F(EngineTest, VerifyAndReproduceCheckStoredOutputsAndTheKey) {
+  fs::path cfg = WriteConfig(kAll);
+  Run(cfg);
+  auto [rc, out] = Sh(Bin() + " verify " + (root_ / "out").string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("verify: 17 entries, 17 files hashed: OK"), std::string::npos) << out;
+
+  // One changed byte in a stored output (same size).
+  fs::path entry = fs::canonical(root_ / "out/database/s01/takes/t02/t_ingest");
+  const std::string key = entry.filename().string();
+  fs::permissions(entry / "data.txt", fs::perms::owner_write, fs::perm_options::add);
+  std::ofstream(entry / "data.txt") << "S01 TAKE 9";
+  std::tie(rc, out) = Sh(Bin() + " verify " + (root_ / "out").string());
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_NE(out.find("cache/" + key + " (t_ingest@s01/t02): data.txt: content differs from its recorded SHA-256"),
+            std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " reproduce " + (entry / "manifest.json").string());
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_NE(out.find("stored data.txt: content differs"), std::string::npos) << out;
+  // A plain run only makes the cheap check (the entry stays cached); --verify
+  // hashes cached outputs and recomputes the damaged entry.
+  std::tie(rc, out) = Sh(Bin() + " run " + cfg.string() + " -q");
+  EXPECT_NE(out.find("summary: executed 0, cached 17"), std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " run " + cfg.string() + " -q --verify");
+  EXPECT_NE(out.find("summary: executed 1, cached 16"), std::string::npos) << out;
+  EXPECT_EQ(*ReadFile(entry / "data.txt"), "S01 TAKE 2");
+
+  // An edited manifest no longer matches its key.
+  const nlohmann::json good = nlohmann::json::parse(*ReadFile(entry / "manifest.json"));
+  nlohmann::json m = good;
+  m["key_parts"]["options"]["suffix"] = "!";
+  m["options"]["suffix"] = "!";
+  RewriteManifest(entry, m);
+  std::tie(rc, out) = Sh(Bin() + " reproduce " + (entry / "manifest.json").string());
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("is not the SHA-256 of key_parts"), std::string::npos) << out;
+  std::tie(rc, out) = Sh(Bin() + " verify " + (root_ / "out").string());
+  EXPECT_EQ(rc, 1) << out;
+  EXPECT_NE(out.find("is not the SHA-256 of key_parts"), std::string::npos) << out;
+  m = good;
+  m["seed"] = good["seed"].get<uint64_t>() + 1;
+  RewriteManifest(entry, m);
+  std::tie(rc, out) = Sh(Bin() + " reproduce " + (entry / "manifest.json").string());
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_NE(out.find("seed is not the one derived from the key"), std::string::npos) << out;
+  RewriteManifest(entry, good);
+
+  // An emptied outputs.sha256 or a deleted output: run recomputes the entry
+  // (cheap check), plan says why, and the consumers still run.
+  fs::permissions(entry / "outputs.sha256", fs::perms::owner_write, fs::perm_options::add);
+  ASSERT_TRUE(WriteFileAtomic(entry / "outputs.sha256", "").ok());
+  auto l = Load(cfg);
+  auto states = PlanDag(l->dag, root_ / "out");
+  ASSERT_TRUE(states.ok());
+  const NodeState& s = (*states)[l->dag.by_id.at("t_ingest@s01/t02")];
+  EXPECT_EQ(s.kind, NodeState::kStale);
+  EXPECT_NE(s.reason.find("damaged, will be recomputed"), std::string::npos) << s.reason;
+  RunSummary r = Run(cfg);
+  EXPECT_EQ(r.failed, 0);
+  EXPECT_EQ(r.executed, 1);
+  EXPECT_EQ(r.cached, 16);
+  fs::path again = fs::canonical(root_ / "out/database/s01/takes/t02/t_ingest");
+  fs::permissions(again / "data.txt", fs::perms::owner_write, fs::perm_options::add);
+  fs::remove(again / "data.txt");
+  r = Run(cfg);
+  EXPECT_EQ(r.failed, 0);
+  EXPECT_EQ(r.executed, 1);
+  std::tie(rc, out) = Sh(Bin() + " verify " + (root_ / "out").string());
+  EXPECT_EQ(rc, 0) << out;
+}
+
+TEST_F(EngineTest, CheckRefusesLabelsThatAreNotRecordingsOfTheSession) {
+  // A real session folder lists its recordings in session.yaml.
+  const fs::path s01 = fs::path(CLOSECAP_SOURCE_DIR) / "sample_sessions" / "s01";
+  std::string y = "database: test\noutput: out\npipeline: [t_ingest]\nsessions:\n  - id: s01\n    path: " +
+                  s01.string() + "\n    world_scan: no_such_scan\n    objects:\n      - {id: pole, scan: fieldcal_r0c0}\n" +
+                  "    takes:\n      - {id: t01, recording: fieldcal_r0c1}\n      - {id: t02, recording: missing_take}\n";
+  std::ofstream(root_ / "labels.yaml") << y;
+  for (const char* cmd : {" check ", " plan ", " run "}) {
+    auto [rc, out] = Sh(Bin() + cmd + (root_ / "labels.yaml").string());
+    EXPECT_EQ(rc, 2) << cmd << out;
+    EXPECT_NE(out.find("labels.yaml:7:17: sessions[0].world_scan: 'no_such_scan' is not a recording of session s01"),
+              std::string::npos) << out;
+    EXPECT_NE(out.find("sessions[0].takes[1].recording: 'missing_take' is not a recording of session s01"),
+              std::string::npos) << out;
+    EXPECT_EQ(out.find("fieldcal_r0c"), std::string::npos) << out;
+  }
+  EXPECT_FALSE(fs::exists(root_ / "out"));
+}
+
+TEST_F(EngineTest, MarkerLayoutDictionaryFileIsInTheKeys) {
+  // world_alignment, scan_fusion and template_alignment read the layout's
+  // dictionary_file: changing it must make every node of the session stale.
+  std::ofstream(root_ / "layout.yaml") << "dictionary_file: dict.yml\nmarker_size: 0.1\nmarkers: []\n";
+  std::ofstream(root_ / "dict.yml") << "nmarkers: 1\nmarkersize: 4\nmarker_0: \"1010101010101010\"\n";
+  std::string y = *ReadFile(WriteConfig("[t_ingest, t_session_sum]"));
+  y.replace(y.find("    path: s01\n"), 14, "    path: s01\n    marker_layout: layout.yaml\n");
+  std::ofstream(root_ / "db.yaml") << y;
+  const fs::path cfg = root_ / "db.yaml";
+  Run(cfg);
+  auto [rc, out] = Sh(Bin() + " plan " + cfg.string());
+  EXPECT_NE(out.find("plan: 8 nodes: 8 cached, 0 stale"), std::string::npos) << out;
+  std::ofstream(root_ / "dict.yml") << "nmarkers: 1\nmarkersize: 4\nmarker_0: \"0101010101010101\"\n";
+  std::tie(rc, out) = Sh(Bin() + " plan " + cfg.string());
+  EXPECT_EQ(rc, 0) << out;
+  // s01's 3 takes and its session node; s02 has no layout.
+  EXPECT_NE(out.find("plan: 8 nodes: 4 cached, 3 stale, 1 pending"), std::string::npos) << out;
+  EXPECT_NE(out.find("stale  t_ingest@s01/t01  (config changed: /marker_layout_dictionary/sha256)"), std::string::npos)
+      << out;
+}
+
+TEST_F(EngineTest, RawFilesAreRehashedWhenCtimeChangesAndOnForce) {
+  fs::path cfg = WriteConfig("[t_ingest, t_session_sum]");
+  Run(cfg);
+  // Same size, same inode, mtime restored: only ctime tells the file changed.
+  const fs::path raw = root_ / "s01" / "takes" / "t01.txt";
+  struct stat before;
+  ASSERT_EQ(::stat(raw.c_str(), &before), 0);
+  {
+    std::fstream f(raw, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(0);
+    f << "S";  // "s01 take 1" -> "S01 take 1"
+  }
+  const timespec times[2] = {before.st_atim, before.st_mtim};
+  ASSERT_EQ(::utimensat(AT_FDCWD, raw.c_str(), times, 0), 0);
+  struct stat after;
+  ASSERT_EQ(::stat(raw.c_str(), &after), 0);
+  ASSERT_EQ(after.st_ino, before.st_ino);
+  ASSERT_EQ(after.st_size, before.st_size);
+  auto l = Load(cfg);
+  auto states = PlanDag(l->dag, root_ / "out");
+  ASSERT_TRUE(states.ok());
+  const NodeState& s = (*states)[l->dag.by_id.at("t_ingest@s01/t01")];
+  EXPECT_EQ(s.kind, NodeState::kStale);
+  EXPECT_NE(s.reason.find("raw file changed: takes/t01.txt"), std::string::npos) << s.reason;
+  RunSummary r = Run(cfg);
+  // t_ingest@s01/t01 only: it upper-cases, so its output and everything downstream is unchanged.
+  EXPECT_EQ(r.executed, 1);
+  EXPECT_EQ(r.cached, 7);
+
+  // A lying stat cache (here: a wrong hash with matching stat fields) is what
+  // --force corrects: the forced node hashes its raw files again.
+  const std::string sha = *Sha256File(raw);
+  const fs::path state = root_ / "out" / "state" / "raw_hashes.txt";
+  std::string text = *ReadFile(state);
+  ASSERT_NE(text.find(sha + " " + raw.string()), std::string::npos) << text;
+  text.replace(text.find(sha + " " + raw.string()), 64, std::string(64, 'f'));
+  ASSERT_TRUE(WriteFileAtomic(state, text).ok());
+  r = Run(cfg, 2, {}, {"t_ingest@s01/t01"});
+  EXPECT_EQ(r.failed, 0);
+  EXPECT_NE(ReadFile(state)->find(sha + " " + raw.string()), std::string::npos);
+  auto m = nlohmann::json::parse(*ReadFile(root_ / "out/database/s01/takes/t01/t_ingest/manifest.json"));
+  EXPECT_EQ(m["inputs"][0]["sha256"], sha);
+}
+
+TEST_F(EngineTest, OneKeyNeverHoldsTwoDifferentOutputs) {
+  fs::path cfg = WriteConfig("[t_ingest, t_clock]");
+  Run(cfg);
+  fs::path entry = fs::canonical(root_ / "out/database/s01/t_clock");
+  const std::string before = *ReadFile(entry / "now.txt");
+  RunSummary r = Run(cfg, 2, {}, {"t_clock@s01"});
+  EXPECT_EQ(r.failed, 1);
+  ASSERT_EQ(r.failures.size(), 1u);
+  EXPECT_NE(r.failures[0].find("not deterministic: the rerun wrote other bytes than cache entry " +
+                               entry.filename().string() + " holds for the same key (now.txt); the entry is kept"),
+            std::string::npos) << r.failures[0];
+  EXPECT_EQ(*ReadFile(entry / "now.txt"), before);
+  // A deterministic forced node replaces its entry with the same bytes.
+  r = Run(cfg, 2, {}, {"t_ingest@*"});
+  EXPECT_EQ(r.failed, 0);
+  EXPECT_EQ(r.executed, 6);
+}
+
 TEST_F(EngineTest, KillNineMidRunLeavesNoPartialArtifactAndResumes) {
   // 12 slow take nodes on one thread: the kill lands mid-run.
   fs::path cfg = WriteConfig("[t_ingest, t_session_sum]", "", "db.yaml", 150);
@@ -493,6 +726,31 @@ TEST_F(EngineTest, CleanDropsOnlyUnreferencedEntries) {
   EXPECT_EQ(s->kept, 17);
   RunSummary r = Run(cfg2);
   EXPECT_EQ(r.cached, 17);
+}
+
+TEST_F(EngineTest, CleanTakesTheRunLock) {
+  fs::path cfg = WriteConfig(kAll);
+  Run(cfg);
+  Run(WriteConfig(kAll, ", options: {t_ingest: {suffix: '#'}}"));
+  size_t entries = 0;
+  for (auto& e : fs::directory_iterator(root_ / "out" / "cache")) entries += e.path().filename() != ".tmp";
+  // A run in progress (here: its lock) stops clean before it reads anything.
+  int fd = ::open((root_ / "out" / ".lock").c_str(), O_RDWR);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX), 0);
+  auto l = Load(cfg);
+  auto s = CleanCache(l->dag, root_ / "out", false);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find("is in use by another closecap run"), std::string::npos) << s.status().message();
+  auto [rc, out] = Sh(Bin() + " clean " + cfg.string());
+  EXPECT_EQ(rc, 2) << out;
+  size_t after = 0;
+  for (auto& e : fs::directory_iterator(root_ / "out" / "cache")) after += e.path().filename() != ".tmp";
+  EXPECT_EQ(after, entries);
+  ::close(fd);
+  std::tie(rc, out) = Sh(Bin() + " clean " + cfg.string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("clean: removed 4 entries"), std::string::npos) << out;
 }
 
 }  // namespace

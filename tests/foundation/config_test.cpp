@@ -3,6 +3,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <yaml-cpp/yaml.h>
+
 #include "pipeline/config.h"
 
 namespace closecap {
@@ -65,7 +67,7 @@ TEST_F(ConfigTest, WrongTypeAndMissingFolderAreErrors) {
   ASSERT_FALSE(r.ok());
   const std::string& m = r.status().message();
   EXPECT_NE(m.find("sessions[0].path: file not found"), std::string::npos) << m;
-  EXPECT_NE(m.find("sessions[0].objects[0].station: expected an integer, got 'abc'"), std::string::npos) << m;
+  EXPECT_NE(m.find("sessions[0].objects[0].station: expected an integer in [1, 16], got 'abc'"), std::string::npos) << m;
 }
 
 TEST_F(ConfigTest, TakeNamingUnknownObjectIsAnError) {
@@ -91,6 +93,99 @@ TEST(MergeOptions, TypesFollowDefaults) {
   EXPECT_NE(st.message().find("stages.fc.iteratons: unknown option"), std::string::npos) << st.message();
   st = MergeOptions(&base, {{"iterations", 2.5}}, "stages.fc");
   EXPECT_NE(st.message().find("expected an integer"), std::string::npos) << st.message();
+}
+
+TEST_F(ConfigTest, RecordingLabelsArePlainLabels) {
+  // Labels become paths inside the session (kinect/<label>/, liberty/<label>.txt).
+  auto r = LoadDatabaseConfig(Write(R"(database: demo
+sessions:
+  - id: s01
+    path: s01
+    landmarks: {recording: .hidden, stations: {1: a}}
+    world_scan: ../../../../elsewhere/scan
+    objects:
+      - {id: bottle, scan: "../../../../elsewhere/scan", station: 13}
+    takes:
+      - {id: t01, recording: "a/b"}
+      - {id: t02, recording: take_02.v2}
+)"));
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("sessions[0].landmarks.recording: recording label '.hidden' starts with '.'"), std::string::npos) << m;
+  EXPECT_NE(m.find("sessions[0].world_scan: recording label '../../../../elsewhere/scan' may only use letters"),
+            std::string::npos) << m;
+  EXPECT_NE(m.find("db.yaml:8:28: sessions[0].objects[0].scan: recording label '../../../../elsewhere/scan'"), std::string::npos) << m;
+  EXPECT_NE(m.find("sessions[0].takes[0].recording: recording label 'a/b'"), std::string::npos) << m;
+  EXPECT_EQ(m.find("take_02.v2"), std::string::npos) << m;
+}
+
+TEST_F(ConfigTest, RecordingLabelsMustBeRecordingsOfTheSession) {
+  std::ofstream(dir_ / "s01" / "session.yaml")
+      << "format_version: 1\nid: s01\nrecordings:\n  - {label: scan_bottle, kind: object_scan}\n"
+      << "  - {label: t01, kind: take}\n";
+  auto r = LoadDatabaseConfig(Write(R"(database: demo
+sessions:
+  - id: s01
+    path: s01
+    objects:
+      - {id: bottle, scan: scan_bottle, station: 13}
+      - {id: cup, scan: scan_cup, station: 14}
+    takes:
+      - {id: t01}
+      - {id: t02}
+)"));
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("db.yaml:7:25: sessions[0].objects[1].scan: 'scan_cup' is not a recording of session s01"),
+            std::string::npos) << m;
+  // A take's recording defaults to its id.
+  EXPECT_NE(m.find("sessions[0].takes[1].recording: 't02' is not a recording of session s01"), std::string::npos) << m;
+  EXPECT_EQ(m.find("scan_bottle"), std::string::npos) << m;
+  EXPECT_EQ(m.find("'t01'"), std::string::npos) << m;
+}
+
+TEST_F(ConfigTest, IntegersAreRangeCheckedWithTheKeyAndRange) {
+  auto r = LoadDatabaseConfig(Write(R"(database: demo
+sessions:
+  - id: s01
+    path: s01
+    rig: {4294967298: right_thumb_tip}
+    field_calibration:
+      pole_stations: [1, 4294967298]
+      pole_spacing_m: 0.1
+      positions:
+        - {recording: fc0, cell: [1e12, 0]}
+        - {recording: fc1, cell: [0.5, 2]}
+    objects:
+      - {id: bottle, scan: scan_bottle, station: 99999999999999999999}
+)"));
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("sessions[0].rig.4294967298: 4294967298 is out of range: expected an integer in [1, 16]"),
+            std::string::npos) << m;
+  EXPECT_NE(m.find("field_calibration.pole_stations[1]: 4294967298 is out of range"), std::string::npos) << m;
+  EXPECT_NE(m.find("positions[0].cell[0]: 1e12 is out of range: expected an integer in [0, 2147483647]"),
+            std::string::npos) << m;
+  EXPECT_NE(m.find("positions[1].cell[0]: expected an integer in [0, 2147483647], got '0.5'"), std::string::npos) << m;
+  EXPECT_NE(m.find("objects[0].station: 99999999999999999999 is out of range: expected an integer in [1, 16]"),
+            std::string::npos) << m;
+}
+
+TEST(MergeOptions, IntegerOptionsDoNotWrap) {
+  nlohmann::json base = {{"frames", 30}, {"scale", 1.0}};
+  auto merge = [&](const std::string& yaml) {
+    nlohmann::json b = base;
+    YAML::Node n = YAML::Load(yaml);
+    return MergeOptions(&b, YamlToJson(&n), "options.s");
+  };
+  Status st = merge("{frames: 4294967298}");
+  EXPECT_NE(st.message().find("options.s.frames: 4294967298 is out of range: expected an integer in [-2147483648, "
+                              "2147483647]"),
+            std::string::npos) << st.message();
+  st = merge("{frames: 99999999999999999999}");
+  EXPECT_NE(st.message().find("options.s.frames: 1e+20 is out of range"), std::string::npos) << st.message();
+  st = merge("{frames: -2147483648}");
+  EXPECT_TRUE(st.ok()) << st.message();
 }
 
 }  // namespace

@@ -113,6 +113,32 @@ TEST(SessionYaml, ErrorsNameFileAndLine) {
   EXPECT_NE(r.status().message().find("s.yaml:3: bogus: unknown key"), std::string::npos) << r.status().message();
 }
 
+TEST(SessionYaml, IntegersAreRangeCheckedNotWrapped) {
+  const std::string text = cs::FormatSessionYaml(ExampleSession());
+  auto with = [&](const std::string& from, const std::string& to) {
+    std::string t = text;
+    t.replace(t.find(from), from.size(), to);
+    return cs::ParseSessionYaml(t, "s.yaml");
+  };
+  auto r = with("liberty_bytes: 987654", "liberty_bytes: 99999999999999999999");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("recordings[0].liberty_bytes: 99999999999999999999 is out of range: expected an "
+                                      "integer in [0, 9223372036854775807]"),
+            std::string::npos) << r.status().message();
+  r = with("liberty_bytes: 987654", "liberty_bytes: -5");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("liberty_bytes: -5 is out of range"), std::string::npos) << r.status().message();
+  r = with("color_width: 640", "color_width: 4294967936");  // 2^32 + 640
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("devices.kinect.color_width: 4294967936 is out of range: expected an integer in "
+                                      "[1, 65535]"),
+            std::string::npos) << r.status().message();
+  // YAML would read 0640 as octal 416.
+  r = with("color_width: 640", "color_width: 0640");
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->kinect->color_width, 640);
+}
+
 TEST(SessionYaml, WriteIsAtomicAndReadable) {
   closecap::fs::path dir = closecap::fs::temp_directory_path() / ("cc_session_test_" + std::to_string(::getpid()));
   closecap::fs::create_directories(dir);
@@ -201,6 +227,42 @@ TEST(Labels, RejectPathLikeLabels) {
   EXPECT_FALSE(cs::CheckLabel("../x").ok());
   EXPECT_FALSE(cs::CheckLabel("a b").ok());
   EXPECT_FALSE(cs::CheckLabel(".hidden").ok());
+}
+
+TEST(CheckRecordingFiles, CountersOfCompleteRecordingsAndIncompleteOnes) {
+  closecap::fs::path dir = closecap::fs::temp_directory_path() / ("cc_check_rec_" + std::to_string(::getpid()));
+  closecap::fs::remove_all(dir);
+  closecap::fs::create_directories(dir / "liberty");
+  closecap::fs::create_directories(dir / "kinect/take_01");
+  cs::Session s = ExampleSession();
+  cs::Recording& r = s.recordings[0];
+  r.files.push_back("kinect/take_01/frames.csv");
+  r.liberty_bytes = 10;
+  r.kinect_frames_written = 3;
+  ASSERT_TRUE(closecap::WriteFileAtomic(dir / "liberty/take_01.txt", std::string(10, 'x')).ok());
+  std::vector<cs::FrameRow> rows(3);
+  for (int i = 0; i < 3; ++i) rows[i] = {i, i, i, "color/a.png", "depth/a.png"};
+  ASSERT_TRUE(cs::WriteFramesCsv(dir / "kinect/take_01/frames.csv", rows).ok());
+  std::vector<std::string> w;
+  EXPECT_TRUE(cs::CheckRecordingFiles(dir, r, cs::kCheckLiberty | cs::kCheckKinect, &w).ok());
+  EXPECT_TRUE(w.empty());
+  // Cut files of a complete recording are data loss, naming both numbers.
+  ASSERT_TRUE(closecap::WriteFileAtomic(dir / "liberty/take_01.txt", std::string(4, 'x')).ok());
+  rows.pop_back();
+  ASSERT_TRUE(cs::WriteFramesCsv(dir / "kinect/take_01/frames.csv", rows).ok());
+  closecap::Status st = cs::CheckRecordingFiles(dir, r, cs::kCheckLiberty, &w);
+  EXPECT_NE(st.message().find("take_01.txt has 4 bytes but"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("liberty_bytes: 10 for the complete recording 'take_01' (40.0 %)"), std::string::npos)
+      << st.message();
+  st = cs::CheckRecordingFiles(dir, r, cs::kCheckKinect, &w);
+  EXPECT_NE(st.message().find("frames.csv lists 2 frames but"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("kinect_frames_written: 3"), std::string::npos) << st.message();
+  // An incomplete recording is used, with one warning.
+  r.complete = false;
+  EXPECT_TRUE(cs::CheckRecordingFiles(dir, r, cs::kCheckKinect, &w).ok());
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_NE(w[0].find("recording 'take_01' is incomplete (complete: false in"), std::string::npos) << w[0];
+  closecap::fs::remove_all(dir);
 }
 
 TEST(OpenSession, ChecksListedFiles) {
