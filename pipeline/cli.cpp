@@ -32,4 +32,9 @@ int RunCli(int argc, char** argv, const std::string& description) {
   return 0;
 }
 
+ReleaseReproduceHandler& ReleaseReproducer() {
+  static ReleaseReproduceHandler handler = nullptr;
+  return handler;
+}
+
 }  // namespace closecap

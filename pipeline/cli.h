@@ -21,6 +21,15 @@ struct CommandRegistrar {
 // Ends the command with this exit status (thrown through CLI11).
 [[noreturn]] void ExitWith(int code);
 
+// `closecap reproduce --release DIR --take SESSION/TAKE [--config C] [--jobs N]`
+// is served by the publish plugin (it knows the release layout; pipeline/ never
+// includes stages/): it installs this handler at start-up. The handler prints
+// what it found and returns the exit status (0 identical, 1 a difference,
+// 2 a usage or input error). Null when the plugin is not linked.
+using ReleaseReproduceHandler = int (*)(const std::string& release, const std::string& take,
+                                        const std::string& config, int jobs, const std::string& keep);
+ReleaseReproduceHandler& ReleaseReproducer();
+
 // Builds the app from every registered command and runs it.
 int RunCli(int argc, char** argv, const std::string& description);
 

@@ -20,6 +20,8 @@ PACKAGES=(
   blender python3-numpy assimp-utils libassimp-dev
   # publish site test: Playwright (npm playwright-core, tools/clients/) drives Debian's Chromium headless
   chromium
+  # publish previews (tools/clients/render_previews.js): encodes the rendered frames (H.264), ffprobe for the tests
+  ffmpeg
 )
 
 # Packages wanted only when their command is missing: a node from another

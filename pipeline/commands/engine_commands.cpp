@@ -244,12 +244,38 @@ void AddClean(CLI::App& app) {
 }
 
 void AddReproduce(CLI::App& app) {
-  auto* cmd = app.add_subcommand("reproduce", "Re-run one node from its manifest and verify every output's SHA-256");
+  auto* cmd = app.add_subcommand("reproduce", "Re-run one node from its manifest and verify every output's SHA-256, "
+                                              "or re-derive a published take from a release (--release, --take)");
   auto file = std::make_shared<std::string>();
   auto scratch = std::make_shared<std::string>();
-  cmd->add_option("manifest", *file, "a node's manifest.json (cache/<key>/manifest.json)")->required();
+  auto release = std::make_shared<std::string>();
+  auto take = std::make_shared<std::string>();
+  auto config = std::make_shared<std::string>();
+  auto jobs = std::make_shared<int>(0);
+  cmd->add_option("manifest", *file, "a node's manifest.json (cache/<key>/manifest.json)");
   cmd->add_option("--scratch", *scratch, "folder for the re-run (default: a temporary folder)");
+  cmd->add_option("--release", *release, "a release folder written by closecap publish");
+  cmd->add_option("--take", *take, "with --release: the take to re-derive, SESSION/TAKE");
+  cmd->add_option("--config", *config, "with --release: the database config (default: the one the release records)");
+  cmd->add_option("--jobs", *jobs, "with --release: threads for the re-run (0 = all cores)");
   cmd->callback([=] {
+    if (!release->empty() || !take->empty()) {
+      if (release->empty() || take->empty() || !file->empty()) {
+        std::fprintf(stderr, "reproduce: --release DIR --take SESSION/TAKE go together, without a manifest\n");
+        ExitWith(2);
+      }
+      if (!ReleaseReproducer()) {
+        std::fprintf(stderr, "reproduce: this build has no publish plugin (reproduce --release needs it)\n");
+        ExitWith(2);
+      }
+      const int code = ReleaseReproducer()(*release, *take, *config, *jobs, *scratch);
+      if (code != 0) ExitWith(code);
+      return;
+    }
+    if (file->empty()) {
+      std::fprintf(stderr, "reproduce: give a manifest.json, or --release DIR --take SESSION/TAKE\n");
+      ExitWith(2);
+    }
     // Without --scratch the re-run goes to a fresh mkdtemp folder that is removed
     // whatever happens; with --scratch, into <scratch>/<key>, created fresh and kept.
     fs::path dir;

@@ -256,6 +256,31 @@ Result<std::string> EncodeGlb(const ExportScene& scene, const GltfOptions& optio
   return os.str();
 }
 
+Result<std::string> EncodeStaticMeshGlb(const SceneMesh& mesh, const std::string& name, const GltfOptions& options) {
+  CLOSECAP_RETURN_IF_ERROR(options.Check());
+  if (mesh.empty() || mesh.triangles.empty()) return InvalidArgument("mesh " + name + ": no triangles");
+  if (mesh.skinned()) return InvalidArgument("mesh " + name + ": a static mesh has no skin");
+  tinygltf::Model model;
+  model.asset.version = "2.0";
+  model.asset.generator = options.generator;
+  GlbBuilder b(&model);
+  tinygltf::Node n;
+  n.name = name;
+  n.mesh = AddMesh(&model, &b, mesh, name, AddMaterial(&model, "object", {1.0, 1.0, 1.0, 1.0}));
+  model.nodes.push_back(n);
+  tinygltf::Scene sc;
+  sc.name = name;
+  sc.nodes.push_back(0);
+  model.scenes.push_back(sc);
+  model.defaultScene = 0;
+  while (model.buffers[0].data.size() % 4) model.buffers[0].data.push_back(0);
+  tinygltf::TinyGLTF writer;
+  std::ostringstream os;
+  if (!writer.WriteGltfSceneToStream(&model, os, /*prettyPrint=*/false, /*writeBinary=*/true))
+    return Internal("mesh " + name + ": tinygltf failed to write the glb");
+  return os.str();
+}
+
 Status WriteGlb(const fs::path& path, const ExportScene& scene, const GltfOptions& options) {
   CLOSECAP_ASSIGN_OR_RETURN(std::string bytes, EncodeGlb(scene, options));
   return WriteFileAtomic(path, bytes);

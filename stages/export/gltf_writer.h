@@ -28,6 +28,10 @@ struct GltfOptions {
 
 // The bytes of take.glb (deterministic: equal scenes give equal bytes).
 Result<std::string> EncodeGlb(const ExportScene& scene, const GltfOptions& options = {});
+// A single static mesh (no skin, no animation) as a glb: the per-object
+// downloads of a release (objects/<session>/<object>/mesh.glb).
+Result<std::string> EncodeStaticMeshGlb(const SceneMesh& mesh, const std::string& name,
+                                        const GltfOptions& options = {});
 // EncodeGlb, written atomically.
 Status WriteGlb(const fs::path& path, const ExportScene& scene, const GltfOptions& options = {});
 

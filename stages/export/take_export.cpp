@@ -32,6 +32,21 @@ Result<ActorMeshCoverage> CoverageOfMarkerSet(const std::filesystem::path& marke
   return ActorMeshCoverage::kHands;
 }
 
+Result<std::string> ObjectMeshGlb(const TriangleMesh& input, const std::string& name, size_t max_triangles) {
+  const TriangleMesh m = DecimateMesh(input, max_triangles);
+  const auto normals = m.normals.size() == m.vertices.size() ? m.normals : VertexNormals(m);
+  const Rigid3 e = ExportFromWorld();
+  SceneMesh sm;
+  for (size_t i = 0; i < m.vertices.size(); ++i) {
+    sm.positions.push_back((e * m.vertices[i]).cast<float>());
+    sm.normals.push_back((e.rotation * normals[i]).normalized().cast<float>());
+    if (m.colors.size() == m.vertices.size()) sm.colors.push_back({m.colors[i][0], m.colors[i][1], m.colors[i][2], 255});
+  }
+  for (const auto& f : m.faces)
+    sm.triangles.push_back({static_cast<uint32_t>(f[0]), static_cast<uint32_t>(f[1]), static_cast<uint32_t>(f[2])});
+  return EncodeStaticMeshGlb(sm, name);
+}
+
 Result<TakeExportResult> ExportTake(const TakeExportInputs& in, const TakeExportOptions& options,
                                     const std::filesystem::path& out) {
   const std::string where = "session " + in.session + ", take " + in.take;

@@ -43,6 +43,12 @@ struct TakeExportResult {
 Result<TakeExportResult> ExportTake(const TakeExportInputs& in, const TakeExportOptions& options,
                                     const std::filesystem::path& output_dir);
 
+// An object's Poisson mesh (object frame, z-up world units) as a static glb:
+// export_from_world applied (y-up, as in take.glb), not recentred, vertex
+// colours kept, decimated to `max_triangles` like the takes' meshes.
+Result<std::string> ObjectMeshGlb(const TriangleMesh& mesh, const std::string& name,
+                                  size_t max_triangles = TakeSceneOptions().object_max_triangles);
+
 // Hands-only rig (every sensor of the marker set below a shoulder): the
 // proxy mesh covers the hands; otherwise the whole body.
 Result<ActorMeshCoverage> CoverageOfMarkerSet(const std::filesystem::path& marker_set,

@@ -5,7 +5,9 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <set>
 #include <sstream>
@@ -13,6 +15,8 @@
 #include "pipeline/engine.h"
 #include "pipeline/fs.h"
 #include "pipeline/hash.h"
+#include "pipeline/ply/ply.h"
+#include "stages/export/take_export.h"
 #include "stages/publish/js_bundle.h"
 #include "stages/publish/site.h"
 
@@ -27,7 +31,13 @@ struct Entry {
   fs::path src;        // non-empty: copy this file
   std::string data;    // else: these bytes
   bool catalogue = false;  // written after every other file
+  bool in_place = false;   // already in the release (a rendered preview): only hashed
+  bool rendered = false;   // in_place and (re)written by this publish
 };
+
+// Called after every non-catalogue file is written, before the catalogue and SHA256SUMS: renders what
+// needs it and returns the in-place entries to list. `written` holds the files written so far.
+using BeforeCatalogue = std::function<Result<std::vector<Entry>>(const std::set<std::string>& written)>;
 
 // QA files a stage folder may hold (copied into qa/<stage>/).
 const std::vector<std::string> kQaFiles = {"qa.json", "qa.svg", "qa.png", "report.json"};
@@ -55,6 +65,8 @@ std::vector<std::string> StageFolders(const fs::path& dir, const std::set<std::s
 
 struct NodeInfo {
   std::string id, stage, key, scope, tool_version;
+  std::string config;                                // the database config the node ran with
+  std::vector<std::array<std::string, 3>> raw;       // session, file (session-relative), sha256 of raw inputs
   std::vector<std::string> warnings;
 };
 
@@ -88,8 +100,13 @@ Result<std::vector<NodeInfo>> Provenance(const fs::path& output, const std::vect
       for (const auto& w : m["warnings"])
         if (w.is_string()) n.warnings.push_back(w.get<std::string>());
     if (n.key.empty() || n.id.empty()) return DataLoss((dir / "manifest.json").string() + ": no node or key");
+    n.config = m.value("config", "");
     if (m.contains("inputs") && m["inputs"].is_array()) {
       for (const auto& in : m["inputs"]) {
+        // Raw session files, with the hash they had: `reproduce --release` checks them before re-running.
+        const std::string name = in.value("name", "");
+        if (name.rfind("raw:", 0) == 0 && m.contains("scope") && m["scope"].is_object())
+          n.raw.push_back({m["scope"].value("session", ""), name.substr(4), in.value("sha256", "")});
         if (!in.contains("path") || !in["path"].is_string()) continue;
         fs::path p = in["path"].get<std::string>();
         if (p.is_relative()) p = output / p;
@@ -253,7 +270,7 @@ bool SafeRel(const std::string& rel) {
 }
 
 // Writes the entries into `to`, each only when its bytes differ; SHA256SUMS last.
-Status Sync(const fs::path& to, std::vector<Entry> entries, PublishSummary* sum) {
+Status Sync(const fs::path& to, std::vector<Entry> entries, PublishSummary* sum, const BeforeCatalogue& hook) {
   std::stable_sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) {
     if (a.catalogue != b.catalogue) return !a.catalogue;
     return false;
@@ -265,6 +282,17 @@ Status Sync(const fs::path& to, std::vector<Entry> entries, PublishSummary* sum)
     if (sha.count(e.rel)) return Internal("release file listed twice: " + e.rel);
     std::string bytes;
     std::string digest;
+    if (e.in_place) {
+      CLOSECAP_ASSIGN_OR_RETURN(digest, Sha256File(to / e.rel));
+      sha[e.rel] = digest;
+      if (e.rendered) {
+        ++sum->written;
+        sum->written_files.push_back(e.rel);
+      } else {
+        ++sum->unchanged;
+      }
+      return Status::Ok();
+    }
     if (!e.src.empty()) {
       CLOSECAP_ASSIGN_OR_RETURN(digest, Sha256File(e.src));
     } else {
@@ -293,7 +321,20 @@ Status Sync(const fs::path& to, std::vector<Entry> entries, PublishSummary* sum)
     sum->written_files.push_back(e.rel);
     return Status::Ok();
   };
-  for (const Entry& e : entries) CLOSECAP_RETURN_IF_ERROR(put(e));
+  bool hooked = false;
+  auto run_hook = [&]() -> Status {
+    if (hooked || !hook) return Status::Ok();
+    hooked = true;
+    const std::set<std::string> written(sum->written_files.begin(), sum->written_files.end());
+    CLOSECAP_ASSIGN_OR_RETURN(std::vector<Entry> extra, hook(written));
+    for (const Entry& e : extra) CLOSECAP_RETURN_IF_ERROR(put(e));
+    return Status::Ok();
+  };
+  for (const Entry& e : entries) {
+    if (e.catalogue) CLOSECAP_RETURN_IF_ERROR(run_hook());
+    CLOSECAP_RETURN_IF_ERROR(put(e));
+  }
+  CLOSECAP_RETURN_IF_ERROR(run_hook());
   // Files of the previous release that this one no longer has.
   for (const std::string& rel : previous) {
     if (sha.count(rel) || rel == "SHA256SUMS" || !SafeRel(rel)) continue;
@@ -363,6 +404,7 @@ Result<PublishSummary> Publish(const DatabaseConfig& config, const PublishOption
 
   json catalogue_sessions = json::array();
   std::vector<TakeRow> rows;
+  std::vector<std::string> preview_takes;  // "<session>/<take>", with previews
   json missing = json::array();
   for (const SessionConfig& s : config.sessions) {
     const fs::path sdir = db / s.id;
@@ -387,6 +429,18 @@ Result<PublishSummary> Publish(const DatabaseConfig& config, const PublishOption
         const std::string rel = "objects/" + s.id + "/" + o.id + "/mesh.ply";
         copy(rel, mesh);
         jo["mesh"] = rel;
+        // The same mesh as glb (y-up, as the takes' scenes), for viewers that do not read PLY.
+        auto ply = ReadPlyMesh(mesh);
+        if (!ply.ok()) return ply.status().WithContext("session " + s.id + ", object " + o.id);
+        if (ply->faces.empty()) {
+          sum.warnings.push_back("session " + s.id + ", object " + o.id + ": mesh.ply has no triangles (no mesh.glb)");
+        } else {
+          auto glb = exporter::ObjectMeshGlb(*ply, o.id);
+          if (!glb.ok()) return glb.status().WithContext("session " + s.id + ", object " + o.id);
+          const std::string rel_glb = "objects/" + s.id + "/" + o.id + "/mesh.glb";
+          gen(rel_glb, std::move(*glb), false);
+          jo["mesh_glb"] = rel_glb;
+        }
         object_mesh[o.id] = rel;
         ++sum.objects;
       } else {
@@ -447,11 +501,17 @@ Result<PublishSummary> Publish(const DatabaseConfig& config, const PublishOption
       if (!nodes.ok()) return nodes.status().WithContext(where);
       json jnodes = json::array();
       json warnings = json::array();
+      std::set<std::array<std::string, 3>> raw_inputs;
+      std::string config_path;
       for (const NodeInfo& n : *nodes) {
         jnodes.push_back({{"node", n.id}, {"stage", n.stage}, {"scope", n.scope}, {"key", n.key},
                           {"tool_version", n.tool_version}});
         for (const auto& w : n.warnings) warnings.push_back({{"node", n.id}, {"message", w}});
+        raw_inputs.insert(n.raw.begin(), n.raw.end());
+        if (config_path.empty()) config_path = n.config;
       }
+      json jraw = json::array();
+      for (const auto& ri : raw_inputs) jraw.push_back({{"session", ri[0]}, {"file", ri[1]}, {"sha256", ri[2]}});
       CLOSECAP_ASSIGN_OR_RETURN(json report, ReadJson(ex / "report.json"));
       const int frames = report.value("tracker_frames", 0);
       const double rate = report.value("tracker_rate_hz", 0.0);
@@ -474,11 +534,19 @@ Result<PublishSummary> Publish(const DatabaseConfig& config, const PublishOption
                    {"session_qa", session_qa},
                    {"warnings", warnings},
                    {"nodes", jnodes},
+                   {"raw_inputs", jraw},
+                   {"config", config_path},
                    {"files", files}};
       json object_meshes = json::object();
       for (const auto& o : t.objects)
         if (object_mesh.count(o)) object_meshes[o] = object_mesh[o];
       take["object_meshes"] = object_meshes;
+      if (opt.previews) {
+        const PreviewTools& pt = opt.preview_tools;
+        take["previews"] = {{"thumbnail", "thumbnail.png"}, {"video", "preview.mp4"}, {"width", pt.width},
+                            {"height", pt.height}, {"fps", pt.fps}, {"thumbnail_time_s", take["duration_s"].get<double>() / 2}};
+        preview_takes.push_back(s.id + "/" + t.id);
+      }
       const std::string take_text = take.dump(2) + "\n";
       gen(base + "take.json", take_text, false);
       // The glb as base64 for a classic <script>: Chromium refuses fetch() of file:// URLs.
@@ -500,6 +568,10 @@ Result<PublishSummary> Publish(const DatabaseConfig& config, const PublishOption
                     {"downloads", json::object()}};
       for (auto it = files.begin(); it != files.end(); ++it)
         if (it.key().rfind("qa/", 0) != 0) entry["downloads"][it.key()] = base + it.key();
+      if (opt.previews) {
+        entry["thumbnail"] = base + "thumbnail.png";
+        entry["preview"] = base + "preview.mp4";
+      }
       js["takes"].push_back(entry);
       ++sum.takes;
     }
@@ -532,7 +604,45 @@ Result<PublishSummary> Publish(const DatabaseConfig& config, const PublishOption
     fs::create_directories(to, ec);
     if (ec) return IoError(to.string() + ": cannot create: " + ec.message());
   }
-  CLOSECAP_RETURN_IF_ERROR(Sync(to, std::move(entries), &sum));
+  // Previews: rendered from the pages just written, for the takes whose inputs changed or that have none yet.
+  BeforeCatalogue previews;
+  if (opt.previews) {
+    previews = [&](const std::set<std::string>& written) -> Result<std::vector<Entry>> {
+      std::error_code ec;
+      const bool viewer_changed = written.count("site/take.js") || written.count("vendor/three/three.bundle.js");
+      const auto script_time = fs::last_write_time(opt.preview_tools.script, ec);
+      const bool script_known = !ec;
+      std::vector<std::string> render;
+      std::set<std::string> rendering;
+      for (const std::string& id : preview_takes) {
+        const std::string base = "takes/" + id + "/";
+        bool need = viewer_changed;
+        for (const char* f : {"take.html", "take.glb.js", "take.json"}) need = need || written.count(base + f);
+        for (const char* f : {"thumbnail.png", "preview.mp4"}) {
+          const fs::path p = to / (base + f);
+          if (!fs::is_regular_file(p, ec)) need = true;
+          else if (script_known && fs::last_write_time(p, ec) < script_time) need = true;
+        }
+        if (need) {
+          render.push_back(id);
+          rendering.insert(id);
+        }
+      }
+      CLOSECAP_RETURN_IF_ERROR(RenderPreviews(opt.preview_tools, to, render));
+      std::vector<Entry> out;
+      for (const std::string& id : preview_takes)
+        for (const char* f : {"thumbnail.png", "preview.mp4"}) {
+          Entry e;
+          e.rel = "takes/" + id + "/" + f;
+          e.in_place = true;
+          e.rendered = rendering.count(id) > 0;
+          if (!fs::is_regular_file(to / e.rel, ec)) return Internal(e.rel + ": not written by the preview renderer");
+          out.push_back(e);
+        }
+      return out;
+    };
+  }
+  CLOSECAP_RETURN_IF_ERROR(Sync(to, std::move(entries), &sum, previews));
   return sum;
 }
 

@@ -6,6 +6,7 @@
 //
 //   takes/<session>/<take>/   take.glb take.fbx motion.bvh joints.csv objects.csv
 //                             qa/<stage>/<qa file>   take.json take.html take.glb.js
+//                             thumbnail.png preview.mp4 (with previews)
 //   objects/<session>/<object>/mesh.ply
 //   sessions/<session>/qa/<stage>/<qa file>
 //   index.html database.json README LICENSE CITATION.cff SHA256SUMS
@@ -27,6 +28,7 @@
 
 #include "pipeline/config.h"
 #include "pipeline/status.h"
+#include "stages/publish/previews.h"
 
 namespace closecap::publish {
 
@@ -44,6 +46,11 @@ struct PublishOptions {
   std::filesystem::path three_dir;
   // Publish the takes that have an export and list the others as missing, instead of failing.
   bool allow_partial = false;
+  // Per take thumbnail.png and preview.mp4, rendered by `previews_tools.script` after the take pages are
+  // written (only for takes whose page, glb or viewer changed, or whose previews are missing or older than
+  // the script), then hashed into SHA256SUMS; take.json, database.json and the pages name them.
+  bool previews = false;
+  PreviewTools preview_tools;
 };
 
 struct PublishSummary {

@@ -1,4 +1,4 @@
-// `closecap publish CONFIG --to DIR [--output OUT] [--release FILE] [--allow-partial]`
+// `closecap publish CONFIG --to DIR [--output OUT] [--release FILE] [--allow-partial] [--previews|--no-previews]`
 //
 // Writes the public release of a processed database (see publish.h): the
 // downloads of every take, its QA and provenance, the catalogue and a static
@@ -16,7 +16,8 @@ namespace {
 
 struct PublishArgs {
   std::string config, to, output, release, site = CLOSECAP_SITE_DIR, three = CLOSECAP_THREE_DIR;
-  bool allow_partial = false, list = false;
+  std::string renderer = CLOSECAP_CLIENTS_DIR "/render_previews.js", chromium = "/usr/bin/chromium";
+  bool allow_partial = false, list = false, previews = false, no_previews = false;
 };
 
 void RunPublish(const PublishArgs& a) {
@@ -32,6 +33,28 @@ void RunPublish(const PublishArgs& a) {
   o.site_dir = a.site;
   o.three_dir = a.three;
   o.allow_partial = a.allow_partial;
+  o.preview_tools.script = a.renderer;
+  o.preview_tools.chromium = a.chromium;
+  // Previews: on when their tools are there (node, ffmpeg, chromium, playwright-core), unless --no-previews;
+  // --previews insists.
+  if (a.previews && a.no_previews) {
+    std::cerr << "closecap publish: --previews and --no-previews exclude each other\n";
+    ExitWith(2);
+  }
+  if (!a.no_previews) {
+    const auto missing = publish::MissingPreviewTools(o.preview_tools);
+    std::string list;
+    for (const auto& m : missing) list += (list.empty() ? "" : ", ") + m;
+    if (missing.empty()) {
+      o.previews = true;
+    } else if (a.previews) {
+      std::cerr << "closecap publish: --previews needs " << list << " (scripts/install_deps.sh)\n";
+      ExitWith(2);
+    } else {
+      std::cerr << "warning: no previews (thumbnails, preview videos): missing " << list
+                << " (scripts/install_deps.sh; --no-previews silences this)\n";
+    }
+  }
   auto sum = publish::Publish(*config, o);
   if (!sum.ok()) {
     std::cerr << "closecap publish: " << sum.status().ToString() << "\n";
@@ -58,6 +81,12 @@ void AddPublishCommand(CLI::App& app) {
   cmd->add_option("--three", args->three, "installed npm three (node_modules/three)")->capture_default_str();
   cmd->add_flag("--allow-partial", args->allow_partial, "publish the exported takes when some takes have no export");
   cmd->add_flag("--list", args->list, "print every file written");
+  cmd->add_flag("--previews", args->previews,
+                "render each take's thumbnail.png and preview.mp4 (headless Chromium + ffmpeg; the default when "
+                "node, ffmpeg, chromium and playwright-core are installed)");
+  cmd->add_flag("--no-previews", args->no_previews, "publish without thumbnails and preview videos");
+  cmd->add_option("--renderer", args->renderer, "the preview renderer (node script)")->capture_default_str();
+  cmd->add_option("--chromium", args->chromium, "Chromium for the preview renderer")->capture_default_str();
   cmd->callback([args]() { RunPublish(*args); });
 }
 

@@ -177,6 +177,18 @@ Result<std::string> RenderTakePage(const SiteTemplates& site, const json& releas
              "</code></td><td>" + HtmlEscape(Text(n["tool_version"])) + "</td></tr>\n";
   nodes += "</table>";
 
+  // The rendered preview (publish --previews): a muted looping video, the thumbnail as its poster.
+  std::string preview;
+  if (take.contains("previews") && take["previews"].is_object()) {
+    const json& p = take["previews"];
+    preview = "<figure class=\"preview\"><video id=\"preview\" src=\"" + HtmlEscape(Text(p["video"])) +
+              "\" poster=\"" + HtmlEscape(Text(p["thumbnail"])) + "\" width=\"" + Text(p["width"]) +
+              "\" height=\"" + Text(p["height"]) +
+              "\" muted loop autoplay playsinline controls preload=\"auto\"></video><figcaption>Preview (" +
+              Text(p["fps"]) + " fps, rendered offscreen; " + Link(Text(p["video"]), Text(p["video"])) + ", " +
+              Link(Text(p["thumbnail"]), Text(p["thumbnail"])) + ")</figcaption></figure>";
+  }
+
   std::map<std::string, std::string> v = {
       {"title", HtmlEscape(id + " - " + Str(release, "title"))},
       {"release_title", HtmlEscape(Str(release, "title"))},
@@ -193,6 +205,7 @@ Result<std::string> RenderTakePage(const SiteTemplates& site, const json& releas
       {"qa_figures", figures},
       {"warnings", warnings},
       {"nodes", nodes},
+      {"preview", preview},
   };
   return FillTemplate(site.take_html, v, "take.html");
 }
@@ -216,9 +229,19 @@ Result<std::string> RenderIndexPage(const SiteTemplates& site, const json& relea
     for (const char* f : {"take.glb", "take.fbx", "motion.bvh", "joints.csv", "objects.csv"})
       if (t["files"].contains(f)) downloads += Link(dir + f, f) + " ";
     downloads += Link(dir + "take.json", "take.json");
+    // The take's thumbnail (publish --previews) inside the link to its page, shown at half size.
+    std::string name = HtmlEscape(Text(t["session"]) + " / " + Text(t["take"]));
+    std::string link = Link(r.page, Text(t["session"]) + " / " + Text(t["take"]));
+    if (t.contains("previews") && t["previews"].is_object()) {
+      const json& p = t["previews"];
+      link = "<a class=\"thumb\" href=\"" + HtmlEscape(r.page) + "\"><img src=\"" +
+             HtmlEscape(dir + Text(p["thumbnail"])) + "\" width=\"" + std::to_string(p["width"].get<int>() / 2) +
+             "\" height=\"" + std::to_string(p["height"].get<int>() / 2) + "\" alt=\"" + name +
+             "\"><span>" + name + "</span></a>";
+    }
     body += "<tr class=\"take\" data-session=\"" + HtmlEscape(Text(t["session"])) + "\" data-objects=\"" +
             HtmlEscape(Join(t["objects"], " ")) + "\" data-status=\"" + HtmlEscape(Text(t["qa_status"])) + "\">" +
-            "<td>" + Link(r.page, Text(t["session"]) + " / " + Text(t["take"])) + "</td>" +
+            "<td>" + link + "</td>" +
             "<td>" + HtmlEscape(t["objects"].empty() ? "none" : Join(t["objects"], ", ")) + "</td>" +
             "<td class=\"num\">" + Text(t["frames"]) + "</td>" + "<td class=\"num\">" + Text(t["rate_hz"]) + "</td>" +
             "<td class=\"num\">" + Text(t["duration_s"]) + "</td>" + "<td>" + StatusBadge(Text(t["qa_status"])) +

@@ -15,7 +15,9 @@
 //     forward kinematics within 0.5 mm;
 //   - `closecap export` on plain files with an object that has no mesh: exit 0,
 //     a warning naming it, and a take.glb the validator still accepts;
-//   - a take whose IK failed: its export node is skipped, naming the failed node.
+//   - a take whose IK failed: its export node is skipped, naming the failed node;
+//   - `closecap publish` of the run and `closecap reproduce --release` of s01 t01: identical, and a tampered
+//     published byte or a changed raw file names the file (exit 1).
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
@@ -400,6 +402,81 @@ TEST(ExportSkips, TakeWhoseIkFailedIsSkippedNamingTheFailedNode) {
   EXPECT_NE(all.find("station 15"), std::string::npos) << all;
   EXPECT_FALSE(fs::exists(dir / "out" / "database" / "s01" / "takes" / "t01" / "export" / "take.glb"));
   if (!::testing::Test::HasFailure()) fs::remove_all(dir);
+}
+
+// The release of the run, then `closecap reproduce --release` of one take: re-derived from the raw sessions into
+// a fresh output (no cache), every published file identical; a tampered byte of a published file, and a changed
+// raw recording (a copy of the session with one byte changed, given through --config), each a non-zero exit
+// naming the file.
+TEST_F(ExportClients, ReproduceFromTheReleaseMatchesAndNamesTamperedAndChangedFiles) {
+  const fs::path release = dir_ / "release";
+  Child pub = Spawn({kBin + "/closecap", "publish", (dir_ / "db.yaml").string(), "--output", (dir_ / "out").string(),
+                     "--to", release.string(), "--no-previews"},
+                    dir_ / "publish");
+  ASSERT_TRUE(WaitFor(&pub, 300));
+  ASSERT_EQ(pub.ExitCode(), 0) << pub.Stdout() << pub.Stderr();
+  const auto tj = ReadJson(release / "takes" / "s01" / "t01" / "take.json");
+  ASSERT_FALSE(tj["raw_inputs"].empty());
+  // Each object's mesh is published as .ply and .glb; the glb passes the Khronos validator.
+  for (const char* o : {"bottle", "cup"}) {
+    const fs::path glb = release / "objects" / "s01" / o / "mesh.glb";
+    ASSERT_TRUE(fs::exists(release / "objects" / "s01" / o / "mesh.ply")) << o;
+    ASSERT_TRUE(fs::exists(glb)) << glb;
+    Child v = Spawn({Which("node"), (kSrc / "tools" / "clients" / "validate_gltf.js").string(), glb.string()},
+                    dir_ / (std::string("validate_mesh_") + o));
+    ASSERT_TRUE(WaitFor(&v, 120));
+    EXPECT_EQ(v.ExitCode(), 0) << v.Stdout();
+  }
+
+  Child rep = Spawn({kBin + "/closecap", "reproduce", "--release", release.string(), "--take", "s01/t01", "--jobs", "2"},
+                    dir_ / "reproduce");
+  ASSERT_TRUE(WaitFor(&rep, 900)) << "reproduce hung";
+  std::cout << rep.Stdout();
+  EXPECT_EQ(rep.ExitCode(), 0) << rep.Stdout() << rep.Stderr();
+  EXPECT_NE(rep.Stdout().find("published files identical"), std::string::npos) << rep.Stdout();
+
+  // A tampered copy of the release.
+  const fs::path tampered = dir_ / "release_tampered";
+  fs::copy(release, tampered, fs::copy_options::recursive);
+  {
+    const fs::path glb = tampered / "takes" / "s01" / "t01" / "take.glb";
+    std::string bytes = *ReadFile(glb);
+    bytes[bytes.size() / 2] ^= 0x01;
+    fs::remove(glb);
+    std::ofstream(glb, std::ios::binary) << bytes;
+  }
+  Child bad = Spawn({kBin + "/closecap", "reproduce", "--release", tampered.string(), "--take", "s01/t01"},
+                    dir_ / "reproduce_tampered");
+  ASSERT_TRUE(WaitFor(&bad, 120));
+  EXPECT_EQ(bad.ExitCode(), 1) << bad.Stdout() << bad.Stderr();
+  EXPECT_NE(bad.Stdout().find("takes/s01/t01/take.glb"), std::string::npos) << bad.Stdout();
+
+  // A changed raw recording: session s01 copied, one byte of the take's LIBERTY stream changed.
+  const fs::path session = dir_ / "s01_changed";
+  fs::copy(kSrc / "sample_sessions" / "s01", session, fs::copy_options::recursive);
+  const fs::path txt = session / "liberty" / "t01.txt";
+  fs::permissions(txt, fs::perms::owner_write, fs::perm_options::add);
+  {
+    std::string bytes = *ReadFile(txt);
+    const size_t dot = bytes.find('.', bytes.size() / 2);
+    ASSERT_NE(dot, std::string::npos);
+    bytes[dot + 1] = bytes[dot + 1] == '5' ? '6' : '5';
+    fs::remove(txt);
+    std::ofstream(txt, std::ios::binary) << bytes;
+  }
+  YAML::Node cfg = YAML::LoadFile((dir_ / "db.yaml").string());
+  for (auto s : cfg["sessions"])
+    if (s["id"].as<std::string>() == "s01") s["path"] = session.string();
+  YAML::Emitter em;
+  em << cfg;
+  std::ofstream(dir_ / "db_changed.yaml") << em.c_str() << "\n";
+  Child changed = Spawn({kBin + "/closecap", "reproduce", "--release", release.string(), "--take", "s01/t01",
+                         "--config", (dir_ / "db_changed.yaml").string()},
+                        dir_ / "reproduce_changed");
+  ASSERT_TRUE(WaitFor(&changed, 120));
+  EXPECT_EQ(changed.ExitCode(), 1) << changed.Stdout() << changed.Stderr();
+  EXPECT_NE(changed.Stdout().find(txt.string()), std::string::npos) << changed.Stdout();
+  EXPECT_NE(changed.Stdout().find("changed since publication"), std::string::npos) << changed.Stdout();
 }
 
 }  // namespace

@@ -3,7 +3,8 @@
 // the same database, re-publishing after one take changed (only that take's
 // files and the catalogue files are rewritten; the other files keep their
 // inodes), stale files removed, and the errors (no export, a non-release
-// folder). Also the ES-module bundler's refusal of forms it does not handle.
+// folder). Also the ES-module bundler's refusal of forms it does not handle. Always --no-previews (the
+// rendered thumbnails and videos are checked by publish_site_test, e2e).
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 
@@ -35,7 +36,9 @@ struct PublishRun {
 };
 
 PublishRun Publish(const fs::path& work, const std::vector<std::string>& extra) {
-  std::vector<std::string> args = {kBin, "publish"};
+  // Without previews (Chromium + ffmpeg rendering): an integration test of the release itself; the
+  // previews are publish_site_test's (e2e).
+  std::vector<std::string> args = {kBin, "publish", "--no-previews"};
   args.insert(args.end(), extra.begin(), extra.end());
   static int n = 0;
   Child c = Spawn(args, work / ("publish_" + std::to_string(n++)));

@@ -10,7 +10,10 @@
 //   - every take page loads take.glb into the viewer with no console error, page error or failed request;
 //   - the canvas is not blank, and shows different pixels at t = 0 and t = 1 s (or the end of a shorter take);
 //   - moving the scrubber moves the animation (viewer time and pixels follow), Play advances time;
-//   - no link of the release is broken: every href/src of every page names an existing file.
+//   - with previews (publish --previews): the index shows every take's thumbnail (the image loads,
+//     naturalWidth > 0), the take page's <video> (muted, loop) loads preview.mp4 and lasts the take's
+//     duration within one video frame;
+//   - no link of the release is broken: every href/src/poster of every page names an existing file.
 // Prints one line per check and "N passed, M failed"; exits 1 when a check failed.
 'use strict';
 const fs = require('fs');
@@ -39,7 +42,7 @@ function check(name, ok, detail) {
 }
 
 const MIME = { '.html': 'text/html', '.js': 'text/javascript', '.css': 'text/css', '.json': 'application/json',
-               '.svg': 'image/svg+xml', '.png': 'image/png', '.glb': 'model/gltf-binary' };
+               '.svg': 'image/svg+xml', '.png': 'image/png', '.glb': 'model/gltf-binary', '.mp4': 'video/mp4' };
 function serve(dir) {
   return new Promise((resolve) => {
     const server = http.createServer((req, res) => {
@@ -73,7 +76,8 @@ async function brokenLinks(page, pageFile, dir) {
   const refs = await page.evaluate(() => {
     const out = [];
     document.querySelectorAll('a[href], link[href]').forEach((e) => out.push(e.getAttribute('href')));
-    document.querySelectorAll('img[src], script[src]').forEach((e) => out.push(e.getAttribute('src')));
+    document.querySelectorAll('img[src], script[src], video[src], source[src]').forEach((e) => out.push(e.getAttribute('src')));
+    document.querySelectorAll('video[poster]').forEach((e) => out.push(e.getAttribute('poster')));
     return out;
   });
   const broken = [];
@@ -130,6 +134,18 @@ async function checkIndex(context, base, dir, catalogue, label) {
     await page.selectOption(sel, '');
   }
   check(label + 'index filters (session, object, QA status)', bad.length === 0, filters.length + ' filters' + (bad.length ? '; ' + bad.join('; ') : ''));
+  const withThumb = takes.filter((t) => t.thumbnail);
+  if (withThumb.length) {
+    // Every thumbnail image of the index has loaded (complete, naturalWidth > 0).
+    await page.waitForFunction(() => Array.prototype.every.call(document.images, (i) => i.complete), null, { timeout: 30000 })
+      .catch(() => {});
+    const imgs = await page.$$eval('#takes tr.take img', (is) => is.map((i) => ({ src: i.getAttribute('src'), w: i.naturalWidth, h: i.naturalHeight })));
+    const bad = withThumb.filter((t) => !imgs.some((i) => i.src === t.thumbnail && i.w > 0 && i.h > 0))
+      .map((t) => t.session + '/' + t.take);
+    check(label + 'index thumbnails load', bad.length === 0,
+          withThumb.length + ' thumbnails, ' + imgs.filter((i) => i.w > 0).map((i) => i.w + 'x' + i.h)[0] +
+          (bad.length ? '; not loaded: ' + bad.join(' ') : ''));
+  }
   const links = await brokenLinks(page, path.join(dir, 'index.html'), dir);
   check(label + 'index links', links.broken.length === 0, links.count + ' links' + (links.broken.length ? ', broken: ' + links.broken.join(' ') : ''));
   check(label + 'index has no console error', errors.length === 0, errors.join(' | '));
@@ -138,7 +154,10 @@ async function checkIndex(context, base, dir, catalogue, label) {
     // The catalogue's paths (pages, take.json, downloads, object meshes) name files of the release too.
     const paths = [];
     for (const s of catalogue.sessions) {
-      for (const t of s.takes) paths.push(t.page, t.take_json, ...Object.values(t.downloads));
+      for (const t of s.takes) {
+        paths.push(t.page, t.take_json, ...Object.values(t.downloads));
+        if (t.thumbnail) paths.push(t.thumbnail, t.preview);
+      }
       for (const o of s.objects) if (o.mesh) paths.push(o.mesh);
       for (const q of s.qa || []) paths.push(q);
     }
@@ -184,6 +203,26 @@ async function checkTake(context, base, dir, t, label) {
     const played = await page.evaluate(() => window.closecapViewer.time());
     check(name + 'play advances time', played > 0.05, 'time ' + played.toFixed(3) + ' s after 0.7 s');
     await page.selectOption('#speed', '0.25');
+  }
+  if (t.preview) {
+    // The preview video: muted, looping, loads its mp4, lasts the take within one frame of its rate.
+    const info = JSON.parse(fs.readFileSync(path.join(dir, t.take_json), 'utf8'));
+    const fps = (info.previews && info.previews.fps) || 12;
+    const v = await page.evaluate(() => new Promise((resolve) => {
+      const e = document.querySelector('video#preview');
+      if (!e) return resolve(null);
+      const done = () => resolve({ src: e.getAttribute('src'), muted: e.muted, loop: e.loop, state: e.readyState,
+                                   duration: e.duration, w: e.videoWidth, h: e.videoHeight, error: e.error ? e.error.code : 0 });
+      if (e.readyState >= 1) return done();
+      e.addEventListener('loadedmetadata', done);
+      e.addEventListener('error', done);
+      setTimeout(done, 30000);
+    }));
+    const want = Number(info.duration_s);
+    check(name + 'preview video plays', v && v.state >= 1 && !v.error && v.muted && v.loop &&
+          path.posix.join(path.posix.dirname(t.page), v.src) === t.preview && Math.abs(v.duration - want) <= 1 / fps + 1e-6,
+          v ? v.src + ' ' + v.w + 'x' + v.h + ', ' + Number(v.duration).toFixed(3) + ' s (take ' + want + ' s, ' + fps +
+              ' fps), muted ' + v.muted + ', loop ' + v.loop + (v.error ? ', media error ' + v.error : '') : 'no video#preview');
   }
   const links = await brokenLinks(page, path.join(dir, t.page), dir);
   check(name + 'links', links.broken.length === 0, links.count + ' links' + (links.broken.length ? ', broken: ' + links.broken.join(' ') : ''));

@@ -2,7 +2,10 @@
 // fetch() on file:// pages) with three.js (vendor/three/three.bundle.js, a classic script: file:// pages
 // cannot load ES modules). Play/pause, scrubber, speed, orbit camera, bones on/off.
 // window.closecapViewer is the page's handle for scripts and tests: ready, duration, time(), setTime(t),
-// play(), pause(), playing(), render().
+// play(), pause(), playing(), render(), setSize(w, h).
+// window.closecapSetTime(t) (tools/clients/render_previews.js): pauses, shows time t and returns a promise
+// resolved once that frame has been rendered (after the next animation frame), so a script can read the
+// canvas deterministically: the frame depends on t only, never on the wall clock.
 (function () {
   'use strict';
   var statusEl = document.getElementById('viewer-status');
@@ -42,7 +45,15 @@
 
   var mixer = null, duration = 0, t = 0, playing = true, last = null, helper = null;
 
+  var fixedSize = null;  // [w, h] in CSS pixels at pixel ratio 1 (setSize), else the viewport's size
   function resize() {
+    if (fixedSize) {
+      renderer.setPixelRatio(1);
+      renderer.setSize(fixedSize[0], fixedSize[1], false);
+      camera.aspect = fixedSize[0] / fixedSize[1];
+      camera.updateProjectionMatrix();
+      return;
+    }
     var w = viewport.clientWidth, h = viewport.clientHeight;
     if (!w || !h) return;
     renderer.setSize(w, h, false);
@@ -158,7 +169,25 @@
       play: function () { setPlaying(true); },
       pause: function () { setPlaying(false); },
       playing: function () { return playing; },
-      render: render
+      render: render,
+      // A fixed drawing-buffer size (pixels, device pixel ratio 1), e.g. 320 x 240 for previews.
+      setSize: function (w, h) {
+        fixedSize = [Math.round(w), Math.round(h)];
+        viewport.style.width = fixedSize[0] + 'px';
+        viewport.style.height = fixedSize[1] + 'px';
+        resize();
+        render();
+      }
+    };
+    window.closecapSetTime = function (s) {
+      setPlaying(false);
+      setTime(s);
+      return new Promise(function (resolve) {
+        requestAnimationFrame(function () {
+          render();
+          resolve(t);
+        });
+      });
     };
     requestAnimationFrame(tick);
   }
