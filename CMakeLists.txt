@@ -59,8 +59,8 @@ include(closecap)
 enable_testing()
 include(GoogleTest)
 
-# Where tests find ../shared/data (they skip loudly when it is missing).
-get_filename_component(CLOSECAP_SHARED_DATA "${CMAKE_SOURCE_DIR}/../shared/data" ABSOLUTE)
+# Real third-party test data shipped in the repository (tests/data/SOURCES.md).
+set(CLOSECAP_SHARED_DATA "${CMAKE_SOURCE_DIR}/tests/data")
 
 add_subdirectory(pipeline)
 add_subdirectory(stages)

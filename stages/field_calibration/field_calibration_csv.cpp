@@ -1,5 +1,6 @@
 #include "stages/field_calibration/field_calibration_csv.h"
 
+#include <array>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -106,11 +107,15 @@ class Table {
     return Status::Ok();
   }
 
-  // Reads prefix x,y,z,qw,qx,qy,qz as a pose (positions scaled to metres).
-  Status Pose(const std::string& prefix, double metres_per_unit, Rigid3* out) const {
-    double v[7];
+  // Reads prefix x,y,z,qw,qx,qy,qz as a pose (positions scaled to metres);
+  // `printed`, if given, gets the seven numbers as read (file units, quaternion
+  // not normalised).
+  Status Pose(const std::string& prefix, double metres_per_unit, Rigid3* out,
+              std::array<double, 7>* printed = nullptr) const {
+    std::array<double, 7> v;
     const char* names[7] = {"x", "y", "z", "qw", "qx", "qy", "qz"};
     for (int i = 0; i < 7; ++i) CLOSECAP_RETURN_IF_ERROR(Number(prefix + names[i], &v[i]));
+    if (printed) *printed = v;
     const Quat q(v[3], v[4], v[5], v[6]);
     const double n = q.norm();
     if (std::abs(n - 1.0) > 0.01) {
@@ -128,6 +133,30 @@ class Table {
   std::vector<std::string> header_, fields_;
   std::map<std::string, int> col_;
 };
+
+// Repeated rows of one (position, sensor) repeat its surveyed true pose, so
+// they are compared as printed, number by number (positions in the file's
+// units), not as parsed poses: the angle between two parsed quaternions goes
+// through acos near 1, where one rounding of the dot product is already
+// 1.7e-6 deg, so byte-identical rows "differed" by more than the old 1e-6 deg.
+// The tolerances are half a unit in the last place of closecap's own pose CSVs
+// (field-correct prints positions with 6 decimals, quaternions with 8): two
+// distinct values printed with at most that many decimals differ by at least
+// twice the tolerance, so a real difference is never accepted, while parsing
+// rounds ~1e-16 relative, far below it. q and -q are the same rotation.
+constexpr double kPrintedPositionTolerance = 0.5e-6;    // file units
+constexpr double kPrintedQuaternionTolerance = 0.5e-8;  // per component
+
+bool SamePrintedPose(const std::array<double, 7>& a, const std::array<double, 7>& b) {
+  for (int i = 0; i < 3; ++i)
+    if (std::abs(a[i] - b[i]) > kPrintedPositionTolerance) return false;
+  bool same = true, opposite = true;
+  for (int i = 3; i < 7; ++i) {
+    same = same && std::abs(a[i] - b[i]) <= kPrintedQuaternionTolerance;
+    opposite = opposite && std::abs(a[i] + b[i]) <= kPrintedQuaternionTolerance;
+  }
+  return same || opposite;
+}
 
 }  // namespace
 
@@ -149,6 +178,7 @@ Result<CalibrationCsv> ParseCalibrationCsv(std::string_view text, const std::str
     CalibrationPoint point;
     int first_line = 0;
     std::vector<Rigid3> samples;
+    std::array<double, 7> true_printed;  // the first row's true_* numbers
   };
   std::vector<Stream> streams;
   std::map<std::pair<std::string, int>, size_t> index;
@@ -160,16 +190,16 @@ Result<CalibrationCsv> ParseCalibrationCsv(std::string_view text, const std::str
     p.position = table.Text("position");
     if (p.position.empty()) return DataLoss(table.Where() + "empty 'position'");
     CLOSECAP_RETURN_IF_ERROR(table.Integer("sensor", &p.sensor));
-    CLOSECAP_RETURN_IF_ERROR(table.Pose("true_", metres_per_unit, &p.true_pose));
+    std::array<double, 7> true_printed;
+    CLOSECAP_RETURN_IF_ERROR(table.Pose("true_", metres_per_unit, &p.true_pose, &true_printed));
     CLOSECAP_RETURN_IF_ERROR(table.Pose("meas_", metres_per_unit, &p.measured_pose));
     ++out.num_rows;
     auto [it, inserted] = index.emplace(std::make_pair(p.position, p.sensor), streams.size());
     if (inserted) {
-      streams.push_back({p, table.line(), {p.measured_pose}});
+      streams.push_back({p, table.line(), {p.measured_pose}, true_printed});
     } else {
       Stream& s = streams[it->second];
-      if ((s.point.true_pose.translation - p.true_pose.translation).norm() > 1e-9 ||
-          RotationErrorDeg(s.point.true_pose.rotation, p.true_pose.rotation) > 1e-6)
+      if (!SamePrintedPose(s.true_printed, true_printed))
         return DataLoss(table.Where() + "true pose of position '" + p.position + "' sensor " +
                         std::to_string(p.sensor) + " differs from line " + std::to_string(s.first_line));
       s.samples.push_back(p.measured_pose);

@@ -10,7 +10,9 @@
 // (default metres), quaternions w,x,y,z (unit norm within 1 %). Normally one
 // row per averaged pole sensor; several rows with the same (position, sensor)
 // are taken as that sensor's stream of samples and averaged robustly
-// (AveragePoses); their true pose must agree.
+// (AveragePoses); their true pose must agree as printed (within half a unit in
+// the 6th decimal for positions, in the 8th for quaternion components; q and
+// -q agree).
 //
 // Tracker CSV (closecap field-correct, the liberty2csv format):
 //   frame,station,timestamp_ms,x,y,z,qw,qx,qy,qz

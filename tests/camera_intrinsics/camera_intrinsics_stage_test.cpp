@@ -202,7 +202,7 @@ TEST_F(CameraIntrinsicsStageTest, CalibratesFromTheSessionsChArUcoRecording) {
 // ChArUco recording of the true camera: world_alignment must take the
 // calibrated intrinsics and meet the camera-pose target (3 mm, 0.5 deg) again.
 TEST_F(CameraIntrinsicsStageTest, WorldAlignmentUsesTheCalibration) {
-  if (!fs::exists(kS01 / "session.yaml")) GTEST_SKIP() << "sample session missing: " << kS01;
+  ASSERT_TRUE(fs::exists(kS01 / "session.yaml")) << "sample session missing: " << kS01;
   const fs::path dir = tmp_ / "s01";
   fs::create_directories(dir / "kinect");
   for (const auto& e : fs::directory_iterator(kS01))

@@ -60,7 +60,7 @@ std::string Perturbed(const std::string& text, const std::string& column, double
 
 TEST(EvalActor, TruthAgainstItselfIsZeroAndOneAngleOffIsMeasured) {
   const fs::path gt_joints = kGt / "recordings" / "t01" / "joints.csv";
-  if (!fs::exists(gt_joints)) GTEST_SKIP() << "sample session s01 missing at " << kGt;
+  ASSERT_TRUE(fs::exists(gt_joints)) << "sample session s01 missing at " << kGt;
   auto text = ReadFile(gt_joints);
   ASSERT_TRUE(text.ok());
 
@@ -105,7 +105,7 @@ TEST(EvalActor, TruthAgainstItselfIsZeroAndOneAngleOffIsMeasured) {
 // joints, 32), not the arms, spine, pelvis and legs.
 TEST(EvalActor, HandsOnlyRigScoresTheHandJointsOnly) {
   const fs::path gt_joints = kGt / "recordings" / "t01" / "joints.csv";
-  if (!fs::exists(gt_joints)) GTEST_SKIP() << "sample session s01 missing at " << kGt;
+  ASSERT_TRUE(fs::exists(gt_joints)) << "sample session s01 missing at " << kGt;
   auto text = ReadFile(gt_joints);
   ASSERT_TRUE(text.ok());
   // Root 0.1 m along x: every joint 100 mm off, so 100 mm whatever the joint set.

@@ -76,7 +76,7 @@ std::string S01Config(const fs::path& gt) {
 
 TEST(EvalE2E, FieldCalibrationMeetsIssue5Targets) {
   const fs::path gt = kSrc / "sample_sessions" / "s01" / "gt";
-  if (!fs::exists(gt / "distortion_grid.csv")) GTEST_SKIP() << "sample session s01 missing at " << gt;
+  ASSERT_TRUE(fs::exists(gt / "distortion_grid.csv")) << "sample session s01 missing at " << gt;
   fs::path dir = fs::temp_directory_path() / ("cc_eval_e2e_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);

@@ -114,7 +114,7 @@ TEST(ReadDistortionGrid, KnownRow) {
 }
 
 TEST(EvaluateSession, MissingStagesAreNullAndShapeIsExact) {
-  if (!fs::exists(kGt / "scene.json")) GTEST_SKIP() << "sample session gt missing at " << kGt;
+  ASSERT_TRUE(fs::exists(kGt / "scene.json")) << "sample session gt missing at " << kGt;
   fs::path out = TempDir("empty");
   fs::create_directories(out / "database" / "s01");
   auto s = EvaluateSession(out, kGt, "s01");
@@ -155,7 +155,7 @@ TEST(EvaluateSession, MissingStagesAreNullAndShapeIsExact) {
 }
 
 TEST(EvaluateSession, WorldAlignmentErrorsAgainstTruth) {
-  if (!fs::exists(kGt / "scene.json")) GTEST_SKIP() << "sample session gt missing at " << kGt;
+  ASSERT_TRUE(fs::exists(kGt / "scene.json")) << "sample session gt missing at " << kGt;
   auto scene = nlohmann::json::parse(*ReadFile(kGt / "scene.json"));
   auto p = scene["world_from_transmitter"]["position_m"];
   auto q = scene["world_from_transmitter"]["quaternion_wxyz"];

@@ -36,7 +36,7 @@ class CliTest : public ::testing::Test {
  protected:
   void SetUp() override {
     bin_ = fsys::path(CLOSECAP_BIN_DIR) / "closecap";
-    if (!fsys::exists(bin_)) GTEST_SKIP() << "build/bin/closecap not built: " << bin_;
+    ASSERT_TRUE(fsys::exists(bin_)) << "build/bin/closecap not built: " << bin_;
     dir_ = fsys::temp_directory_path() /
            ("closecap_fieldcal_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) +
             "_" + std::to_string(::getpid()));
@@ -189,6 +189,33 @@ TEST_F(CliTest, RepeatedRowsAreAveragedRobustly) {
   EXPECT_EQ(corr->model_name(), "poly");
 }
 
+// A quaternion that, printed with 9 decimals and parsed twice, made the old
+// check's angle between the two parses 2.4e-6 deg (acos near 1: one or two
+// roundings of the dot product), above its 1e-6 deg bound; about 1 in 40
+// random quaternions printed like this do.
+constexpr double kAcosRoundingQuat[4] = {-0.793357640, -0.433714546, 0.404197580, 0.138201536};
+
+// Regression: field-calibrate rejected a stream of byte-identical rows of its
+// own format ("true pose of position 'r0c0' sensor 0 differs from line 2").
+TEST_F(CliTest, ByteIdenticalRepeatedRowsAreAccepted) {
+  const Quat bad(kAcosRoundingQuat[0], kAcosRoundingQuat[1], kAcosRoundingQuat[2], kAcosRoundingQuat[3]);
+  std::string csv = kHeader;
+  for (auto p : Points()) {
+    // Same turn added to the true and the measured orientation: the field is unchanged.
+    const Quat turn = bad * p.true_pose.rotation.conjugate();
+    p.true_pose.rotation = bad;
+    const Rigid3 meas(turn * p.measured_pose.rotation, p.measured_pose.translation);
+    const std::string row = Row(p, 0.01, meas);
+    ASSERT_NE(row.find(",-0.793357640,-0.433714546,0.404197580,0.138201536,"), std::string::npos) << row;
+    csv += row + row + row;
+  }
+  const fsys::path in = Write("identical.csv", csv), json = dir_ / "c.json";
+  CmdResult r = Closecap("field-calibrate " + in.string() + " -o " + json.string() + " --units cm --model linear");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("125 calibration points at 25 pole positions"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("(375 rows, 0 samples rejected as outliers)"), std::string::npos) << r.out;
+}
+
 TEST_F(CliTest, BadCalibrationCsvNamesFileLineAndCause) {
   const auto pts = Points();
   const std::string good1 = Row(pts[0], 1.0, pts[0].measured_pose);
@@ -278,6 +305,55 @@ TEST(CalibrationCsv, ParsesUnitsAndAveragesRepeatedRows) {
   EXPECT_NE(clash.status().message().find("t.csv:3: true pose of position 'A' sensor 0 differs from line 2"),
             std::string::npos)
       << clash.status().message();
+}
+
+// Regression (see ByteIdenticalRepeatedRowsAreAccepted): true poses of
+// repeated rows are compared as printed, to half a unit in the 6th decimal
+// (positions, file units) and the 8th (quaternion components).
+TEST(CalibrationCsv, RepeatedTruePosesAgreeToThePrintedPrecision) {
+  const std::string header =
+      "position,sensor,true_x,true_y,true_z,true_qw,true_qx,true_qy,true_qz,meas_x,meas_y,meas_z,meas_qw,meas_qx,"
+      "meas_qy,meas_qz\n";
+  const std::string q = "-0.793357640,-0.433714546,0.404197580,0.138201536";
+  const std::string meas = ",12.6,-3.2,40.1," + q + "\n";
+  auto rows = [&](const std::string& true_x, const std::string& true_q) {
+    return "11,0," + true_x + ",-3.25,40.0," + true_q + meas;
+  };
+  const std::string row = rows("12.500000000", q);
+  {
+    // What the old check computed for two copies of this row (for the record).
+    const Quat a =
+        Rigid3(Quat(kAcosRoundingQuat[0], kAcosRoundingQuat[1], kAcosRoundingQuat[2], kAcosRoundingQuat[3]),
+               Vec3::Zero())
+            .rotation;
+    std::printf("[ measured ] angle between two parses of the row's quaternion: %.3g deg\n",
+                RotationErrorDeg(a, a));
+  }
+  auto same = ParseCalibrationCsv(header + row + row + row, "same.csv", 0.01);
+  ASSERT_TRUE(same.ok()) << same.status().ToString();
+  EXPECT_EQ(same->num_rows, 3);
+  ASSERT_EQ(same->points.size(), 1u);
+  EXPECT_NEAR(same->points[0].true_pose.translation.x(), 0.125, 1e-15);
+
+  // Finer than the printed precision: the same pose (and -q is the same turn).
+  const std::string minus_q = "0.793357640,0.433714546,-0.404197580,-0.138201536";
+  auto finer = ParseCalibrationCsv(header + row + rows("12.5000004", q) + rows("12.500000000", minus_q) +
+                                       rows("12.5", "-0.793357636,-0.433714546,0.404197580,0.138201536"),
+                                   "finer.csv", 0.01);
+  ASSERT_TRUE(finer.ok()) << finer.status().ToString();
+  EXPECT_EQ(finer->points.size(), 1u);
+
+  // Beyond it (a unit or more in the 6th decimal of a position, or in the 8th of
+  // a quaternion component): a different pose.
+  for (const std::string& other :
+       {rows("12.500001", q), rows("12.499999", q), rows("12.5", "-0.79335765,-0.433714546,0.404197580,0.138201536"),
+        rows("12.5", "-0.793357640,-0.433714546,0.404197580,0.13820155")}) {
+    auto clash = ParseCalibrationCsv(header + row + row + other, "clash.csv", 0.01);
+    ASSERT_FALSE(clash.ok()) << other;
+    EXPECT_NE(clash.status().message().find("clash.csv:4: true pose of position '11' sensor 0 differs from line 2"),
+              std::string::npos)
+        << clash.status().message();
+  }
 }
 
 }  // namespace

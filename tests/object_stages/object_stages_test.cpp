@@ -117,9 +117,9 @@ class ObjectStagesTest : public ::testing::TestWithParam<Case> {
   void SetUp() override {
     const Case& c = GetParam();
     session_ = kSrc / "sample_sessions" / c.session;
-    if (!sfs::exists(session_ / "kinect" / ("scan_" + c.object) / "frames.csv") || !sfs::exists(session_ / "gt"))
-      GTEST_SKIP() << "sample session " << c.session << " (with gt/ and scan_" << c.object << ") missing under "
-                   << session_ << ": run scripts/make_sample_sessions.sh";
+    ASSERT_TRUE(sfs::exists(session_ / "kinect" / ("scan_" + c.object) / "frames.csv") && sfs::exists(session_ / "gt"))
+        << "sample session " << c.session << " (with gt/ and scan_" << c.object << ") missing under " << session_
+        << ": run scripts/make_sample_sessions.sh";
     dir_ = sfs::temp_directory_path() / ("closecap_object_stages_" + c.object + "_" + std::to_string(::getpid()));
     // OBJTEST_DIR keeps the output (and the engine cache) between runs, for tuning experiments only.
     if (std::getenv("OBJTEST_DIR")) dir_ = sfs::path(std::getenv("OBJTEST_DIR")) / c.object;

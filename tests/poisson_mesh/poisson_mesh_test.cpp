@@ -391,13 +391,14 @@ Result<PointCloud> LoadMergedBunny(const std::string& dir) {
     for (const auto& p : scan->points) merged.points.push_back(rt * p + Vector3d(tx, ty, tz));
     ++loaded;
   }
-  if (loaded < 2) return NotFound("fewer than two bunny scans in " + dir);
+  // tests/data ships bun000, bun045 and bun090 of the scans bun.conf lists.
+  if (loaded < 3) return NotFound("fewer than the three shipped bunny scans in " + dir);
   return merged;
 }
 
 TEST(PoissonMesh, MergedBunnyScansGiveAWatertightMeshCloseToThePoints) {
   const std::string dir = std::string(CLOSECAP_SHARED_DATA) + "/bunny_scans";
-  if (!std::ifstream(dir + "/bun.conf")) GTEST_SKIP() << "shared data missing: " << dir << "/bun.conf";
+  ASSERT_TRUE(std::ifstream(dir + "/bun.conf")) << "test data missing: " << dir << "/bun.conf";
   auto cloud = LoadMergedBunny(dir);
   ASSERT_TRUE(cloud.ok()) << cloud.status().ToString();
   PoissonMeshOptions options;

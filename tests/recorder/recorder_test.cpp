@@ -85,31 +85,25 @@ fs::path MakeTempDir(const std::string& name) {
   return d;
 }
 
-// A replay folder at 30 fps: the Redwood RGB-D frames (converted to PNG) when
-// the shared data is there, else synthetic frames made here.
+// A replay folder at 30 fps: the Redwood RGB-D frames of tests/data, converted
+// to PNG (they ship with the repository: missing frames are a failure).
 fs::path MakeFrameFolder(const fs::path& dir, std::string* what) {
   fs::path f = dir / "frames";
   fs::create_directories(f / "color");
   fs::create_directories(f / "depth");
   std::vector<cs::FrameRow> rows;
   const fs::path redwood = fs::path(CLOSECAP_SHARED_DATA) / "rgbd_redwood";
-  const bool have_redwood = fs::exists(redwood / "color" / "00000.jpg");
-  *what = have_redwood ? "Redwood RGB-D frames (shared data), converted to PNG" : "synthetic frames";
+  *what = "Redwood RGB-D frames (tests/data), converted to PNG";
   for (int i = 0; i < 5; ++i) {
-    char name[32];
+    char name[32], src[32];
     std::snprintf(name, sizeof(name), "%06d.png", i);
-    cv::Mat color, depth;
-    if (have_redwood) {
-      char src[32];
-      std::snprintf(src, sizeof(src), "%05d", i);
-      color = cv::imread((redwood / "color" / (std::string(src) + ".jpg")).string(), cv::IMREAD_COLOR);
-      depth = cv::imread((redwood / "depth" / (std::string(src) + ".png")).string(), cv::IMREAD_UNCHANGED);
-    } else {
-      color = cv::Mat(480, 640, CV_8UC3);
-      depth = cv::Mat(480, 640, CV_16UC1);
-      cv::randu(color, 0, 255);
-      cv::randu(depth, 500, 4000);
-    }
+    std::snprintf(src, sizeof(src), "%05d", i);
+    const fs::path color_path = redwood / "color" / (std::string(src) + ".jpg");
+    const fs::path depth_path = redwood / "depth" / (std::string(src) + ".png");
+    const cv::Mat color = cv::imread(color_path.string(), cv::IMREAD_COLOR);
+    const cv::Mat depth = cv::imread(depth_path.string(), cv::IMREAD_UNCHANGED);
+    EXPECT_FALSE(color.empty()) << "test data missing or unreadable: " << color_path;
+    EXPECT_FALSE(depth.empty()) << "test data missing or unreadable: " << depth_path;
     cv::imwrite((f / "color" / name).string(), color);
     cv::imwrite((f / "depth" / name).string(), depth);
     rows.push_back({i, i * 33333, int64_t(i) * 33333333, std::string("color/") + name, std::string("depth/") + name});

@@ -67,7 +67,7 @@ double WorstOverlapMedian(const Loaded& l, const std::vector<Rigid3>& poses, int
 }
 
 TEST(ScanFusion, FindsTheRedwoodFramesAndPoses) {
-  if (!HaveData()) GTEST_SKIP() << "shared data missing: " << kDir;
+  ASSERT_TRUE(HaveData()) << "test data missing: " << kDir;
   auto frames = FindRgbdFrames(kDir);
   ASSERT_TRUE(frames.ok()) << frames.status().ToString();
   ASSERT_EQ(frames->size(), 5u);
@@ -82,7 +82,7 @@ TEST(ScanFusion, FindsTheRedwoodFramesAndPoses) {
 }
 
 TEST(ScanFusion, RedwoodFramesCoincideAndRefinementDoesNotHurt) {
-  if (!HaveData()) GTEST_SKIP() << "shared data missing: " << kDir;
+  ASSERT_TRUE(HaveData()) << "test data missing: " << kDir;
   Loaded l = Load();
   ASSERT_EQ(l.images.size(), 5u);
   const double before = WorstOverlapMedian(l, l.poses, 2);
@@ -133,7 +133,7 @@ TEST(ScanFusion, RedwoodFramesCoincideAndRefinementDoesNotHurt) {
 }
 
 TEST(ScanFusion, RefinementUndoesAPosePerturbation) {
-  if (!HaveData()) GTEST_SKIP() << "shared data missing: " << kDir;
+  ASSERT_TRUE(HaveData()) << "test data missing: " << kDir;
   Loaded l = Load();
   ASSERT_EQ(l.images.size(), 5u);
   // Move frame 2 by 1.5 cm and 1 degree.

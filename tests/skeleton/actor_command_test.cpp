@@ -23,7 +23,7 @@ int RunActor(const std::string& args, const fs::path& log) {
 }
 
 TEST(ActorCommand, WritesBvhAndSensorCsv) {
-  if (!fs::exists(Bin())) GTEST_SKIP() << "build/bin/closecap not built: " << Bin();
+  ASSERT_TRUE(fs::exists(Bin())) << "build/bin/closecap not built: " << Bin();
   const fs::path dir = fs::temp_directory_path() / "closecap_actor_command_test";
   fs::create_directories(dir);
   const std::string common = "--skeleton " + Cfg("skeletons/adult.yaml") + " --marker-set " +

@@ -146,7 +146,7 @@ void CheckSessionTargets(const PipelineRun& run, const std::string& session) {
 }
 
 TEST(SkeletonIkE2E, SampleSessionS01MeetsActorTargets) {
-  if (!HaveSamples()) GTEST_SKIP() << "sample sessions missing under " << kSrc / "sample_sessions";
+  ASSERT_TRUE(HaveSamples()) << "sample sessions missing under " << kSrc / "sample_sessions";
   PipelineRun run = RunPipeline("targets", Config({"s01"}), {});
   ASSERT_EQ(run.exit_code, 0) << run.out << run.err;
   std::cout << run.err.substr(0, 4000);
@@ -259,14 +259,14 @@ void MoveThumbToStation15(YAML::Node* s) {
 // -x hemisphere, every measured position mirrored, residuals 60-580 mm; since synth5 closecap-synth refuses
 // such a scene and s02's actor stands beside the table inside the tracked hemisphere.)
 TEST(SkeletonIkE2E, SampleSessionS02MeetsActorTargets) {
-  if (!HaveSamples()) GTEST_SKIP() << "sample sessions missing under " << kSrc / "sample_sessions";
+  ASSERT_TRUE(HaveSamples()) << "sample sessions missing under " << kSrc / "sample_sessions";
   PipelineRun run = RunPipeline("targets_s02", Config({"s02"}), {});
   ASSERT_EQ(run.exit_code, 0) << run.out << run.err;
   CheckSessionTargets(run, "s02");
 }
 
 TEST(SkeletonIkE2E, MissingRigStationIsAClearError) {
-  if (!HaveSamples()) GTEST_SKIP() << "sample sessions missing under " << kSrc / "sample_sessions";
+  ASSERT_TRUE(HaveSamples()) << "sample sessions missing under " << kSrc / "sample_sessions";
   PipelineRun run = RunPipeline("missing", Config({"s01"}, &MoveThumbToStation15), {"skeleton_ik@s01/t01"});
   ASSERT_NE(run.exit_code, -1) << "closecap run hung";
   EXPECT_NE(run.exit_code, 0);

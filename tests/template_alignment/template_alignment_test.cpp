@@ -1,5 +1,5 @@
 // Template alignment on real scans: PCL's Kinect milk scene and the Stanford
-// bunny range scans (../shared/data, see SOURCES.md). Errors are measured against
+// bunny range scans (tests/data, see SOURCES.md there). Errors are measured against
 // ground truth: the rotation angle, and the translation error at the template's
 // centroid (so a large rotation does not inflate it through a far origin).
 #include <gtest/gtest.h>
@@ -23,11 +23,8 @@ const fs::path kMilk = kData / "kinect_scans" / "milk.pcd";
 const fs::path kScene = kData / "kinect_scans" / "milk_cartoon_all_small_clorox.pcd";
 const fs::path kBunny = kData / "bunny_scans";
 
-#define REQUIRE_FILE(p)                                                                      \
-  if (!fs::exists(p)) {                                                                      \
-    GTEST_SKIP() << "SKIPPED: shared test data missing: " << (p)                             \
-                 << " (expected ../shared/data from the project root, see SOURCES.md)";      \
-  }
+// The data ships with the repository, so a missing file is a failure, not a skip.
+#define REQUIRE_FILE(p) ASSERT_TRUE(fs::exists(p)) << "test data missing: " << (p) << " (see tests/data/SOURCES.md)"
 
 Mat4 Pose(const Vec3& axis, double angle_deg, const Vec3& t) {
   Mat4 m = Mat4::Identity();

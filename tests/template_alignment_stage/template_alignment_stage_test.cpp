@@ -76,10 +76,10 @@ class TemplateAlignmentStageTest : public ::testing::Test {
   void Prepare(const std::string& session) {
     session_ = session;
     gt_ = kSrc / "sample_sessions" / session / "gt";
-    if (!sfs::exists(gt_ / "scene.json") || !sfs::exists(kSrc / "sample_sessions" / session / "kinect"))
-      GTEST_SKIP() << "sample session " << session << " (with gt/) missing under " << kSrc / "sample_sessions"
-                   << ": run scripts/make_sample_sessions.sh";
-    if (!sfs::exists(kBin + "/closecap")) GTEST_SKIP() << "closecap binary missing in " << kBin;
+    ASSERT_TRUE(sfs::exists(gt_ / "scene.json") && sfs::exists(kSrc / "sample_sessions" / session / "kinect"))
+        << "sample session " << session << " (with gt/) missing under " << kSrc / "sample_sessions"
+        << ": run scripts/make_sample_sessions.sh";
+    ASSERT_TRUE(sfs::exists(kBin + "/closecap")) << "closecap binary missing in " << kBin;
     // The engine cache is kept between runs (TATEST_DIR, default <tmp>/cc_ta_stage_cache_<binary hash>): a
     // first run fuses the object scans (minutes on a loaded machine), later runs only redo what changed. The
     // default is keyed by the closecap binary's SHA-256, so a rebuilt binary never reuses results computed by

@@ -129,16 +129,12 @@ void CheckAgainstGold(const std::string& image, const std::string& refine, doubl
 }
 
 TEST_P(ArucoPhotos, UnrefinedCornersMatchGoldWithin1px) {
-  if (!fs::exists(kData / "gt_corners.txt")) {
-    GTEST_SKIP() << "shared data missing: " << kData << " (see ../shared/data/SOURCES.md)";
-  }
+  ASSERT_TRUE(fs::exists(kData / "gt_corners.txt")) << "test data missing: " << kData;
   CheckAgainstGold(GetParam(), "none", 1.0, 0.2);
 }
 
 TEST_P(ArucoPhotos, SubpixCornersFindEveryGoldMarker) {
-  if (!fs::exists(kData / "gt_corners.txt")) {
-    GTEST_SKIP() << "shared data missing: " << kData << " (see ../shared/data/SOURCES.md)";
-  }
+  ASSERT_TRUE(fs::exists(kData / "gt_corners.txt")) << "test data missing: " << kData;
   CheckAgainstGold(GetParam(), "subpix", 2.0, 0.8);
 }
 
@@ -151,9 +147,7 @@ TEST_P(ArucoPhotos, SubpixCornersFindEveryGoldMarker) {
 // so the gold cannot check refined corners to 1 px; the 1 px check against
 // true corners is CameraPose.EveryRefinedCornerWithin1pxOfTruth.
 TEST_P(ArucoPhotos, LinesCornersFindEveryGoldMarker) {
-  if (!fs::exists(kData / "gt_corners.txt")) {
-    GTEST_SKIP() << "shared data missing: " << kData << " (see ../shared/data/SOURCES.md)";
-  }
+  ASSERT_TRUE(fs::exists(kData / "gt_corners.txt")) << "test data missing: " << kData;
   CheckAgainstGold(GetParam(), "lines", 1.6, 0.8);
 }
 
@@ -191,7 +185,7 @@ double BoardHomographyRms(const std::vector<closecap::world::MarkerDetection>& m
 }
 
 TEST(ArucoPhotos, SubpixCornersFitTheFlatBoardBetterThanUnrefined) {
-  if (!fs::exists(kData / "gboriginal.png")) GTEST_SKIP() << "shared data missing: " << kData;
+  ASSERT_TRUE(fs::exists(kData / "gboriginal.png")) << "test data missing: " << kData;
   closecap::world::MarkerDetectorOptions opt;
   opt.dictionary_file = (kData / "tutorial_dict.yml").string();
   std::map<std::string, double> rms;
@@ -225,7 +219,7 @@ INSTANTIATE_TEST_SUITE_P(Photos, ArucoPhotos, ::testing::Values("singlemarkersor
                          [](const auto& info) { return info.param.substr(0, info.param.find('.')); });
 
 TEST(ArucoPhotos, OutputIsDeterministic) {
-  if (!fs::exists(kData / "singlemarkersoriginal.jpg")) GTEST_SKIP() << "shared data missing: " << kData;
+  ASSERT_TRUE(fs::exists(kData / "singlemarkersoriginal.jpg")) << "test data missing: " << kData;
   closecap::world::MarkerDetectorOptions opt;
   auto a = closecap::world::DetectMarkersInFile(kData / "singlemarkersoriginal.jpg", opt);
   auto b = closecap::world::DetectMarkersInFile(kData / "singlemarkersoriginal.jpg", opt);

@@ -194,7 +194,7 @@ bool HaveSamples() { return fs::exists(kSource / "sample_sessions" / "s02" / "ki
 //   s02 t03 3.60/1.90 -> 0.73/0.77 | 0.46/0.61
 // Without dropping marker 6 (marker_outlier_px large), s02 t01 ends at 4.3 mm / 2.8 mm shift.
 TEST(FloorRefinementSamples, CameraAndSceneShiftAgainstGt) {
-  if (!HaveSamples()) GTEST_SKIP() << "sample_sessions missing under " << kSource;
+  ASSERT_TRUE(HaveSamples()) << "sample_sessions missing under " << kSource;
   for (Fusion fusion : {Fusion::kMedian, Fusion::kStageMean})
     for (const char* s : {"s01", "s02"})
       for (const char* t : {"t01", "t02", "t03"}) {

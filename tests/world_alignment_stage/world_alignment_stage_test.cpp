@@ -191,7 +191,7 @@ class WorldAlignmentStageTest : public ::testing::Test {
 };
 
 TEST_F(WorldAlignmentStageTest, SampleSessionMatchesTruth) {
-  if (!fs::exists(kSession / "session.yaml")) GTEST_SKIP() << "sample session missing: " << kSession;
+  ASSERT_TRUE(fs::exists(kSession / "session.yaml")) << "sample session missing: " << kSession;
   const std::string stations =
       "1: marker0_corner0, 2: marker0_corner2, 3: marker1_corner0, 4: marker1_corner2, 5: marker2_corner0, "
       "6: marker2_corner2, 7: marker3_corner0, 8: marker3_corner2";
@@ -247,7 +247,7 @@ TEST_F(WorldAlignmentStageTest, SampleSessionMatchesTruth) {
 // s02 from configs/sample.yaml as shipped (other layout, transmitter pose and markers).
 TEST_F(WorldAlignmentStageTest, SampleSessionS02MatchesTruth) {
   session_ = kSource / "sample_sessions/s02";
-  if (!fs::exists(session_ / "session.yaml")) GTEST_SKIP() << "sample session missing: " << session_;
+  ASSERT_TRUE(fs::exists(session_ / "session.yaml")) << "sample session missing: " << session_;
   auto sum = Run(WriteSampleConfig("s02", "field_calibration, world_alignment"));
   ASSERT_EQ(sum.failed, 0) << Failures(sum);
   auto w = nlohmann::json::parse(Slurp(tmp_ / "out/database/s02/world_alignment/world.json"));
@@ -256,7 +256,7 @@ TEST_F(WorldAlignmentStageTest, SampleSessionS02MatchesTruth) {
 }
 
 TEST_F(WorldAlignmentStageTest, UnknownLandmarkMarkerIsAClearError) {
-  if (!fs::exists(kSession / "session.yaml")) GTEST_SKIP() << "sample session missing: " << kSession;
+  ASSERT_TRUE(fs::exists(kSession / "session.yaml")) << "sample session missing: " << kSession;
   fs::path cfg = WriteConfig("world_alignment", false, "1: marker9_corner0, 2: marker0_corner2, 3: marker1_corner0");
   auto sum = Run(cfg);
   ASSERT_EQ(sum.failed, 1);
