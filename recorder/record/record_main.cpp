@@ -85,16 +85,24 @@ class DiskReserve {
  public:
   explicit DiskReserve(const closecap::fs::path& dir) : path_(dir / ".closecap-record-reserve") {
     int fd = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-    if (fd >= 0) {
-      if (posix_fallocate(fd, 0, 256 * 1024) != 0) {
-        std::vector<char> zeros(256 * 1024, 0);
-        (void)!::write(fd, zeros.data(), zeros.size());
+    if (fd < 0) {
+      error_ = errno;
+    } else {
+      if (int e = posix_fallocate(fd, 0, kBytes); e != 0) {
+        // No fallocate on this file system: write the bytes instead; a short write is a full disk.
+        std::vector<char> zeros(kBytes, 0);
+        const ssize_t n = ::write(fd, zeros.data(), zeros.size());
+        if (n != static_cast<ssize_t>(zeros.size())) error_ = n < 0 ? errno : ENOSPC;
+        if (e == ENOSPC || e == EDQUOT) error_ = e;
       }
       ::fsync(fd);
       ::close(fd);
     }
     g_reserve_path = path_.string();
   }
+  // errno of a failed reservation (ENOSPC: the disk is already full), 0 when it holds.
+  int error() const { return error_; }
+  static constexpr size_t kBytes = 256 * 1024;
   void Release() {
     ::unlink(path_.c_str());
     g_reserve_path.clear();
@@ -103,6 +111,7 @@ class DiskReserve {
 
  private:
   closecap::fs::path path_;
+  int error_ = 0;
 };
 
 std::vector<int> StationsFromMask(uint32_t mask) {
@@ -189,6 +198,12 @@ int main(int argc, char** argv) {
   if (closecap::fs::exists(cs::LibertyTxtPath(dir, o.label)) || closecap::fs::exists(cs::KinectDir(dir, o.label)))
     Die(kUsage, "files for label '" + o.label + "' already exist in " + dir.string() + " (left by a failed start?)");
   DiskReserve reserve(dir);
+  // A disk already full at start is a full disk (exit 3, docs/recorder.md), found before the device is opened, so
+  // nothing is recorded and the label stays free.
+  if (reserve.error() != 0)
+    Die(reserve.error() == ENOSPC || reserve.error() == EDQUOT ? kDiskFull : kIo,
+        "cannot reserve " + std::to_string(DiskReserve::kBytes / 1024) + " KB in " + dir.string() +
+            " to close recordings safely: " + std::strerror(reserve.error()));
 
   // ---- LIBERTY: open, identify, configure (before anything is written)
   std::unique_ptr<rec::LibertyLink> link;

@@ -386,6 +386,49 @@ TEST(Recorder, DiskFullStopsCleanly) {
   fs::remove_all(dir);
 }
 
+// The disk already full when the recorder starts: exit 3 (disk full, docs/recorder.md; it was 6, "other I/O
+// error"), before the device is opened, with no recording in session.yaml and the label still free.
+TEST(Recorder, DiskFullAtStartIsExit3AndRecordsNothing) {
+  fs::path dir = MakeTempDir("fullstart");
+  std::string reason;
+  bool loop = false;
+  fs::path mnt = MountSmallFs(dir, &reason, &loop);
+  if (mnt.empty()) {
+    fs::remove_all(dir);
+    GTEST_SKIP() << reason;
+  }
+  fs::path session = mnt / "session";
+  fs::create_directories(session / "liberty");
+  fs::create_directories(session / "kinect");
+  {
+    // Fill the file system to its last byte.
+    std::FILE* f = std::fopen((mnt / "filler").c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    std::vector<char> block(64 * 1024, 'x');
+    while (std::fwrite(block.data(), 1, block.size(), f) == block.size()) {
+    }
+    std::vector<char> byte(1, 'x');
+    while (std::fwrite(byte.data(), 1, 1, f) == 1 && std::fflush(f) == 0) {
+    }
+    std::fclose(f);
+  }
+  Simulator sim(dir);
+  ASSERT_FALSE(sim.path().empty());
+  Child rec = Spawn({kBin + "/closecap-record", "--session", session.string(), "--kind", "landmarks", "--label", "lm",
+                     "--liberty", sim.path(), "--duration", "5"},
+                    dir / "rec");
+  ASSERT_TRUE(WaitFor(&rec, 30));
+  const std::string err = rec.Stderr();
+  EXPECT_EQ(rec.ExitCode(), 3) << err;
+  EXPECT_NE(err.find("No space left on device"), std::string::npos) << err;
+  EXPECT_FALSE(fs::exists(cs::SessionYamlPath(session))) << "nothing recorded, no session.yaml written";
+  EXPECT_FALSE(fs::exists(cs::LibertyTxtPath(session, "lm")));
+  EXPECT_FALSE(fs::exists(session / ".closecap-record-reserve"));
+  sim.Stop();
+  umount2(mnt.c_str(), MNT_DETACH);
+  fs::remove_all(dir);
+}
+
 // Disk full hit by the Kinect writers first (PNGs are large): same clean stop;
 // frames.csv lists only frames whose PNGs are complete.
 TEST(Recorder, DiskFullFromKinectStopsCleanly) {
