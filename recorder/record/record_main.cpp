@@ -269,6 +269,20 @@ int main(int argc, char** argv) {
     }
   }
 
+  // ---- a stop asked for while the devices were being identified and configured: the recording never started,
+  // so it records nothing and keeps no label (it used to become a 0-second `complete: true` recording).
+  {
+    sigset_t pending;
+    sigpending(&pending);
+    for (int sig : {SIGINT, SIGTERM, SIGHUP})
+      if (sigismember(&pending, sig)) {
+        std::fprintf(stderr, "closecap-record: stopped (%s) before recording '%s' started: nothing recorded, the label "
+                     "stays free\n", strsignal(sig), o.label.c_str());
+        reserve.Release();
+        std::exit(kOk);
+      }
+  }
+
   // ---- the recording entry, written before any data
   cs::Recording r;
   r.label = o.label;

@@ -501,6 +501,40 @@ TEST(Recorder, DeviceLostStopsCleanly) {
   fs::remove_all(dir);
 }
 
+// SIGTERM while the LIBERTY is being identified and configured (the simulator answers ^V in 0.3-0.6 s): the
+// recording never started, so it records nothing and the label stays free (it used to leave a 0-second
+// `complete: true` recording that kept the label for good).
+TEST(Recorder, SigtermDuringIdentificationRecordsNothingAndKeepsNoLabel) {
+  fs::path dir = MakeTempDir("sigident");
+  Simulator sim(dir);
+  ASSERT_FALSE(sim.path().empty());
+  fs::path session = dir / "session";
+  std::vector<std::string> args = {kBin + "/closecap-record", "--session", session.string(), "--kind", "landmarks",
+                                   "--label", "lm", "--liberty", sim.path(), "--duration", "1"};
+  Child rec = Spawn(args, dir / "rec");
+  std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  kill(rec.pid, SIGTERM);
+  ASSERT_TRUE(WaitFor(&rec, 20));
+  EXPECT_EQ(rec.ExitCode(), 0) << rec.Stderr();
+  EXPECT_NE(rec.Stderr().find("nothing recorded"), std::string::npos) << rec.Stderr();
+  if (fs::exists(cs::SessionYamlPath(session))) {
+    auto s = cs::ReadSessionYaml(cs::SessionYamlPath(session));
+    ASSERT_TRUE(s.ok()) << s.status().ToString();
+    EXPECT_EQ(s->FindRecording("lm"), nullptr) << "the label was taken by a recording that never started";
+  }
+  EXPECT_FALSE(fs::exists(cs::LibertyTxtPath(session, "lm")));
+  // The label is free: the same command records.
+  Child again = Spawn(args, dir / "again");
+  ASSERT_TRUE(WaitFor(&again, 30));
+  EXPECT_EQ(again.ExitCode(), 0) << again.Stderr();
+  auto s = cs::ReadSessionYaml(cs::SessionYamlPath(session));
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  ASSERT_NE(s->FindRecording("lm"), nullptr);
+  EXPECT_TRUE(s->FindRecording("lm")->complete);
+  sim.Stop();
+  fs::remove_all(dir);
+}
+
 // A take keeps the Kinect for --kinect-seconds only; SIGTERM stops cleanly
 // (exit 0); a second recording with the same label is refused.
 TEST(Recorder, TakeKinectWindowSigtermAndLabelReuse) {
