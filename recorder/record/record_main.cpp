@@ -12,6 +12,7 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/signalfd.h>
 #include <time.h>
 #include <unistd.h>
@@ -179,6 +180,18 @@ int main(int argc, char** argv) {
   std::error_code ec;
   closecap::fs::create_directories(dir, ec);
   if (ec) Die(kUsage, "cannot create session folder " + dir.string() + ": " + ec.message());
+  // One recorder per session folder: a second one would read the same session.yaml, and the last to write it
+  // would drop the other's recording (its files orphaned, its label lost). The lock is held until exit (the
+  // kernel releases it whatever the exit); the empty lock file stays, unlinking it would race a waiting recorder.
+  {
+    const closecap::fs::path lock = dir / ".closecap-record.lock";
+    const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (fd < 0)
+      Die(errno == ENOSPC || errno == EDQUOT ? kDiskFull : kIo, "cannot create " + lock.string() + ": " + std::strerror(errno));
+    if (::flock(fd, LOCK_EX | LOCK_NB) != 0)
+      Die(kUsage, "session " + dir.string() + " is in use by another closecap-record (" + lock.string() +
+                      " is locked): one recorder per session folder");
+  }
   const closecap::fs::path yaml = cs::SessionYamlPath(dir);
   cs::Session session;
   if (closecap::fs::exists(yaml)) {

@@ -535,6 +535,38 @@ TEST(Recorder, SigtermDuringIdentificationRecordsNothingAndKeepsNoLabel) {
   fs::remove_all(dir);
 }
 
+// Two recorders on one session folder: the second is refused at once (exit 1) and the first's recording is the
+// only one in session.yaml (before, both ran, and session.yaml ended up listing one of them).
+TEST(Recorder, SecondRecorderOnTheSameSessionIsRefused) {
+  fs::path dir = MakeTempDir("twice");
+  Simulator sim(dir);
+  ASSERT_FALSE(sim.path().empty());
+  fs::create_directories(dir / "second");
+  Simulator sim2(dir / "second");
+  ASSERT_FALSE(sim2.path().empty());
+  fs::path session = dir / "session";
+  Child first = Spawn({kBin + "/closecap-record", "--session", session.string(), "--kind", "landmarks", "--label",
+                       "a", "--liberty", sim.path(), "--duration", "2"},
+                      dir / "first");
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  Child second = Spawn({kBin + "/closecap-record", "--session", session.string(), "--kind", "landmarks", "--label",
+                        "b", "--liberty", sim2.path(), "--duration", "1"},
+                       dir / "second");
+  ASSERT_TRUE(WaitFor(&second, 20));
+  EXPECT_EQ(second.ExitCode(), 1) << second.Stderr();
+  EXPECT_NE(second.Stderr().find("in use by another closecap-record"), std::string::npos) << second.Stderr();
+  ASSERT_TRUE(WaitFor(&first, 30));
+  EXPECT_EQ(first.ExitCode(), 0) << first.Stderr();
+  auto s = cs::ReadSessionYaml(cs::SessionYamlPath(session));
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  ASSERT_EQ(s->recordings.size(), 1u);
+  EXPECT_EQ(s->recordings[0].label, "a");
+  EXPECT_FALSE(fs::exists(cs::LibertyTxtPath(session, "b")));
+  sim.Stop();
+  sim2.Stop();
+  fs::remove_all(dir);
+}
+
 // A take keeps the Kinect for --kinect-seconds only; SIGTERM stops cleanly
 // (exit 0); a second recording with the same label is refused.
 TEST(Recorder, TakeKinectWindowSigtermAndLabelReuse) {
