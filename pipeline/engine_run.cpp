@@ -179,7 +179,18 @@ OutputLock::~OutputLock() {
 namespace {
 
 std::atomic<bool> g_cancel{false};
-extern "C" void OnSignal(int) { g_cancel.store(true); }
+// First Ctrl-C / SIGTERM: stop starting nodes and let running ones return at their next Cancelled() check.
+// Second: end the run at once, for a node that cannot check (CGAL's Poisson solver is one call). That is safe for
+// the cache: a node's outputs enter it only by the rename of its finished temporary folder, the run lock is an
+// flock the kernel releases, and the next run empties cache/.tmp under that lock.
+extern "C" void OnSignal(int) {
+  if (g_cancel.exchange(true)) {
+    static const char kMsg[] =
+        "\nclosecap: second interrupt: stopping now (finished nodes are kept, unfinished ones run again next time)\n";
+    (void)!::write(2, kMsg, sizeof kMsg - 1);
+    ::_exit(130);
+  }
+}
 
 enum class NodeStatus { kPending, kRunning, kExecuted, kCached, kFailed, kSkipped };
 

@@ -669,6 +669,41 @@ TEST_F(EngineTest, CtrlCStopsCleanlyWithStatus130) {
   EXPECT_NE(out.find("failed 0, skipped 0"), std::string::npos) << out;
 }
 
+// A node that does not check for cancellation (sleeps 20 s ignoring Ctrl-C): the first Ctrl-C waits for it, the
+// second ends the run at once with 130 (it used to wait for the node: 34 s with Poisson); the next run cleans the
+// temporary folder, re-runs the unfinished node, and every entry verifies.
+TEST_F(EngineTest, SecondCtrlCEndsTheRunAtOnceAndTheCacheStaysConsistent) {
+  fs::path cfg = WriteConfig("[t_ingest]", ", options: {t_ingest: {sleep_ms: 20000, ignore_cancel: true}}");
+  pid_t pid = ::fork();
+  if (pid == 0) {
+    int fd = ::open((root_ / "child.log").c_str(), O_WRONLY | O_CREAT, 0644);
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    ::execl(Bin().c_str(), Bin().c_str(), "run", cfg.c_str(), "--jobs", "1", "--no-progress", nullptr);
+    ::_exit(127);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ::kill(pid, SIGINT);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto t0 = std::chrono::steady_clock::now();
+  ::kill(pid, SIGINT);
+  int st = 0;
+  ::waitpid(pid, &st, 0);
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(WIFEXITED(st));
+  EXPECT_EQ(WEXITSTATUS(st), 130) << *ReadFile(root_ / "child.log");
+  EXPECT_LT(waited, 5.0) << "the second Ctrl-C waited for the node";  // the node had ~19 s left
+  EXPECT_NE(ReadFile(root_ / "child.log")->find("second interrupt"), std::string::npos) << *ReadFile(root_ / "child.log");
+  // Resume with a short sleep: the unfinished nodes run, nothing is corrupt.
+  fs::path cfg2 = WriteConfig("[t_ingest]", "", "db.yaml", 1);
+  auto [rc, out] = Sh(Bin() + " run " + cfg2.string() + " --no-progress");
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("failed 0, skipped 0"), std::string::npos) << out;
+  EXPECT_TRUE(fs::is_empty(root_ / "out" / "cache" / ".tmp"));
+  std::tie(rc, out) = Sh(Bin() + " verify " + (root_ / "out").string());
+  EXPECT_EQ(rc, 0) << out;
+}
+
 TEST_F(EngineTest, CliSummaryOnlyForceAndExitStatus) {
   fs::path cfg = WriteConfig(kAll);
   auto [rc, out] = Sh(Bin() + " run " + cfg.string() + " --only 't_take_obj@s01/*' --no-progress");

@@ -18,8 +18,10 @@ namespace {
 Status Sleep(const StageContext& ctx) {
   int ms = ctx.options.value("sleep_ms", 0);
   auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+  // ignore_cancel: a stage that cannot check for cancellation inside its work (as CGAL's Poisson solver).
+  const bool check = !ctx.options.value("ignore_cancel", false);
   while (std::chrono::steady_clock::now() < until) {
-    if (ctx.Cancelled()) return Interrupted("cancelled");
+    if (check && ctx.Cancelled()) return Interrupted("cancelled");
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   return Status::Ok();
@@ -33,7 +35,7 @@ class Ingest : public Stage {
   Scope GetScope() const override { return Scope::kTake; }
   std::vector<std::string> Outputs() const override { return {"data.txt"}; }
   nlohmann::json DefaultOptions() const override {
-    return {{"suffix", ""}, {"sleep_ms", 0}, {"fail_on", "CORRUPT"}, {"warn_on", "DUBIOUS"}};
+    return {{"suffix", ""}, {"sleep_ms", 0}, {"ignore_cancel", false}, {"fail_on", "CORRUPT"}, {"warn_on", "DUBIOUS"}};
   }
   Status CheckOptions(const nlohmann::json& o) const override {
     if (o["sleep_ms"].get<int>() < 0) return InvalidArgument("sleep_ms must be >= 0");
