@@ -8,6 +8,11 @@
 
 namespace closecap::internal {
 
+// The build that runs (git describe at configure time, the manifests' tool_version). Keys do not hold it, so a
+// code change outside a stage's Version() does not invalidate outputs; `plan` names the entries another build made
+// (docs/engine.md, "Trust model").
+const char* ToolVersion();
+
 // Remembers raw-file hashes by (path, size, mtime, ctime, inode) so that an
 // unchanged night of recordings is not re-read on every run. Any difference
 // re-hashes the file. ctime is in the check because a writer can restore size

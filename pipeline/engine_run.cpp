@@ -174,6 +174,8 @@ OutputLock::~OutputLock() {
   if (fd_ >= 0) ::close(fd_);
 }
 
+const char* ToolVersion() { return CLOSECAP_VERSION; }
+
 }  // namespace internal
 
 namespace {
@@ -593,7 +595,7 @@ class Runner {
         {"inputs", inputs},
         {"outputs", outputs},
         {"config", dag_.config->file.string()},
-        {"tool_version", CLOSECAP_VERSION},
+        {"tool_version", internal::ToolVersion()},
         {"host", internal::Hostname()},
         {"started", started},
         {"finished", internal::NowIso8601()},

@@ -135,6 +135,15 @@ Result<std::vector<NodeState>> PlanDag(const Dag& dag, const fs::path& output) {
       if (outs.ok()) {
         s.kind = NodeState::kCached;
         outputs[i] = *outs;
+        // Keys hold each stage's Version(), not the build: say when another build made the entry, so a lab that
+        // upgraded closecap (or a library) sees which outputs it did not recompute.
+        auto mt = ReadFile(entry / "manifest.json");
+        if (mt.ok()) {
+          const auto m = nlohmann::json::parse(*mt, nullptr, false);
+          const std::string tv = m.is_object() && m.contains("tool_version") && m["tool_version"].is_string()
+                                     ? m["tool_version"].get<std::string>() : "";
+          if (!tv.empty() && tv != internal::ToolVersion()) s.reason = "made by another build: closecap " + tv;
+        }
         continue;
       }
       damaged = outs.status().message();

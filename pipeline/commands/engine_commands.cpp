@@ -100,7 +100,7 @@ void AddPlan(CLI::App& app) {
     auto l = LoadOrExit(*file);
     fs::path output = OutputOf(*l, *out);
     auto states = PlanOrExit(*l, output);
-    int cached = 0, stale = 0, blocked = 0;
+    int cached = 0, stale = 0, blocked = 0, other_build = 0;
     nlohmann::json j = nlohmann::json::array();
     std::string text;
     for (int i : l->dag.topo_order) {
@@ -108,6 +108,7 @@ void AddPlan(CLI::App& app) {
       const NodeState& s = (*states)[i];
       const char* kind = s.kind == NodeState::kCached ? "cached" : s.kind == NodeState::kStale ? "stale" : "pending";
       cached += s.kind == NodeState::kCached;
+      other_build += s.kind == NodeState::kCached && s.reason.rfind("made by another build", 0) == 0;
       stale += s.kind == NodeState::kStale;
       blocked += s.kind == NodeState::kBlocked;
       if (*json) {
@@ -128,6 +129,9 @@ void AddPlan(CLI::App& app) {
       std::fwrite(text.data(), 1, text.size(), stdout);
       std::printf("plan: %zu nodes: %d cached, %d stale, %d pending on stale inputs; output %s\n",
                   l->dag.nodes.size(), cached, stale, blocked, output.string().c_str());
+      if (other_build > 0)
+        std::printf("plan: %d cached entries were made by another build (see their lines); `run --force GLOB` "
+                    "recomputes them\n", other_build);
     }
   });
 }

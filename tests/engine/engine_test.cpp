@@ -704,6 +704,30 @@ TEST_F(EngineTest, SecondCtrlCEndsTheRunAtOnceAndTheCacheStaysConsistent) {
   EXPECT_EQ(rc, 0) << out;
 }
 
+// Keys hold each stage's Version(), not the build (docs/engine.md, "Trust model"): plan names the cached entries
+// another build made, so an upgrade that changed shared code is visible (it was silent).
+TEST_F(EngineTest, PlanNamesEntriesMadeByAnotherBuild) {
+  fs::path cfg = WriteConfig("[t_ingest]");
+  auto [rc, out] = Sh(Bin() + " run " + cfg.string() + " -q");
+  ASSERT_EQ(rc, 0) << out;
+  std::tie(rc, out) = Sh(Bin() + " plan " + cfg.string());
+  EXPECT_EQ(out.find("another build"), std::string::npos) << out;
+  // Pretend one entry was made by an older closecap.
+  fs::path manifest;
+  for (const auto& e : fs::directory_iterator(root_ / "out" / "cache"))
+    if (fs::exists(e.path() / "manifest.json")) manifest = e.path() / "manifest.json";
+  ASSERT_FALSE(manifest.empty());
+  auto m = nlohmann::json::parse(*ReadFile(manifest));
+  m["tool_version"] = "0.0.1-old";
+  fs::permissions(manifest, fs::perms::owner_write, fs::perm_options::add);
+  std::ofstream(manifest) << m.dump(2);
+  std::tie(rc, out) = Sh(Bin() + " plan " + cfg.string());
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("made by another build: closecap 0.0.1-old"), std::string::npos) << out;
+  EXPECT_NE(out.find("plan: 1 cached entries were made by another build"), std::string::npos) << out;
+  EXPECT_NE(out.find("6 cached, 0 stale"), std::string::npos) << out;  // still cached: reported, not recomputed
+}
+
 TEST_F(EngineTest, CliSummaryOnlyForceAndExitStatus) {
   fs::path cfg = WriteConfig(kAll);
   auto [rc, out] = Sh(Bin() + " run " + cfg.string() + " --only 't_take_obj@s01/*' --no-progress");
