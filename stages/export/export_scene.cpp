@@ -9,14 +9,16 @@ Rigid3 ExportFromWorld() {
   return Rigid3(Quat(Eigen::AngleAxisd(-M_PI / 2, Vec3::UnitX())), Vec3::Zero());
 }
 
-std::vector<Rigid3> ExportScene::GlobalPoses(size_t k) const {
+std::vector<Rigid3> ComposeLocal(const std::vector<SceneJoint>& joints, const std::vector<Rigid3>& local) {
   std::vector<Rigid3> g(joints.size());
   for (size_t j = 0; j < joints.size(); ++j) {
     const int p = joints[j].parent;
-    g[j] = p < 0 ? local[k][j] : g[static_cast<size_t>(p)] * local[k][j];
+    g[j] = p < 0 ? local[j] : g[static_cast<size_t>(p)] * local[j];
   }
   return g;
 }
+
+std::vector<Rigid3> ExportScene::GlobalPoses(size_t k) const { return ComposeLocal(joints, local[k]); }
 
 std::vector<Rigid3> ExportScene::BindPoses() const {
   std::vector<Rigid3> g(joints.size());

@@ -59,6 +59,9 @@ struct SceneObject {
   std::vector<Rigid3> export_from_object;  // one per key
 };
 
+// scene_from_joint of every joint from their local transforms (parent_from_joint, the root's scene_from_root).
+std::vector<Rigid3> ComposeLocal(const std::vector<SceneJoint>& joints, const std::vector<Rigid3>& local);
+
 struct ExportScene {
   std::string name;                      // "<session>_<take>"
   double fps = 240.0;                    // key rate (the tracker rate, or the resampling rate)

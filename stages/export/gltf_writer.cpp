@@ -81,7 +81,7 @@ void SetTrs(const Rigid3& p, tinygltf::Node* n) {
   if (p.translation.squaredNorm() > 0) n->translation = Vec(p.translation);
   Quat q = p.rotation.normalized();
   if (q.w() < 0) q.coeffs() *= -1;
-  if (!q.isApprox(Quat::Identity(), 0.0)) n->rotation = QuatXyzw(q);
+  if (q.coeffs() != Quat::Identity().coeffs()) n->rotation = QuatXyzw(q);  // the identity is glTF's default
 }
 
 int AddMaterial(tinygltf::Model* model, const std::string& name, const std::array<double, 4>& rgba) {

@@ -1,6 +1,5 @@
 #include "stages/export/take_export.h"
 
-#include <chrono>
 #include <cmath>
 
 #include "pipeline/fs.h"
@@ -33,25 +32,13 @@ Result<ActorMeshCoverage> CoverageOfMarkerSet(const std::filesystem::path& marke
 }
 
 Result<std::string> ObjectMeshGlb(const TriangleMesh& input, const std::string& name, size_t max_triangles) {
-  const TriangleMesh m = DecimateMesh(input, max_triangles);
-  const auto normals = m.normals.size() == m.vertices.size() ? m.normals : VertexNormals(m);
-  const Rigid3 e = ExportFromWorld();
-  SceneMesh sm;
-  for (size_t i = 0; i < m.vertices.size(); ++i) {
-    sm.positions.push_back((e * m.vertices[i]).cast<float>());
-    sm.normals.push_back((e.rotation * normals[i]).normalized().cast<float>());
-    if (m.colors.size() == m.vertices.size()) sm.colors.push_back({m.colors[i][0], m.colors[i][1], m.colors[i][2], 255});
-  }
-  for (const auto& f : m.faces)
-    sm.triangles.push_back({static_cast<uint32_t>(f[0]), static_cast<uint32_t>(f[1]), static_cast<uint32_t>(f[2])});
-  return EncodeStaticMeshGlb(sm, name);
+  return EncodeStaticMeshGlb(ToSceneMesh(DecimateMesh(input, max_triangles), ExportFromWorld()), name);
 }
 
 Result<TakeExportResult> ExportTake(const TakeExportInputs& in, const TakeExportOptions& options,
                                     const std::filesystem::path& out) {
   const std::string where = "session " + in.session + ", take " + in.take;
   CLOSECAP_RETURN_IF_ERROR(options.Check().WithContext(where));
-  const auto t0 = std::chrono::steady_clock::now();
 
   // Read.
   CLOSECAP_ASSIGN_OR_RETURN(std::string skeleton_text, ReadFile(in.skeleton));
@@ -87,7 +74,6 @@ Result<TakeExportResult> ExportTake(const TakeExportInputs& in, const TakeExport
   TakeSceneReport rep;
   CLOSECAP_ASSIGN_OR_RETURN(ExportScene scene, BuildTakeScene(in.session + "_" + in.take, sk, *rows, in.rate_hz,
                                                               poses, objects, opt.scene, where, &rep));
-  const auto t1 = std::chrono::steady_clock::now();
 
   // Write.
   CLOSECAP_ASSIGN_OR_RETURN(std::string glb, EncodeGlb(scene));
@@ -113,7 +99,6 @@ Result<TakeExportResult> ExportTake(const TakeExportInputs& in, const TakeExport
     CLOSECAP_ASSIGN_OR_RETURN(bvh, skeleton::FormatBvh(sk, motion, in.rate_hz, bo));
   }
   CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(out / "motion.bvh", bvh));
-  const auto t2 = std::chrono::steady_clock::now();
 
   TakeExportResult result;
   result.warnings = rep.warnings;
@@ -122,10 +107,7 @@ Result<TakeExportResult> ExportTake(const TakeExportInputs& in, const TakeExport
     objects_json[o.id] = {{"has_mesh", o.has_mesh},          {"vertex_colors", o.has_colors},
                           {"input_triangles", o.input_triangles}, {"triangles", o.triangles},
                           {"vertices", o.vertices},          {"tracked_frames", o.tracked_frames}};
-  // Timings are logged by the caller, not stored: the report's bytes must not depend on the machine.
-  (void)t0;
-  (void)t1;
-  (void)t2;
+  // No timings in the report: its bytes must not depend on the machine (the stage logs them).
   result.report = {
       {"session", in.session},
       {"take", in.take},

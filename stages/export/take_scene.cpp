@@ -304,6 +304,20 @@ TriangleMesh DecimateMesh(const TriangleMesh& mesh, size_t max_triangles) {
   return mesh;  // unreachable in practice: 200 growths of 10 % shrink any mesh to a few cells
 }
 
+SceneMesh ToSceneMesh(const TriangleMesh& m, const Rigid3& to_scene) {
+  const auto normals = m.normals.size() == m.vertices.size() ? m.normals : VertexNormals(m);
+  const bool colors = m.colors.size() == m.vertices.size();
+  SceneMesh sm;
+  for (size_t i = 0; i < m.vertices.size(); ++i) {
+    sm.positions.push_back((to_scene * m.vertices[i]).cast<float>());
+    sm.normals.push_back((to_scene.rotation * normals[i]).normalized().cast<float>());
+    if (colors) sm.colors.push_back({m.colors[i][0], m.colors[i][1], m.colors[i][2], 255});
+  }
+  for (const auto& f : m.faces)
+    sm.triangles.push_back({static_cast<uint32_t>(f[0]), static_cast<uint32_t>(f[1]), static_cast<uint32_t>(f[2])});
+  return sm;
+}
+
 // ---------------------------------------------------------------------------
 // The scene.
 
@@ -397,17 +411,9 @@ Result<ExportScene> BuildTakeScene(const std::string& name, const skeleton::Skel
       hi = hi.cwiseMax(v);
     }
     centre[o] = 0.5 * (lo + hi);
-    const TriangleMesh m = DecimateMesh(*objects[o].mesh, options.object_max_triangles);
-    const auto normals = m.normals.size() == m.vertices.size() ? m.normals : VertexNormals(m);
-    SceneMesh& sm = object_mesh[o];
-    for (size_t i = 0; i < m.vertices.size(); ++i) {
-      sm.positions.push_back((m.vertices[i] - centre[o]).cast<float>());
-      sm.normals.push_back(normals[i].normalized().cast<float>());
-      if (m.colors.size() == m.vertices.size())
-        sm.colors.push_back({m.colors[i][0], m.colors[i][1], m.colors[i][2], 255});
-    }
-    for (const auto& f : m.faces)
-      sm.triangles.push_back({static_cast<uint32_t>(f[0]), static_cast<uint32_t>(f[1]), static_cast<uint32_t>(f[2])});
+    object_mesh[o] = ToSceneMesh(DecimateMesh(*objects[o].mesh, options.object_max_triangles),
+                                 Rigid3(Quat::Identity(), -centre[o]));
+    const SceneMesh& sm = object_mesh[o];
     ro.has_mesh = true;
     ro.has_colors = !sm.colors.empty();
     ro.triangles = sm.triangles.size();
@@ -472,16 +478,12 @@ Result<ExportScene> BuildTakeScene(const std::string& name, const skeleton::Skel
     // The resampling error: play the resampled keys back at every tracker frame.
     double sum2 = 0;
     size_t count = 0;
+    std::vector<Rigid3> l(sk.joints.size());
     for (size_t i = 0; i < rows.size(); ++i) {
-      ExportScene probe;
-      probe.joints = scene.joints;
-      std::vector<Rigid3> l(sk.joints.size());
       for (size_t j = 0; j < sk.joints.size(); ++j)
         l[j] = PlayBack(scene.key_times_s, tracker_t[i], [&](size_t k) { return scene.local[k][j]; });
-      probe.local = {l};
-      const auto played = probe.GlobalPoses(0);
-      probe.local = {tracker_local[i]};
-      const auto truth = probe.GlobalPoses(0);
+      const auto played = ComposeLocal(scene.joints, l);
+      const auto truth = ComposeLocal(scene.joints, tracker_local[i]);
       for (size_t j = 0; j < truth.size(); ++j) {
         const double e = (played[j].translation - truth[j].translation).norm();
         rep.resample_max_m = std::max(rep.resample_max_m, e);

@@ -111,6 +111,10 @@ SceneMesh BuildActorMesh(const std::vector<SceneJoint>& joints, const std::vecto
 // 10 % until the result fits); vertex colours averaged per cell. Deterministic.
 TriangleMesh DecimateMesh(const TriangleMesh& mesh, size_t max_triangles);
 
+// A mesh as the writers take it: vertices mapped by `to_scene` (normals
+// rotated; area-weighted ones when the mesh has none), colours opaque RGBA.
+SceneMesh ToSceneMesh(const TriangleMesh& mesh, const Rigid3& to_scene);
+
 // Area-weighted vertex normals (unit; +z for an isolated vertex).
 std::vector<Eigen::Vector3d> VertexNormals(const TriangleMesh& mesh);
 

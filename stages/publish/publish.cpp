@@ -21,6 +21,22 @@
 #include "stages/publish/site.h"
 
 namespace closecap::publish {
+
+Result<std::map<std::string, std::string>> ReadSha256Sums(const std::filesystem::path& file) {
+  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(file));
+  std::map<std::string, std::string> out;
+  std::istringstream is(text);
+  std::string line;
+  int n = 0;
+  while (std::getline(is, line)) {
+    ++n;
+    if (line.empty()) continue;
+    if (line.size() < 67 || line.substr(64, 2) != "  ")
+      return DataLoss(file.string() + ":" + std::to_string(n) + ": not a '<sha256>  <path>' line");
+    out[line.substr(66)] = line.substr(0, 64);
+  }
+  return out;
+}
 namespace {
 
 using nlohmann::json;
@@ -250,15 +266,13 @@ std::string Base64(std::string_view in) {
   return out;
 }
 
-// Paths listed by an existing SHA256SUMS (relative).
+// Paths listed by an existing SHA256SUMS (relative); none when there is none.
 std::set<std::string> ListedFiles(const fs::path& sums) {
   std::set<std::string> out;
-  auto text = ReadFile(sums);
-  if (!text.ok()) return out;
-  std::istringstream in(*text);
-  std::string line;
-  while (std::getline(in, line))
-    if (line.size() > 66 && line[64] == ' ') out.insert(line.substr(66));
+  if (!fs::exists(sums)) return out;
+  auto listed = ReadSha256Sums(sums);
+  if (listed.ok())
+    for (const auto& [rel, sha] : *listed) out.insert(rel);
   return out;
 }
 

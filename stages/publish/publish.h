@@ -23,6 +23,7 @@
 #pragma once
 
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -62,5 +63,9 @@ struct PublishSummary {
 };
 
 Result<PublishSummary> Publish(const DatabaseConfig& config, const PublishOptions& options);
+
+// SHA256SUMS ("<sha256>  <relative path>" lines, as sha256sum writes them): path -> hash. DataLoss naming the
+// file and line on anything else.
+Result<std::map<std::string, std::string>> ReadSha256Sums(const std::filesystem::path& file);
 
 }  // namespace closecap::publish

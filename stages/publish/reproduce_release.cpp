@@ -12,29 +12,13 @@
 #include "pipeline/config.h"
 #include "pipeline/fs.h"
 #include "pipeline/hash.h"
+#include "stages/publish/publish.h"
 
 namespace closecap::publish {
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-
-// "<sha256>  <relative path>" lines of SHA256SUMS.
-Result<std::map<std::string, std::string>> ReadSums(const fs::path& file) {
-  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(file));
-  std::map<std::string, std::string> out;
-  std::istringstream is(text);
-  std::string line;
-  int n = 0;
-  while (std::getline(is, line)) {
-    ++n;
-    if (line.empty()) continue;
-    if (line.size() < 67 || line.substr(64, 2) != "  ")
-      return DataLoss(file.string() + ":" + std::to_string(n) + ": not a '<sha256>  <path>' line");
-    out[line.substr(66)] = line.substr(0, 64);
-  }
-  return out;
-}
 
 // Where a file of a published take comes from in the database tree of its take
 // (docs/publish.md's table): downloads from their stage, qa/<stage>/<file> from <stage>/<file>.
@@ -76,7 +60,7 @@ Result<ReproduceReleaseResult> ReproduceRelease(const ReproduceReleaseOptions& o
   const json tj = json::parse(take_text, nullptr, false);
   if (tj.is_discarded() || !tj.is_object() || !tj.contains("files") || !tj.contains("nodes"))
     return DataLoss((take_dir / "take.json").string() + ": not a take.json of a closecap release");
-  CLOSECAP_ASSIGN_OR_RETURN(auto sums, ReadSums(o.release / "SHA256SUMS"));
+  CLOSECAP_ASSIGN_OR_RETURN(auto sums, ReadSha256Sums(o.release / "SHA256SUMS"));
 
   ReproduceReleaseResult r;
   const std::string rel_take = "takes/" + session + "/" + take + "/";
