@@ -339,7 +339,8 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
     std::string p = path + ".field_calibration";
     FieldCalibrationConfig f;
     if (r->Map(fc, p, {"pole_stations", "pole_spacing_m", "pole_direction", "pole_sensor_rotation",
-                       "grid_spacing_m", "positions", "model"})) {
+                       "grid_spacing_m", "positions", "model", "transmitter", "grid", "pole_yaw",
+                       "mount_sigma_deg", "pole_sensor_rotation_world"})) {
       if (YAML::Node ps = fc["pole_stations"]; ps.IsSequence()) {
         for (size_t i = 0; i < ps.size(); ++i) {
           int v = 0;
@@ -355,6 +356,58 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
       if (fc["pole_sensor_rotation"].IsDefined())
         r->Doubles(fc["pole_sensor_rotation"], p + ".pole_sensor_rotation", &f.pole_sensor_rotation);
       f.model = r->Str(fc, "model", p, false);
+      // Floor-frame survey: the transmitter's pose and the nominal grid in the world frame.
+      if (YAML::Node tx = fc["transmitter"]; tx.IsDefined()) {
+        const std::string tp = p + ".transmitter";
+        TransmitterSurvey t;
+        if (r->Map(tx, tp, {"position_m", "rotation_zyx_deg", "position_sigma_m", "rotation_sigma_deg"})) {
+          if (tx["position_m"].IsDefined()) r->Doubles(tx["position_m"], tp + ".position_m", &t.position_m);
+          else r->Error(tx, tp + ".position_m", "missing required key 'position_m'");
+          if (tx["rotation_zyx_deg"].IsDefined())
+            r->Doubles(tx["rotation_zyx_deg"], tp + ".rotation_zyx_deg", &t.rotation_zyx_deg);
+          else r->Error(tx, tp + ".rotation_zyx_deg", "missing required key 'rotation_zyx_deg'");
+          t.position_sigma_m = r->Double(tx, "position_sigma_m", tp, false, t.position_sigma_m);
+          t.rotation_sigma_deg = r->Double(tx, "rotation_sigma_deg", tp, false, t.rotation_sigma_deg);
+          if (!(t.position_sigma_m > 0) || !(t.rotation_sigma_deg > 0))
+            r->Error(tx, tp, "position_sigma_m and rotation_sigma_deg must be > 0 (a survey has an error)");
+        }
+        f.transmitter = t;
+        YAML::Node g = fc["grid"];
+        const std::string gp = p + ".grid";
+        if (!g.IsDefined()) {
+          r->Error(fc, gp, "a floor-frame survey (transmitter) needs the nominal grid: grid: {origin_m, spacing_m, base_height_m}");
+        } else if (r->Map(g, gp, {"origin_m", "spacing_m", "base_height_m", "placement_sigma_m"})) {
+          if (g["origin_m"].IsDefined()) r->Doubles(g["origin_m"], gp + ".origin_m", &f.grid.origin_m);
+          else r->Error(g, gp + ".origin_m", "missing required key 'origin_m'");
+          f.grid.spacing_m = r->Double(g, "spacing_m", gp, true);
+          f.grid.base_height_m = r->Double(g, "base_height_m", gp, true);
+          f.grid.placement_sigma_m = r->Double(g, "placement_sigma_m", gp, false, f.grid.placement_sigma_m);
+          if (!(f.grid.spacing_m > 0)) r->Error(g, gp + ".spacing_m", "must be > 0");
+          if (!(f.grid.placement_sigma_m > 0)) r->Error(g, gp + ".placement_sigma_m", "must be > 0");
+        }
+        if (YAML::Node y = fc["pole_yaw"]; y.IsDefined()) {
+          if (y.IsScalar() && y.Scalar() == "free") {
+            f.yaw_free = true;
+          } else if (y.IsMap() && r->Map(y, p + ".pole_yaw", {"keyed_sigma_deg"})) {
+            f.yaw_free = false;
+            f.yaw_keyed_sigma_deg = r->Double(y, "keyed_sigma_deg", p + ".pole_yaw", true);
+            if (!(f.yaw_keyed_sigma_deg > 0)) r->Error(y, p + ".pole_yaw.keyed_sigma_deg", "must be > 0");
+          } else if (!y.IsMap()) {
+            r->Error(y, p + ".pole_yaw", "expected 'free' or {keyed_sigma_deg: S}");
+          }
+        }
+        f.mount_sigma_deg = r->Double(fc, "mount_sigma_deg", p, false, f.mount_sigma_deg);
+        if (!(f.mount_sigma_deg > 0)) r->Error(fc, p + ".mount_sigma_deg", "must be > 0");
+        if (fc["pole_sensor_rotation_world"].IsDefined())
+          r->Doubles(fc["pole_sensor_rotation_world"], p + ".pole_sensor_rotation_world", &f.pole_sensor_rotation_world);
+        for (const char* k : {"pole_direction", "pole_sensor_rotation", "grid_spacing_m"})
+          if (fc[k].IsDefined())
+            r->Error(fc[k], p + "." + k, std::string("'") + k + "' belongs to the transmitter-frame survey; with 'transmitter' the grid is given in the floor frame");
+      } else {
+        for (const char* k : {"grid", "pole_yaw", "mount_sigma_deg", "pole_sensor_rotation_world"})
+          if (fc[k].IsDefined())
+            r->Error(fc[k], p + "." + k, std::string("'") + k + "' needs the floor-frame survey ('transmitter')");
+      }
       YAML::Node pos = fc["positions"];
       if (!pos.IsSequence()) {
         r->Error(fc, p + ".positions", "expected a list of pole positions");
@@ -370,6 +423,9 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
             r->IntValue(cell[0], pp + ".cell[0]", 0, INT_MAX, &fp.row);
             r->IntValue(cell[1], pp + ".cell[1]", 0, INT_MAX, &fp.col);
           }
+          if (f.transmitter && (pos[i]["base_m"].IsDefined() || pos[i]["yaw_deg"].IsDefined()))
+            r->Error(pos[i], pp, "base_m and yaw_deg belong to the transmitter-frame survey; with 'transmitter' "
+                                 "each placement is its grid cell and its yaw is estimated");
           if (pos[i]["base_m"].IsDefined()) {
             std::array<double, 3> b{};
             if (r->Doubles(pos[i]["base_m"], pp + ".base_m", &b)) fp.base_m = b;
@@ -384,9 +440,13 @@ void ReadSession(Reader* r, const YAML::Node& n, const std::string& path, const 
   if (YAML::Node lm = n["landmarks"]; lm.IsDefined()) {
     std::string p = path + ".landmarks";
     LandmarkConfig l;
-    if (r->Map(lm, p, {"recording", "stations"})) {
+    if (r->Map(lm, p, {"recording", "stations", "sensor_offset_m", "orientation"})) {
       l.recording = r->Label(lm, "recording", p, true);
       l.stations = ReadStationMap(r, lm["stations"], p + ".stations");
+      if (lm["sensor_offset_m"].IsDefined()) r->Doubles(lm["sensor_offset_m"], p + ".sensor_offset_m", &l.sensor_offset_m);
+      const std::string o = r->Str(lm, "orientation", p, false, "marker");
+      if (o == "unknown") l.orientation_known = false;
+      else if (o != "marker") r->Error(lm["orientation"], p + ".orientation", "expected 'marker' or 'unknown', got '" + o + "'");
     }
     s->landmarks = l;
   }

@@ -34,6 +34,23 @@ struct FieldCalibrationPosition {
   double yaw_deg = 0.0;         // the pole's turn about its axis at this placement (surveyed)
 };
 
+// The operator's tape survey of the transmitter in the floor (world) frame.
+struct TransmitterSurvey {
+  std::array<double, 3> position_m{0, 0, 0};         // world_from_transmitter translation
+  std::array<double, 3> rotation_zyx_deg{0, 0, 0};   // Rz(a) * Ry(b) * Rx(c)
+  double position_sigma_m = 0.002;                    // survey error, 1 sigma per axis
+  double rotation_sigma_deg = 0.5;
+};
+
+// The nominal grid of pole placements in the floor frame: cell (row, col) is at
+// world (origin.x + col * spacing, origin.y + row * spacing, base_height).
+struct GridSurvey {
+  std::array<double, 2> origin_m{0, 0};
+  double spacing_m = 0.0;
+  double base_height_m = 0.0;       // base sensor centre above the floor
+  double placement_sigma_m = 0.002; // how far a placement may sit off its grid point, 1 sigma per axis
+};
+
 struct FieldCalibrationConfig {
   std::vector<int> pole_stations;   // stations along the pole, base first
   double pole_spacing_m = 0.0;      // distance between neighbouring pole sensors
@@ -43,11 +60,30 @@ struct FieldCalibrationConfig {
   double grid_spacing_m = 0.0;      // spacing of the 5x5 grid
   std::vector<FieldCalibrationPosition> positions;
   std::string model;                // empty = choose the best automatically
+  // Floor-frame survey (docs/config.md "field_calibration"): when set, the truth
+  // of each placement comes from the nominal grid and the transmitter survey,
+  // the pole's yaw and the sensors' mounts are estimated from the data, and
+  // pole_direction / pole_sensor_rotation / base_m / yaw_deg are not used.
+  std::optional<TransmitterSurvey> transmitter;
+  GridSurvey grid;
+  bool yaw_free = true;             // pole_yaw: free (unknown per placement) ...
+  double yaw_keyed_sigma_deg = 0;   // ... or keyed to the grid: yaw 0 +- this, 1 sigma
+  double mount_sigma_deg = 1.5;     // pole sensor mounting tolerance, 1 sigma per axis
+  // world_from_sensor rotation (w, x, y, z) of every pole sensor at yaw 0 as built
+  // (nominal: the sensor's axes along the floor's).
+  std::array<double, 4> pole_sensor_rotation_world{1, 0, 0, 0};
 };
 
 struct LandmarkConfig {
   std::string recording;
   std::map<int, std::string> stations;  // station -> landmark name (e.g. "marker0_corner0")
+  // Sensor centre relative to its corner in the marker frame (x along the top
+  // edge, y up the left edge, z out of the floor), metres: a sensor lying on the
+  // floor has its centre half its housing's height above the corner.
+  std::array<double, 3> sensor_offset_m{0, 0, 0};
+  // true: the sensor's axes are squared to the marker edges (its orientation is
+  // known); false: it lies at an unknown turn, only its position is used.
+  bool orientation_known = true;
 };
 
 struct ObjectConfig {

@@ -67,11 +67,26 @@ nlohmann::json ScopeConfigJson(const DatabaseConfig& db, const ScopeRef& scope) 
                                 {"pole_direction", f.pole_direction}, {"pole_sensor_rotation", f.pole_sensor_rotation},
                                 {"grid_spacing_m", f.grid_spacing_m},
                                 {"positions", pos}, {"model", f.model}};
+      // Only when present, so the keys of transmitter-frame surveys do not change.
+      if (f.transmitter) {
+        const auto& t = *f.transmitter;
+        j["field_calibration"]["floor_survey"] = {
+            {"transmitter", {{"position_m", t.position_m}, {"rotation_zyx_deg", t.rotation_zyx_deg},
+                             {"position_sigma_m", t.position_sigma_m}, {"rotation_sigma_deg", t.rotation_sigma_deg}}},
+            {"grid", {{"origin_m", f.grid.origin_m}, {"spacing_m", f.grid.spacing_m},
+                      {"base_height_m", f.grid.base_height_m}, {"placement_sigma_m", f.grid.placement_sigma_m}}},
+            {"yaw_free", f.yaw_free}, {"yaw_keyed_sigma_deg", f.yaw_keyed_sigma_deg},
+            {"mount_sigma_deg", f.mount_sigma_deg}, {"pole_sensor_rotation_world", f.pole_sensor_rotation_world}};
+      }
     }
     if (s->landmarks) {
       nlohmann::json st = nlohmann::json::object();
       for (const auto& [k, v] : s->landmarks->stations) st[std::to_string(k)] = v;
       j["landmarks"] = {{"recording", s->landmarks->recording}, {"stations", st}};
+      // Only when set, so the keys of sessions without them do not change.
+      const auto& off = s->landmarks->sensor_offset_m;
+      if (off[0] != 0 || off[1] != 0 || off[2] != 0) j["landmarks"]["sensor_offset_m"] = off;
+      if (!s->landmarks->orientation_known) j["landmarks"]["orientation"] = "unknown";
     }
     j["world_scan"] = s->world_scan;
     nlohmann::json objs = nlohmann::json::array();

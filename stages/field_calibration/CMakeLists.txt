@@ -5,6 +5,7 @@ add_library(closecap_field_calibration STATIC
   fit_families.cpp
   qa_svg.cpp
   field_calibration_csv.cpp
+  pole_survey.cpp
 )
 target_link_libraries(closecap_field_calibration PUBLIC closecap_core)
 # The RBF evaluation loop vectorises only when sqrt need not set errno.

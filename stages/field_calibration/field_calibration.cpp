@@ -193,6 +193,7 @@ nlohmann::json ReportJson(const FitReport& r) {
   j["raw_position_rms_mm"] = r.raw_position_rms_m * 1e3;
   j["raw_orientation_rms_deg"] = r.raw_orientation_rms_rad * kRadToDeg;
   j["chosen"] = r.chosen;
+  if (!r.orientation_gate.empty()) j["orientation_gate"] = r.orientation_gate;
   nlohmann::json models = nlohmann::json::array();
   for (const auto& m : r.models) {
     nlohmann::json e;
@@ -344,6 +345,39 @@ Result<FieldCorrection> FieldCorrection::Fit(const std::vector<CalibrationPoint>
   if (!chosen) {
     chosen = &fits.at(report.chosen);
     kind = report.chosen;
+  }
+  FamilyFit gated;
+  if (o.gate_orientation) {
+    const ModelReport* cm = report.Chosen();
+    const double margin = 2.0 / std::sqrt(2.0 * N);
+    const double limit = report.raw_orientation_rms_rad * (1.0 - margin);
+    char why[256];
+    std::snprintf(why, sizeof(why), "orientation field %s: cross-validated %.3f deg vs raw %.3f deg (needs < %.3f deg)",
+                  cm->lopo_orientation_rms_rad < limit ? "applied" : "not applied",
+                  cm->lopo_orientation_rms_rad * kRadToDeg, report.raw_orientation_rms_rad * kRadToDeg,
+                  limit * kRadToDeg);
+    report.orientation_gate = why;
+    if (!(cm->lopo_orientation_rms_rad < limit)) {
+      report.orientation_gated = true;
+      const std::string pos_name = kind == "composite" ? chosen->params["position"]["model"].get<std::string>() : kind;
+      gated.params["position"] = kind == "composite" ? chosen->params["position"]
+                                                     : nlohmann::json{{"model", kind}, {"params", chosen->params}};
+      gated.params["orientation"] = {{"model", "none"}, {"params", nlohmann::json::object()}};
+      gated.cv.dp = chosen->cv.dp;
+      gated.cv.w.assign(N, Vec3::Zero());
+      gated.description = chosen->description + "; orientation: none (gated)";
+      ModelReport mr = *cm;
+      mr.name = pos_name + "+none";
+      mr.parameters = gated.description;
+      const ErrorStats raw = Errors(t, std::vector<Vec3>(N, Vec3::Zero()), std::vector<Vec3>(N, Vec3::Zero()));
+      mr.lopo_orientation_rms_rad = raw.rot_rms;
+      mr.lopo_orientation_max_rad = raw.rot_max;
+      mr.score = mr.lopo_position_rms_m / kPosUnit + mr.lopo_orientation_rms_rad / kRotUnit;
+      report.chosen = mr.name;
+      report.models.push_back(mr);
+      chosen = &gated;
+      kind = "composite";
+    }
   }
   for (int i = 0; i < N; ++i) {
     report.lopo_position_residual_m.push_back(chosen->cv.dp[i] - t.dp[i]);

@@ -136,6 +136,13 @@ struct FieldCorrectionOptions {
   double extrapolation_margin_m = 0.05;
   // Fixed-point iterations inverting the linear model's forward error.
   int linear_iterations = 6;
+  // Apply the orientation field only when its leave-one-position-out RMS
+  // beats the raw readings' RMS by more than the RMS estimate's own
+  // uncertainty (two standard errors, 2 / sqrt(2 N) relative for N points);
+  // otherwise the correction leaves orientations as measured ("<pos>+none").
+  // Why: an orientation truth built from estimated yaws and mounts can carry
+  // more error than the field itself; a correction must never be worse than raw.
+  bool gate_orientation = true;
   Status Check() const;
 };
 
@@ -160,6 +167,10 @@ struct FitReport {
   // linear, rbf, poly (in this order), then auto's composite if it made one.
   std::vector<ModelReport> models;
   std::string chosen;                   // name of the model kept
+  // The orientation gate (FieldCorrectionOptions::gate_orientation) kept the
+  // raw orientations: why, with the figures.
+  bool orientation_gated = false;
+  std::string orientation_gate;
   // Leave-one-position-out residuals of the chosen model, one per input point
   // in input order (corrected - true position; angle), for the QA plot.
   std::vector<Vec3> lopo_position_residual_m;

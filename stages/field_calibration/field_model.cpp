@@ -361,6 +361,21 @@ class PolyModel final : public FieldModel {
 // Composite: position from one family, orientation from another (the two
 // fields are independent, and cross-validation may favour different families).
 
+// No correction: the orientation part of a composite whose orientation field
+// did not cross-validate better than the raw readings.
+class NoneModel final : public FieldModel {
+ public:
+  const std::string& Name() const override {
+    static const std::string name = "none";
+    return name;
+  }
+  void Eval(const Vec3&, Vec3* dp, Vec3* w) const override {
+    *dp = Vec3::Zero();
+    *w = Vec3::Zero();
+  }
+  nlohmann::json ParamsJson() const override { return nlohmann::json::object(); }
+};
+
 class CompositeModel final : public FieldModel {
  public:
   CompositeModel(std::shared_ptr<const FieldModel> pos, std::shared_ptr<const FieldModel> rot)
@@ -455,6 +470,8 @@ Result<std::shared_ptr<const FieldModel>> ModelFromJson(const std::string& name,
       CLOSECAP_RETURN_IF_ERROR(ReadDoubles(*it, "coeffs", 3 * m, w2, &parts[i].coeffs));
     }
     model = std::make_shared<PolyModel>(center, half, std::move(parts[0]), std::move(parts[1]));
+  } else if (name == "none") {
+    model = std::make_shared<NoneModel>();
   } else if (name == "composite") {
     std::shared_ptr<const FieldModel> parts[2];
     const char* keys[2] = {"position", "orientation"};
@@ -462,7 +479,7 @@ Result<std::shared_ptr<const FieldModel>> ModelFromJson(const std::string& name,
       auto it = j.find(keys[i]);
       if (it == j.end() || !it->is_object() || !it->contains("model") || !(*it)["model"].is_string() ||
           (*it)["model"] == "composite" || !it->contains("params"))
-        return DataLoss(where + ": '" + keys[i] + "' must name a model (linear, rbf, poly) and its params");
+        return DataLoss(where + ": '" + keys[i] + "' must name a model (linear, rbf, poly, none) and its params");
       CLOSECAP_ASSIGN_OR_RETURN(parts[i], ModelFromJson((*it)["model"].get<std::string>(), (*it)["params"], volume,
                                                         where_in + ", " + keys[i]));
     }

@@ -320,8 +320,11 @@ class WorldAlignmentStage : public Stage {
       }
       Landmark l;
       l.name = name;
-      l.world_position = c[corner];
+      // The sensor's centre sits off its corner (a sensor lying on the floor:
+      // half its housing's height above it), given in the marker's frame.
+      l.world_position = c[corner] + R * Vec3(lc.sensor_offset_m[0], lc.sensor_offset_m[1], lc.sensor_offset_m[2]);
       l.world_from_sensor = Quat(R);
+      l.has_orientation = lc.orientation_known;
       l.magnetic_position = measured.translation;
       l.magnetic_from_sensor = measured.rotation;
       landmarks.push_back(l);

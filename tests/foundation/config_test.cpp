@@ -171,6 +171,60 @@ sessions:
             std::string::npos) << m;
 }
 
+TEST_F(ConfigTest, FloorFrameSurveyAndLandmarkOffsets) {
+  auto r = LoadDatabaseConfig(Write(R"(database: demo
+sessions:
+  - id: s01
+    path: s01
+    field_calibration:
+      pole_stations: [1, 2, 3]
+      pole_spacing_m: 0.18
+      transmitter: {position_m: [-0.15, 0.0, 0.05], rotation_zyx_deg: [0, 0, 180], position_sigma_m: 0.002, rotation_sigma_deg: 0.5}
+      grid: {origin_m: [0.0, -0.5], spacing_m: 0.25, base_height_m: 0.05}
+      pole_yaw: {keyed_sigma_deg: 1.0}
+      positions:
+        - {recording: fc0, cell: [1, 2]}
+    landmarks: {recording: lm, stations: {1: marker0_corner0}, sensor_offset_m: [0, 0, 0.0045], orientation: unknown}
+)"));
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  const SessionConfig& s = r->sessions.at(0);
+  ASSERT_TRUE(s.field_calibration->transmitter.has_value());
+  EXPECT_EQ(s.field_calibration->transmitter->rotation_zyx_deg[2], 180);
+  EXPECT_EQ(s.field_calibration->grid.spacing_m, 0.25);
+  EXPECT_EQ(s.field_calibration->grid.origin_m[1], -0.5);
+  EXPECT_FALSE(s.field_calibration->yaw_free);
+  EXPECT_EQ(s.field_calibration->yaw_keyed_sigma_deg, 1.0);
+  EXPECT_EQ(s.field_calibration->positions.at(0).col, 2);
+  EXPECT_EQ(s.landmarks->sensor_offset_m[2], 0.0045);
+  EXPECT_FALSE(s.landmarks->orientation_known);
+}
+
+TEST_F(ConfigTest, FloorFrameSurveyRefusesTransmitterFrameKeys) {
+  auto r = LoadDatabaseConfig(Write(R"(database: demo
+sessions:
+  - id: s01
+    path: s01
+    field_calibration:
+      pole_stations: [1, 2, 3]
+      pole_spacing_m: 0.18
+      pole_sensor_rotation: [0, 1, 0, 0]
+      transmitter: {position_m: [0, 0, 0], rotation_zyx_deg: [0, 0, 0]}
+      pole_yaw: sideways
+      positions:
+        - {recording: fc0, cell: [0, 0], yaw_deg: 3.1}
+    landmarks: {recording: lm, stations: {1: marker0_corner0}, orientation: roughly}
+)"));
+  ASSERT_FALSE(r.ok());
+  const std::string& m = r.status().message();
+  EXPECT_NE(m.find("field_calibration.grid: a floor-frame survey (transmitter) needs the nominal grid"),
+            std::string::npos) << m;
+  EXPECT_NE(m.find("field_calibration.pole_sensor_rotation: 'pole_sensor_rotation' belongs to the transmitter-frame survey"),
+            std::string::npos) << m;
+  EXPECT_NE(m.find("field_calibration.pole_yaw: expected 'free' or {keyed_sigma_deg: S}"), std::string::npos) << m;
+  EXPECT_NE(m.find("positions[0]: base_m and yaw_deg belong to the transmitter-frame survey"), std::string::npos) << m;
+  EXPECT_NE(m.find("landmarks.orientation: expected 'marker' or 'unknown', got 'roughly'"), std::string::npos) << m;
+}
+
 TEST(MergeOptions, IntegerOptionsDoNotWrap) {
   nlohmann::json base = {{"frames", 30}, {"scale", 1.0}};
   auto merge = [&](const std::string& yaml) {
