@@ -18,6 +18,8 @@ PACKAGES=(
   # export test clients: Blender 3.4 (glTF, FBX and BVH importers; its glTF importer needs
   # numpy, which Debian's blender package does not pull in), assimp (library and CLI)
   blender python3-numpy assimp-utils libassimp-dev
+  # scripts/make_sample_configs.py and its leak test (tests/configs/) read the scenes with PyYAML
+  python3 python3-yaml
   # publish site test: Playwright (npm playwright-core, tools/clients/) drives Debian's Chromium headless
   chromium
   # publish previews (tools/clients/render_previews.js): encodes the rendered frames (H.264), ffprobe for the tests

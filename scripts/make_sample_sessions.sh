@@ -3,6 +3,8 @@
 # (default sample_sessions/). Deterministic: the bytes equal the committed ones
 # (checked by the e2e test synth_samples_test).
 #   scripts/make_sample_sessions.sh [OUTDIR]
+# The database config of these sessions (configs/sample.yaml, configs/layouts/) is written from the same
+# scenes by scripts/make_sample_configs.py, from their nominal (operator) values only.
 # CLOSECAP_SYNTH overrides the simulator binary (default build/bin/closecap-synth,
 # built when missing).
 set -euo pipefail

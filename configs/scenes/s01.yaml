@@ -14,6 +14,7 @@ floor:
   dictionary: DICT_4X4_50
   marker_size_m: 0.12
   paper_margin_m: 0.02
+  layout_error_m: 0.0005           # honest: printed markers off the plan
   markers:
     - {id: 0, center_m: [0.22, -0.28, 0.0], yaw_deg: 0}
     - {id: 1, center_m: [0.78, -0.28, 0.0], yaw_deg: 30}
@@ -22,6 +23,7 @@ floor:
 transmitter:
   position_m: [-0.15, 0.0, 0.05]
   rotation_zyx_deg: [0, 0, 180]     # x along world x, z pointing down (mounted upside down)
+  survey_error: {position_m: 0.002, rotation_deg: 0.5}   # honest: tape survey error
 distortion:
   position_near_m: 0.002
   position_ref_m: 0.016
@@ -48,6 +50,7 @@ objects:
     cap_color_rgb: [220, 200, 40]
     station: 13
     object_from_marker: {position_m: [0.039, 0.0, 0.07], rotation_zyx_deg: [0, -90, 0]}
+    reattach: {before_take: t03}       # honest: sensor stuck back elsewhere before t03
   - id: cup
     kind: cup
     size_m: [0.04, 0.09, 0.004]
@@ -57,6 +60,7 @@ objects:
 actor:
   kind: hands
   skeleton: ../skeletons/adult.yaml               # relative to this file
+  morphology: {bone_scale: [0.05, 0.10], sensor_offset_m: 0.003, sensor_rotation_deg: 5.0}   # honest: true actor
   marker_set: ../marker_sets/intricate_two_hand.yaml  # fills the rig: stations 1-12
 field_calibration:
   stations: [1, 2, 3, 4, 5]
@@ -66,8 +70,13 @@ field_calibration:
   grid_spacing_m: 0.25
   grid_size: 5
   duration_s: 0.3
+  pole_yaw_jitter_deg: 180
+  placement_error_m: [0.0005, 0.002]   # honest
+  mount_tilt_deg: [0.5, 1.5]            # honest
 landmarks:
   duration_s: 1.0
+  sensor_height_m: [0.003, 0.006]   # honest
+  sensor_turned: true
   sensors:
     - {station: 1, marker: 0, corner: 0}
     - {station: 2, marker: 0, corner: 2}

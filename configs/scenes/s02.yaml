@@ -17,6 +17,7 @@ floor:
   dictionary: DICT_4X4_50
   marker_size_m: 0.12
   paper_margin_m: 0.02
+  layout_error_m: 0.0005           # honest: printed markers off the plan
   markers:
     - {id: 4, center_m: [0.2, -0.3, 0.0], yaw_deg: 15}
     - {id: 5, center_m: [0.8, -0.3, 0.0], yaw_deg: 0}
@@ -25,6 +26,7 @@ floor:
 transmitter:
   position_m: [-0.2, 0.1, 0.02]
   rotation_zyx_deg: [0, 0, 180]     # x along world x, z pointing down (mounted upside down)
+  survey_error: {position_m: 0.002, rotation_deg: 0.5}   # honest: tape survey error
 distortion:
   position_near_m: 0.002
   position_ref_m: 0.016
@@ -57,9 +59,11 @@ objects:
     color_rgb: [210, 160, 60]
     station: 14
     object_from_marker: {position_m: [0.0, 0.0, 0.124], rotation_zyx_deg: [30, 0, 0]}
+    reattach: {before_take: t03}       # honest: sensor stuck back elsewhere before t03
 actor:
   kind: full_body
   skeleton: ../skeletons/adult.yaml               # relative to this file
+  morphology: {bone_scale: [0.05, 0.10], sensor_offset_m: 0.003, sensor_rotation_deg: 5.0}   # honest: true actor
   marker_set: ../marker_sets/full_body.yaml  # fills the rig: stations 1-12
 field_calibration:
   stations: [1, 2, 3, 4, 5]
@@ -69,8 +73,13 @@ field_calibration:
   grid_spacing_m: 0.25
   grid_size: 5
   duration_s: 0.3
+  pole_yaw_jitter_deg: 1.0
+  placement_error_m: [0.0005, 0.002]   # honest
+  mount_tilt_deg: [0.5, 1.5]            # honest
 landmarks:
   duration_s: 1.0
+  sensor_height_m: [0.003, 0.006]   # honest
+  sensor_turned: true
   sensors:
     - {station: 1, marker: 0, corner: 0}
     - {station: 2, marker: 0, corner: 2}

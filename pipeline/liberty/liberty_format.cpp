@@ -30,6 +30,90 @@ Status CheckItemList(const std::vector<int>& items) {
   return Status::Ok();
 }
 
+bool HasOrientationItem(const std::vector<int>& items) {
+  for (int i : items)
+    if (i == kItemEuler || i == kItemEulerExt || i == kItemDirectionCosines || i == kItemQuaternion) return true;
+  return false;
+}
+
+Result<CommandState> ApplyCommands(const std::vector<std::string>& commands) {
+  CommandState st;
+  for (const std::string& raw : commands) {
+    std::string c = raw;
+    while (!c.empty() && std::isspace(static_cast<unsigned char>(c.back()))) c.pop_back();
+    while (!c.empty() && std::isspace(static_cast<unsigned char>(c.front()))) c.erase(c.begin());
+    if (c.empty()) continue;
+    if (c == "^Y" || c == "^y" || c[0] == '\x19') {  // reset (as text or the Ctrl-Y byte)
+      st = CommandState{};
+      continue;
+    }
+    const char letter = c[0];  // case matters: only U, R, F, O are modelled (lower-case letters are other commands)
+    const std::string arg = c.substr(1);
+    if (letter == 'U') {
+      if (arg == "0") st.units = Units::kInches;
+      else if (arg == "1") st.units = Units::kCentimetres;
+      else return InvalidArgument("LIBERTY command '" + raw + "': expected U0 or U1");
+    } else if (letter == 'R') {
+      if (arg == "3") st.rate_hz = 120.0;
+      else if (arg == "4") st.rate_hz = 240.0;
+      else return InvalidArgument("LIBERTY command '" + raw + "': expected R3 or R4");
+    } else if (letter == 'F') {
+      if (arg == "0") st.binary = false;
+      else if (arg == "1") st.binary = true;
+      else return InvalidArgument("LIBERTY command '" + raw + "': expected F0 or F1");
+    } else if (letter == 'O') {
+      const size_t comma = arg.find(',');
+      const std::string station = arg.substr(0, comma);
+      auto items = ParseItemList(c);
+      if (!items.ok()) return InvalidArgument("LIBERTY command '" + raw + "': " + items.status().message());
+      if (station == "*") {
+        st.items = *items;
+        st.station_items.clear();
+      } else {
+        int n = 0;
+        for (char d : station) {
+          if (d < '0' || d > '9') return InvalidArgument("LIBERTY command '" + raw + "': station must be * or 1..16");
+          n = n * 10 + (d - '0');
+        }
+        if (station.empty() || n < 1 || n > kMaxStation)
+          return InvalidArgument("LIBERTY command '" + raw + "': station must be * or 1..16");
+        st.station_items[n] = *items;
+      }
+    }
+  }
+  return st;
+}
+
+Status CheckRecordedConfiguration(const std::vector<std::string>& commands, const std::string& units,
+                                  const std::vector<int>& items, double rate_hz) {
+  CLOSECAP_RETURN_IF_ERROR(CheckItemList(items));
+  if (!HasOrientationItem(items))
+    return InvalidArgument("LIBERTY item list [" + ItemListToString(items) +
+                           "] has no orientation item (4 Euler angles, 5 extended Euler, 6 direction cosines or 7 "
+                           "quaternion): the sensors' orientation was not recorded");
+  CLOSECAP_ASSIGN_OR_RETURN(Units u, ParseUnits(units));
+  if (commands.empty()) return Status::Ok();  // not recorded: nothing to compare
+  std::string sent;
+  for (const auto& c : commands) sent += (sent.empty() ? "" : " ") + c;
+  CLOSECAP_ASSIGN_OR_RETURN(CommandState st, ApplyCommands(commands));
+  if (st.binary) return InvalidArgument("commands [" + sent + "] leave the LIBERTY in binary output (F1)");
+  if (st.units != u)
+    return InvalidArgument("commands [" + sent + "] set units " + UnitsName(st.units) + " but units is " + units);
+  if (st.items != items)
+    return InvalidArgument("commands [" + sent + "] set the item list " + ItemListToString(st.items) +
+                           " but items is [" + ItemListToString(items) + "]");
+  for (const auto& [station, own] : st.station_items)
+    if (own != items)
+      return InvalidArgument("commands [" + sent + "] give station " + std::to_string(station) + " the item list " +
+                             ItemListToString(own) + ", not items [" + ItemListToString(items) + "]");
+  if (rate_hz > 0 && st.rate_hz != rate_hz) {
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "%g Hz but rate_hz is %g", st.rate_hz, rate_hz);
+    return InvalidArgument("commands [" + sent + "] set " + buf);
+  }
+  return Status::Ok();
+}
+
 Result<std::vector<int>> ParseItemList(std::string_view text) {
   std::string_view t = text;
   while (!t.empty() && std::isspace(static_cast<unsigned char>(t.front()))) t.remove_prefix(1);

@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -65,6 +66,30 @@ const char* UnitsName(Units units);  // "cm" / "in"
 Result<std::vector<int>> ParseItemList(std::string_view text);
 std::string ItemListToString(const std::vector<int>& items);  // "2,7,8,9,1"
 Status CheckItemList(const std::vector<int>& items);
+
+// ---- What a recorded configuration says (session.yaml devices.liberty) ----
+
+// True when the item list carries an orientation (item 4, 5, 6 or 7).
+bool HasOrientationItem(const std::vector<int>& items);
+
+// The state a command list leaves the device in, from the device defaults (U0 inches, O*,2,4,1, R4 240 Hz,
+// F0 ASCII); `^Y` (or byte 0x19) resets to them. Commands it does not model are ignored.
+struct CommandState {
+  Units units = Units::kInches;
+  std::vector<int> items = {2, 4, 1};       // O* (every station)
+  std::map<int, std::vector<int>> station_items;  // O<n> for one station, after the last O*
+  double rate_hz = 240.0;
+  bool binary = false;                      // F1
+};
+// InvalidArgument naming the command when one of U/O/R/F is malformed.
+Result<CommandState> ApplyCommands(const std::vector<std::string>& commands);
+
+// Checks that a recorded LIBERTY configuration can be parsed into poses: the item list has an orientation
+// item (else every sample would get a silent identity orientation), and the commands (when recorded:
+// an empty list is not checked) agree with the typed units / items / rate_hz (ASCII output, one item list
+// for every station). The message says what disagrees; the caller adds the session and recording.
+Status CheckRecordedConfiguration(const std::vector<std::string>& commands, const std::string& units,
+                                  const std::vector<int>& items, double rate_hz);
 
 // ---- Orientation conversions (radians inside; degrees only at the device I/O) ----
 

@@ -125,6 +125,17 @@ std::vector<int> StationsFromMask(uint32_t mask) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Signals are taken synchronously through a signalfd by the main loop; every
+  // thread inherits the mask, so no thread is interrupted mid-write. Blocked
+  // first thing, so a SIGTERM that arrives while the arguments are parsed (a
+  // loaded machine) stays pending for the main loop instead of killing us.
+  sigset_t sigs;
+  sigemptyset(&sigs);
+  sigaddset(&sigs, SIGINT);
+  sigaddset(&sigs, SIGTERM);
+  sigaddset(&sigs, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &sigs, nullptr);
+  signal(SIGPIPE, SIG_IGN);
   closecap::InitLogging();
   Options o;
   CLI::App app{"closecap-record: record one LIBERTY + Kinect recording into a raw session folder"};
@@ -164,15 +175,6 @@ int main(int argc, char** argv) {
   kopt.writers = o.kinect_writers;
   if (Status st = kopt.Check(); !st.ok()) Die(kUsage, st.message());
 
-  // Signals are taken synchronously through a signalfd by the main loop; every
-  // thread inherits the mask, so no thread is interrupted mid-write.
-  sigset_t sigs;
-  sigemptyset(&sigs);
-  sigaddset(&sigs, SIGINT);
-  sigaddset(&sigs, SIGTERM);
-  sigaddset(&sigs, SIGHUP);
-  pthread_sigmask(SIG_BLOCK, &sigs, nullptr);
-  signal(SIGPIPE, SIG_IGN);
   int sfd = signalfd(-1, &sigs, SFD_CLOEXEC | SFD_NONBLOCK);
 
   // ---- session

@@ -58,6 +58,19 @@ Result<FieldCalibrationEval> EvalFieldCalibration(const fs::path& stage_dir, con
   out.position_rms_mm_corrected = e.position_rms_m_corrected * 1e3;
   out.orientation_rms_deg_raw = e.orientation_rms_deg_raw;
   out.orientation_rms_deg_corrected = e.orientation_rms_deg_corrected;
+  if (e.corrected_gauge_free && e.raw_gauge_free) {
+    const auto& c = *e.corrected_gauge_free;
+    const auto& r = *e.raw_gauge_free;
+    out.true_from_corrected = c.gauge;
+    out.gauge_translation_mm = c.gauge.translation.norm() * 1e3;
+    out.gauge_rotation_deg = RotationErrorDeg(c.gauge.rotation, Quat::Identity());
+    out.position_rms_mm_corrected_gauge_free = c.position_rms_m * 1e3;
+    out.orientation_rms_deg_corrected_gauge_free = c.orientation_rms_deg;
+    out.raw_gauge_translation_mm = r.gauge.translation.norm() * 1e3;
+    out.raw_gauge_rotation_deg = RotationErrorDeg(r.gauge.rotation, Quat::Identity());
+    out.position_rms_mm_raw_gauge_free = r.position_rms_m * 1e3;
+    out.orientation_rms_deg_raw_gauge_free = r.orientation_rms_deg;
+  }
 
   // The LOPO figure of the stage's own linear fit, for the table.
   if (Exists(stage_dir / "qa.json")) {
@@ -91,7 +104,8 @@ Result<FieldCalibrationEval> EvalFieldCalibration(const fs::path& stage_dir, con
   return out;
 }
 
-Result<WorldAlignmentEval> EvalWorldAlignment(const fs::path& stage_dir, const fs::path& gt_dir) {
+Result<WorldAlignmentEval> EvalWorldAlignment(const fs::path& stage_dir, const fs::path& gt_dir,
+                                              const std::optional<Rigid3>& true_from_corrected) {
   WorldAlignmentEval out;
   const fs::path path = stage_dir / "world.json";
   if (!Exists(path)) return out;
@@ -100,6 +114,15 @@ Result<WorldAlignmentEval> EvalWorldAlignment(const fs::path& stage_dir, const f
   if (!scene.contains("world_from_transmitter"))
     return DataLoss((gt_dir / "scene.json").string() + ": no world_from_transmitter");
   CLOSECAP_ASSIGN_OR_RETURN(Rigid3 truth, GtPose(scene["world_from_transmitter"], (gt_dir / "scene.json").string()));
+  // world_alignment maps the frame its landmarks were measured in: the corrected
+  // one when the session has a field correction (world.json says so per landmark).
+  bool corrected = false;
+  if (j.contains("landmarks") && j["landmarks"].is_array())
+    for (const auto& l : j["landmarks"]) corrected = corrected || l.value("field_corrected", false);
+  if (corrected && true_from_corrected) {
+    truth = truth * *true_from_corrected;
+    out.against_corrected_frame = true;
+  }
   Quat q;
   Vec3 t;
   try {
@@ -268,12 +291,16 @@ Result<FieldErrors> MeasureCorrection(const FieldCorrection& correction, const s
   const FieldCorrection& vol = volume_of ? *volume_of : correction;
   FieldErrors e;
   double sp_raw = 0, sp_cor = 0, so_raw = 0, so_cor = 0;
+  std::vector<Rigid3> raw_in, cor_in, true_in;
   for (const auto& s : samples) {
     if (!vol.Inside(s.distorted_pose.translation)) {
       ++e.outside;
       continue;
     }
     Rigid3 c = correction.Apply(s.distorted_pose).pose;
+    raw_in.push_back(s.distorted_pose);
+    cor_in.push_back(c);
+    true_in.push_back(s.true_pose);
     ++e.count;
     sp_raw += (s.distorted_pose.translation - s.true_pose.translation).squaredNorm();
     sp_cor += (c.translation - s.true_pose.translation).squaredNorm();
@@ -287,7 +314,33 @@ Result<FieldErrors> MeasureCorrection(const FieldCorrection& correction, const s
   e.position_rms_m_corrected = Rms(sp_cor, e.count);
   e.orientation_rms_deg_raw = Rms(so_raw, e.count);
   e.orientation_rms_deg_corrected = Rms(so_cor, e.count);
+  if (e.count >= 3) {
+    auto r = FitGaugeAndMeasure(raw_in, true_in);
+    auto c = FitGaugeAndMeasure(cor_in, true_in);
+    if (r.ok()) e.raw_gauge_free = *r;
+    if (c.ok()) e.corrected_gauge_free = *c;
+  }
   return e;
+}
+
+Result<GaugeFreeErrors> FitGaugeAndMeasure(const std::vector<Rigid3>& estimate, const std::vector<Rigid3>& truth) {
+  if (estimate.size() != truth.size()) return InvalidArgument("FitGaugeAndMeasure: sizes differ");
+  if (estimate.size() < 3) return InvalidArgument("FitGaugeAndMeasure: fewer than 3 points");
+  const int n = static_cast<int>(estimate.size());
+  Eigen::Matrix3Xd src(3, n), dst(3, n);
+  for (int i = 0; i < n; ++i) src.col(i) = estimate[i].translation, dst.col(i) = truth[i].translation;
+  const Eigen::Matrix4d m = Eigen::umeyama(src, dst, /*with_scaling=*/false);
+  GaugeFreeErrors g;
+  g.gauge = Rigid3(Quat(Eigen::Matrix3d(m.topLeftCorner<3, 3>())).normalized(), Vec3(m.topRightCorner<3, 1>()));
+  double sp = 0, so = 0;
+  for (int i = 0; i < n; ++i) {
+    const Rigid3 a = g.gauge * estimate[i];
+    sp += (a.translation - truth[i].translation).squaredNorm();
+    so += std::pow(RotationErrorDeg(a.rotation, truth[i].rotation), 2);
+  }
+  g.position_rms_m = Rms(sp, n);
+  g.orientation_rms_deg = Rms(so, n);
+  return g;
 }
 
 Result<std::vector<CalibrationPoint>> RebuildCalibrationPoints(const fs::path& gt_dir) {
@@ -424,6 +477,7 @@ Status EvalTemplateAlignment(const fs::path& take_dir, const fs::path& gt_dir, c
           RotationErrorDeg(est_template_from_marker.rotation, truth_template_from_marker.rotation);
       worst(out->offset_error_mm, *e.offset_error_mm);
     }
+    e.estimated_marker_in_template = est_template_from_marker.translation;
     e.method = o.value("method", "");
     e.prior = o.value("prior", "");
     e.confident = o.value("confident", false);
@@ -434,12 +488,144 @@ Status EvalTemplateAlignment(const fs::path& take_dir, const fs::path& gt_dir, c
   return Status::Ok();
 }
 
+// The objects a take's gt "reattached" names (docs/eval.md): a list of ids, one id, {id: {...}} or true (then
+// every object whose true marker moved >= 10 mm or 10 deg from the previous take). Per object, the gt's own
+// previous pose when it gives one ("previous_object_from_marker"), else null.
+static Result<std::vector<std::pair<std::string, json>>> ReattachedObjects(const json& r, const json& info,
+                                                                         const json* previous_info,
+                                                                         const std::string& where) {
+  std::vector<std::pair<std::string, json>> out;
+  if (r.is_string()) {
+    out.push_back({r.get<std::string>(), json()});
+  } else if (r.is_array()) {
+    for (const auto& o : r) {
+      if (o.is_string()) out.push_back({o.get<std::string>(), json()});
+      else if (o.is_object() && o.contains("object")) out.push_back({o["object"].get<std::string>(), o});
+      else return DataLoss(where + ": \"reattached\": expected object ids, got " + o.dump());
+    }
+  } else if (r.is_object()) {
+    for (const auto& [id, v] : r.items()) out.push_back({id, v});
+  } else if (r.is_boolean()) {
+    if (r.get<bool>() && previous_info && info.contains("object_from_marker"))
+      for (const auto& [id, p] : info["object_from_marker"].items()) {
+        if (!(*previous_info).contains("object_from_marker") || !(*previous_info)["object_from_marker"].contains(id))
+          continue;
+        CLOSECAP_ASSIGN_OR_RETURN(Rigid3 now, GtPose(p, where));
+        CLOSECAP_ASSIGN_OR_RETURN(Rigid3 before, GtPose((*previous_info)["object_from_marker"][id], where));
+        if ((now.translation - before.translation).norm() >= 0.010 ||
+            RotationErrorDeg(now.rotation, before.rotation) >= 10.0)
+          out.push_back({id, json()});
+      }
+  } else if (!r.is_null()) {
+    return DataLoss(where + ": \"reattached\": unexpected " + r.dump());
+  }
+  return out;
+}
+
+static Status FillTakesSummary(const fs::path& gt_dir, SessionEval* s) {
+  TakesSummary& sum = s->takes_summary;
+  for (const auto& [take, objects] : s->take_object_poses)
+    for (const auto& [id, e] : objects) {
+      if (!e.translation_error_mm || !e.rotation_error_deg) continue;
+      ++sum.pairs;
+      if (*e.translation_error_mm <= kPairPositionMm && *e.rotation_error_deg <= kPairRotationDeg) ++sum.pairs_within;
+      if (e.offset_error_mm && (!sum.worst_offset_error_mm || *e.offset_error_mm > *sum.worst_offset_error_mm)) {
+        sum.worst_offset_error_mm = *e.offset_error_mm;
+        sum.worst_offset_at = take + " " + id;
+      }
+    }
+  if (sum.pairs > 0) sum.fraction_within = static_cast<double>(sum.pairs_within) / sum.pairs;
+  // Re-attached sensors: takes in name order (t01, t02, ...). The previous mounting of an object is the one
+  // of the latest earlier take that holds it, else the one of its object scan.
+  std::map<std::string, std::pair<std::string, json>> last_mount;  // object -> (take, object_from_marker)
+  std::set<std::string> already;  // objects tools/synth's cumulative reattached_objects listed before
+  for (const auto& [take, t] : s->takes) {
+    const fs::path info_path = gt_dir / "recordings" / take / "info.json";
+    CLOSECAP_ASSIGN_OR_RETURN(json info, ReadJson(info_path));
+    std::vector<std::pair<std::string, json>> objects;
+    if (info.contains("reattached")) {
+      json previous_info = json::object();
+      previous_info["object_from_marker"] = json::object();
+      for (const auto& [id, m] : last_mount) previous_info["object_from_marker"][id] = m.second;
+      CLOSECAP_ASSIGN_OR_RETURN(objects,
+                                ReattachedObjects(info["reattached"], info, &previous_info, info_path.string()));
+    }
+    // tools/synth writes reattached_objects: every object whose sensor was re-attached before or at this take
+    // (cumulative): the re-attachment is at the first take that lists it.
+    if (info.contains("reattached_objects")) {
+      if (!info["reattached_objects"].is_array())
+        return DataLoss(info_path.string() + ": \"reattached_objects\" is not a list");
+      for (const auto& o : info["reattached_objects"]) {
+        if (!o.is_string()) return DataLoss(info_path.string() + ": \"reattached_objects\": not an object id: " + o.dump());
+        const std::string id = o.get<std::string>();
+        if (already.insert(id).second) {
+          bool listed = false;
+          for (const auto& [known, d] : objects) listed |= known == id;
+          if (!listed) objects.push_back({id, json()});
+        }
+      }
+    }
+    for (const auto& [id, detail] : objects) {
+      ReattachEval r;
+      r.take = take;
+      r.object = id;
+      if (!info.contains("object_from_marker") || !info["object_from_marker"].contains(id))
+        return DataLoss(info_path.string() + ": re-attached object " + id + " has no object_from_marker");
+      CLOSECAP_ASSIGN_OR_RETURN(Rigid3 now, GtPose(info["object_from_marker"][id], info_path.string()));
+      std::optional<Rigid3> before;
+      if (detail.is_object() && detail.contains("previous_object_from_marker")) {
+        CLOSECAP_ASSIGN_OR_RETURN(Rigid3 b, GtPose(detail["previous_object_from_marker"], info_path.string()));
+        before = b;
+        r.previous_take = detail.value("previous_take", std::string("(gt previous_object_from_marker)"));
+      } else if (auto m = last_mount.find(id); m != last_mount.end()) {
+        CLOSECAP_ASSIGN_OR_RETURN(Rigid3 b, GtPose(m->second.second, info_path.string()));
+        before = b;
+        r.previous_take = m->second.first;
+      } else {
+        // No earlier take: the mounting during the object's scan.
+        std::error_code ec;
+        std::vector<fs::path> dirs;
+        for (const auto& d : fs::directory_iterator(gt_dir / "recordings", ec)) dirs.push_back(d.path());
+        std::sort(dirs.begin(), dirs.end());
+        for (const auto& d : dirs) {
+          if (before || !Exists(d / "info.json")) continue;
+          CLOSECAP_ASSIGN_OR_RETURN(json si, ReadJson(d / "info.json"));
+          if (si.value("kind", "") == "object_scan" && si.value("object", "") == id && si.contains("object_from_marker")) {
+            CLOSECAP_ASSIGN_OR_RETURN(Rigid3 b, GtPose(si["object_from_marker"], (d / "info.json").string()));
+            before = b;
+            r.previous_take = d.filename().string();
+          }
+        }
+      }
+      if (!before)
+        return DataLoss(info_path.string() + ": re-attached object " + id +
+                        ": no earlier take, object scan or previous_object_from_marker gives its previous mounting");
+      auto ti = s->take_object_poses.find(take);
+      if (ti != s->take_object_poses.end()) {
+        auto oi = ti->second.find(id);
+        if (oi != ti->second.end() && oi->second.estimated_marker_in_template) {
+          CLOSECAP_ASSIGN_OR_RETURN(Rigid3 scan, GtScanWorldFromObject(gt_dir, id));
+          const Vec3 est = *oi->second.estimated_marker_in_template;
+          r.distance_to_new_mm = (est - scan * now.translation).norm() * 1e3;
+          r.distance_to_previous_mm = (est - scan * before->translation).norm() * 1e3;
+          r.found = *r.distance_to_new_mm < *r.distance_to_previous_mm;
+        }
+      }
+      sum.reattached.push_back(r);
+    }
+    if (info.contains("object_from_marker") && info["object_from_marker"].is_object())
+      for (const auto& [id, m] : info["object_from_marker"].items()) last_mount[id] = {take, m};
+  }
+  return Status::Ok();
+}
+
 Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& gt_dir, const std::string& session) {
   SessionEval s;
   s.id = session;
   const fs::path db = output_dir / "database" / session;
   CLOSECAP_ASSIGN_OR_RETURN(s.field_calibration, EvalFieldCalibration(db / "field_calibration", gt_dir));
-  CLOSECAP_ASSIGN_OR_RETURN(s.world_alignment, EvalWorldAlignment(db / "world_alignment", gt_dir));
+  CLOSECAP_ASSIGN_OR_RETURN(s.world_alignment,
+                            EvalWorldAlignment(db / "world_alignment", gt_dir, s.field_calibration.true_from_corrected));
   CLOSECAP_ASSIGN_OR_RETURN(json scene, ReadJson(gt_dir / "scene.json"));
   std::set<std::string> objects;
   if (scene.contains("objects"))
@@ -465,7 +651,72 @@ Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& 
     if (s.take_object_poses[id].empty()) s.take_object_poses.erase(id);
   }
   CLOSECAP_RETURN_IF_ERROR(FillActorFigures(db, gt_dir, &s));
+  CLOSECAP_RETURN_IF_ERROR(FillTakesSummary(gt_dir, &s).WithContext("session " + session + ", takes summary"));
   return s;
+}
+
+namespace {
+
+std::string Num(double v, int decimals = 3) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
+  return buf;
+}
+
+TargetCheck AtMost(const std::string& item, const std::string& metric, const Figure& v, double bound,
+                   const std::string& note = "") {
+  TargetCheck c{item, metric, v, "<= " + Num(bound, bound == std::floor(bound) ? 0 : 3) + note, std::nullopt};
+  if (v) c.ok = *v <= bound;
+  return c;
+}
+
+std::string Key(const std::string& item, const std::string& metric) { return item + "\x1f" + metric; }
+
+}  // namespace
+
+std::vector<TargetCheck> Checks(const SessionEval& s) {
+  std::vector<TargetCheck> out;
+  const auto& f = s.field_calibration;
+  {
+    // corrected <= raw/5 and <= 2 mm, both gauge-free (like with like).
+    TargetCheck c{"field_calibration", "position_rms_mm_corrected_gauge_free", f.position_rms_mm_corrected_gauge_free,
+                  "<= 2 and <= raw_gauge_free/5", std::nullopt};
+    if (f.position_rms_mm_raw_gauge_free) {
+      const double bound = std::min(kFieldPositionMm, *f.position_rms_mm_raw_gauge_free / kFieldImprovement);
+      c.target = "<= " + Num(bound) + " (min(2, raw_gauge_free/5))";
+      if (c.value) c.ok = *c.value <= bound;
+    }
+    out.push_back(c);
+    TargetCheck o{"field_calibration", "orientation_rms_deg_corrected_gauge_free",
+                  f.orientation_rms_deg_corrected_gauge_free, "<= raw_gauge_free", std::nullopt};
+    if (f.orientation_rms_deg_raw_gauge_free) {
+      o.target = "<= " + Num(*f.orientation_rms_deg_raw_gauge_free) + " (raw_gauge_free)";
+      if (o.value) o.ok = *o.value <= *f.orientation_rms_deg_raw_gauge_free;
+    }
+    out.push_back(o);
+  }
+  out.push_back(AtMost("world_alignment", "translation_error_mm", s.world_alignment.translation_error_mm, kWorldMm));
+  out.push_back(AtMost("world_alignment", "rotation_error_deg", s.world_alignment.rotation_error_deg, kWorldDeg));
+  for (const auto& [take, objects] : s.take_object_poses)
+    for (const auto& [id, e] : objects) {
+      const std::string item = "take " + take + " " + id;
+      out.push_back(AtMost(item, "translation_error_mm", e.translation_error_mm, kPairPositionMm));
+      out.push_back(AtMost(item, "rotation_error_deg", e.rotation_error_deg, kPairRotationDeg));
+      out.push_back(AtMost(item, "offset_error_mm", e.offset_error_mm, kOffsetMm));
+    }
+  const auto& sum = s.takes_summary;
+  {
+    TargetCheck c{"takes", "fraction_within_5mm_3deg", sum.fraction_within, ">= 0.95", std::nullopt};
+    if (c.value) c.ok = *c.value >= kPairFraction;
+    out.push_back(c);
+  }
+  out.push_back(AtMost("takes", "worst_offset_error_mm", sum.worst_offset_error_mm, kOffsetMm));
+  for (const auto& r : sum.reattached) {
+    TargetCheck c{"take " + r.take + " " + r.object, "reattached_sensor_found",
+                  r.found ? Figure(*r.found ? 1.0 : 0.0) : Figure(), "found", r.found};
+    out.push_back(c);
+  }
+  return out;
 }
 
 std::string ToJson(const std::vector<SessionEval>& sessions) {
@@ -479,6 +730,15 @@ std::string ToJson(const std::vector<SessionEval>& sessions) {
                               {"linear_baseline_position_rms_mm", Fig(f.linear_baseline_position_rms_mm)},
                               {"orientation_rms_deg_raw", Fig(f.orientation_rms_deg_raw)},
                               {"orientation_rms_deg_corrected", Fig(f.orientation_rms_deg_corrected)},
+                              {"gauge_translation_mm", Fig(f.gauge_translation_mm)},
+                              {"gauge_rotation_deg", Fig(f.gauge_rotation_deg)},
+                              {"position_rms_mm_corrected_gauge_free", Fig(f.position_rms_mm_corrected_gauge_free)},
+                              {"orientation_rms_deg_corrected_gauge_free",
+                               Fig(f.orientation_rms_deg_corrected_gauge_free)},
+                              {"raw_gauge_translation_mm", Fig(f.raw_gauge_translation_mm)},
+                              {"raw_gauge_rotation_deg", Fig(f.raw_gauge_rotation_deg)},
+                              {"position_rms_mm_raw_gauge_free", Fig(f.position_rms_mm_raw_gauge_free)},
+                              {"orientation_rms_deg_raw_gauge_free", Fig(f.orientation_rms_deg_raw_gauge_free)},
                               {"position_rms_mm_raw_takes", Fig(f.position_rms_mm_raw_takes)},
                               {"position_rms_mm_corrected_takes", Fig(f.position_rms_mm_corrected_takes)},
                               {"orientation_rms_deg_raw_takes", Fig(f.orientation_rms_deg_raw_takes)},
@@ -502,6 +762,32 @@ std::string ToJson(const std::vector<SessionEval>& sessions) {
                         {"joint_position_rms_mm", Fig(t.joint_position_rms_mm)},
                         {"joint_angle_rms_deg", Fig(t.joint_angle_rms_deg)},
                         {"max_penetration_mm", Fig(t.max_penetration_mm)}};
+    const auto& sum = s.takes_summary;
+    ojson reattached = ojson::array();
+    for (const auto& r : sum.reattached)
+      reattached.push_back({{"take", r.take},
+                            {"object", r.object},
+                            {"previous_take", r.previous_take},
+                            {"distance_to_new_mm", Fig(r.distance_to_new_mm)},
+                            {"distance_to_previous_mm", Fig(r.distance_to_previous_mm)},
+                            {"found", r.found ? ojson(*r.found) : ojson(nullptr)}});
+    j["takes_summary"] = {{"pairs", sum.pairs},
+                          {"pairs_within_5mm_3deg", sum.pairs_within},
+                          {"fraction_within_5mm_3deg", Fig(sum.fraction_within)},
+                          {"worst_offset_error_mm", Fig(sum.worst_offset_error_mm)},
+                          {"worst_offset_at", sum.worst_offset_at.empty() ? ojson(nullptr) : ojson(sum.worst_offset_at)},
+                          {"reattached", reattached}};
+    // Every figure that has a target: value, target, ok (true / false; null when the figure is missing).
+    ojson targets = ojson::array();
+    for (const auto& c : Checks(s))
+      targets.push_back({{"item", c.item},
+                         {"metric", c.metric},
+                         {"value", c.metric == "reattached_sensor_found"
+                                       ? (c.ok ? ojson(*c.ok) : ojson(nullptr))
+                                       : Fig(c.value)},
+                         {"target", c.target},
+                         {"ok", c.ok ? ojson(*c.ok) : ojson(nullptr)}});
+    j["targets"] = targets;
     root["sessions"][s.id] = std::move(j);
   }
   return root.dump(2) + "\n";
@@ -509,34 +795,64 @@ std::string ToJson(const std::vector<SessionEval>& sessions) {
 
 std::string FormatTable(const std::vector<SessionEval>& sessions) {
   std::ostringstream os;
-  char line[256];
-  auto row = [&](const std::string& sess, const std::string& item, const std::string& metric, const std::string& v) {
-    std::snprintf(line, sizeof line, "%-8s %-26s %-32s %12s\n", sess.c_str(), item.c_str(), metric.c_str(), v.c_str());
+  char line[512];
+  std::map<std::string, TargetCheck> checks;
+  auto print = [&](const std::string& sess, const std::string& item, const std::string& metric, const std::string& v,
+                   const std::string& target, const std::string& ok) {
+    std::snprintf(line, sizeof line, "%-8s %-26s %-40s %12s  %-36s %s\n", sess.c_str(), item.c_str(), metric.c_str(),
+                  v.c_str(), target.c_str(), ok.c_str());
     os << line;
   };
-  row("session", "item", "metric", "value");
+  // key_item: the check's item when the shown item differs (the take/object rows show the method).
+  auto row = [&](const std::string& sess, const std::string& item, const std::string& metric, const std::string& v,
+                 const std::string& key_item = "") {
+    auto it = checks.find(Key(key_item.empty() ? item : key_item, metric));
+    if (it == checks.end()) return print(sess, item, metric, v, "-", "-");
+    const auto& c = it->second;
+    print(sess, item, metric, v, c.target, c.ok ? (*c.ok ? "ok" : "MISS") : "n/a");
+  };
+  print("session", "item", "metric", "value", "target", "ok");
   for (const auto& s : sessions) {
+    checks.clear();
+    for (const auto& c : Checks(s)) checks[Key(c.item, c.metric)] = c;
     const auto& f = s.field_calibration;
     std::string fc = "field_calibration";
     if (!f.model.empty()) fc += " (" + f.model + ")";
-    row(s.id, fc, "position_rms_mm_raw", Cell(f.position_rms_mm_raw, 3));
-    row(s.id, fc, "position_rms_mm_corrected", Cell(f.position_rms_mm_corrected, 3));
-    row(s.id, fc, "linear_baseline_position_rms_mm", Cell(f.linear_baseline_position_rms_mm, 3));
-    row(s.id, fc, "linear_lopo_position_rms_mm", Cell(f.linear_lopo_position_rms_mm, 3));
-    row(s.id, fc, "orientation_rms_deg_raw", Cell(f.orientation_rms_deg_raw, 3));
-    row(s.id, fc, "orientation_rms_deg_corrected", Cell(f.orientation_rms_deg_corrected, 3));
+    const std::string fk = "field_calibration";
+    row(s.id, fc, "position_rms_mm_raw", Cell(f.position_rms_mm_raw, 3), fk);
+    row(s.id, fc, "position_rms_mm_corrected", Cell(f.position_rms_mm_corrected, 3), fk);
+    row(s.id, fc, "linear_baseline_position_rms_mm", Cell(f.linear_baseline_position_rms_mm, 3), fk);
+    row(s.id, fc, "linear_lopo_position_rms_mm", Cell(f.linear_lopo_position_rms_mm, 3), fk);
+    row(s.id, fc, "orientation_rms_deg_raw", Cell(f.orientation_rms_deg_raw, 3), fk);
+    row(s.id, fc, "orientation_rms_deg_corrected", Cell(f.orientation_rms_deg_corrected, 3), fk);
     if (f.position_rms_mm_raw)
       os << "         (" << f.num_points << " grid points inside the calibrated volume, " << f.num_outside
          << " outside; baseline: " << f.baseline_source << ")\n";
-    row(s.id, fc, "position_rms_mm_raw_takes", Cell(f.position_rms_mm_raw_takes, 3));
-    row(s.id, fc, "position_rms_mm_corrected_takes", Cell(f.position_rms_mm_corrected_takes, 3));
-    row(s.id, fc, "orientation_rms_deg_raw_takes", Cell(f.orientation_rms_deg_raw_takes, 3));
-    row(s.id, fc, "orientation_rms_deg_corrected_takes", Cell(f.orientation_rms_deg_corrected_takes, 3));
+    row(s.id, fc, "gauge_translation_mm", Cell(f.gauge_translation_mm, 3), fk);
+    row(s.id, fc, "gauge_rotation_deg", Cell(f.gauge_rotation_deg, 3), fk);
+    row(s.id, fc, "position_rms_mm_corrected_gauge_free", Cell(f.position_rms_mm_corrected_gauge_free, 3), fk);
+    row(s.id, fc, "orientation_rms_deg_corrected_gauge_free", Cell(f.orientation_rms_deg_corrected_gauge_free, 3),
+        fk);
+    row(s.id, fc, "raw_gauge_translation_mm", Cell(f.raw_gauge_translation_mm, 3), fk);
+    row(s.id, fc, "raw_gauge_rotation_deg", Cell(f.raw_gauge_rotation_deg, 3), fk);
+    row(s.id, fc, "position_rms_mm_raw_gauge_free", Cell(f.position_rms_mm_raw_gauge_free, 3), fk);
+    row(s.id, fc, "orientation_rms_deg_raw_gauge_free", Cell(f.orientation_rms_deg_raw_gauge_free, 3), fk);
+    if (f.position_rms_mm_corrected_gauge_free)
+      os << "         (gauge-free: errors after the rigid fit true <- corrected on the same inside grid points "
+            "(gauge_*: the surveyed transmitter frame's offset); raw: after its own rigid fit true <- raw "
+            "(raw_gauge_*), so corrected vs raw compares like with like; the plain raw/corrected rows: no fit)\n";
+    row(s.id, fc, "position_rms_mm_raw_takes", Cell(f.position_rms_mm_raw_takes, 3), fk);
+    row(s.id, fc, "position_rms_mm_corrected_takes", Cell(f.position_rms_mm_corrected_takes, 3), fk);
+    row(s.id, fc, "orientation_rms_deg_raw_takes", Cell(f.orientation_rms_deg_raw_takes, 3), fk);
+    row(s.id, fc, "orientation_rms_deg_corrected_takes", Cell(f.orientation_rms_deg_corrected_takes, 3), fk);
     if (f.position_rms_mm_raw_takes)
       os << "         (take samples: " << f.takes_samples_inside << " inside the calibrated volume, "
          << f.takes_samples_outside << " outside)\n";
     row(s.id, "world_alignment", "translation_error_mm", Cell(s.world_alignment.translation_error_mm, 3));
     row(s.id, "world_alignment", "rotation_error_deg", Cell(s.world_alignment.rotation_error_deg, 3));
+    if (s.world_alignment.against_corrected_frame)
+      os << "         (world_from_magnetic against the frame it maps: the field-corrected frame, truth * the field's "
+            "gauge; world positions err by this plus the field's gauge-free residual)\n";
     for (const auto& [id, o] : s.objects) {
       std::string item = "object " + id;
       row(s.id, item, "cloud_median_mm", Cell(o.cloud_median_mm, 3));
@@ -548,21 +864,46 @@ std::string FormatTable(const std::vector<SessionEval>& sessions) {
     }
     for (const auto& [id, t] : s.takes) {
       std::string item = "take " + id;
-      row(s.id, item, "object_translation_error_mm", Cell(t.object_translation_error_mm, 3));
-      row(s.id, item, "object_rotation_error_deg", Cell(t.object_rotation_error_deg, 3));
-      row(s.id, item, "offset_error_mm", Cell(t.offset_error_mm, 3));
+      // The take rows hold the worst object (no target of their own: the object rows below carry them).
+      row(s.id, item, "object_translation_error_mm", Cell(t.object_translation_error_mm, 3), "-");
+      row(s.id, item, "object_rotation_error_deg", Cell(t.object_rotation_error_deg, 3), "-");
+      row(s.id, item, "offset_error_mm", Cell(t.offset_error_mm, 3), "-");
       if (auto it = s.take_object_poses.find(id); it != s.take_object_poses.end())
         for (const auto& [oid, e] : it->second) {
           const std::string oi = item + " " + oid + " (" + e.method + (e.confident ? "" : ", LOW") + ")";
-          row(s.id, oi, "translation_error_mm", Cell(e.translation_error_mm, 3));
-          row(s.id, oi, "rotation_error_deg", Cell(e.rotation_error_deg, 3));
-          row(s.id, oi, "offset_error_mm", Cell(e.offset_error_mm, 3));
+          const std::string key = item + " " + oid;
+          row(s.id, oi, "translation_error_mm", Cell(e.translation_error_mm, 3), key);
+          row(s.id, oi, "rotation_error_deg", Cell(e.rotation_error_deg, 3), key);
+          row(s.id, oi, "offset_error_mm", Cell(e.offset_error_mm, 3), key);
+        }
+      for (const auto& r : s.takes_summary.reattached)
+        if (r.take == id) {
+          const std::string key = item + " " + r.object;
+          row(s.id, key, "reattached_sensor_found", r.found ? (*r.found ? "yes" : "no") : "missing", key);
+          os << "         (re-attached before " << id << ": estimated marker " << Cell(r.distance_to_new_mm, 3)
+             << " mm from the new true position, " << Cell(r.distance_to_previous_mm, 3) << " mm from the previous ("
+             << r.previous_take << "))\n";
         }
       row(s.id, item, "fingertip_rms_mm", Cell(t.fingertip_rms_mm, 3));
       row(s.id, item, "joint_position_rms_mm", Cell(t.joint_position_rms_mm, 3));
       row(s.id, item, "joint_angle_rms_deg", Cell(t.joint_angle_rms_deg, 3));
       row(s.id, item, "max_penetration_mm", Cell(t.max_penetration_mm, 3));
     }
+    const auto& sum = s.takes_summary;
+    {
+      std::string frac = Cell(sum.fraction_within, 3);
+      row(s.id, "takes", "fraction_within_5mm_3deg", frac);
+      if (sum.pairs > 0)
+        os << "         (" << sum.pairs_within << " of " << sum.pairs
+           << " take/object pairs within 5 mm and 3 deg)\n";
+      row(s.id, "takes", "worst_offset_error_mm", Cell(sum.worst_offset_error_mm, 3));
+      if (!sum.worst_offset_at.empty()) os << "         (worst marker offset: " << sum.worst_offset_at << ")\n";
+    }
+    int misses = 0, checked = 0;
+    for (const auto& [k, c] : checks)
+      if (c.ok) ++checked, misses += *c.ok ? 0 : 1;
+    os << s.id << ": " << misses << " MISS of " << checked << " figures with a target (" << checks.size() - checked
+       << " not measured); eval reports, it does not gate\n";
   }
   return os.str();
 }

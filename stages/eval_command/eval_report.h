@@ -46,10 +46,26 @@ struct FieldCalibrationEval {
   Figure position_rms_mm_raw_takes, position_rms_mm_corrected_takes, orientation_rms_deg_raw_takes,
       orientation_rms_deg_corrected_takes;
   long takes_samples_inside = 0, takes_samples_outside = 0;
+  // Frame gauge removed (issue 12): the corrected frame is the SURVEYED transmitter frame, off the true one
+  // by the survey error (a rigid transform world_alignment absorbs from the landmarks). `gauge` is the
+  // rigid fit (no scale) true <- corrected on the inside grid points; the *_gauge_free figures are the
+  // errors after it. The raw poses are in the true transmitter frame; for a like-with-like ratio they get
+  // their own best rigid fit true <- raw (raw_gauge) and raw *_gauge_free figures. The plain figures above
+  // stay as they were (no fit).
+  Figure gauge_translation_mm, gauge_rotation_deg, raw_gauge_translation_mm, raw_gauge_rotation_deg;
+  Figure position_rms_mm_corrected_gauge_free, orientation_rms_deg_corrected_gauge_free;
+  Figure position_rms_mm_raw_gauge_free, orientation_rms_deg_raw_gauge_free;
+  std::optional<Rigid3> true_from_corrected;  // the gauge itself (for the world figure)
 };
 
+// world_from_magnetic against the truth of the frame it maps: with a field
+// correction, the corrected (surveyed transmitter) frame, i.e. world_from_
+// transmitter_true * true_from_corrected (the field's gauge); without one, the
+// transmitter frame. World positions of the pipeline are W * corrected(p), so
+// their error splits into this figure and the field's gauge-free residual.
 struct WorldAlignmentEval {
   Figure translation_error_mm, rotation_error_deg;
+  bool against_corrected_frame = false;
 };
 
 struct ObjectEval {
@@ -67,7 +83,32 @@ struct TakeObjectPoseEval {
   Figure translation_error_mm, rotation_error_deg, offset_error_mm, offset_rotation_error_deg;
   std::string method, prior;
   bool confident = false;
+  std::optional<Vec3> estimated_marker_in_template;  // est object_from_marker translation (template frame)
 };
+
+// A sensor the gt says was taken off and stuck back elsewhere before `take`: gt/recordings/<take>/info.json
+// "reattached_objects" (tools/synth: cumulative, every take at or after the re-attachment lists the object; the
+// re-attachment is at the first one) or "reattached" (ids at that take only; docs/eval.md). Found when the
+// take's estimated marker position (template frame) is nearer the take's true object_from_marker than the
+// previous mounting (`previous_take`: the latest earlier take holding the object, else its object scan, or
+// the gt's own previous_object_from_marker).
+struct ReattachEval {
+  std::string take, object, previous_take;
+  Figure distance_to_new_mm, distance_to_previous_mm;
+  std::optional<bool> found;  // null: template_alignment did not run for this take/object
+};
+
+// Takes summary (issue 12 targets): take/object pairs of template_alignment within 5 mm / 3 deg, the worst
+// marker offset error over every pair, the re-attached sensors.
+struct TakesSummary {
+  int pairs = 0, pairs_within = 0;
+  Figure fraction_within;         // pairs_within / pairs; null without pairs
+  Figure worst_offset_error_mm;   // max offset_error_mm over the pairs
+  std::string worst_offset_at;    // "take object"
+  std::vector<ReattachEval> reattached;
+};
+constexpr double kPairPositionMm = 5.0, kPairRotationDeg = 3.0, kPairFraction = 0.95, kOffsetMm = 3.0;
+constexpr double kFieldPositionMm = 2.0, kFieldImprovement = 5.0, kWorldMm = 2.0, kWorldDeg = 0.3;
 
 struct SessionEval {
   std::string id;
@@ -77,7 +118,27 @@ struct SessionEval {
   std::map<std::string, TakeEval> takes;
   // take -> object -> template_alignment figures (the take row holds the worst object).
   std::map<std::string, std::map<std::string, TakeObjectPoseEval>> take_object_poses;
+  TakesSummary takes_summary;
 };
+
+// One figure against its issue-12 target (docs/eval.md "Targets"); ok is null when the figure is missing.
+struct TargetCheck {
+  std::string item, metric;
+  Figure value;
+  std::string target;      // e.g. "<= 2", ">= 5 (raw/corrected, both gauge-free)"
+  std::optional<bool> ok;
+};
+// The checks of one session, in table order. Eval reports; it does not gate (its exit code ignores them).
+std::vector<TargetCheck> Checks(const SessionEval& s);
+
+// Rigid fit (no scale) truth <- estimate on the positions (Umeyama/Kabsch), then the RMS position error
+// and RMS orientation error (gauge.rotation * estimate.rotation vs truth.rotation) after it.
+struct GaugeFreeErrors {
+  Rigid3 gauge;  // truth_from_estimate
+  double position_rms_m = 0, orientation_rms_deg = 0;
+};
+// InvalidArgument with fewer than 3 pairs or different sizes.
+Result<GaugeFreeErrors> FitGaugeAndMeasure(const std::vector<Rigid3>& estimate, const std::vector<Rigid3>& truth);
 
 // One truth sample of the distortion field: true and distorted (reported,
 // before noise) transmitter_from_sensor.
@@ -115,6 +176,8 @@ struct FieldErrors {
   int count = 0, outside = 0;
   double position_rms_m_raw = 0, position_rms_m_corrected = 0;
   double orientation_rms_deg_raw = 0, orientation_rms_deg_corrected = 0;
+  // After each side's own rigid fit to the truth (FitGaugeAndMeasure); unset with < 3 inside points.
+  std::optional<GaugeFreeErrors> raw_gauge_free, corrected_gauge_free;
 };
 // Applies `correction` to the distorted poses lying inside `volume_of`'s
 // calibrated volume (the correction itself when null) and compares with the
@@ -149,7 +212,8 @@ Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& 
 
 // {"sessions": {...}} exactly as issue 4 specifies (nulls for missing figures).
 std::string ToJson(const std::vector<SessionEval>& sessions);
-// Human-readable table, "missing" for absent figures.
+// Human-readable table, "missing" for absent figures; every row has the columns `target` and `ok`
+// (ok / MISS; "-" for a figure without a target, "n/a" for a missing figure that has one).
 std::string FormatTable(const std::vector<SessionEval>& sessions);
 
 }  // namespace closecap::evalreport

@@ -6,16 +6,52 @@
 #include <sstream>
 
 #include <nlohmann/json.hpp>
+#include <yaml-cpp/yaml.h>
 #include <opencv2/imgcodecs.hpp>
 
 #include "stages/scan_fusion/scan_fusion.h"
+#include "stages/scan_fusion/lens.h"
 
 namespace closecap {
 
 Status CameraIntrinsics::Check() const {
   if (!(fx > 0 && fy > 0)) return InvalidArgument("intrinsics: fx and fy must be > 0");
   if (!(std::isfinite(cx) && std::isfinite(cy))) return InvalidArgument("intrinsics: cx, cy must be finite");
+  if (!(depth_scale > 0 && depth_scale < 1)) return InvalidArgument("intrinsics: depth_scale must be in (0, 1) metres per unit");
+  if (!registration_px.allFinite() || registration_px.norm() > 20)
+    return InvalidArgument("intrinsics: depth registration shift must be finite and < 20 px");
+  if (distortion.size() > 5) return InvalidArgument("intrinsics: at most 5 distortion coefficients (k1 k2 p1 p2 k3)");
+  for (double c : distortion)
+    if (!std::isfinite(c)) return InvalidArgument("intrinsics: distortion coefficients must be finite");
   return Status::Ok();
+}
+
+Result<CameraIntrinsics> ReadRgbdIntrinsicsYaml(const fs::path& path) {
+  const std::string where = "intrinsics file " + path.string();
+  CameraIntrinsics k;
+  try {
+    YAML::Node root = YAML::LoadFile(path.string());
+    for (const char* key : {"fx", "fy", "cx", "cy"})
+      if (!root[key]) return InvalidArgument(where + ": missing key `" + key + "`");
+    k.fx = root["fx"].as<double>();
+    k.fy = root["fy"].as<double>();
+    k.cx = root["cx"].as<double>();
+    k.cy = root["cy"].as<double>();
+    if (root["distortion"]) k.distortion = root["distortion"].as<std::vector<double>>();
+    if (root["depth_scale"]) k.depth_scale = root["depth_scale"].as<double>();
+    if (root["depth_registration_px"]) {
+      const auto r = root["depth_registration_px"].as<std::vector<double>>();
+      if (r.size() != 2) return InvalidArgument(where + ": depth_registration_px must be [dx, dy]");
+      k.registration_px = Eigen::Vector2d(r[0], r[1]);
+    }
+  } catch (const YAML::BadFile&) {
+    return NotFound(where + " cannot be read");
+  } catch (const YAML::Exception& e) {
+    return DataLoss(where + ": " + e.what());
+  }
+  Status st = k.Check();
+  if (!st.ok()) return st.WithContext(where);
+  return k;
 }
 
 Result<CameraIntrinsics> CameraIntrinsics::Parse(const std::string& text) {
@@ -208,8 +244,17 @@ PointCloud BackProject(const RgbdImage& img, const CameraIntrinsics& k, const Ri
                        const ScanFusionOptions& o) {
   PointCloud out;
   const int w = img.width, h = img.height;
-  auto z_at = [&](int x, int y) { return img.depth_mm[static_cast<size_t>(y) * w + x] * 0.001; };
+  auto z_at = [&](int x, int y) { return img.depth_mm[static_cast<size_t>(y) * w + x] * k.depth_scale; };
+  const bool distorted = lens::HasDistortion(k.distortion) || !k.registration_px.isZero();
+  const std::vector<Eigen::Vector2d> rays =
+      distorted ? lens::RayTable(k.fx, k.fy, k.cx + k.registration_px.x(), k.cy + k.registration_px.y(),
+                                 k.distortion, w, h)
+                : std::vector<Eigen::Vector2d>();
   auto cam_point = [&](int x, int y, double z) {
+    if (distorted) {
+      const Eigen::Vector2d& r = rays[static_cast<size_t>(y) * w + x];
+      return Vec3(r.x() * z, r.y() * z, z);
+    }
     return Vec3((x - k.cx) * z / k.fx, (y - k.cy) * z / k.fy, z);
   };
   const Mat3 r = world_from_camera.rotation.toRotationMatrix();

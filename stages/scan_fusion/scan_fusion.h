@@ -34,6 +34,15 @@ struct CameraIntrinsics {
   double fy = 525.0;
   double cx = 319.5;
   double cy = 239.5;
+  // Lens distortion of the colour camera (OpenCV order k1 k2 p1 p2 k3; empty = none): depth
+  // pixels are undistorted before back-projection (stages/scan_fusion/lens.h).
+  std::vector<double> distortion;
+  // Metres per depth-image unit (kinect/intrinsics.yaml depth_scale; the camera_intrinsics
+  // stage's estimate when it has one).
+  double depth_scale = 0.001;
+  // Depth/colour registration shift (the camera_intrinsics stage's depth_registration_px): depth
+  // pixel (u, v) holds the depth seen along colour pixel (u - dx, v - dy)'s ray.
+  Eigen::Vector2d registration_px = Eigen::Vector2d::Zero();
 
   Status Check() const;
   // "fx,fy,cx,cy".
@@ -199,6 +208,11 @@ PointCloud BackProject(const RgbdImage& image, const CameraIntrinsics& intrinsic
 // of the surface (camera-facing normals), sub-voxels of voxel / thin_subdivisions where a voxel
 // holds both sides. `cloud` needs normals; colours are averaged when present.
 PointCloud VoxelGridSides(const PointCloud& cloud, double voxel, int thin_subdivisions);
+
+// The intrinsics of a kinect/intrinsics.yaml-format file (the nominal one, or the
+// camera_intrinsics stage's): fx fy cx cy, distortion when present, depth_scale
+// (metres per depth unit; 0.001 when the file has none).
+Result<CameraIntrinsics> ReadRgbdIntrinsicsYaml(const fs::path& path);
 
 // Fuses frames (images[i] seen from world_from_camera[i]).
 Result<PointCloud> FuseRgbdFrames(const std::vector<RgbdImage>& images, const std::vector<Rigid3>& world_from_camera,

@@ -13,6 +13,12 @@
 // floor up to crop_height_m. Inside it, segment_object keeps the cluster of
 // points above the floor nearest that centre and the low points within its
 // footprint (ScanFusionOptions): the object alone, whatever its size.
+//
+// Intrinsics: the session's camera_intrinsics/intrinsics.yaml (ChArUco
+// calibration, optional input) when there is one, else kinect/intrinsics.yaml:
+// fx fy cx cy and distortion for the marker poses and the (undistorted)
+// back-projection, depth_scale (metres per depth unit) and
+// depth_registration_px for the depth; qa.json `intrinsics` says which file.
 #include <cmath>
 
 #include "pipeline/fs.h"
@@ -29,8 +35,12 @@ namespace {
 class ScanFusionStage : public Stage {
  public:
   std::string Name() const override { return "scan_fusion"; }
-  int Version() const override { return 3; }
+  int Version() const override { return 4; }
   Scope GetScope() const override { return Scope::kObject; }
+  // The session's ChArUco calibration (camera_intrinsics) wins over kinect/intrinsics.yaml.
+  std::vector<InputDecl> Inputs() const override {
+    return {{"camera_intrinsics", "intrinsics.yaml", Relation::kSession, /*optional=*/true}};
+  }
   // Objects given as a template mesh have no scan to fuse.
   bool AppliesTo(const StageContext& ctx) const override { return ctx.object && !ctx.object->scan.empty(); }
   std::vector<std::string> Outputs() const override { return {"cloud.ply", "qa.json"}; }
@@ -160,15 +170,18 @@ class ScanFusionStage : public Stage {
     CLOSECAP_RETURN_IF_ERROR(layout->Check().WithContext(where + ", " + ctx.session->marker_layout.string()));
     if (!layout->dictionary.empty()) opt.detector.dictionary = layout->dictionary;
     opt.detector.dictionary_file = layout->dictionary_file;
-    const fs::path intr_path = ctx.session->path / "kinect" / "intrinsics.yaml";
+    fs::path intr_path = ctx.session->path / "kinect" / "intrinsics.yaml";
+    std::string intr_source = "kinect/intrinsics.yaml";
+    for (const InputFile* in : ctx.Inputs("camera_intrinsics/intrinsics.yaml")) {
+      intr_path = in->path;
+      intr_source = "camera_intrinsics/intrinsics.yaml";
+    }
     auto wk = world::ReadIntrinsicsYaml(intr_path);
     if (!wk.ok()) return wk.status().WithContext(where);
-    CameraIntrinsics k;
-    k.fx = wk->fx;
-    k.fy = wk->fy;
-    k.cx = wk->cx;
-    k.cy = wk->cy;
-    CLOSECAP_RETURN_IF_ERROR(k.Check().WithContext(where + ", " + intr_path.string()));
+    // fx fy cx cy, distortion (undistorted back-projection) and depth_scale.
+    auto rk = ReadRgbdIntrinsicsYaml(intr_path);
+    if (!rk.ok()) return rk.status().WithContext(where);
+    CameraIntrinsics k = *rk;
 
     // Crop box from the layout (or the option).
     Vec3 centre = Vec3::Zero();
@@ -233,7 +246,8 @@ class ScanFusionStage : public Stage {
     qa["frames_used"] = images.size();
     qa["crop_min"] = {opt.fusion.crop_min.x(), opt.fusion.crop_min.y(), opt.fusion.crop_min.z()};
     qa["crop_max"] = {opt.fusion.crop_max.x(), opt.fusion.crop_max.y(), opt.fusion.crop_max.z()};
-    qa["lens_distortion_ignored"] = !wk->distortion.empty();
+    qa["intrinsics"] = {{"source", intr_source}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy},
+                        {"distortion", k.distortion}, {"depth_scale", k.depth_scale}};
     return WriteFileAtomic(ctx.output_dir / "qa.json", qa.dump(2) + "\n");
   }
 };

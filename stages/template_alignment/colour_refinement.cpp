@@ -5,6 +5,8 @@
 #include <limits>
 #include <opencv2/imgproc.hpp>
 
+#include "stages/scan_fusion/lens.h"
+
 namespace closecap {
 
 Status ColourRefinementOptions::Check() const {
@@ -109,7 +111,11 @@ Result<ColourRefinement> RefineRestingPoseWithColour(const PointCloudData& templ
   auto project = [&](const Vec3& p, Eigen::Vector2d* uv) {
     const Vec3 c = camera_from_world * p;
     if (c.z() <= 0.05) return false;
-    *uv = Eigen::Vector2d(intrinsics.fx * c.x() / c.z() + intrinsics.cx, intrinsics.fy * c.y() / c.z() + intrinsics.cy);
+    // With the lens distortion of the intrinsics (none: the pinhole expression, bit for bit).
+    *uv = lens::HasDistortion(intrinsics.distortion)
+              ? lens::ProjectPoint(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, intrinsics.distortion,
+                                   c.x(), c.y(), c.z())
+              : Eigen::Vector2d(intrinsics.fx * c.x() / c.z() + intrinsics.cx, intrinsics.fy * c.y() / c.z() + intrinsics.cy);
     return true;
   };
   auto moved = [&](double yaw, double dx, double dy, std::vector<Eigen::Vector2d>* uv) {
@@ -161,8 +167,10 @@ Result<ColourRefinement> RefineRestingPoseWithColour(const PointCloudData& templ
     for (const auto& p : pw) {
       const Vec3 c = camera_from_world * p;
       if (c.z() <= 0.05) continue;
-      const int u = static_cast<int>(std::lround(intrinsics.fx * c.x() / c.z() + intrinsics.cx));
-      const int v = static_cast<int>(std::lround(intrinsics.fy * c.y() / c.z() + intrinsics.cy));
+      Eigen::Vector2d uvp;
+      if (!project(p, &uvp)) continue;
+      const int u = static_cast<int>(std::lround(uvp.x()));
+      const int v = static_cast<int>(std::lround(uvp.y()));
       for (int y = v - reach; y <= v + reach; ++y)
         for (int x = u - reach; x <= u + reach; ++x)
           if (roi.Inside(x, y)) {

@@ -48,6 +48,7 @@
 #include "pipeline/stage.h"
 #include "pipeline/take_input/take_input.h"
 #include "stages/field_calibration/field_calibration.h"
+#include "stages/scan_fusion/lens.h"
 #include "stages/scan_fusion/scan_fusion.h"
 #include "stages/template_alignment/template_alignment.h"
 #include "stages/tracker_import/tracker_import.h"
@@ -559,6 +560,7 @@ struct ObjectResult {
   int64_t kinect_host_ns = 0;
   int hand_points_removed = 0;
   bool unrefined_prior = false;  // the gate fell back to the prior itself
+  bool marker_moved = false;     // the data contradicted the prior: the marker was re-attached
   bool planar = false;           // resting: 3-DOF alignment on the floor (planar_resting)
   Rigid3 marker_prior_world_from_object;  // the prior before its projection onto resting poses
   const char* Method() const { return unrefined_prior ? "prior" : AlignmentSourceName(align.source); }
@@ -567,7 +569,7 @@ struct ObjectResult {
 class TemplateAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "template_alignment"; }
-  int Version() const override { return 7; }
+  int Version() const override { return 9; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
@@ -575,7 +577,8 @@ class TemplateAlignmentStage : public Stage {
             {"field_calibration", "correction.json", Relation::kSession, /*optional=*/true},
             {"world_alignment", "world.json", Relation::kSession, false},
             {"scan_fusion", "cloud.ply", Relation::kObjectsOfTake, false},
-            {"template_alignment", "poses.json", Relation::kPreviousTake, /*optional=*/true}};
+            {"template_alignment", "poses.json", Relation::kPreviousTake, /*optional=*/true},
+            {"camera_intrinsics", "intrinsics.yaml", Relation::kSession, /*optional=*/true}};
   }
   std::vector<std::string> Outputs() const override { return {"poses.json", "qa.png", "qa.json"}; }
 
@@ -705,9 +708,22 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
   }
 
   // --- Kinect: intrinsics, initial frames, camera pose ---
-  const fs::path intr_path = sess.path / "kinect" / "intrinsics.yaml";
+  // The session's ChArUco calibration (camera_intrinsics) wins over the nominal kinect/intrinsics.yaml;
+  // its distortion is undone in the back-projection, its depth_scale (metres per depth unit) honoured.
+  fs::path intr_path = sess.path / "kinect" / "intrinsics.yaml";
+  for (const InputFile* in : ctx.Inputs("camera_intrinsics/intrinsics.yaml")) intr_path = in->path;
   auto intr = world::ReadIntrinsicsYaml(intr_path);
   if (!intr.ok()) return intr.status().WithContext(where);
+  auto rgbd_intr = ReadRgbdIntrinsicsYaml(intr_path);
+  if (!rgbd_intr.ok()) return rgbd_intr.status().WithContext(where);
+  const double depth_scale = rgbd_intr->depth_scale;
+  // Depth pixel (u, v) is seen along colour pixel (u - dx, v - dy)'s ray (depth_registration_px).
+  const Eigen::Vector2d reg = rgbd_intr->registration_px;
+  const bool lens_distorted = lens::HasDistortion(intr->distortion) || !reg.isZero();
+  const std::vector<Eigen::Vector2d> pixel_rays =
+      lens_distorted ? lens::RayTable(intr->fx, intr->fy, intr->cx + reg.x(), intr->cy + reg.y(), intr->distortion,
+                                      intr->width, intr->height)
+                     : std::vector<Eigen::Vector2d>();
   const std::string kdir = "kinect/" + take.recording;
   std::vector<std::string> kinect_warnings;
   CLOSECAP_RETURN_IF_ERROR(session::CheckRecordingFiles(sess.path, take.recording, session::kCheckKinect,
@@ -811,7 +827,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
           if (std::abs(v - med) <= opt.fusion_band_ratio * med) sum += v, ++cnt;
         z = sum / cnt;  // cnt >= 1: the median itself
       }
-      depth[p] = static_cast<float>(z * 1e-3);
+      depth[p] = static_cast<float>(z * depth_scale);
     }
     return depth;
   };
@@ -878,7 +894,9 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
           if (zn > 0 && std::abs(zn - z) > opt.depth_edge_ratio * z) edge = true;
         }
         if (edge) continue;
-        const Vec3 pc((x - intr->cx) * z / intr->fx, (y - intr->cy) * z / intr->fy, z);
+        const Vec3 pc = lens_distorted ? Vec3(pixel_rays[static_cast<size_t>(y) * w + x].x() * z,
+                                              pixel_rays[static_cast<size_t>(y) * w + x].y() * z, z)
+                                       : Vec3((x - intr->cx) * z / intr->fx, (y - intr->cy) * z / intr->fy, z);
         const Vec3 pw = r * pc + world_from_camera.translation;
         if (pw.z() < opt.floor_distance_m) continue;
         CloudPoint cp;
@@ -1150,11 +1168,26 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       if (!icp.ok()) return icp.status().WithContext(ow);
       double tw = 0;
       const Rigid3 w = posed(*icp, &tw);
+      // The gate defends the prior against a global search's wrong pick, which
+      // holds only while the prior explains the scene. When the global result is
+      // confident and prior ICP matches less than half the template points it
+      // matches, the data contradict the prior: the marker moved on the object
+      // (taken off and stuck back between takes), and the global result stands.
+      const bool prior_contradicted = al->confident && al->source != AlignmentSource::kPriorIcp &&
+                                      icp->fitness < 0.5 * al->fitness;
       if (icp->source == AlignmentSource::kPriorIcp && plausible(w)) {
         gate += "; prior_icp kept";
         res.align = *icp;
         res.world_from_object = w;
         twist_deg = tw;
+      } else if (prior_contradicted) {
+        char why[200];
+        std::snprintf(why, sizeof(why),
+                      "; the prior explains the scene poorly (prior_icp fitness %.3f vs %.3f): the marker moved on "
+                      "the object, %s result kept",
+                      icp->fitness, al->fitness, AlignmentSourceName(al->source));
+        gate += why;
+        res.marker_moved = true;
       } else {
         gate += "; prior_icp beyond it too: the prior as is";
         AlignmentPriors score_only = priors;
@@ -1166,9 +1199,10 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
         twist_deg = 0;
         res.unrefined_prior = true;
       }
-      res.align.confident = false;
+      if (!res.marker_moved) res.align.confident = false;
       res.align.attempts.insert(res.align.attempts.begin(), al->attempts.begin(), al->attempts.end());
       res.align.attempts.push_back(gate);
+      if (res.marker_moved) ctx.Warn(ow + ": " + gate);
     }
     json colour_qa;
     if (opt.colour_refinement && res.planar && !res.unrefined_prior && res.align.source != AlignmentSource::kManual &&
@@ -1209,6 +1243,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
               {"world_from_marker", PoseJson(world_from_marker)},
               {"prior", res.prior}};
     if (!gate.empty()) q["gate"] = gate;
+    if (res.marker_moved) q["marker_moved"] = true;
     q["revolution_axis_object"] = {revolution.axis.x(), revolution.axis.y(), revolution.axis.z()};
     q["revolution_constraint"] = revolution.constraint;
     if (visible_constraint) q["visible_revolution_constraint"] = *visible_constraint;

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <sstream>
 
+#include "pipeline/liberty/liberty_format.h"
 #include "pipeline/liberty/liberty_parser.h"
 #include "pipeline/session/session.h"
 
@@ -46,6 +47,14 @@ Status ImportRecording(const fs::path& session_dir, const std::string& label, co
   const session::Recording* rec = ses.FindRecording(label);
   if (!rec) return NotFound(session::SessionYamlPath(session_dir).string() + ": no recording '" + label + "'");
   if (!ses.liberty) return NotFound(session::SessionYamlPath(session_dir).string() + ": no LIBERTY device entry");
+  const std::string where = session::SessionYamlPath(session_dir).string() + ": session " + ses.id + ", recording '" +
+                            label + "'";
+  // An item list without orientation, or commands that disagree with units/items, would import every sample
+  // with a wrong scale or an identity orientation: refuse (docs/session_format.md).
+  if (Status cfg = liberty::CheckRecordedConfiguration(ses.liberty->commands, ses.liberty->units, ses.liberty->items,
+                                                       ses.liberty->rate_hz);
+      !cfg.ok())
+    return InvalidArgument(where + ": devices.liberty: " + cfg.message());
   report->recording_complete = rec->complete;
   report->warnings.clear();
   CLOSECAP_RETURN_IF_ERROR(session::CheckRecordingFiles(session_dir, *rec, session::kCheckLiberty, &report->warnings));
@@ -108,6 +117,9 @@ Status ImportRecording(const fs::path& session_dir, const std::string& label, co
   for (size_t i = 0; i < n; ++i) {
     int64_t t = t0 + static_cast<int64_t>(std::llround((offset + slope * x[i]) * 1e6));
     for (const auto& s : col.frames[i].samples) {
+      if (!s.has_orientation)
+        return DataLoss(where + ": " + txt.string() + " line " + std::to_string(s.line) + ": station " +
+                        std::to_string(s.station) + " has no orientation");
       TrackerSample ts;
       ts.frame = s.frame;
       ts.station = s.station;

@@ -48,6 +48,9 @@ struct ImportReport {
 };
 
 // Parses liberty/<label>.txt with its .idx, using the items/units recorded in session.yaml.
+// A devices.liberty whose items lack an orientation item, or whose commands disagree with its
+// units/items/rate_hz, is InvalidArgument naming session.yaml, the session and the recording
+// (liberty::CheckRecordedConfiguration), never samples with an identity orientation.
 // The .txt is first cross-checked with session.yaml (session::CheckRecordingFiles):
 // a complete recording whose .txt is not `liberty_bytes` long is DataLoss; an
 // incomplete one adds a warning to the report.

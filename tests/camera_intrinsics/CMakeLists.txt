@@ -9,3 +9,23 @@ closecap_add_gtest(camera_intrinsics_stage_test
   LABEL e2e)
 target_include_directories(camera_intrinsics_stage_test PRIVATE ${OpenCV_INCLUDE_DIRS}
   ${CMAKE_CURRENT_SOURCE_DIR}/../world_alignment)
+
+# The simulator's imperfect Kinect (true intrinsics, distortion, depth scale,
+# registration) against the lens model and the calibration/depth-scale estimators.
+if(CLOSECAP_WITH_HEAVY)
+  closecap_add_gtest(synth_calibration_test
+    SOURCES synth_calibration_test.cpp
+    LIBS closecap_synth closecap_camera_depth_scale closecap_world_alignment ${OpenCV_LIBS}
+    LABEL unit)
+  target_include_directories(synth_calibration_test PRIVATE ${OpenCV_INCLUDE_DIRS})
+endif()
+
+# camera_intrinsics through the engine on a simulated calibration recording (tools/synth renderer):
+# intrinsics.yaml against the drawn truth.
+if(CLOSECAP_WITH_HEAVY)
+  closecap_add_gtest(camera_intrinsics_synth_stage_test
+    SOURCES synth_stage_test.cpp
+    LIBS closecap_core closecap_session closecap_synth yaml-cpp
+         "$<LINK_LIBRARY:WHOLE_ARCHIVE,closecap_stage_camera_intrinsics>"
+    LABEL integration)
+endif()

@@ -89,5 +89,48 @@ TEST(LibertyFormat, ItemListAndUnitsParsing) {
   EXPECT_FALSE(ParseUnits("mm").ok());
 }
 
+// session.yaml's devices.liberty: the commands sent must agree with the typed units/items/rate, and the item
+// list must carry an orientation (else every pose would get an identity orientation).
+TEST(LibertyFormat, RecordedConfigurationChecks) {
+  const std::vector<std::string> sent = {"F0", "U1", "R4", "O*,2,7,8,9,1", "H*,1,0,0", "Q0", "C"};
+  EXPECT_TRUE(CheckRecordedConfiguration(sent, "cm", {2, 7, 8, 9, 1}, 240).ok());
+  EXPECT_TRUE(CheckRecordedConfiguration({}, "cm", {2, 7, 8, 9, 1}, 240).ok());  // commands not recorded
+  for (int o : {4, 5, 6, 7}) EXPECT_TRUE(HasOrientationItem({2, o, 1})) << o;
+  EXPECT_FALSE(HasOrientationItem({2, 3, 8, 9, 1}));
+
+  Status no_orientation = CheckRecordedConfiguration({"U1", "O*,2,8,9,1"}, "cm", {2, 8, 9, 1}, 240);
+  ASSERT_FALSE(no_orientation.ok());
+  EXPECT_NE(no_orientation.message().find("no orientation item"), std::string::npos) << no_orientation.message();
+  EXPECT_FALSE(CheckRecordedConfiguration({}, "cm", {2, 8, 9, 1}, 240).ok());  // even without commands
+
+  Status units = CheckRecordedConfiguration({"U0", "O*,2,7,8,9,1"}, "cm", {2, 7, 8, 9, 1}, 240);
+  ASSERT_FALSE(units.ok());
+  EXPECT_NE(units.message().find("set units in but units is cm"), std::string::npos) << units.message();
+  // No U command: the device default, inches.
+  EXPECT_FALSE(CheckRecordedConfiguration({"O*,2,7,8,9,1"}, "cm", {2, 7, 8, 9, 1}, 240).ok());
+  EXPECT_TRUE(CheckRecordedConfiguration({"O*,2,7,8,9,1"}, "in", {2, 7, 8, 9, 1}, 240).ok());
+
+  Status items = CheckRecordedConfiguration({"U1", "O*,2,4,1"}, "cm", {2, 7, 8, 9, 1}, 240);
+  ASSERT_FALSE(items.ok());
+  EXPECT_NE(items.message().find("set the item list 2,4,1 but items is [2,7,8,9,1]"), std::string::npos)
+      << items.message();
+  // No O command: the default O*,2,4,1.
+  EXPECT_TRUE(CheckRecordedConfiguration({"U1"}, "cm", {2, 4, 1}, 240).ok());
+  EXPECT_FALSE(CheckRecordedConfiguration({"U1"}, "cm", {2, 7, 1}, 240).ok());
+  // One station configured differently: the parser has one item list.
+  Status station = CheckRecordedConfiguration({"U1", "O*,2,7,1", "O3,2,4,1"}, "cm", {2, 7, 1}, 240);
+  ASSERT_FALSE(station.ok());
+  EXPECT_NE(station.message().find("station 3"), std::string::npos) << station.message();
+  // Reset (^Y) returns to the defaults; the later commands apply.
+  EXPECT_TRUE(CheckRecordedConfiguration({"U1", "^Y", "O*,2,7,1"}, "in", {2, 7, 1}, 240).ok());
+  Status rate = CheckRecordedConfiguration({"U1", "R3", "O*,2,7,1"}, "cm", {2, 7, 1}, 240);
+  ASSERT_FALSE(rate.ok());
+  EXPECT_NE(rate.message().find("120 Hz but rate_hz is 240"), std::string::npos) << rate.message();
+  EXPECT_FALSE(CheckRecordedConfiguration({"F1", "U1", "O*,2,7,1"}, "cm", {2, 7, 1}, 240).ok());
+  Status bad = CheckRecordedConfiguration({"U2", "O*,2,7,1"}, "cm", {2, 7, 1}, 240);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.message().find("'U2'"), std::string::npos) << bad.message();
+}
+
 }  // namespace
 }  // namespace closecap::liberty

@@ -512,7 +512,19 @@ TEST(Recorder, SigtermDuringIdentificationRecordsNothingAndKeepsNoLabel) {
   std::vector<std::string> args = {kBin + "/closecap-record", "--session", session.string(), "--kind", "landmarks",
                                    "--label", "lm", "--liberty", sim.path(), "--duration", "1"};
   Child rec = Spawn(args, dir / "rec");
-  std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  // Wait until the recorder has blocked SIGTERM (its first statement; /proc/PID/status SigBlk, bit 15 - 1):
+  // on a loaded machine, exec and the dynamic loader alone can take longer than a fixed sleep, and a SIGTERM
+  // before main() kills any process. Identification then takes 0.3-0.6 s, so 50 ms later it is under way.
+  for (int i = 0; i < 400; ++i) {
+    std::ifstream st("/proc/" + std::to_string(rec.pid) + "/status");
+    std::string line;
+    unsigned long long blocked = 0;
+    while (std::getline(st, line))
+      if (line.rfind("SigBlk:", 0) == 0) blocked = std::stoull(line.substr(7), nullptr, 16);
+    if (blocked & (1ull << (SIGTERM - 1))) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
   kill(rec.pid, SIGTERM);
   ASSERT_TRUE(WaitFor(&rec, 20));
   EXPECT_EQ(rec.ExitCode(), 0) << rec.Stderr();

@@ -16,5 +16,9 @@ closecap_add_gtest(synth_samples_test
 add_dependencies(synth_samples_test closecap-synth)
 closecap_add_gtest(synth_actor_render_test
   SOURCES actor_render_test.cpp
-  LIBS closecap_synth closecap_skeleton
+  LIBS closecap_synth closecap_skeleton opencv_core opencv_imgproc opencv_aruco  # render.h includes calibration.h (OpenCV)
+  LABEL integration)
+closecap_add_gtest(synth_honest_test
+  SOURCES honest_test.cpp
+  LIBS closecap_synth closecap_skeleton closecap_session opencv_core opencv_imgproc opencv_imgcodecs opencv_aruco
   LABEL integration)

@@ -242,8 +242,10 @@ TEST(SampleSessions, SampleDatabaseConfigDescribesBothSessions) {
   for (const auto& s : db->sessions) {
     ASSERT_TRUE(s.field_calibration.has_value()) << s.id;
     EXPECT_EQ(s.field_calibration->positions.size(), 25u) << s.id;
+    // The operator's floor-frame survey: no surveyed base positions (issue 12).
+    ASSERT_TRUE(s.field_calibration->transmitter.has_value()) << s.id;
     for (const auto& p : s.field_calibration->positions) {
-      ASSERT_TRUE(p.base_m.has_value());
+      EXPECT_FALSE(p.base_m.has_value());
       // Every labelled recording exists in the session.
       EXPECT_TRUE(fs::exists(s.path / "liberty" / (p.recording + ".txt"))) << p.recording;
     }

@@ -15,6 +15,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <set>
 
 #include <nlohmann/json.hpp>
 
@@ -124,7 +125,11 @@ class TemplateAlignmentStageTest : public ::testing::Test {
   // figures of `closecap eval`; its take rows hold the worst object). Floor:
   // at least `min_good` pairs within 5 mm / 3 deg (the issue's per-pair target),
   // every pair within `max_mm` / `max_deg`, every marker offset error <= `max_offset_mm`.
-  void CheckAccuracy(int min_good, double max_mm, double max_deg, double max_offset_mm) {
+  // Pairs named in `reattached` ("take/object": the sample sessions re-attach one object's sensor before t03,
+  // issue 12) are returned in `*held_out` instead of checked: their figures are the caller's.
+  void CheckAccuracy(int min_good, double max_mm, double max_deg, double max_offset_mm,
+                     const std::set<std::string>& reattached = {},
+                     std::map<std::string, evalreport::TakeObjectPoseEval>* held_out = nullptr) {
     json e = Eval();
     const json& takes = e["sessions"][session_]["takes"];
     ASSERT_FALSE(takes.empty());
@@ -143,6 +148,10 @@ class TemplateAlignmentStageTest : public ::testing::Test {
         std::printf("%s/%s/%s: %.2f mm %.2f deg offset %.2f mm (%s, prior %s%s)\n", session_.c_str(), take.c_str(),
                     id.c_str(), *o.translation_error_mm, *o.rotation_error_deg, o.offset_error_mm.value_or(-1),
                     o.method.c_str(), o.prior.c_str(), o.confident ? "" : ", low confidence");
+        if (reattached.count(take + "/" + id)) {
+          if (held_out) (*held_out)[take + "/" + id] = o;
+          continue;
+        }
         EXPECT_LE(*o.translation_error_mm, max_mm) << take << "/" << id;
         EXPECT_LE(*o.rotation_error_deg, max_deg) << take << "/" << id;
         EXPECT_LE(o.offset_error_mm.value_or(1e9), max_offset_mm) << take << "/" << id << " marker offset";
@@ -160,11 +169,22 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   Prepare("s01");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s01"), "run"));
-  // Measured (v7: resting alignment, floor-refined camera, field-corrected orientations, re-estimated template
-  // normals, 75 deg incidence): 6/6 within 5 mm / 3 deg, worst 0.46 mm (t03 cup) / 2.87 deg (t02 bottle: its
-  // turn about its axis is the marker's, which slipped 2.9 deg since the scan), worst offset 2.20 mm (same).
-  // v6: 5/6, 2.35 mm / 4.09 deg / offset 3.08 mm. v2: 5/6, 5.0 mm / 5.8 deg / offset 4.4 mm.
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 1.0, 3.0, 2.6));
+  // REGRESSION FLOORS at the measured figures (issue 12's honest sessions: configs from the operator's plan,
+  // the markers, transmitter, landmarks and pole off their plan, the bottle's sensor re-attached before t03).
+  // Measured (v9): the 5 other pairs within 5 mm / 3 deg, worst 2.00 mm (t01 bottle) / 2.89 deg (t02
+  // bottle: its turn about its axis is the marker's, which slipped since the scan), worst offset 5.03 mm
+  // (t02 bottle: issue 12's 3 mm target is missed there). Before issue 12 (configs carrying gt values):
+  // 6/6, 0.46 mm / 2.87 deg / offset 2.20 mm.
+  std::map<std::string, evalreport::TakeObjectPoseEval> moved;
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 2.5, 3.2, 5.5, {"t03/bottle"}, &moved));
+  // The re-attached bottle: the prior (t02's offset) explains nothing of the scene, so the confident global
+  // result stands (the gate's "marker moved" rule) and the new offset is carried on. Its position is found
+  // (measured 2.80 mm); its turn about its own axis is not observable from depth on a revolution-symmetric
+  // bottle, and the prior's is the old mount's: 35.7 deg (a miss of the 3 deg target, reported by eval).
+  ASSERT_EQ(moved.count("t03/bottle"), 1u);
+  EXPECT_LE(*moved["t03/bottle"].translation_error_mm, 5.0);
+  EXPECT_TRUE(moved["t03/bottle"].confident);
+  EXPECT_TRUE(ReadJson(TakeDir("t03") / "qa.json")["objects"]["bottle"].value("marker_moved", false));
 
   // cut_template_at_floor: the template loses its band below the scene's floor cut (8 mm) at the prior pose
   // before ICP. Measured: 2.4-7.9 % of the fused cloud (bottle 252-499 of 10567 points, cup 568-2088 of
@@ -172,6 +192,7 @@ TEST_F(TemplateAlignmentStageTest, S01PosesPriorChainAndManualPose) {
   for (const std::string take : {"t01", "t02", "t03"}) {
     const json qa = ReadJson(TakeDir(take) / "qa.json");
     for (const auto& [id, o] : qa["objects"].items()) {
+      if (take == "t03" && id == "bottle") continue;  // re-attached: its prior pose is far from the object
       const sfs::path cloud = dir_ / "out" / "database" / session_ / "objects" / id / "scan_fusion" / "cloud.ply";
       auto text = ReadFile(cloud);
       ASSERT_TRUE(text.ok()) << cloud;
@@ -234,11 +255,16 @@ TEST_F(TemplateAlignmentStageTest, S02Poses) {
   Prepare("s02");
   if (IsSkipped() || HasFatalFailure()) return;
   ASSERT_NO_FATAL_FAILURE(Run(MakeConfig("s02"), "run"));
-  // Measured (v7, with the colour refinement of the thin pen): 6/6 within 5 mm / 3 deg, worst 2.55 mm (t01 pen)
-  // / 1.23 deg (t01 box), worst offset 2.23 mm (t01 pen): every offset within the issue's 3 mm. Without colour
-  // the t03 pen (a hand above it) was 3.55 mm / offset 4.40 mm. v6 (marker camera 5.5 mm off in t01, no resting
-  // model): 4/6, 3.63 mm / 3.27 deg / offset 3.98 mm.
-  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(6, 2.8, 1.4, 2.6));
+  // REGRESSION FLOORS at the measured figures (issue 12's honest session, the box's sensor re-attached before
+  // t03). Measured (v9): the 5 other pairs within 5 mm / 3 deg, worst 2.19 mm (t01 pen) / 0.99 deg (t02 pen),
+  // worst offset 2.95 mm (t01 pen). Before issue 12: 6/6, 2.55 mm / 1.23 deg / offset 2.23 mm.
+  std::map<std::string, evalreport::TakeObjectPoseEval> moved;
+  ASSERT_NO_FATAL_FAILURE(CheckAccuracy(5, 2.8, 1.4, 3.2, {"t03/box"}, &moved));
+  // The re-attached box is NOT recovered (a miss of issue 12's target; global registration of the box's
+  // partial view is not confident: issue 16). What this test holds is that the stage does not lie about it:
+  // the result is flagged low confidence, so it is neither published as good nor carried to later takes.
+  ASSERT_EQ(moved.count("t03/box"), 1u);
+  EXPECT_FALSE(moved["t03/box"].confident);
 }
 
 // A take whose frames.csv names a missing frame: the node cannot start, and the

@@ -59,8 +59,51 @@ class TrackerImportTest : public ::testing::Test {
     y.replace(at, from.size(), to);
     ASSERT_TRUE(WriteFileAtomic(dir_ / "session.yaml", y).ok());
   }
+  // Replaces the first occurrence of `from` in session.yaml (the devices section comes first).
+  void ReplaceFirst(const std::string& from, const std::string& to) {
+    std::string y = *ReadFile(dir_ / "session.yaml");
+    size_t at = y.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    y.replace(at, from.size(), to);
+    ASSERT_TRUE(WriteFileAtomic(dir_ / "session.yaml", y).ok());
+  }
   fs::path dir_;
 };
+
+// An item list without orientation, or commands that disagree with units/items, is an error naming the
+// session and the recording (not samples with an identity orientation or a wrong scale).
+TEST_F(TrackerImportTest, LibertyConfigurationWithoutOrientationOrDisagreeingIsAnError) {
+  const std::string original = *ReadFile(dir_ / "session.yaml");
+  std::vector<TrackerSample> samples;
+  ImportReport rep;
+  auto expect_error = [&](const std::string& what) {
+    Status st = ImportRecording(dir_, "t01", ImportOptions{}, &samples, &rep);
+    ASSERT_FALSE(st.ok()) << what;
+    EXPECT_NE(st.message().find("session s01, recording 't01'"), std::string::npos) << st.message();
+    EXPECT_NE(st.message().find(what), std::string::npos) << st.message();
+    auto [stage, warnings] = RunStage();
+    EXPECT_FALSE(stage.ok());
+    EXPECT_NE(stage.message().find("recording 't01'"), std::string::npos) << stage.message();
+  };
+  ASSERT_TRUE(ImportRecording(dir_, "t01", ImportOptions{}, &samples, &rep).ok());
+
+  // Recorded without the quaternion: both the O command and items say so.
+  ReplaceFirst("\"O*,2,7,8,9,1\"", "\"O*,2,8,9,1\"");
+  ReplaceFirst("items: [2, 7, 8, 9, 1]", "items: [2, 8, 9, 1]");
+  expect_error("no orientation item");
+  ASSERT_TRUE(WriteFileAtomic(dir_ / "session.yaml", original).ok());
+
+  // Commands say inches, units says cm.
+  ReplaceFirst("\"U1\"", "\"U0\"");
+  expect_error("set units in but units is cm");
+  ASSERT_TRUE(WriteFileAtomic(dir_ / "session.yaml", original).ok());
+
+  // Commands say the default Euler list, items the quaternion list.
+  ReplaceFirst("\"O*,2,7,8,9,1\"", "\"O*,2,4,8,9,1\"");
+  expect_error("set the item list 2,4,8,9,1 but items is [2,7,8,9,1]");
+  ASSERT_TRUE(WriteFileAtomic(dir_ / "session.yaml", original).ok());
+  ASSERT_TRUE(ImportRecording(dir_, "t01", ImportOptions{}, &samples, &rep).ok());
+}
 
 TEST_F(TrackerImportTest, TruncatedCompleteRecordingFailsIncompleteOneWarns) {
   auto [ok, none] = RunStage();

@@ -24,6 +24,8 @@
 #include "pipeline/engine.h"
 #include "pipeline/geometry.h"
 #include "pipeline/stage.h"
+#include "stages/eval_command/eval_report.h"
+#include "stages/field_calibration/field_calibration.h"
 #include "tests/world_alignment/gt_camera.h"
 
 namespace fs = std::filesystem;
@@ -79,6 +81,9 @@ class WorldAlignmentStageTest : public ::testing::Test {
       << "sessions:\n  - id: s01\n    path: " << kSession.string() << "\n"
       << "    marker_layout: " << (kSource / "configs/layouts/s01.yaml").string() << "\n"
       << fc << "    landmarks:\n      recording: landmarks\n      stations: {" << stations << "}\n"
+      // What the operator knows of the landmark sensors (as configs/sample.yaml): they lie on the floor at an
+      // unknown turn, their centre half the housing's height above the corner.
+      << "      sensor_offset_m: [0.0, 0.0, 0.0045]\n      orientation: unknown\n"
       << "    world_scan: world_scan\n";
     if (!options.empty()) f << "    options: {world_alignment: {" << options << "}}\n";
     return cfg;
@@ -156,6 +161,44 @@ class WorldAlignmentStageTest : public ::testing::Test {
     EXPECT_LT(worst_t, 3.0);
     EXPECT_LT(worst_r, 0.5);
   }
+  // With a field correction the landmarks are measured in the corrected frame,
+  // the SURVEYED transmitter frame (issue 12: the survey's error is a rigid
+  // transform world_alignment absorbs), so world_from_magnetic alone is not
+  // comparable with the true world_from_transmitter. What matters is end to end:
+  // every gt distortion-grid point inside the calibrated volume, distorted as the
+  // tracker reports it, corrected, then mapped by world_from_magnetic, against its
+  // true world position. Returns {RMS, worst} in mm.
+  std::pair<double, double> EndToEndWorldError(const nlohmann::json& w, const fs::path& correction_json,
+                                               const std::string& label) {
+    auto corr = closecap::field_calibration::FieldCorrection::FromJson(Slurp(correction_json), correction_json.string());
+    EXPECT_TRUE(corr.ok()) << corr.status().ToString();
+    auto grid = closecap::evalreport::ReadDistortionGrid(session_ / "gt/distortion_grid.csv");
+    EXPECT_TRUE(grid.ok()) << grid.status().ToString();
+    if (!corr.ok() || !grid.ok()) return {1e9, 1e9};
+    auto scene = nlohmann::json::parse(Slurp(session_ / "gt/scene.json"));
+    const closecap::Rigid3 world_from_tx(QuatFromJson(scene["world_from_transmitter"]["quaternion_wxyz"]),
+                               VecFromJson(scene["world_from_transmitter"]["position_m"]));
+    const auto& m = w["world_from_magnetic"];
+    const Vec3 t = VecFromJson(m["translation_m"]);
+    const Quat q = QuatFromJson(m["quaternion_wxyz"]);
+    const double s = m["scale"];
+    double ss = 0, worst = 0;
+    int n = 0;
+    for (const auto& g : *grid) {
+      if (!corr->Inside(g.distorted_pose.translation)) continue;
+      const Vec3 est = s * (q * corr->Apply(g.distorted_pose).pose.translation) + t;
+      const double e = (est - world_from_tx * g.true_pose.translation).norm() * 1e3;
+      ss += e * e;
+      worst = std::max(worst, e);
+      ++n;
+    }
+    EXPECT_GT(n, 100) << label;
+    const double rms = n ? std::sqrt(ss / n) : 1e9;
+    std::printf("[%s] end to end (field correction + world_from_magnetic) over %d gt grid points inside the "
+                "calibrated volume: RMS %.3f mm, worst %.3f mm\n", label.c_str(), n, rms, worst);
+    return {rms, worst};
+  }
+
   // Returns the worst mapped-point error, mm.
   double CheckAgainstTruth(const nlohmann::json& w, double max_t_mm, double max_worst_mm, double max_r_deg,
                            const std::string& label) {
@@ -214,9 +257,10 @@ TEST_F(WorldAlignmentStageTest, SampleSessionMatchesTruth) {
   EXPECT_GT(std::count(csv.begin(), csv.end(), '\n'), 16);
 
   // Without the field correction the landmarks carry the simulated field
-  // distortion (s01: ~7 mm landmark RMS, 1 deg), so this only checks the
-  // pipeline is sane (measured: 5.1 mm translation, 19.9 mm worst point,
-  // 0.77 deg); accuracy is the corrected run below.
+  // distortion (s01: ~7 mm landmark RMS, 1 deg) and, lying at an unknown turn,
+  // give positions only, so this only checks the pipeline is sane (measured
+  // with the operator's config, issue 12: 6.8 mm translation, 20.1 mm worst
+  // point, 0.95 deg); accuracy is the corrected run below.
   const double worst_uncorrected = CheckAgainstTruth(w, 8.0, 25.0, 1.0, "uncorrected");
   std::string first_bytes = Slurp(node / "world.json");
 
@@ -237,11 +281,16 @@ TEST_F(WorldAlignmentStageTest, SampleSessionMatchesTruth) {
   auto w2 = nlohmann::json::parse(Slurp(node / "world.json"));
   EXPECT_TRUE(w2["world_from_magnetic"]["field_corrected"].get<bool>());
   EXPECT_FALSE(w2["world_from_magnetic"]["used_orientations"].get<bool>());
-  // Target: 2 mm, 0.3 deg. Measured: 1.6 mm translation, 0.16 deg; the worst
-  // mapped point over the 1 x 1 x 0.3 m work volume is 2.06 mm (the z = 0.3 m
-  // corners, above the floor landmarks), hence 2.5 mm there.
-  const double worst_corrected = CheckAgainstTruth(w2, 2.0, 2.5, 0.3, "field-corrected");
-  EXPECT_LT(worst_corrected, worst_uncorrected / 5);
+  // End to end against the truth (see EndToEndWorldError). Issue 12's world target is 2 mm / 0.3 deg for
+  // the alignment itself (closecap eval measures it against the corrected frame: s01 0.82 mm / 0.078 deg);
+  // end to end it adds the field's residual (s01: 1.22 mm RMS gauge-free). Measured: RMS 1.71 mm, worst
+  // 3.29 mm (s02: 1.76, 3.65); bounds: RMS 2.5 mm (2 mm world and the field's 1.2 mm in quadrature, rounded
+  // up), worst 10 mm.
+  const auto [rms_corrected, worst_corrected] =
+      EndToEndWorldError(w2, tmp_ / "out/database/s01/field_calibration/correction.json", "field-corrected");
+  EXPECT_LT(rms_corrected, 2.5);
+  EXPECT_LT(worst_corrected, 10.0);
+  EXPECT_LT(worst_corrected, worst_uncorrected / 4);
 }
 
 // s02 from configs/sample.yaml as shipped (other layout, transmitter pose and markers).
@@ -252,7 +301,11 @@ TEST_F(WorldAlignmentStageTest, SampleSessionS02MatchesTruth) {
   ASSERT_EQ(sum.failed, 0) << Failures(sum);
   auto w = nlohmann::json::parse(Slurp(tmp_ / "out/database/s02/world_alignment/world.json"));
   CheckCameras(w);
-  CheckAgainstTruth(w, 2.0, 2.5, 0.3, "s02 field-corrected");
+  // End to end, as for s01 (a keyed pole: the field's mean rotation per height stays uncorrected).
+  const auto [rms, worst] =
+      EndToEndWorldError(w, tmp_ / "out/database/s02/field_calibration/correction.json", "s02 field-corrected");
+  EXPECT_LT(rms, 2.5);
+  EXPECT_LT(worst, 10.0);
 }
 
 TEST_F(WorldAlignmentStageTest, UnknownLandmarkMarkerIsAClearError) {

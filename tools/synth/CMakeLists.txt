@@ -9,6 +9,7 @@ add_library(closecap_synth STATIC
   distortion.cpp
   mesh.cpp
   render.cpp
+  calibration.cpp
   motion.cpp
   actor_mesh.cpp
   synth.cpp

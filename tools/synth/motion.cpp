@@ -1,7 +1,9 @@
 #include "tools/synth/motion.h"
 
 #include <algorithm>
+#include <cstdio>
 
+#include "pipeline/fs.h"
 #include "pipeline/skeleton/marker_set.h"
 #include "pipeline/skeleton/motion.h"
 #include "pipeline/skeleton/skeleton.h"
@@ -177,6 +179,108 @@ Rigid3 TableSideStance(const Scene& scene, const skeleton::Skeleton& sk, const V
 
 }  // namespace
 
+namespace {
+
+std::string Num(double v) {
+  char b[40];
+  std::snprintf(b, sizeof(b), "%.9g", std::abs(v) < 5e-13 ? 0.0 : v);
+  return b;
+}
+std::string V3Text(const Vec3& v) { return "[" + Num(v.x()) + ", " + Num(v.y()) + ", " + Num(v.z()) + "]"; }
+std::string QText(Quat q) {
+  q.normalize();
+  return "[" + Num(q.w()) + ", " + Num(q.x()) + ", " + Num(q.y()) + ", " + Num(q.z()) + "]";
+}
+
+// Skeleton YAML as configs/skeletons/*.yaml (ParseSkeleton reads it back).
+std::string FormatSkeletonYaml(const skeleton::Skeleton& sk, const std::string& header) {
+  std::string s = header + "name: " + sk.name + "\nunits: {length: m, angle: deg}\njoints:\n";
+  const double deg = 180.0 / M_PI;
+  for (const auto& j : sk.joints) {
+    if (j.end_site) continue;
+    s += "  - name: " + j.name + "\n    parent: " + (j.parent < 0 ? std::string("~") : sk.joints[j.parent].name) + "\n";
+    s += "    offset: " + V3Text(j.offset) + "\n    rotation_order: " + j.RotationOrderString() + "\n";
+    s += "    limits: {x: [" + Num(j.min_angle.x() * deg) + ", " + Num(j.max_angle.x() * deg) + "], y: [" +
+         Num(j.min_angle.y() * deg) + ", " + Num(j.max_angle.y() * deg) + "], z: [" + Num(j.min_angle.z() * deg) + ", " +
+         Num(j.max_angle.z() * deg) + "]}\n";
+    if (j.orient.angularDistance(Quat::Identity()) > 1e-12) s += "    orient: " + QText(j.orient) + "\n";
+  }
+  bool ends = false;
+  for (const auto& j : sk.joints) {
+    if (!j.end_site) continue;
+    if (!ends) s += "end_sites:\n", ends = true;
+    s += "  - {name: " + j.name + ", parent: " + sk.joints[j.parent].name + ", offset: " + V3Text(j.offset) + "}\n";
+  }
+  return s;
+}
+
+std::string FormatMarkerSetYaml(const skeleton::MarkerSet& ms, const std::string& header) {
+  std::string s = header + "name: " + ms.name + "\n";
+  if (!ms.skeleton.empty()) s += "skeleton: " + ms.skeleton + "\n";
+  s += "sensors:\n";
+  for (const auto& p : ms.sensors) {
+    s += "  - station: " + std::to_string(p.station) + "\n    name: " + p.name + "\n    segment: " + p.segment + "\n";
+    s += "    segment_from_sensor: {translation: " + V3Text(p.segment_from_sensor.translation) +
+         ", rotation: " + QText(p.segment_from_sensor.rotation) + "}\n";
+  }
+  return s;
+}
+
+}  // namespace
+
+Result<TrueActor> LoadTrueActor(const Scene& scene) {
+  if (scene.actor.skeleton.empty() || scene.actor.marker_set.empty())
+    return InvalidArgument("the true actor needs actor.skeleton and actor.marker_set");
+  const std::string sk_path = Resolve(scene, scene.actor.skeleton).string();
+  const std::string ms_path = Resolve(scene, scene.actor.marker_set).string();
+  TrueActor a;
+  CLOSECAP_ASSIGN_OR_RETURN(a.skeleton_yaml, ReadFile(sk_path));
+  CLOSECAP_ASSIGN_OR_RETURN(a.marker_set_yaml, ReadFile(ms_path));
+  const auto& mo = scene.actor.morphology;
+  if (mo.Enabled()) {
+    CLOSECAP_ASSIGN_OR_RETURN(skeleton::Skeleton sk, skeleton::ParseSkeleton(a.skeleton_yaml, sk_path));
+    CLOSECAP_ASSIGN_OR_RETURN(skeleton::MarkerSet ms, skeleton::ParseMarkerSet(a.marker_set_yaml, ms_path));
+    if (mo.bone_scale[1] > 0)
+      for (auto& j : sk.joints) {
+        if (j.parent < 0 || j.offset.norm() < 1e-9) continue;
+        Rng rng(scene.seed, "morphology/bone/" + j.name);
+        const double u = rng.Uniform(mo.bone_scale[0], mo.bone_scale[1]);
+        const double f = 1.0 + (rng.Uniform() < 0.5 ? -u : u);
+        j.offset *= f;
+        a.bone_scale[j.name] = f;
+      }
+    if (mo.sensor_offset_m > 0 || mo.sensor_rotation_deg > 0)
+      for (auto& p : ms.sensors) {
+        Rng rng(scene.seed, "morphology/sensor/" + std::to_string(p.station));
+        Vec3 dir(rng.Normal(), rng.Normal(), rng.Normal()), axis(rng.Normal(), rng.Normal(), rng.Normal());
+        dir = dir.norm() > 1e-12 ? Vec3(dir.normalized()) : Vec3::UnitX();
+        axis = axis.norm() > 1e-12 ? Vec3(axis.normalized()) : Vec3::UnitZ();
+        const Vec3 d = dir * (mo.sensor_offset_m * std::cbrt(rng.Uniform()));
+        const double ang = rng.Uniform(0, mo.sensor_rotation_deg);
+        p.segment_from_sensor = Rigid3((p.segment_from_sensor.rotation * Quat(Eigen::AngleAxisd(ang * M_PI / 180.0, axis))).normalized(),
+                                       p.segment_from_sensor.translation + d);
+        a.sensor_changes.push_back({p.station, d, ang});
+      }
+    const std::string note = "# TRUE actor of this session (closecap-synth actor.morphology, seed " + std::to_string(scene.seed) +
+                             "): the nominal file with every bone scaled and the sensor placements perturbed.\n";
+    a.skeleton_yaml = FormatSkeletonYaml(sk, note + "# nominal: " + scene.actor.skeleton + "\n");
+    a.marker_set_yaml = FormatMarkerSetYaml(ms, note + "# nominal: " + scene.actor.marker_set + "\n");
+  }
+  CLOSECAP_ASSIGN_OR_RETURN(a.skeleton, skeleton::ParseSkeleton(a.skeleton_yaml, sk_path));
+  CLOSECAP_ASSIGN_OR_RETURN(a.marker_set, skeleton::ParseMarkerSet(a.marker_set_yaml, ms_path));
+  CLOSECAP_RETURN_IF_ERROR(skeleton::BindMarkerSet(a.skeleton, &a.marker_set));
+  return a;
+}
+
+Rigid3 TakeObjectRestPose(const Mesh& mesh, double floor_z, const TakeObject& to) {
+  if (to.rest_face != "side") return RestPose(mesh, floor_z, to.rest_xy_yaw);
+  const Quat q = (Quat(Eigen::AngleAxisd(to.rest_xy_yaw[2] * M_PI / 180.0, Vec3::UnitZ())) *
+                  Quat(Eigen::AngleAxisd(M_PI / 2, Vec3::UnitX()))).normalized();
+  double zmin = 1e300;
+  for (const auto& v : mesh.vertices) zmin = std::min(zmin, (q * v).z());
+  return Rigid3(q, Vec3(to.rest_xy_yaw[0], to.rest_xy_yaw[1], floor_z - zmin));
+}
+
 Status ResolveActor(Scene* scene) {
   if (scene->actor.skeleton.empty()) return Status::Ok();
   if (scene->actor.marker_set.empty()) return InvalidArgument("actor.skeleton needs actor.marker_set");
@@ -196,8 +300,9 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
   TakeMotion m;
   if (!scene.actor.skeleton.empty() && !take.objects.empty()) {
     auto st = std::make_shared<ActorState>();
-    CLOSECAP_ASSIGN_OR_RETURN(st->skeleton, skeleton::LoadSkeleton(Resolve(scene, scene.actor.skeleton).string()));
-    CLOSECAP_ASSIGN_OR_RETURN(st->marker_set, skeleton::LoadMarkerSet(Resolve(scene, scene.actor.marker_set).string()));
+    CLOSECAP_ASSIGN_OR_RETURN(TrueActor actor, LoadTrueActor(scene));  // the TRUE actor (actor.morphology)
+    st->skeleton = std::move(actor.skeleton);
+    st->marker_set = std::move(actor.marker_set);
     CLOSECAP_RETURN_IF_ERROR(skeleton::BindMarkerSet(st->skeleton, &st->marker_set));
     st->full_body = scene.actor.kind == "full_body";
     if (take.two_hand && st->full_body)
@@ -209,7 +314,7 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
       skeleton::GraspObject g;
       g.name = o.id;
       g.signed_distance = ObjectSdf(o, &sdf_from_mesh);
-      Rigid3 world_from_mesh = RestPose(meshes.at(o.id), scene.floor.center_m.z(), to.rest_xy_yaw);
+      Rigid3 world_from_mesh = TakeObjectRestPose(meshes.at(o.id), scene.floor.center_m.z(), to);
       g.world_from_object = world_from_mesh * sdf_from_mesh.Inverse();
       g.grasp_center = o.kind == ObjectKind::kBottle ? Vec3(0, 0, -0.15 * o.size_m[1]) : Vec3::Zero();
       if (o.kind == ObjectKind::kPen) {
@@ -330,7 +435,7 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
       if (to.hand != h.side) continue;
       const Mesh& mesh = meshes.at(to.id);
       h.object = to.id;
-      h.world_from_object_rest = RestPose(mesh, scene.floor.center_m.z(), to.rest_xy_yaw);
+      h.world_from_object_rest = TakeObjectRestPose(mesh, scene.floor.center_m.z(), to);
       double zmin = 1e9, zmax = -1e9, r = 0;
       for (const auto& v : mesh.vertices) {
         zmin = std::min(zmin, v.z());
@@ -364,12 +469,12 @@ Result<TakeMotion> TakeMotion::Create(const Scene& scene, const TakeOptions& tak
     if (m.actor_) {
       bool held = false;
       for (const auto& g : m.actor_->grasps) held |= g.object == to.id;
-      if (!held) m.object_rest_[to.id] = RestPose(meshes.at(to.id), scene.floor.center_m.z(), to.rest_xy_yaw);
+      if (!held) m.object_rest_[to.id] = TakeObjectRestPose(meshes.at(to.id), scene.floor.center_m.z(), to);
       continue;
     }
     bool held = false;
     for (const auto& h : m.hands_) held |= h.object == to.id;
-    if (!held) m.object_rest_[to.id] = RestPose(meshes.at(to.id), scene.floor.center_m.z(), to.rest_xy_yaw);
+    if (!held) m.object_rest_[to.id] = TakeObjectRestPose(meshes.at(to.id), scene.floor.center_m.z(), to);
   }
   return m;
 }

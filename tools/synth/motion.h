@@ -29,6 +29,8 @@
 #include <vector>
 
 #include "pipeline/geometry.h"
+#include "pipeline/skeleton/marker_set.h"
+#include "pipeline/skeleton/skeleton.h"
 #include "pipeline/status.h"
 #include "tools/synth/mesh.h"
 #include "tools/synth/scene.h"
@@ -107,6 +109,30 @@ class TakeMotion {
 // Loads actor.skeleton / actor.marker_set (paths relative to the scene file)
 // and fills scene->actor.rig from the marker set. No-op without a skeleton.
 Status ResolveActor(Scene* scene);
+
+// The simulated (TRUE) actor (helper S): the nominal actor.skeleton / actor.marker_set files with
+// actor.morphology applied (every joint offset, end sites included, scaled by 1 +- u per bone; every
+// segment_from_sensor moved within a ball of sensor_offset_m and turned by up to sensor_rotation_deg about a
+// random axis). The texts are what gt/skeleton.yaml and gt/marker_set.yaml hold (the nominal files verbatim
+// without morphology); `skeleton` and `marker_set` are parsed back from them, so the motion, the rendering and
+// eval all use exactly the written actor.
+struct TrueActor {
+  skeleton::Skeleton skeleton;
+  skeleton::MarkerSet marker_set;  // bound to `skeleton`
+  std::string skeleton_yaml, marker_set_yaml;
+  std::map<std::string, double> bone_scale;  // joint -> length factor (morphology on)
+  struct SensorChange {
+    int station = 0;
+    Vec3 offset_m = Vec3::Zero();  // segment frame
+    double rotation_deg = 0;
+  };
+  std::vector<SensorChange> sensor_changes;  // morphology on
+};
+Result<TrueActor> LoadTrueActor(const Scene& scene);
+
+// World pose of a take's object at rest (helper S: rest_face base = upright as RestPose; side = turned 90 deg
+// about its x axis, then yawed, lying on the floor).
+Rigid3 TakeObjectRestPose(const Mesh& mesh, double floor_z, const TakeObject& object);
 
 // Where the actor stands: world_from_pelvis at rest (facing -x, towards the
 // transmitter side of the floor).

@@ -107,13 +107,53 @@ std::vector<float> GaussianKernel(double sigma) {
 }  // namespace
 
 struct KinectRenderer::Impl {
-  KinectOptions k;
+  KinectOptions k;  // fx fy cx cy: the TRUE pinhole part
   FloorOptions floor;
   std::vector<cv::Mat> marker_bits;  // (n+2)^2 cells, 0 or 255
   std::vector<Rigid3> world_from_marker;
   std::vector<Rigid3> marker_from_world;
+  // True optics (calibration.h). Not a pinhole: the scene is rasterised with the
+  // true pinhole part on a canvas padded by pad_* px, and each output pixel
+  // looks up its undistorted (and, for depth, registration-shifted) ray.
+  KinectTruth truth;
+  bool pinhole = true;
+  int pad_l = 0, pad_t = 0, pad_r = 0, pad_b = 0;
+  std::vector<Eigen::Vector2d> depth_src;  // true-pinhole pixel of each depth pixel's ray
+  // ChArUco board on the floor (camera_calibration recordings).
+  bool has_board = false;
+  CharucoTextureOut board;
+  Rigid3 world_from_board, board_from_world;
+  double board_margin_m = 0.02;
+
+  // True-pinhole pixel (unpadded) of the ray through distorted image position (u, v).
+  Eigen::Vector2d PinholeOf(double u, double v) const {
+    Eigen::Vector2d x = truth.Undistort(Eigen::Vector2d((u - truth.cx) / truth.fx, (v - truth.cy) / truth.fy));
+    return Eigen::Vector2d(truth.fx * x.x() + truth.cx, truth.fy * x.y() + truth.cy);
+  }
+
+  Vec3 BoardColor(const Vec3& l, bool* hit) const {
+    *hit = false;
+    const double m = board_margin_m;
+    if (l.x() < -m || l.y() < -m || l.x() > board.width_m + m || l.y() > board.height_m + m) return Vec3::Zero();
+    *hit = true;
+    if (l.x() < 0 || l.y() < 0 || l.x() >= board.width_m || l.y() >= board.height_m) return Vec3(235, 235, 232);
+    double u = l.x() * board.ppm - 0.5, v = l.y() * board.ppm - 0.5;
+    int u0 = static_cast<int>(std::floor(u)), v0 = static_cast<int>(std::floor(v));
+    double au = u - u0, av = v - v0;
+    auto at = [&](int vv, int uu) {
+      return board.texture[static_cast<size_t>(std::clamp(vv, 0, board.rows - 1)) * board.cols +
+                           std::clamp(uu, 0, board.cols - 1)] / 255.0;
+    };
+    double x = (1 - av) * ((1 - au) * at(v0, u0) + au * at(v0, u0 + 1)) + av * ((1 - au) * at(v0 + 1, u0) + au * at(v0 + 1, u0 + 1));
+    return Vec3(22, 22, 24) + x * Vec3(213, 213, 208);
+  }
 
   Vec3 FloorColor(const Vec3& pw) const {
+    if (has_board) {
+      bool hit = false;
+      Vec3 c = BoardColor(board_from_world * pw, &hit);
+      if (hit) return c;
+    }
     const double half = floor.marker_size_m / 2, paper = half + floor.paper_margin_m;
     for (size_t i = 0; i < world_from_marker.size(); ++i) {
       if ((pw - world_from_marker[i].translation).squaredNorm() > 2.0 * paper * paper) continue;
@@ -139,11 +179,56 @@ KinectRenderer::KinectRenderer(std::unique_ptr<Impl> impl) : impl_(std::move(imp
 KinectRenderer::~KinectRenderer() = default;
 
 Result<std::unique_ptr<KinectRenderer>> KinectRenderer::Create(const KinectOptions& kinect, const FloorOptions& floor) {
+  return Create(kinect, floor, NominalTruth(kinect));
+}
+
+Result<std::unique_ptr<KinectRenderer>> KinectRenderer::Create(const KinectOptions& kinect, const FloorOptions& floor,
+                                                               const KinectTruth& truth,
+                                                               const CameraCalibrationOptions* board) {
   CLOSECAP_RETURN_IF_ERROR(kinect.Check());
   CLOSECAP_RETURN_IF_ERROR(floor.Check());
+  if (!(truth.fx > 0 && truth.fy > 0)) return InvalidArgument("kinect truth: fx, fy must be > 0");
   auto impl = std::make_unique<Impl>();
   impl->k = kinect;
+  impl->k.fx = truth.fx;
+  impl->k.fy = truth.fy;
+  impl->k.cx = truth.cx;
+  impl->k.cy = truth.cy;
   impl->floor = floor;
+  impl->truth = truth;
+  impl->pinhole = truth.Pinhole();
+  if (!impl->pinhole) {
+    const int w = kinect.width, h = kinect.height;
+    impl->depth_src.resize(static_cast<size_t>(w) * h);
+    double minx = 0, miny = 0, maxx = w - 1, maxy = h - 1;
+    auto extend = [&](const Eigen::Vector2d& q) {
+      minx = std::min(minx, q.x());
+      maxx = std::max(maxx, q.x());
+      miny = std::min(miny, q.y());
+      maxy = std::max(maxy, q.y());
+    };
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const Eigen::Vector2d q = impl->PinholeOf(x - truth.registration_px.x(), y - truth.registration_px.y());
+        impl->depth_src[static_cast<size_t>(y) * w + x] = q;
+        extend(q);
+      }
+    for (int x = 0; x < w; ++x) extend(impl->PinholeOf(x, -0.5)), extend(impl->PinholeOf(x, h - 0.5));
+    for (int y = 0; y < h; ++y) extend(impl->PinholeOf(-0.5, y)), extend(impl->PinholeOf(w - 0.5, y));
+    const double limit = 2.0 * std::max(w, h);  // a wild distortion must not blow the canvas up
+    impl->pad_l = static_cast<int>(std::ceil(std::min(limit, -minx))) + 2;
+    impl->pad_t = static_cast<int>(std::ceil(std::min(limit, -miny))) + 2;
+    impl->pad_r = static_cast<int>(std::ceil(std::min(limit, maxx - (w - 1)))) + 2;
+    impl->pad_b = static_cast<int>(std::ceil(std::min(limit, maxy - (h - 1)))) + 2;
+  }
+  if (board) {
+    CLOSECAP_RETURN_IF_ERROR(board->Check());
+    CLOSECAP_ASSIGN_OR_RETURN(impl->board, MakeCharucoTexture(*board, 40.0 / board->square_length_m));
+    impl->has_board = true;
+    impl->k.supersample = std::max(impl->k.supersample, board->supersample);
+    impl->world_from_board = synth::WorldFromBoard(*board, impl->board.face, floor.center_m.z());
+    impl->board_from_world = impl->world_from_board.Inverse();
+  }
   static const std::map<std::string, cv::aruco::PREDEFINED_DICTIONARY_NAME> kDicts = {
       {"DICT_4X4_50", cv::aruco::DICT_4X4_50},     {"DICT_4X4_100", cv::aruco::DICT_4X4_100},
       {"DICT_4X4_250", cv::aruco::DICT_4X4_250},   {"DICT_5X5_50", cv::aruco::DICT_5X5_50},
@@ -180,6 +265,15 @@ Eigen::Vector2d KinectRenderer::Project(const KinectOptions& k, const Rigid3& wo
   Vec3 p = world_from_camera.Inverse() * world;
   return Eigen::Vector2d(k.fx * p.x() / p.z() + k.cx, k.fy * p.y() / p.z() + k.cy);
 }
+
+Eigen::Vector2d KinectRenderer::Project(const KinectTruth& t, const Rigid3& world_from_camera, const Vec3& world) {
+  Eigen::Vector2d px(-1, -1);
+  t.ProjectCamera(world_from_camera.Inverse() * world, &px);
+  return px;
+}
+
+const KinectTruth& KinectRenderer::Truth() const { return impl_->truth; }
+Rigid3 KinectRenderer::WorldFromBoard() const { return impl_->world_from_board; }
 
 KinectFrame KinectRenderer::Render(const std::vector<RenderItem>& items, const Rigid3& world_from_camera,
                                    uint64_t noise_key) const {
@@ -228,16 +322,29 @@ KinectFrame KinectRenderer::Render(const std::vector<RenderItem>& items, const R
   Rng rng(noise_key);
 
   // ---- depth at pixel centres ----
+  const bool pinhole = impl_->pinhole;
+  const int pl = impl_->pad_l, pt = impl_->pad_t;
+  const int W = w + pl + impl_->pad_r, H = h + pt + impl_->pad_b;  // padded canvas (not a pinhole)
   RasterOut r1;
-  Rasterise(tris, k.fx, k.fy, k.cx, k.cy, w, h, &r1);
+  if (pinhole) Rasterise(tris, k.fx, k.fy, k.cx, k.cy, w, h, &r1);
+  else Rasterise(tris, k.fx, k.fy, k.cx + pl, k.cy + pt, W, H, &r1);
+  // Triangle seen along the ray through true-pinhole pixel q (not a pinhole: nearest canvas pixel).
+  auto canvas_tri = [&](const RasterOut& r, const Eigen::Vector2d& q, int scale) -> int {
+    const double cu = (q.x() + pl + 0.5) * scale - 0.5, cv_ = (q.y() + pt + 0.5) * scale - 0.5;
+    const long iu = std::lround(cu), iv = std::lround(cv_);
+    if (iu < 0 || iv < 0 || iu >= r.w || iv >= r.h) return -1;
+    return r.tri[static_cast<size_t>(iv) * r.w + iu];
+  };
   std::vector<double> z(static_cast<size_t>(w) * h, 0.0), theta(z.size(), 0.0);
   out.item.assign(z.size(), -1);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
       size_t i = static_cast<size_t>(y) * w + x;
-      if (r1.tri[i] < 0) continue;
-      const Tri& t = tris[r1.tri[i]];
-      Vec3 p = RayPoint(t, x, y, k.fx, k.fy, k.cx, k.cy);
+      const int ti = pinhole ? r1.tri[i] : canvas_tri(r1, impl_->depth_src[i], 1);
+      if (ti < 0) continue;
+      const Tri& t = tris[ti];
+      const double ru = pinhole ? x : impl_->depth_src[i].x(), rv = pinhole ? y : impl_->depth_src[i].y();
+      Vec3 p = RayPoint(t, ru, rv, k.fx, k.fy, k.cx, k.cy);
       if (!(p.z() > 0)) continue;
       z[i] = p.z();
       out.item[i] = static_cast<int16_t>(t.item);
@@ -282,7 +389,8 @@ KinectFrame KinectRenderer::Render(const std::vector<RenderItem>& items, const R
       double th = std::min(theta[i], 1.5);
       double sigma = k.sigma_a_m + k.sigma_b * (zi - k.sigma_z0_m) * (zi - k.sigma_z0_m) +
                      k.sigma_incidence / std::sqrt(zi) * th * th / ((M_PI / 2 - th) * (M_PI / 2 - th));
-      double zn = zi + sigma * g;
+      // The device reports z / (1 + s): true z = reported z * (1 + s).
+      double zn = (zi + sigma * g) / (1.0 + impl_->truth.depth_scale_error);
       double disparity = std::round(fb / zn * k.subpixel) / k.subpixel;
       if (disparity <= 0) continue;
       double mm = std::round(fb / disparity * 1000.0);
@@ -294,7 +402,8 @@ KinectFrame KinectRenderer::Render(const std::vector<RenderItem>& items, const R
   const int s = k.supersample;
   const double sfx = k.fx * s, sfy = k.fy * s, scx = (k.cx + 0.5) * s - 0.5, scy = (k.cy + 0.5) * s - 0.5;
   RasterOut rs_own;
-  if (s > 1) Rasterise(tris, sfx, sfy, scx, scy, w * s, h * s, &rs_own);
+  if (s > 1 && pinhole) Rasterise(tris, sfx, sfy, scx, scy, w * s, h * s, &rs_own);
+  if (s > 1 && !pinhole) Rasterise(tris, sfx, sfy, (k.cx + pl + 0.5) * s - 0.5, (k.cy + pt + 0.5) * s - 0.5, W * s, H * s, &rs_own);
   const RasterOut& rs = s > 1 ? rs_own : r1;
   const Vec3 light_cam = (camera_from_world.rotation * k.light_dir.normalized()).normalized();
   std::vector<float> acc(static_cast<size_t>(w) * h * 3, 0.0f);
@@ -303,9 +412,17 @@ KinectFrame KinectRenderer::Render(const std::vector<RenderItem>& items, const R
     for (int x = 0; x < w * s; ++x) {
       size_t si = static_cast<size_t>(y) * w * s + x;
       Vec3 c = background;
-      if (rs.tri[si] >= 0) {
-        const Tri& t = tris[rs.tri[si]];
-        Vec3 p = RayPoint(t, x, y, sfx, sfy, scx, scy);
+      int ti = -1;
+      Eigen::Vector2d q;  // not a pinhole: true-pinhole pixel of the sample's ray
+      if (pinhole) {
+        ti = rs.tri[si];
+      } else {
+        q = impl_->PinholeOf((x + 0.5) / s - 0.5, (y + 0.5) / s - 0.5);
+        ti = canvas_tri(rs, q, s);
+      }
+      if (ti >= 0) {
+        const Tri& t = tris[ti];
+        Vec3 p = pinhole ? RayPoint(t, x, y, sfx, sfy, scx, scy) : RayPoint(t, q.x(), q.y(), k.fx, k.fy, k.cx, k.cy);
         Vec3 n = t.normal_cam;
         if (n.dot(p) > 0) n = -n;  // two-sided: face the camera
         double lambert = std::max(0.0, n.dot(light_cam));

@@ -17,6 +17,7 @@
 
 #include "pipeline/geometry.h"
 #include "pipeline/status.h"
+#include "tools/synth/calibration.h"
 #include "tools/synth/mesh.h"
 #include "tools/synth/scene.h"
 
@@ -41,6 +42,13 @@ class KinectRenderer {
   // Builds the marker bit images; fails on an unknown dictionary or a marker id
   // outside it.
   static Result<std::unique_ptr<KinectRenderer>> Create(const KinectOptions& kinect, const FloorOptions& floor);
+  // Renders with the device's true optics `truth` (calibration.h: intrinsics,
+  // radial distortion of the colour image, depth scale error, depth/colour
+  // registration shift) and, when `board` is given, that ChArUco board lying
+  // face up on the floor (a camera_calibration recording).
+  static Result<std::unique_ptr<KinectRenderer>> Create(const KinectOptions& kinect, const FloorOptions& floor,
+                                                        const KinectTruth& truth,
+                                                        const CameraCalibrationOptions* board = nullptr);
   ~KinectRenderer();
 
   // Renders one frame; `noise_key` seeds the frame's noise (see rng.h).
@@ -54,6 +62,11 @@ class KinectRenderer {
 
   // Pixel position of a world point (OpenCV pinhole, no distortion).
   static Eigen::Vector2d Project(const KinectOptions& k, const Rigid3& world_from_camera, const Vec3& world);
+  // Pixel position of a world point with the true optics (distortion included).
+  static Eigen::Vector2d Project(const KinectTruth& t, const Rigid3& world_from_camera, const Vec3& world);
+  const KinectTruth& Truth() const;
+  // world_from_board of the ChArUco board (Create with a board), board frame of cv::aruco::CharucoBoard.
+  Rigid3 WorldFromBoard() const;
 
   struct Impl;
 

@@ -82,6 +82,26 @@ Status KinectOptions::Check() const {
   if (ir_focal_px <= 0 || baseline_m <= 0 || subpixel < 1) return InvalidArgument("kinect: bad disparity model");
   if (supersample < 1 || supersample > 4) return InvalidArgument("kinect.supersample must be 1-4");
   if (min_range_m <= 0 || max_range_m <= min_range_m) return InvalidArgument("kinect: bad range");
+  if (!(true_focal_error >= 0 && true_focal_error < 0.2) || !(true_principal_error_px >= 0 && true_principal_error_px < 50))
+    return InvalidArgument("kinect.true_intrinsics_error: focal in [0, 0.2), principal_px in [0, 50)");
+  for (const auto* r : {&distortion_k1, &distortion_k2})
+    if (!((*r)[0] <= (*r)[1]) || std::abs((*r)[0]) > 1 || std::abs((*r)[1]) > 1)
+      return InvalidArgument("kinect.distortion: k1, k2 ranges [lo, hi] with lo <= hi, |k| <= 1");
+  if (!(depth_scale_error[0] >= 0 && depth_scale_error[0] <= depth_scale_error[1] && depth_scale_error[1] < 0.1))
+    return InvalidArgument("kinect.depth_scale_error: [lo, hi] with 0 <= lo <= hi < 0.1");
+  if (!(registration_px[0] >= 0 && registration_px[0] <= registration_px[1] && registration_px[1] < 20))
+    return InvalidArgument("kinect.registration_px: [lo, hi] with 0 <= lo <= hi < 20");
+  return Status::Ok();
+}
+
+Status CameraCalibrationOptions::Check() const {
+  if (frames < 0 || frames > 200) return InvalidArgument("camera_calibration.frames must be 0-200");
+  if (squares_x < 2 || squares_y < 2 || !(square_length_m > 0) || !(marker_length_m > 0) || marker_length_m >= square_length_m)
+    return InvalidArgument("camera_calibration.board: squares >= 2, 0 < marker_length_m < square_length_m");
+  if (!(distance_m[0] > 0 && distance_m[0] <= distance_m[1]) || !(tilt_deg[0] >= 0 && tilt_deg[0] <= tilt_deg[1] && tilt_deg[1] < 80))
+    return InvalidArgument("camera_calibration: distance_m [lo, hi] > 0, tilt_deg [lo, hi] in [0, 80)");
+  if (!(spread >= 0 && spread < 1)) return InvalidArgument("camera_calibration.spread must be in [0, 1)");
+  if (supersample < 1 || supersample > 4) return InvalidArgument("camera_calibration.supersample must be 1-4");
   return Status::Ok();
 }
 
@@ -91,6 +111,18 @@ Status ObjectOptions::Check() const {
     if (s <= 0 || s > 1.0) return InvalidArgument("objects." + id + ".size_m: values must be in (0, 1] m");
   if (station < 1 || station > 16) return InvalidArgument("objects." + id + ".station must be 1-16");
   return Status::Ok();
+}
+
+bool Scene::HonestTruth() const {
+  if (transmitter_survey_error.Enabled() || floor.layout_error_m > 0 || actor.morphology.Enabled()) return true;
+  if (field_calibration.placement_error_m[1] > 0 || field_calibration.mount_tilt_deg[1] > 0) return true;
+  if (landmarks.sensor_height_m[1] > 0 || landmarks.sensor_turned) return true;
+  for (const auto& o : objects)
+    if (!o.reattach_before_take.empty()) return true;
+  for (const auto& t : takes)
+    for (const auto& o : t.objects)
+      if (o.rest_face != "base") return true;
+  return false;
 }
 
 const ObjectOptions* Scene::FindObject(const std::string& oid) const {
@@ -104,6 +136,7 @@ Status Scene::Check() const {
   CLOSECAP_RETURN_IF_ERROR(distortion.Check());
   CLOSECAP_RETURN_IF_ERROR(liberty.Check());
   CLOSECAP_RETURN_IF_ERROR(kinect.Check());
+  CLOSECAP_RETURN_IF_ERROR(camera_calibration.Check());
   std::set<int> active(liberty.stations.begin(), liberty.stations.end());
   auto need = [&](int st, const std::string& what) -> Status {
     if (!active.count(st))
@@ -113,7 +146,32 @@ Status Scene::Check() const {
   for (const auto& o : objects) {
     CLOSECAP_RETURN_IF_ERROR(o.Check());
     CLOSECAP_RETURN_IF_ERROR(need(o.station, "objects." + o.id));
+    if (!o.reattach_before_take.empty()) {
+      bool found = false;
+      for (const auto& t : takes) found |= t.id == o.reattach_before_take;
+      if (!found) return InvalidArgument("objects." + o.id + ".reattach.before_take: no take '" + o.reattach_before_take + "'");
+    }
   }
+  // Honest-truth ranges (helper S).
+  auto range = [](const std::array<double, 2>& r, double max, const std::string& what) -> Status {
+    if (!(r[0] >= 0 && r[0] <= r[1] && r[1] <= max))
+      return InvalidArgument(what + ": expected [lo, hi] with 0 <= lo <= hi <= " + std::to_string(max));
+    return Status::Ok();
+  };
+  if (!(transmitter_survey_error.position_m >= 0 && transmitter_survey_error.position_m <= 0.1 &&
+        transmitter_survey_error.rotation_deg >= 0 && transmitter_survey_error.rotation_deg <= 10))
+    return InvalidArgument("transmitter.survey_error: position_m in [0, 0.1], rotation_deg in [0, 10]");
+  if (!(floor.layout_error_m >= 0 && floor.layout_error_m <= 0.02))
+    return InvalidArgument("floor.layout_error_m must be in [0, 0.02]");
+  CLOSECAP_RETURN_IF_ERROR(range(field_calibration.placement_error_m, 0.05, "field_calibration.placement_error_m"));
+  CLOSECAP_RETURN_IF_ERROR(range(field_calibration.mount_tilt_deg, 20, "field_calibration.mount_tilt_deg"));
+  CLOSECAP_RETURN_IF_ERROR(range(landmarks.sensor_height_m, 0.05, "landmarks.sensor_height_m"));
+  CLOSECAP_RETURN_IF_ERROR(range(actor.morphology.bone_scale, 0.5, "actor.morphology.bone_scale"));
+  if (!(actor.morphology.sensor_offset_m >= 0 && actor.morphology.sensor_offset_m <= 0.05 &&
+        actor.morphology.sensor_rotation_deg >= 0 && actor.morphology.sensor_rotation_deg <= 45))
+    return InvalidArgument("actor.morphology: sensor_offset_m in [0, 0.05], sensor_rotation_deg in [0, 45]");
+  if (actor.morphology.Enabled() && actor.skeleton.empty())
+    return InvalidArgument("actor.morphology needs actor.skeleton and actor.marker_set");
   for (const auto& [st, role] : actor.rig) CLOSECAP_RETURN_IF_ERROR(need(st, "actor.rig." + role));
   for (int st : field_calibration.stations) CLOSECAP_RETURN_IF_ERROR(need(st, "field_calibration.stations"));
   if (field_calibration.stations.size() < 2) return InvalidArgument("field_calibration.stations: at least 2");
@@ -225,8 +283,10 @@ std::vector<int> Ints(const YAML::Node& parent, const std::string& key, const st
 }
 
 // {position_m: [x,y,z], rotation_zyx_deg: [az, el, roll]}
-Rigid3 ReadPose(const YAML::Node& n, const std::string& path) {
-  Keys(n, path, {"position_m", "rotation_zyx_deg"});
+Rigid3 ReadPose(const YAML::Node& n, const std::string& path, const std::set<std::string>& extra = {}) {
+  std::set<std::string> allowed = {"position_m", "rotation_zyx_deg"};
+  allowed.insert(extra.begin(), extra.end());
+  Keys(n, path, allowed);
   Vec3 p(0, 0, 0), r(0, 0, 0);
   V3(n, "position_m", path, &p);
   V3(n, "rotation_zyx_deg", path, &r);
@@ -255,7 +315,7 @@ Scene Parse(const YAML::Node& root) {
   Scene s;
   Keys(root, "", {"seed", "session_id", "host_start_ns", "wall_start_ns", "gap_s", "floor", "transmitter", "distortion", "liberty",
                   "kinect", "objects", "actor", "field_calibration", "landmarks", "world_scan", "object_scans",
-                  "takes"});
+                  "takes", "camera_calibration"});
   Opt(root, "seed", "", &s.seed);
   Req(root, "session_id", "", &s.session_id);
   Opt(root, "host_start_ns", "", &s.host_start_ns);
@@ -264,7 +324,9 @@ Scene Parse(const YAML::Node& root) {
 
   if (YAML::Node f = root["floor"]; f.IsDefined()) {
     const std::string p = "floor";
-    Keys(f, p, {"center_m", "size_m", "color_rgb", "texel_m", "dictionary", "marker_size_m", "paper_margin_m", "markers"});
+    Keys(f, p, {"center_m", "size_m", "color_rgb", "texel_m", "dictionary", "marker_size_m", "paper_margin_m", "markers",
+                "layout_error_m"});
+    Opt(f, "layout_error_m", p, &s.floor.layout_error_m);
     V3(f, "center_m", p, &s.floor.center_m);
     Arr(f, "size_m", p, &s.floor.size_m);
     Arr(f, "color_rgb", p, &s.floor.color_rgb);
@@ -284,7 +346,14 @@ Scene Parse(const YAML::Node& root) {
       s.floor.markers.push_back(mk);
     }
   }
-  if (YAML::Node t = root["transmitter"]; t.IsDefined()) s.world_from_transmitter = ReadPose(t, "transmitter");
+  if (YAML::Node t = root["transmitter"]; t.IsDefined()) {
+    s.world_from_transmitter = ReadPose(t, "transmitter", {"survey_error"});
+    if (YAML::Node e = t["survey_error"]; e.IsDefined()) {
+      Keys(e, "transmitter.survey_error", {"position_m", "rotation_deg"});
+      Opt(e, "position_m", "transmitter.survey_error", &s.transmitter_survey_error.position_m);
+      Opt(e, "rotation_deg", "transmitter.survey_error", &s.transmitter_survey_error.rotation_deg);
+    }
+  }
   if (YAML::Node d = root["distortion"]; d.IsDefined()) {
     const std::string p = "distortion";
     Keys(d, p, {"position_near_m", "position_ref_m", "rotation_near_deg", "rotation_ref_deg", "ref_distance_m",
@@ -326,7 +395,8 @@ Scene Parse(const YAML::Node& root) {
     Keys(k, p, {"width", "height", "fx", "fy", "cx", "cy", "rate_hz", "clock_ppm", "latency_s", "jitter_s",
                 "sigma_a_m", "sigma_b", "sigma_z0_m", "sigma_incidence", "ir_focal_px", "baseline_m", "subpixel",
                 "max_incidence_deg", "depth_noise_cell_px", "edge_jump_m", "min_range_m", "max_range_m", "color_noise_sigma",
-                "blur_sigma_px", "supersample", "light_dir", "ambient"});
+                "blur_sigma_px", "supersample", "light_dir", "ambient", "true_intrinsics_error", "distortion",
+                "depth_scale_error", "registration_px"});
     auto& o = s.kinect;
     Opt(k, "width", p, &o.width);
     Opt(k, "height", p, &o.height);
@@ -355,13 +425,46 @@ Scene Parse(const YAML::Node& root) {
     Opt(k, "supersample", p, &o.supersample);
     V3(k, "light_dir", p, &o.light_dir);
     Opt(k, "ambient", p, &o.ambient);
+    if (YAML::Node e = k["true_intrinsics_error"]; e.IsDefined()) {
+      Keys(e, p + ".true_intrinsics_error", {"focal", "principal_px"});
+      Opt(e, "focal", p + ".true_intrinsics_error", &o.true_focal_error);
+      Opt(e, "principal_px", p + ".true_intrinsics_error", &o.true_principal_error_px);
+    }
+    if (YAML::Node d = k["distortion"]; d.IsDefined()) {
+      Keys(d, p + ".distortion", {"k1", "k2"});
+      Arr(d, "k1", p + ".distortion", &o.distortion_k1);
+      Arr(d, "k2", p + ".distortion", &o.distortion_k2);
+    }
+    Arr(k, "depth_scale_error", p, &o.depth_scale_error);
+    Arr(k, "registration_px", p, &o.registration_px);
+  }
+  if (YAML::Node c = root["camera_calibration"]; c.IsDefined()) {
+    const std::string p = "camera_calibration";
+    Keys(c, p, {"label", "frames", "board", "center_m", "yaw_deg", "distance_m", "tilt_deg", "spread", "supersample"});
+    auto& o = s.camera_calibration;
+    Opt(c, "label", p, &o.label);
+    Opt(c, "frames", p, &o.frames);
+    if (YAML::Node b = c["board"]; b.IsDefined()) {
+      Keys(b, p + ".board", {"squares_x", "squares_y", "square_length_m", "marker_length_m", "dictionary"});
+      Opt(b, "squares_x", p + ".board", &o.squares_x);
+      Opt(b, "squares_y", p + ".board", &o.squares_y);
+      Opt(b, "square_length_m", p + ".board", &o.square_length_m);
+      Opt(b, "marker_length_m", p + ".board", &o.marker_length_m);
+      Opt(b, "dictionary", p + ".board", &o.dictionary);
+    }
+    V3(c, "center_m", p, &o.center_m);
+    Opt(c, "yaw_deg", p, &o.yaw_deg);
+    Arr(c, "distance_m", p, &o.distance_m);
+    Arr(c, "tilt_deg", p, &o.tilt_deg);
+    Opt(c, "spread", p, &o.spread);
+    Opt(c, "supersample", p, &o.supersample);
   }
   if (YAML::Node ob = root["objects"]; ob.IsDefined()) {
     if (!ob.IsSequence()) Fail(ob, "objects", "expected a list of objects");
     for (size_t i = 0; i < ob.size(); ++i) {
       std::string p = "objects[" + std::to_string(i) + "]";
       Keys(ob[i], p, {"id", "kind", "size_m", "color_rgb", "cap_color_rgb", "station", "object_from_marker",
-                      "slip_position_m", "slip_rotation_deg"});
+                      "slip_position_m", "slip_rotation_deg", "reattach"});
       ObjectOptions o;
       Req(ob[i], "id", p, &o.id);
       if (!ob[i]["kind"].IsDefined()) Fail(ob[i], p + ".kind", "missing required key 'kind'");
@@ -374,13 +477,24 @@ Scene Parse(const YAML::Node& root) {
         o.object_from_marker = ReadPose(ob[i]["object_from_marker"], p + ".object_from_marker");
       Opt(ob[i], "slip_position_m", p, &o.slip_position_m);
       Opt(ob[i], "slip_rotation_deg", p, &o.slip_rotation_deg);
+      if (YAML::Node ra = ob[i]["reattach"]; ra.IsDefined()) {
+        Keys(ra, p + ".reattach", {"before_take"});
+        Req(ra, "before_take", p + ".reattach", &o.reattach_before_take);
+      }
       if (s.FindObject(o.id)) Fail(ob[i], p + ".id", "duplicate object id '" + o.id + "'");
       s.objects.push_back(o);
     }
   }
   if (YAML::Node a = root["actor"]; a.IsDefined()) {
     const std::string p = "actor";
-    Keys(a, p, {"kind", "rig", "height_m", "skeleton", "marker_set"});
+    Keys(a, p, {"kind", "rig", "height_m", "skeleton", "marker_set", "morphology"});
+    if (YAML::Node mo = a["morphology"]; mo.IsDefined()) {
+      const std::string mp = p + ".morphology";
+      Keys(mo, mp, {"bone_scale", "sensor_offset_m", "sensor_rotation_deg"});
+      Arr(mo, "bone_scale", mp, &s.actor.morphology.bone_scale);
+      Opt(mo, "sensor_offset_m", mp, &s.actor.morphology.sensor_offset_m);
+      Opt(mo, "sensor_rotation_deg", mp, &s.actor.morphology.sensor_rotation_deg);
+    }
     Opt(a, "kind", p, &s.actor.kind);
     if (s.actor.kind != "hands" && s.actor.kind != "full_body") Fail(a["kind"], p + ".kind", "expected hands or full_body");
     Opt(a, "height_m", p, &s.actor.height_m);
@@ -395,7 +509,7 @@ Scene Parse(const YAML::Node& root) {
   if (YAML::Node f = root["field_calibration"]; f.IsDefined()) {
     const std::string p = "field_calibration";
     Keys(f, p, {"label_prefix", "stations", "pole_spacing_m", "base_height_m", "grid_origin_m", "grid_spacing_m",
-                "grid_size", "duration_s", "pole_yaw_jitter_deg"});
+                "grid_size", "duration_s", "pole_yaw_jitter_deg", "placement_error_m", "mount_tilt_deg"});
     auto& o = s.field_calibration;
     Opt(f, "label_prefix", p, &o.label_prefix);
     o.stations = Ints(f, "stations", p);
@@ -406,10 +520,14 @@ Scene Parse(const YAML::Node& root) {
     Opt(f, "grid_size", p, &o.grid_size);
     Opt(f, "duration_s", p, &o.duration_s);
     Opt(f, "pole_yaw_jitter_deg", p, &o.pole_yaw_jitter_deg);
+    Arr(f, "placement_error_m", p, &o.placement_error_m);
+    Arr(f, "mount_tilt_deg", p, &o.mount_tilt_deg);
   }
   if (YAML::Node l = root["landmarks"]; l.IsDefined()) {
     const std::string p = "landmarks";
-    Keys(l, p, {"label", "duration_s", "sensors"});
+    Keys(l, p, {"label", "duration_s", "sensors", "sensor_height_m", "sensor_turned"});
+    Arr(l, "sensor_height_m", p, &s.landmarks.sensor_height_m);
+    Opt(l, "sensor_turned", p, &s.landmarks.sensor_turned);
     Opt(l, "label", p, &s.landmarks.label);
     Opt(l, "duration_s", p, &s.landmarks.duration_s);
     YAML::Node ss = l["sensors"];
@@ -466,12 +584,14 @@ Scene Parse(const YAML::Node& root) {
       YAML::Node ob = ts[i]["objects"];
       for (size_t k = 0; ob.IsSequence() && k < ob.size(); ++k) {
         std::string op = p + ".objects[" + std::to_string(k) + "]";
-        Keys(ob[k], op, {"id", "rest_xy_yaw", "hand"});
+        Keys(ob[k], op, {"id", "rest_xy_yaw", "hand", "rest_face"});
         TakeObject to;
         Req(ob[k], "id", op, &to.id);
         Arr(ob[k], "rest_xy_yaw", op, &to.rest_xy_yaw);
         Opt(ob[k], "hand", op, &to.hand);
         if (to.hand != "left" && to.hand != "right") Fail(ob[k]["hand"], op + ".hand", "expected left or right");
+        Opt(ob[k], "rest_face", op, &to.rest_face);
+        if (to.rest_face != "base" && to.rest_face != "side") Fail(ob[k]["rest_face"], op + ".rest_face", "expected base or side");
         t.objects.push_back(to);
       }
       s.takes.push_back(t);

@@ -44,7 +44,21 @@ struct FloorOptions {
   double marker_size_m = 0.12;              // black square side (ArUco markerLength)
   double paper_margin_m = 0.02;             // white border around each marker
   std::vector<MarkerPlacement> markers;     // exactly 4
+  // Honest truth (helper S): each printed marker's TRUE placement is off the nominal (center_m, yaw_deg) by a
+  // random horizontal translation up to this bound and a rotation about z up to bound / (marker_size_m / 2) rad.
+  // 0 = the markers lie exactly as planned.
+  double layout_error_m = 0.0;
   Status Check() const;
+};
+
+// Honest truth (helper S): the tape survey of the transmitter. The TRUE world_from_transmitter is the nominal
+// pose with its origin moved by a random vector (uniform direction, magnitude uniform in [0, position_m], world
+// frame) and its rotation turned by a random world-frame rotation (uniform axis, angle uniform in
+// [0, rotation_deg]): true = (exp(w) * R_nominal, p_nominal + dp). 0 = exact.
+struct SurveyError {
+  double position_m = 0.0;
+  double rotation_deg = 0.0;
+  bool Enabled() const { return position_m > 0 || rotation_deg > 0; }
 };
 
 struct DistortionOptions {
@@ -108,6 +122,37 @@ struct KinectOptions {
   int supersample = 1;                // colour samples per pixel side (markers are anti-aliased anyway)
   Vec3 light_dir{0.3, -0.4, 1.0};     // towards the light, world
   double ambient = 0.45;
+  // The device's true optics, drawn per session around the nominal values above
+  // (tools/synth/calibration.h; kinect/intrinsics.yaml keeps the nominal ones,
+  // gt/scene.json the truth). All zero = the exact nominal pinhole.
+  double true_focal_error = 0.0;            // true_intrinsics_error.focal: fx, fy x (1 +- u * focal)
+  double true_principal_error_px = 0.0;     // true_intrinsics_error.principal_px: cx, cy +- u * principal_px
+  std::array<double, 2> distortion_k1{0, 0};  // distortion.k1: [lo, hi] (Brown/OpenCV radial, colour camera)
+  std::array<double, 2> distortion_k2{0, 0};  // distortion.k2: [lo, hi]
+  std::array<double, 2> depth_scale_error{0, 0};  // |s| in [lo, hi], random sign: true z = reported z * (1 + s)
+  std::array<double, 2> registration_px{0, 0};    // depth image shifted against colour by [lo, hi] px, random direction
+  Status Check() const;
+};
+
+// A ChArUco camera_calibration recording (Kinect only, no LIBERTY): the board
+// lies face up on the floor and the operator holds the Kinect over it in
+// `frames` views at varied tilts. frames = 0: no recording.
+struct CameraCalibrationOptions {
+  std::string label = "camera_calibration";
+  int frames = 0;
+  int squares_x = 5, squares_y = 7;   // the camera_intrinsics stage's board options
+  double square_length_m = 0.04;
+  double marker_length_m = 0.02;
+  std::string dictionary = "DICT_6X6_250";
+  Vec3 center_m{0.5, 0.0, 0.0};       // board centre on the floor (z is the floor's)
+  double yaw_deg = 0.0;               // board x axis from world x, about +z
+  std::array<double, 2> distance_m{0.5, 0.7};  // eye to board centre
+  std::array<double, 2> tilt_deg{15.0, 40.0};  // view direction from the board normal
+  double spread = 0.6;                // board centre's image offset, fraction of the half image
+  // Colour samples per pixel side for these frames (at least kinect.supersample): without it the
+  // board's edges alias and the corners err by ~0.06 px on average (0.03 with 2), which costs
+  // the calibration's focal length 0.2-0.4 % over 16 views (0.03-0.2 % with 2).
+  int supersample = 2;
   Status Check() const;
 };
 
@@ -125,6 +170,9 @@ struct ObjectOptions {
   Rigid3 object_from_marker;          // sensor mounting before any slip
   double slip_position_m = 0.003;     // per-take slip (uniform radius)
   double slip_rotation_deg = 2.0;
+  // Honest truth (helper S): the sensor is taken off and stuck back elsewhere on the object's surface before
+  // this take (and stays there for the later takes); empty = never.
+  std::string reattach_before_take;
   Status Check() const;
 };
 
@@ -138,6 +186,12 @@ struct FieldCalibrationOptions {
   int grid_size = 5;
   double duration_s = 0.4;
   double pole_yaw_jitter_deg = 20.0;  // the pole's rotation about its axis differs per cell
+  // Honest truth (helper S): each placement's true base is displaced horizontally from its grid point by a
+  // magnitude uniform in [lo, hi] in a random direction ({0, 0} = on the grid point).
+  std::array<double, 2> placement_error_m{0.0, 0.0};
+  // Honest truth (helper S): each pole sensor's fixed (per session) mounting rotation M_k, angle uniform in
+  // [lo, hi] deg about a random axis: true world_from_sensor rotation = Rz(yaw_cell) * M_k ({0, 0} = none).
+  std::array<double, 2> mount_tilt_deg{0.0, 0.0};
 };
 
 struct LandmarkSensor {
@@ -150,6 +204,10 @@ struct LandmarkOptions {
   std::string label = "landmarks";
   double duration_s = 1.0;
   std::vector<LandmarkSensor> sensors;
+  // Honest truth (helper S): each landmark sensor's centre sits a height uniform in [lo, hi] above its corner
+  // (world +z); with sensor_turned it is also turned by a random yaw about world z ("as it lies").
+  std::array<double, 2> sensor_height_m{0.0, 0.0};
+  bool sensor_turned = false;
 };
 
 struct CameraView {
@@ -182,6 +240,7 @@ struct TakeObject {
   std::string id;
   std::array<double, 3> rest_xy_yaw{0.5, 0.0, 0.0};
   std::string hand = "right";         // which hand manipulates it
+  std::string rest_face = "base";     // base | side (helper S: side = the object lies on its side on the floor)
 };
 
 struct TakeOptions {
@@ -201,6 +260,15 @@ struct ActorOptions {
   double height_m = 1.75;
   std::string skeleton;               // configs/skeletons/<name>.yaml when the actor library is present
   std::string marker_set;
+  // Honest truth (helper S): the simulated actor differs from the nominal skeleton/marker set files: every
+  // bone (joint offset) scaled by 1 +- u (u uniform in bone_scale, random sign, per bone), every sensor
+  // placement moved by up to sensor_offset_m (uniform in a ball) and turned by up to sensor_rotation_deg.
+  struct Morphology {
+    std::array<double, 2> bone_scale{0.0, 0.0};
+    double sensor_offset_m = 0.0;
+    double sensor_rotation_deg = 0.0;
+    bool Enabled() const { return bone_scale[1] > 0 || sensor_offset_m > 0 || sensor_rotation_deg > 0; }
+  } morphology;
 };
 
 struct Scene {
@@ -211,7 +279,8 @@ struct Scene {
   int64_t wall_start_ns = 1797130800000000000;    // host CLOCK_REALTIME at the same instant
   double gap_s = 2.0;                             // idle time between recordings
   FloorOptions floor;
-  Rigid3 world_from_transmitter;
+  Rigid3 world_from_transmitter;                  // NOMINAL (as surveyed); the truth adds transmitter_survey_error
+  SurveyError transmitter_survey_error;           // transmitter.survey_error (helper S)
   DistortionOptions distortion;
   LibertyOptions liberty;
   KinectOptions kinect;
@@ -220,10 +289,13 @@ struct Scene {
   FieldCalibrationOptions field_calibration;
   LandmarkOptions landmarks;
   WorldScanOptions world_scan;
+  CameraCalibrationOptions camera_calibration;
   std::vector<ObjectScanOptions> object_scans;
   std::vector<TakeOptions> takes;
 
   const ObjectOptions* FindObject(const std::string& id) const;
+  // True when any honest-truth key (helper S) is switched on: gt/ then carries the extra truth fields.
+  bool HonestTruth() const;
   Status Check() const;
 };
 

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <map>
 #include <memory>
+#include <optional>
 #include <functional>
 #include <nlohmann/json.hpp>
 
@@ -15,6 +16,7 @@
 #include "pipeline/session/session.h"
 #include "pipeline/skeleton/skeleton.h"
 #include "tools/synth/actor_mesh.h"
+#include "tools/synth/calibration.h"
 #include "tools/synth/distortion.h"
 #include "tools/synth/mesh.h"
 #include "tools/synth/motion.h"
@@ -42,7 +44,225 @@ Rigid3 ObjectFromMarkerFor(const Scene& scene, const ObjectOptions& o, const std
   double r = o.slip_position_m * std::cbrt(rng.Uniform());
   double a = o.slip_rotation_deg * M_PI / 180.0 * rng.Uniform(0.3, 1.0);
   Rigid3 slip(Quat(Eigen::AngleAxisd(a, axis.normalized())), dir.normalized() * r);
-  return o.object_from_marker * slip;
+  return MountFor(scene, o, label) * slip;
+}
+
+// ---- Honest truth (helper S) ----
+namespace {
+
+// Uniform direction on the unit sphere.
+Vec3 RandomAxis(Rng& rng) {
+  Vec3 a(rng.Normal(), rng.Normal(), rng.Normal());
+  const double n = a.norm();
+  return n > 1e-12 ? Vec3(a / n) : Vec3::UnitZ();
+}
+
+struct SurfacePoint {
+  Vec3 p, n;  // object frame: point on the surface, outward normal
+};
+
+// A random point of the object's outer surface where a sensor can be taped (bottle and cup: the side wall, away
+// from the cup's handle; pen: the upper half of its body behind the cap; box: top and sides, not the base).
+SurfacePoint SampleSurface(const ObjectOptions& o, Rng& rng) {
+  const auto& s = o.size_m;
+  SurfacePoint sp;
+  switch (o.kind) {
+    case ObjectKind::kBottle:
+    case ObjectKind::kCup: {
+      const bool cup = o.kind == ObjectKind::kCup;
+      const double a = cup ? rng.Uniform(0.7, 2 * M_PI - 0.7) : rng.Uniform(0, 2 * M_PI);  // cup handle at +x
+      const double z = (cup ? rng.Uniform(0.2, 0.8) : rng.Uniform(0.15, 0.55)) * s[1];
+      sp.n = Vec3(std::cos(a), std::sin(a), 0);
+      sp.p = s[0] * sp.n + Vec3(0, 0, z);
+      break;
+    }
+    case ObjectKind::kPen: {
+      const double front = s[1] / 2 - std::max(s[2], 0.12 * s[1]) - 0.005;
+      const double x = rng.Uniform(-0.45 * s[1], std::max(-0.45 * s[1], front));
+      const double phi = rng.Uniform(0.35, M_PI - 0.35);
+      sp.n = Vec3(0, std::cos(phi), std::sin(phi));
+      sp.p = Vec3(x, 0, 0) + s[0] * sp.n;
+      break;
+    }
+    case ObjectKind::kBox: {
+      const double a = s[0], b = s[1], c = s[2];
+      const double area[5] = {a * b, b * c, b * c, a * c, a * c};  // top, +x, -x, +y, -y
+      double u = rng.Uniform(0, area[0] + area[1] + area[2] + area[3] + area[4]);
+      int f = 0;
+      while (f < 4 && u > area[f]) u -= area[f++];
+      const double m = 0.8;  // keep 10 % off the edges
+      const double ua = rng.Uniform(-0.5, 0.5) * m, ub = rng.Uniform(-0.5, 0.5) * m;
+      switch (f) {
+        case 0: sp.n = Vec3::UnitZ(), sp.p = Vec3(ua * a, ub * b, c); break;
+        case 1: sp.n = Vec3::UnitX(), sp.p = Vec3(a / 2, ua * b, (0.5 + ub) * c); break;
+        case 2: sp.n = -Vec3::UnitX(), sp.p = Vec3(-a / 2, ua * b, (0.5 + ub) * c); break;
+        case 3: sp.n = Vec3::UnitY(), sp.p = Vec3(ua * a, b / 2, (0.5 + ub) * c); break;
+        default: sp.n = -Vec3::UnitY(), sp.p = Vec3(ua * a, -b / 2, (0.5 + ub) * c); break;
+      }
+      break;
+    }
+  }
+  return sp;
+}
+
+// Outward normal of the surface nearest to `q` (object frame) and q's distance above it.
+Vec3 NearestNormal(const ObjectOptions& o, const Vec3& q, double* standoff) {
+  const auto& s = o.size_m;
+  switch (o.kind) {
+    case ObjectKind::kBottle:
+    case ObjectKind::kCup: {
+      Vec3 n(q.x(), q.y(), 0);
+      *standoff = n.norm() - s[0];
+      return n.norm() > 1e-9 ? Vec3(n.normalized()) : Vec3::UnitX();
+    }
+    case ObjectKind::kPen: {
+      Vec3 n(0, q.y(), q.z());
+      *standoff = n.norm() - s[0];
+      return n.norm() > 1e-9 ? Vec3(n.normalized()) : Vec3::UnitZ();
+    }
+    case ObjectKind::kBox: {
+      const Vec3 d(std::abs(q.x()) - s[0] / 2, std::abs(q.y()) - s[1] / 2, std::abs(q.z() - s[2] / 2) - s[2] / 2);
+      int i = 0;
+      for (int k = 1; k < 3; ++k)
+        if (d[k] > d[i]) i = k;
+      *standoff = d[i];
+      Vec3 n = Vec3::Zero();
+      n[i] = (i == 2 ? q.z() - s[2] / 2 : q[i]) >= 0 ? 1.0 : -1.0;
+      return n;
+    }
+  }
+  *standoff = 0;
+  return Vec3::UnitZ();
+}
+
+double AngleDeg(const Quat& a, const Quat& b) { return a.angularDistance(b) * 180.0 / M_PI; }
+
+}  // namespace
+
+Rigid3 ReattachedObjectFromMarker(const Scene& scene, const ObjectOptions& o) {
+  if (o.reattach_before_take.empty()) return o.object_from_marker;
+  const Rigid3& old = o.object_from_marker;
+  double standoff = 0;
+  const Vec3 n_old = NearestNormal(o, old.translation, &standoff);
+  standoff = std::clamp(standoff, 0.0, 0.02);
+  Rng rng(scene.seed, "reattach/" + o.id);
+  Rigid3 best = old;
+  double best_d = -1;
+  for (int attempt = 0; attempt < 200; ++attempt) {
+    const SurfacePoint sp = SampleSurface(o, rng);
+    const double spin = rng.Uniform(-M_PI, M_PI);
+    // The sensor keeps its face on the surface: its rotation relative to the local surface normal is the old
+    // one, spun about the new normal.
+    const Quat q = (Quat(Eigen::AngleAxisd(spin, sp.n)) * Quat::FromTwoVectors(n_old, sp.n) * old.rotation).normalized();
+    const Rigid3 cand(q, sp.p + standoff * sp.n);
+    const double d = (cand.translation - old.translation).norm();
+    if (d >= 0.015 && AngleDeg(cand.rotation, old.rotation) >= 20.0) return cand;
+    if (d > best_d) best_d = d, best = cand;
+  }
+  return best;
+}
+
+Rigid3 MountFor(const Scene& scene, const ObjectOptions& o, const std::string& label) {
+  if (o.reattach_before_take.empty()) return o.object_from_marker;
+  int before = -1, here = -1;
+  for (size_t i = 0; i < scene.takes.size(); ++i) {
+    if (scene.takes[i].id == o.reattach_before_take) before = static_cast<int>(i);
+    if (scene.takes[i].id == label) here = static_cast<int>(i);
+  }
+  if (before < 0 || here < before) return o.object_from_marker;
+  return ReattachedObjectFromMarker(scene, o);
+}
+
+Rigid3 TrueWorldFromTransmitter(const Scene& scene) {
+  const SurveyError& e = scene.transmitter_survey_error;
+  if (!e.Enabled()) return scene.world_from_transmitter;
+  Rng rng(scene.seed, "transmitter_survey");
+  const Vec3 dp = RandomAxis(rng) * rng.Uniform(0, e.position_m);
+  const Vec3 axis = RandomAxis(rng);
+  const double a = rng.Uniform(0, e.rotation_deg) * M_PI / 180.0;
+  const Rigid3& n = scene.world_from_transmitter;
+  return Rigid3((Quat(Eigen::AngleAxisd(a, axis)) * n.rotation).normalized(), n.translation + dp);
+}
+
+std::vector<MarkerPlacement> TrueMarkers(const Scene& scene) {
+  std::vector<MarkerPlacement> m = scene.floor.markers;
+  const double b = scene.floor.layout_error_m;
+  if (!(b > 0)) return m;
+  for (auto& mk : m) {
+    Rng rng(scene.seed, "marker_layout/" + std::to_string(mk.id));
+    const double dir = rng.Uniform(0, 2 * M_PI), r = rng.Uniform(0, b);
+    const double rot = rng.Uniform(-1, 1) * b / (scene.floor.marker_size_m / 2);  // rad
+    mk.center_m += Vec3(r * std::cos(dir), r * std::sin(dir), 0);
+    mk.yaw_deg += rot * 180.0 / M_PI;
+  }
+  return m;
+}
+
+FloorOptions TrueFloor(const Scene& scene) {
+  FloorOptions f = scene.floor;
+  f.markers = TrueMarkers(scene);
+  return f;
+}
+
+std::array<Vec3, 4> NominalMarkerCorners(const Scene& scene, int index) {
+  const MarkerPlacement& m = scene.floor.markers.at(index);
+  const double h = scene.floor.marker_size_m / 2;
+  const Rigid3 w(Quat(Eigen::AngleAxisd(m.yaw_deg * M_PI / 180.0, Vec3::UnitZ())),
+                 Vec3(m.center_m.x(), m.center_m.y(), scene.floor.center_m.z()));
+  return {w * Vec3(-h, h, 0), w * Vec3(h, h, 0), w * Vec3(h, -h, 0), w * Vec3(-h, -h, 0)};
+}
+
+PolePlacement TruePolePlacement(const Scene& scene, int row, int col) {
+  const auto& fc = scene.field_calibration;
+  const std::string label = FieldCalibrationLabel(scene, row, col);
+  Rng rng(scene.seed, "pole/" + label);
+  PolePlacement p;
+  p.base_nominal = Vec3(fc.grid_origin_m[0] + col * fc.grid_spacing_m, fc.grid_origin_m[1] + row * fc.grid_spacing_m,
+                        scene.floor.center_m.z() + fc.base_height_m);
+  p.yaw_deg = rng.Uniform(-1, 1) * fc.pole_yaw_jitter_deg;
+  p.base = p.base_nominal;
+  if (fc.placement_error_m[1] > 0) {
+    Rng r2(scene.seed, "pole_placement/" + label);
+    const double a = r2.Uniform(0, 2 * M_PI), m = r2.Uniform(fc.placement_error_m[0], fc.placement_error_m[1]);
+    p.base += Vec3(m * std::cos(a), m * std::sin(a), 0);
+  }
+  return p;
+}
+
+Quat PoleMountRotation(const Scene& scene, int station) {
+  const auto& r = scene.field_calibration.mount_tilt_deg;
+  if (!(r[1] > 0)) return Quat::Identity();
+  Rng rng(scene.seed, "pole_mount/" + std::to_string(station));
+  const Vec3 axis = RandomAxis(rng);
+  return Quat(Eigen::AngleAxisd(rng.Uniform(r[0], r[1]) * M_PI / 180.0, axis));
+}
+
+Rigid3 PoleWorldFromSensor(const Scene& scene, const PolePlacement& p, size_t i) {
+  const auto& fc = scene.field_calibration;
+  Quat q(Eigen::AngleAxisd(p.yaw_deg * M_PI / 180.0, Vec3::UnitZ()));
+  if (fc.mount_tilt_deg[1] > 0) q = (q * PoleMountRotation(scene, fc.stations.at(i))).normalized();
+  return Rigid3(q, p.base + Vec3::UnitZ() * (fc.pole_spacing_m * i));
+}
+
+LandmarkTruth TrueLandmark(const Scene& scene, const LandmarkSensor& s, const Rigid3& world_from_marker,
+                           const Vec3& corner_world) {
+  const auto& lm = scene.landmarks;
+  LandmarkTruth t;
+  t.corner_world = corner_world;
+  Quat q = world_from_marker.rotation;
+  Vec3 c = corner_world;
+  if (lm.sensor_turned) {
+    Rng rng(scene.seed, "landmark_turn/" + std::to_string(s.station));
+    t.turn_deg = rng.Uniform(-180, 180);
+    q = (Quat(Eigen::AngleAxisd(t.turn_deg * M_PI / 180.0, Vec3::UnitZ())) * q).normalized();
+  }
+  if (lm.sensor_height_m[1] > 0) {
+    Rng rng(scene.seed, "landmark_height/" + std::to_string(s.station));
+    t.height_m = rng.Uniform(lm.sensor_height_m[0], lm.sensor_height_m[1]);
+    c += Vec3::UnitZ() * t.height_m;
+  }
+  t.world_from_sensor = Rigid3(q, c);
+  return t;
 }
 
 namespace {
@@ -91,14 +311,19 @@ using TruthFn = std::function<std::map<int, Rigid3>(int64_t sample_host_ns, size
 class Simulator {
  public:
   Simulator(const Scene& scene, const fs::path& out, const GenerateOptions& options)
-      : scene_(scene), out_(out), options_(options),
-        field_(scene.distortion, scene.world_from_transmitter, scene.seed) {}
+      : scene_(scene), out_(out), options_(options), world_from_transmitter_(TrueWorldFromTransmitter(scene)),
+        field_(scene.distortion, world_from_transmitter_, scene.seed) {}
 
   Status Run(GenerateReport* report);
 
  private:
   int64_t Wall(int64_t host) const { return host + (scene_.wall_start_ns - scene_.host_start_ns); }
-  Rigid3 TxFromWorld() const { return scene_.world_from_transmitter.Inverse(); }
+  Rigid3 TxFromWorld() const { return world_from_transmitter_.Inverse(); }  // the TRUE transmitter
+  // A landmark sensor as it lies on its (true) corner; shared by the landmarks and world-scan recordings.
+  LandmarkTruth Landmark(const LandmarkSensor& s) const {
+    return TrueLandmark(scene_, s, renderer_->WorldFromMarker(s.marker_index), renderer_->MarkerCorners(s.marker_index)[s.corner]);
+  }
+  json LandmarkGt(const LandmarkSensor& s) const;
 
   // Fails (naming the recording, station and time) when a sensor comes closer
   // than liberty.hemisphere_margin_m to the hemisphere plane or crosses it.
@@ -128,6 +353,7 @@ class Simulator {
   Status FieldCalibration(int64_t* t);
   Status Landmarks(int64_t* t);
   Status WorldScan(int64_t* t);
+  Status CameraCalibration(int64_t* t);  // helper K: ChArUco recording (Kinect only)
   Status ObjectScan(const ObjectScanOptions& s, int64_t* t);
   Status Take(const TakeOptions& take, int64_t* t);
   Status SceneGt();
@@ -135,8 +361,10 @@ class Simulator {
   const Scene& scene_;
   fs::path out_;
   GenerateOptions options_;
+  Rigid3 world_from_transmitter_;  // TRUE (nominal + transmitter.survey_error); before field_, which uses it
   DistortionField field_;
   std::unique_ptr<KinectRenderer> renderer_;
+  KinectTruth kinect_truth_;  // the device's true optics (calibration.h)
   std::map<std::string, Mesh> meshes_;
   session::Session session_;
   liberty::Format format_;
@@ -181,7 +409,7 @@ Result<TrackerOut> Simulator::SimulateTracker(const std::string& label, int64_t 
       const Vec3& p = t.at(st).translation;
       const double ahead = hemisphere.dot(p);
       if (guard.ok() && ahead < L.hemisphere_margin_m) {
-        const Vec3 w = scene_.world_from_transmitter * p;
+        const Vec3 w = world_from_transmitter_ * p;
         char b[512];
         std::snprintf(b, sizeof(b),
                       "recording '%s', station %d (%s) at t = %.3f s (frame %zu): the sensor is %.1f mm %s the "
@@ -367,23 +595,34 @@ Status Simulator::FieldCalibration(int64_t* t) {
   for (int row = 0; row < fc.grid_size; ++row)
     for (int col = 0; col < fc.grid_size; ++col) {
       std::string label = FieldCalibrationLabel(scene_, row, col);
-      Rng rng(scene_.seed, "pole/" + label);
-      Vec3 base(fc.grid_origin_m[0] + col * fc.grid_spacing_m, fc.grid_origin_m[1] + row * fc.grid_spacing_m,
-                scene_.floor.center_m.z() + fc.base_height_m);
-      Quat yaw(Eigen::AngleAxisd(rng.Uniform(-1, 1) * fc.pole_yaw_jitter_deg * M_PI / 180.0, Vec3::UnitZ()));
+      const PolePlacement pole = TruePolePlacement(scene_, row, col);  // yaw, true base (placement error)
+      const Vec3& base = pole.base;
       std::map<int, Rigid3> truth;
-      for (size_t i = 0; i < fc.stations.size(); ++i) {
-        Rigid3 world_from_sensor(yaw, base + Vec3::UnitZ() * (fc.pole_spacing_m * i));
-        truth[fc.stations[i]] = TxFromWorld() * world_from_sensor;
-      }
+      for (size_t i = 0; i < fc.stations.size(); ++i)
+        truth[fc.stations[i]] = TxFromWorld() * PoleWorldFromSensor(scene_, pole, i);
       CLOSECAP_ASSIGN_OR_RETURN(TrackerOut tr, SimulateTracker(label, *t, fc.duration_s, fc.stations, [&](int64_t, size_t) { return truth; }));
       CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kFieldCalibration, label, *t, fc.stations, tr, 0, {}, tr.stop_host_ns));
       CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + label + "/sensors_static.csv", StaticSensorsCsv(truth)));
       json info = {{"kind", "field_calibration"}, {"cell", {row, col}},
                    {"base_sensor_world_m", {base.x(), base.y(), base.z()}},
                    {"base_sensor_transmitter_m", PoseJson(truth[fc.stations[0]])["position_m"]}};
+      json cell = {{"label", label}, {"cell", {row, col}}, {"base_sensor_transmitter_m", info["base_sensor_transmitter_m"]}};
+      if (scene_.HonestTruth()) {  // the drawn truth of this placement (world frame unless named)
+        const Vec3 d = pole.base - pole.base_nominal;
+        json extra = {{"base_sensor_world_nominal_m", {pole.base_nominal.x(), pole.base_nominal.y(), pole.base_nominal.z()}},
+                      {"placement_offset_world_m", {d.x(), d.y()}}, {"placement_offset_m", d.norm()},
+                      {"pole_yaw_deg", pole.yaw_deg}};
+        json sensors = json::array();
+        for (size_t i = 0; i < fc.stations.size(); ++i)
+          sensors.push_back({{"station", fc.stations[i]}, {"world_from_sensor", PoseJson(PoleWorldFromSensor(scene_, pole, i))},
+                             {"transmitter_from_sensor", PoseJson(truth[fc.stations[i]])}});
+        extra["sensors"] = sensors;
+        for (auto& [k, v] : extra.items()) info[k] = v, cell[k] = v;
+        cell["base_sensor_world_m"] = info["base_sensor_world_m"];
+        cell.erase("sensors");
+      }
       CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + label + "/info.json", info.dump(2) + "\n"));
-      cells.push_back({{"label", label}, {"cell", {row, col}}, {"base_sensor_transmitter_m", info["base_sensor_transmitter_m"]}});
+      cells.push_back(cell);
       *t = tr.stop_host_ns + static_cast<int64_t>(scene_.gap_s * 1e9);
     }
   Vec3 pole_dir_tx = TxFromWorld().rotation * Vec3::UnitZ();
@@ -391,6 +630,19 @@ Status Simulator::FieldCalibration(int64_t* t) {
             {"pole_direction_transmitter", {pole_dir_tx.x(), pole_dir_tx.y(), pole_dir_tx.z()}},
             {"grid_spacing_m", fc.grid_spacing_m}, {"grid_size", fc.grid_size}, {"cells", cells},
             {"note", "cell (row, col) is at world (grid_origin.x + col * spacing, grid_origin.y + row * spacing)"}};
+  if (scene_.HonestTruth()) {
+    json mounts = json::array();
+    for (int st : fc.stations) {
+      const Quat m = PoleMountRotation(scene_, st);
+      mounts.push_back({{"station", st}, {"pole_from_sensor_quaternion_wxyz", PoseJson(Rigid3(m, Vec3::Zero()))["quaternion_wxyz"]},
+                        {"tilt_deg", Eigen::AngleAxisd(m).angle() * 180.0 / M_PI}});
+    }
+    j["mount_rotations"] = mounts;
+    j["truth_note"] = "true world_from_sensor of pole sensor k at a placement = (Rz(pole_yaw_deg) * pole_from_sensor_k, "
+                      "base_sensor_world_m + k * pole_spacing_m * z); the base is off its grid point "
+                      "(base_sensor_world_nominal_m) by placement_offset_world_m; transmitter frame = the TRUE transmitter "
+                      "(gt/scene.json world_from_transmitter)";
+  }
   return WriteGt("field_calibration.json", j.dump(2) + "\n");
 }
 
@@ -401,14 +653,9 @@ Status Simulator::Landmarks(int64_t* t) {
   std::vector<int> stations;
   json list = json::array();
   for (const auto& s : lm.sensors) {
-    Rigid3 wm = renderer_->WorldFromMarker(s.marker_index);
-    Vec3 corner = renderer_->MarkerCorners(s.marker_index)[s.corner];
-    Rigid3 world_from_sensor(wm.rotation, corner);
-    truth[s.station] = TxFromWorld() * world_from_sensor;
+    truth[s.station] = TxFromWorld() * Landmark(s).world_from_sensor;
     stations.push_back(s.station);
-    int id = scene_.floor.markers[s.marker_index].id;
-    list.push_back({{"station", s.station}, {"name", "marker" + std::to_string(id) + "_corner" + std::to_string(s.corner)},
-                    {"marker_id", id}, {"corner", s.corner}, {"world_from_sensor", PoseJson(world_from_sensor)}});
+    list.push_back(LandmarkGt(s));
   }
   std::sort(stations.begin(), stations.end());
   CLOSECAP_ASSIGN_OR_RETURN(TrackerOut tr, SimulateTracker(lm.label, *t, lm.duration_s, stations, [&](int64_t, size_t) { return truth; }));
@@ -416,9 +663,34 @@ Status Simulator::Landmarks(int64_t* t) {
   CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + lm.label + "/sensors_static.csv", StaticSensorsCsv(truth)));
   json info = {{"kind", "landmarks"}, {"sensors", list},
                {"note", "each sensor lies on its marker corner with its axes along the marker's (x right, y up in the marker image, z out of the floor)"}};
+  if (scene_.HonestTruth())
+    info["note"] = "each sensor's centre lies height_m above its TRUE marker corner (corner_world_m), turned by turn_deg about "
+                   "world z from the marker's axes (x right, y up in the marker image, z out of the floor); world_from_sensor "
+                   "is the truth";
   CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + lm.label + "/info.json", info.dump(2) + "\n"));
   *t = tr.stop_host_ns + static_cast<int64_t>(scene_.gap_s * 1e9);
   return Status::Ok();
+}
+
+json Simulator::LandmarkGt(const LandmarkSensor& s) const {
+  const int id = scene_.floor.markers[s.marker_index].id;
+  const LandmarkTruth lt = Landmark(s);
+  json j = {{"station", s.station}, {"name", "marker" + std::to_string(id) + "_corner" + std::to_string(s.corner)},
+            {"marker_id", id}, {"corner", s.corner}, {"world_from_sensor", PoseJson(lt.world_from_sensor)}};
+  if (scene_.HonestTruth()) {
+    // Offset of the sensor centre from its true corner, in the true marker frame (x right, y up in the marker
+    // image, z out of the floor) and in world; the sensor's turn about world z from the marker's axes.
+    const Rigid3 wm = renderer_->WorldFromMarker(s.marker_index);
+    const Vec3 off_w = lt.world_from_sensor.translation - lt.corner_world;
+    const Vec3 off_m = wm.rotation.inverse() * off_w;
+    j["corner_world_m"] = {lt.corner_world.x(), lt.corner_world.y(), lt.corner_world.z()};
+    j["sensor_offset_marker_m"] = {off_m.x(), off_m.y(), off_m.z()};
+    j["sensor_offset_world_m"] = {off_w.x(), off_w.y(), off_w.z()};
+    j["height_m"] = lt.height_m;
+    j["turn_deg"] = lt.turn_deg;
+    j["marker_from_sensor"] = PoseJson(wm.Inverse() * lt.world_from_sensor);
+  }
+  return j;
 }
 
 Status Simulator::WorldScan(int64_t* t) {
@@ -437,10 +709,11 @@ Status Simulator::WorldScan(int64_t* t) {
   // The landmark sensors stay on their corners during the scan.
   std::map<int, Rigid3> truth;
   std::vector<int> stations;
+  json list = json::array();
   for (const auto& s : scene_.landmarks.sensors) {
-    Rigid3 wm = renderer_->WorldFromMarker(s.marker_index);
-    truth[s.station] = TxFromWorld() * Rigid3(wm.rotation, renderer_->MarkerCorners(s.marker_index)[s.corner]);
+    truth[s.station] = TxFromWorld() * Landmark(s).world_from_sensor;
     stations.push_back(s.station);
+    list.push_back(LandmarkGt(s));
   }
   if (stations.empty()) return InvalidArgument("world_scan needs landmarks.sensors (they stay on the corners)");
   std::sort(stations.begin(), stations.end());
@@ -448,8 +721,55 @@ Status Simulator::WorldScan(int64_t* t) {
   int64_t stop = std::max(tr.stop_host_ns, rows.empty() ? 0 : rows.back().host_timestamp + 1000000);
   CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kWorldScan, ws.label, *t, stations, tr, offered, rows, stop));
   CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + ws.label + "/sensors_static.csv", StaticSensorsCsv(truth)));
-  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + ws.label + "/info.json", json{{"kind", "world_scan"}, {"views", shots.size()}}.dump(2) + "\n"));
+  json ws_info = {{"kind", "world_scan"}, {"views", shots.size()}};
+  if (scene_.HonestTruth()) ws_info["landmark_sensors"] = list;  // they stay on their corners
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + ws.label + "/info.json", ws_info.dump(2) + "\n"));
   *t = stop + static_cast<int64_t>(scene_.gap_s * 1e9);
+  return Status::Ok();
+}
+
+// The operator holds the Kinect over a ChArUco board lying on the floor, one
+// view every half second (the recorder keeps one frame in 15); the LIBERTY is
+// off (no liberty/ files).
+Status Simulator::CameraCalibration(int64_t* t) {
+  const auto& cc = scene_.camera_calibration;
+  if (cc.frames <= 0) return Status::Ok();
+  CLOSECAP_ASSIGN_OR_RETURN(auto board_renderer, KinectRenderer::Create(scene_.kinect, TrueFloor(scene_), kinect_truth_, &cc));
+  const Rigid3 world_from_board = board_renderer->WorldFromBoard();
+  const std::vector<Rigid3> views = CalibrationViews(cc, scene_.kinect, world_from_board, scene_.seed);
+  const int stride = static_cast<int>(std::lround(scene_.kinect.rate_hz / 2));
+  const double duration = 0.5 * cc.frames + 0.2;
+  int64_t offered = 0;
+  auto shots = KinectSchedule(cc.label, *t, *t + static_cast<int64_t>(duration * 1e9), stride, &offered);
+  shots.resize(std::min(shots.size(), views.size()));
+  std::vector<session::FrameRow> rows;
+  std::swap(renderer_, board_renderer);  // RenderShots renders with renderer_
+  Status st = RenderShots(cc.label, shots, [&](const KinectShot&, size_t i) { return views[i]; },
+                          [&](const KinectShot&) { return std::vector<RenderItem>{}; }, &rows);
+  std::swap(renderer_, board_renderer);
+  CLOSECAP_RETURN_IF_ERROR(st);
+  CLOSECAP_RETURN_IF_ERROR(session::CheckLabel(cc.label));
+  session::Recording r;
+  r.label = cc.label;
+  r.kind = session::RecordingKind::kCameraCalibration;
+  r.start_host_ns = *t;
+  r.stop_host_ns = std::max(*t + static_cast<int64_t>(duration * 1e9), rows.empty() ? 0 : rows.back().host_timestamp + 1000000);
+  r.start_wall_ns = Wall(*t);
+  r.complete = true;
+  r.stop_reason = "duration";
+  r.files = {"kinect/" + cc.label + "/frames.csv"};
+  r.kinect_frames_offered = offered;
+  r.kinect_frames_written = static_cast<int64_t>(rows.size());
+  r.kinect_frames_dropped = offered - static_cast<int64_t>(rows.size());
+  session_.recordings.push_back(r);
+  json info = {{"kind", "camera_calibration"}, {"views", shots.size()},
+               {"board", {{"squares_x", cc.squares_x}, {"squares_y", cc.squares_y}, {"square_length_m", cc.square_length_m},
+                          {"marker_length_m", cc.marker_length_m}, {"dictionary", cc.dictionary}}},
+               {"world_from_board", PoseJson(world_from_board)},
+               {"note", "board frame of cv::aruco::CharucoBoard (objPoints); the board lies face up on the floor; "
+                        "camera poses in camera.csv; true optics in gt/scene.json kinect"}};
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + cc.label + "/info.json", info.dump(2) + "\n"));
+  *t = r.stop_host_ns + static_cast<int64_t>(scene_.gap_s * 1e9);
   return Status::Ok();
 }
 
@@ -589,6 +909,17 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
                {"objects", ofm_json.size()}, {"object_from_marker", ofm_json}, {"rig", rig},
                {"motion", motion.Kind()}, {"camera_world_from_camera", PoseJson(LookAt(take.camera.eye, take.camera.target))},
                {"kinect_start_s", take.kinect_start_s}, {"two_hand", take.two_hand}};
+  if (scene_.HonestTruth()) {  // how the objects rest, and whose sensor was re-attached before or at this take
+    json faces = json::object(), reattached = json::array();
+    for (const auto& to : take.objects) {
+      faces[to.id] = to.rest_face;
+      const ObjectOptions& o = *scene_.FindObject(to.id);
+      if (!o.reattach_before_take.empty() && (MountFor(scene_, o, take.id).translation - o.object_from_marker.translation).norm() > 1e-9)
+        reattached.push_back(to.id);
+    }
+    info["rest_face"] = faces;
+    info["reattached_objects"] = reattached;
+  }
   if (motion.HasActor()) {
     json grasps = json::array();
     for (const auto& g : motion.Grasps()) {
@@ -618,6 +949,15 @@ Status Simulator::SceneGt() {
     for (const auto& c : renderer_->MarkerCorners(static_cast<int>(i))) corners.push_back({c.x(), c.y(), c.z()});
     markers.push_back({{"id", scene_.floor.markers[i].id}, {"world_from_marker", PoseJson(renderer_->WorldFromMarker(static_cast<int>(i)))},
                        {"corners_world_m", corners}});
+    if (scene_.HonestTruth()) {  // world_from_marker / corners_world_m are the TRUE (printed and laid) markers
+      json nominal = json::array();
+      for (const auto& c : NominalMarkerCorners(scene_, static_cast<int>(i))) nominal.push_back({c.x(), c.y(), c.z()});
+      const MarkerPlacement& m = scene_.floor.markers[i];
+      markers.back()["corners_nominal_m"] = nominal;
+      markers.back()["world_from_marker_nominal"] =
+          PoseJson(Rigid3(Quat(Eigen::AngleAxisd(m.yaw_deg * M_PI / 180.0, Vec3::UnitZ())),
+                          Vec3(m.center_m.x(), m.center_m.y(), scene_.floor.center_m.z())));
+    }
   }
   json objects = json::array();
   for (const auto& o : scene_.objects) {
@@ -625,26 +965,50 @@ Status Simulator::SceneGt() {
     objects.push_back({{"id", o.id}, {"kind", kinds[static_cast<int>(o.kind)]}, {"station", o.station},
                        {"mesh", "objects/" + o.id + ".ply"}, {"size_m", o.size_m},
                        {"object_from_marker_nominal", PoseJson(o.object_from_marker)}});
+    if (!o.reattach_before_take.empty())  // the sensor is stuck back elsewhere before that take (before slips)
+      objects.back()["reattach"] = {{"before_take", o.reattach_before_take},
+                                    {"object_from_marker", PoseJson(ReattachedObjectFromMarker(scene_, o))}};
     CLOSECAP_RETURN_IF_ERROR(WriteGt("objects/" + o.id + ".ply", FormatPly(meshes_.at(o.id))));
   }
   const auto& k = scene_.kinect;
   json j = {{"format", "closecap-synth-gt 1"}, {"session", scene_.session_id}, {"seed", scene_.seed},
             {"world", "z up; the floor is the plane z = floor.center_m.z"},
-            {"world_from_transmitter", PoseJson(scene_.world_from_transmitter)},
+            {"world_from_transmitter", PoseJson(world_from_transmitter_)},  // TRUE (survey error applied)
             {"floor", {{"center_m", {scene_.floor.center_m.x(), scene_.floor.center_m.y(), scene_.floor.center_m.z()}},
                        {"size_m", scene_.floor.size_m}, {"dictionary", scene_.floor.dictionary},
                        {"marker_size_m", scene_.floor.marker_size_m}}},
             {"markers", markers}, {"objects", objects},
-            {"kinect", {{"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}, {"width", k.width}, {"height", k.height},
-                        {"clock_ppm", k.clock_ppm}, {"latency_s", k.latency_s}, {"device_clock_us_at_host_start", kinect_clock0_us_}}},
+            {"kinect", KinectGtJson(k, kinect_truth_, kinect_clock0_us_)},
             {"liberty", {{"clock_ppm", scene_.liberty.clock_ppm}, {"latency_s", scene_.liberty.latency_s},
                          {"position_rms_m", scene_.liberty.position_rms_m}, {"orientation_rms_deg", scene_.liberty.orientation_rms_deg}}},
             {"actor", {{"kind", scene_.actor.kind}, {"height_m", scene_.actor.height_m}, {"world_from_pelvis_rest", PoseJson(ActorPelvis(scene_))}}}};
+  std::optional<TrueActor> actor;
+  if (!scene_.actor.skeleton.empty()) {
+    CLOSECAP_ASSIGN_OR_RETURN(actor, LoadTrueActor(scene_));
+  }
+  if (scene_.HonestTruth()) {
+    j["world_from_transmitter_nominal"] = PoseJson(scene_.world_from_transmitter);
+    const Rigid3 e = world_from_transmitter_ * scene_.world_from_transmitter.Inverse();
+    j["transmitter_survey_error"] = {{"position_m", (world_from_transmitter_.translation - scene_.world_from_transmitter.translation).norm()},
+                                     {"rotation_deg", Eigen::AngleAxisd(e.rotation).angle() * 180.0 / M_PI}};
+    if (actor && scene_.actor.morphology.Enabled()) {
+      json sensors = json::array();
+      for (const auto& c : actor->sensor_changes)
+        sensors.push_back({{"station", c.station}, {"offset_segment_m", {c.offset_m.x(), c.offset_m.y(), c.offset_m.z()}},
+                           {"offset_m", c.offset_m.norm()}, {"rotation_deg", c.rotation_deg}});
+      j["actor"]["morphology"] = {{"bone_scale", actor->bone_scale}, {"sensors", sensors},
+                                  {"note", "gt/skeleton.yaml and gt/marker_set.yaml are the TRUE actor; the configs keep the nominal files"}};
+    }
+  }
   CLOSECAP_RETURN_IF_ERROR(WriteGt("scene.json", j.dump(2) + "\n"));
-  // The actor's dimensions and sensor placements, verbatim.
+  // The actor's dimensions and sensor placements: the TRUE actor (the nominal files verbatim without actor.morphology).
+  if (actor) {
+    CLOSECAP_RETURN_IF_ERROR(WriteGt("skeleton.yaml", actor->skeleton_yaml));
+    CLOSECAP_RETURN_IF_ERROR(WriteGt("marker_set.yaml", actor->marker_set_yaml));
+  }
   for (const auto& [key, name] : {std::pair<std::string, std::string>{scene_.actor.skeleton, "skeleton.yaml"},
                                   {scene_.actor.marker_set, "marker_set.yaml"}}) {
-    if (key.empty()) continue;
+    if (key.empty() || actor) continue;
     fs::path p = fs::path(key).is_absolute() ? fs::path(key) : scene_.file.parent_path() / key;
     CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(p));
     CLOSECAP_RETURN_IF_ERROR(WriteGt(name, text));
@@ -667,7 +1031,9 @@ Status Simulator::SceneGt() {
 }
 
 Status Simulator::Run(GenerateReport* report) {
-  CLOSECAP_ASSIGN_OR_RETURN(renderer_, KinectRenderer::Create(scene_.kinect, scene_.floor));
+  kinect_truth_ = DrawKinectTruth(scene_.kinect, scene_.seed);
+  // The renderer (and so the landmarks and gt) get the TRUE markers (floor.layout_error_m).
+  CLOSECAP_ASSIGN_OR_RETURN(renderer_, KinectRenderer::Create(scene_.kinect, TrueFloor(scene_), kinect_truth_));
   for (const auto& o : scene_.objects) meshes_[o.id] = MakeObjectMesh(o);
   format_.items = {2, 7, 8, 9, 1};
   format_.units = liberty::Units::kCentimetres;
@@ -714,6 +1080,7 @@ Status Simulator::Run(GenerateReport* report) {
   CLOSECAP_RETURN_IF_ERROR(session::WriteIntrinsicsYaml(session::IntrinsicsPath(out_), ki));
 
   int64_t t = scene_.host_start_ns;
+  CLOSECAP_RETURN_IF_ERROR(CameraCalibration(&t));
   CLOSECAP_RETURN_IF_ERROR(FieldCalibration(&t));
   CLOSECAP_RETURN_IF_ERROR(Landmarks(&t));
   CLOSECAP_RETURN_IF_ERROR(WorldScan(&t));
