@@ -121,3 +121,59 @@ sessions:
       - {id: t01, recording: t01, objects: [box, pen]}
       - {id: t02, recording: t02, objects: [box, pen]}
       - {id: t03, recording: t03, objects: [pen, box]}
+  - id: s03
+    path: ../sample_sessions/s03
+    rig: {1: right_thumb_tip, 2: right_index_tip, 3: right_middle_tip, 4: right_ring_tip, 5: right_pinky_tip, 6: right_hand_back, 7: left_thumb_tip, 8: left_index_tip, 9: left_middle_tip, 10: left_ring_tip, 11: left_pinky_tip, 12: left_hand_back, 13: bottle, 14: cup}
+    marker_set: marker_sets/intricate_two_hand.yaml
+    marker_layout: layouts/s03.yaml
+    skeleton: skeletons/adult.yaml
+    # A hands-only rig cannot observe the pelvis: skeleton_ik estimates it per take from the hand sensors
+    # (option world_from_root [x, y, z, qw, qx, qy, qz] overrides it when the pelvis pose is known).
+    field_calibration:
+      pole_stations: [1, 2, 3, 4, 5]
+      pole_spacing_m: 0.18
+      # Floor-frame survey: world_from_transmitter as taped (rotation_zyx_deg = Rz * Ry * Rx) and its error.
+      transmitter: {position_m: [-0.15, 0.0, 0.05], rotation_zyx_deg: [0, 0, 180],
+                    position_sigma_m: 0.002, rotation_sigma_deg: 0.5}
+      grid: {origin_m: [0.0, -0.5], spacing_m: 0.25, base_height_m: 0.05, placement_sigma_m: 0.002}
+      pole_yaw: free
+      mount_sigma_deg: 1.5
+      positions:
+        - {recording: fieldcal_r0c0, cell: [0, 0]}
+        - {recording: fieldcal_r0c1, cell: [0, 1]}
+        - {recording: fieldcal_r0c2, cell: [0, 2]}
+        - {recording: fieldcal_r0c3, cell: [0, 3]}
+        - {recording: fieldcal_r0c4, cell: [0, 4]}
+        - {recording: fieldcal_r1c0, cell: [1, 0]}
+        - {recording: fieldcal_r1c1, cell: [1, 1]}
+        - {recording: fieldcal_r1c2, cell: [1, 2]}
+        - {recording: fieldcal_r1c3, cell: [1, 3]}
+        - {recording: fieldcal_r1c4, cell: [1, 4]}
+        - {recording: fieldcal_r2c0, cell: [2, 0]}
+        - {recording: fieldcal_r2c1, cell: [2, 1]}
+        - {recording: fieldcal_r2c2, cell: [2, 2]}
+        - {recording: fieldcal_r2c3, cell: [2, 3]}
+        - {recording: fieldcal_r2c4, cell: [2, 4]}
+        - {recording: fieldcal_r3c0, cell: [3, 0]}
+        - {recording: fieldcal_r3c1, cell: [3, 1]}
+        - {recording: fieldcal_r3c2, cell: [3, 2]}
+        - {recording: fieldcal_r3c3, cell: [3, 3]}
+        - {recording: fieldcal_r3c4, cell: [3, 4]}
+        - {recording: fieldcal_r4c0, cell: [4, 0]}
+        - {recording: fieldcal_r4c1, cell: [4, 1]}
+        - {recording: fieldcal_r4c2, cell: [4, 2]}
+        - {recording: fieldcal_r4c3, cell: [4, 3]}
+        - {recording: fieldcal_r4c4, cell: [4, 4]}
+    landmarks:
+      recording: landmarks
+      stations: {1: marker0_corner0, 2: marker0_corner2, 3: marker1_corner0, 4: marker1_corner2, 5: marker2_corner0, 6: marker2_corner2, 7: marker3_corner0, 8: marker3_corner2}
+      sensor_offset_m: [0.0, 0.0, 0.0045]   # nominal: half the sensor housing's height (datasheet)
+      orientation: unknown   # the sensors lie at an unknown turn: positions only
+    world_scan: world_scan
+    objects:
+      - {id: bottle, scan: scan_bottle, station: 13}
+      - {id: cup, scan: scan_cup, station: 14}
+    # camera_intrinsics calibrates the Kinect from recording calib (the lab's printed ChArUco board).
+    options: {camera_intrinsics: {squares_x: 5, squares_y: 7, square_length_m: 0.04, marker_length_m: 0.028, dictionary: DICT_6X6_250, estimate_distortion: true}}
+    takes:
+      - {id: t01, recording: t01, objects: [bottle, cup]}

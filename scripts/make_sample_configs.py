@@ -235,6 +235,17 @@ def session_text(scene_path, scene):
             if o["id"] in scans:
                 entry += ", scan: %s" % scans[o["id"]]
             lines.append("      - {%s, station: %d}" % (entry, o["station"]))
+    cal = scene.get("camera_calibration")
+    if cal and cal.get("frames", 0) > 0:
+        # The printed ChArUco board is the operator's (its squares measured); the lens is calibrated from it
+        # with distortion, since a Kinect's colour lens is not a pinhole.
+        b = cal.get("board", {})
+        lines.append("    # camera_intrinsics calibrates the Kinect from recording %s (the lab's printed ChArUco board)."
+                     % cal.get("label", "camera_calibration"))
+        lines.append("    options: {camera_intrinsics: {squares_x: %d, squares_y: %d, square_length_m: %s, "
+                     "marker_length_m: %s, dictionary: %s, estimate_distortion: true}}" % (
+                         b.get("squares_x", 5), b.get("squares_y", 7), num(b.get("square_length_m", 0.04)),
+                         num(b.get("marker_length_m", 0.028)), b.get("dictionary", "DICT_6X6_250")))
     if scene.get("takes"):
         lines.append("    takes:")
         for t in scene["takes"]:

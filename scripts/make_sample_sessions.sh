@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates the sample sessions (s01, s02) from configs/scenes/ into OUTDIR
+# Regenerates the sample sessions (s01, s02, s03) from configs/scenes/ into OUTDIR
 # (default sample_sessions/). Deterministic: the bytes equal the committed ones
 # (checked by the e2e test synth_samples_test).
 #   scripts/make_sample_sessions.sh [OUTDIR]
@@ -18,6 +18,6 @@ if [ ! -x "$SYNTH" ]; then
   SYNTH="$BUILD_DIR/bin/closecap-synth"
 fi
 mkdir -p "$OUT"
-for s in s01 s02; do
+for s in s01 s02 s03; do
   "$SYNTH" "$ROOT/configs/scenes/$s.yaml" -o "$OUT/$s" --force
 done

@@ -42,7 +42,7 @@ TEST(SampleSessions, RegeneratedBytesEqualTheCommittedOnes) {
   std::string cmd = "CLOSECAP_SYNTH='" + std::string(CLOSECAP_BIN_DIR) + "/closecap-synth' '" +
                     (src / "scripts/make_sample_sessions.sh").string() + "' '" + tmp.string() + "' > /dev/null";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
-  for (const char* s : {"s01", "s02"}) {
+  for (const char* s : {"s01", "s02", "s03"}) {
     int64_t a_bytes = 0, b_bytes = 0;
     auto a = Digests(committed / s, &a_bytes), b = Digests(tmp / s, &b_bytes);
     EXPECT_EQ(a.size(), b.size()) << s;
@@ -78,7 +78,7 @@ std::vector<std::vector<std::string>> ReadCsv(const fs::path& p) {
 // with the angles and root of joints.csv, through gt/marker_set.yaml, lands on
 // the sensor poses of sensors.csv (world = world_from_transmitter * sensors).
 TEST(SampleSessions, GroundTruthSensorsAreForwardKinematicsOfTheJoints) {
-  for (const char* sid : {"s01", "s02"}) {
+  for (const char* sid : {"s01", "s02", "s03"}) {
     const fs::path gt = fs::path(CLOSECAP_SOURCE_DIR) / "sample_sessions" / sid / "gt";
     auto sk = skeleton::LoadSkeleton((gt / "skeleton.yaml").string());
     ASSERT_TRUE(sk.ok()) << sk.status().message();
@@ -90,6 +90,7 @@ TEST(SampleSessions, GroundTruthSensorsAreForwardKinematicsOfTheJoints) {
     Rigid3 world_from_tx(Quat(wt["quaternion_wxyz"][0], wt["quaternion_wxyz"][1], wt["quaternion_wxyz"][2], wt["quaternion_wxyz"][3]),
                          Vec3(wt["position_m"][0], wt["position_m"][1], wt["position_m"][2]));
   for (const char* take : {"t01", "t02"}) {  // s01/t02: the two-hand take
+    if (!fs::exists(gt / "recordings" / take / "joints.csv")) continue;  // s03 has one take
     auto joints = ReadCsv(gt / "recordings" / take / "joints.csv");
     auto sensors = ReadCsv(gt / "recordings" / take / "sensors.csv");
     const auto& head = joints[0];
@@ -235,10 +236,10 @@ TEST(SampleSessions, S02ActorBesideTheTableAndPenPinchedByTheFingertips) {
   EXPECT_LT(worst, 0.002);
 }
 
-TEST(SampleSessions, SampleDatabaseConfigDescribesBothSessions) {
+TEST(SampleSessions, SampleDatabaseConfigDescribesEverySession) {
   auto db = LoadDatabaseConfig(fs::path(CLOSECAP_SOURCE_DIR) / "configs/sample.yaml");
   ASSERT_TRUE(db.ok()) << db.status().message();
-  ASSERT_EQ(db->sessions.size(), 2u);
+  ASSERT_EQ(db->sessions.size(), 3u);
   for (const auto& s : db->sessions) {
     ASSERT_TRUE(s.field_calibration.has_value()) << s.id;
     EXPECT_EQ(s.field_calibration->positions.size(), 25u) << s.id;
@@ -253,7 +254,7 @@ TEST(SampleSessions, SampleDatabaseConfigDescribesBothSessions) {
     EXPECT_EQ(s.landmarks->stations.size(), 8u);
     EXPECT_EQ(s.objects.size(), 2u);
     for (const auto& o : s.objects) EXPECT_TRUE(fs::exists(s.path / "kinect" / o.scan / "frames.csv")) << o.scan;
-    EXPECT_EQ(s.takes.size(), 3u);
+    EXPECT_EQ(s.takes.size(), s.id == "s03" ? 1u : 3u);  // s03: one take (its calibration recording's budget)
     EXPECT_EQ(s.rig.size(), 14u);
     EXPECT_FALSE(s.world_scan.empty());
   }

@@ -1,0 +1,8 @@
+# Kinect depth camera registered to colour: pixels; depth_scale in metres per unit
+fx: 525
+fy: 525
+cx: 319.5
+cy: 239.5
+width: 640
+height: 480
+depth_scale: 0.001
