@@ -2,7 +2,7 @@
 // tracker frame, from its sensor:
 //   world_from_object(t) = world_from_marker(t) * inverse(object_from_marker)
 // where world_from_marker(t) is the object sensor's sample, field-corrected
-// and mapped to the world (pipeline/take_input/take_input.h), and
+// and mapped to the world (stages/take_input/take_input.h), and
 // object_from_marker comes from template_alignment/poses.json. The object
 // frame is the one of that file: the coordinates of the object's template
 // cloud (the world frame of the object's scan).
@@ -17,7 +17,7 @@
 #include "pipeline/geometry.h"
 #include "pipeline/status.h"
 #include "stages/field_calibration/field_calibration.h"
-#include "pipeline/take_input/take_input.h"
+#include "stages/take_input/take_input.h"
 #include "stages/tracker_import/tracker_import.h"
 
 namespace closecap::objectmotion {

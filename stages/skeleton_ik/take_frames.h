@@ -1,7 +1,7 @@
 // Tracker samples of a take -> world-frame sensor goals per frame, for the IK.
 // Every sample is field-corrected (when the session has a correction; the
 // orientation too unless told not to) and mapped to the world by the shared
-// take loader (pipeline/take_input/take_input.h: LoadTakeSensorInputs,
+// take loader (stages/take_input/take_input.h: LoadTakeSensorInputs,
 // CorrectedSample, ToWorld).
 #pragma once
 
@@ -14,7 +14,7 @@
 
 #include "pipeline/geometry.h"
 #include "pipeline/status.h"
-#include "pipeline/take_input/take_input.h"
+#include "stages/take_input/take_input.h"
 #include "stages/field_calibration/field_calibration.h"
 #include "stages/skeleton_ik/actor_ik.h"
 #include "stages/tracker_import/tracker_import.h"

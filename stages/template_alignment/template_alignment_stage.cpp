@@ -46,7 +46,7 @@
 #include "pipeline/fs.h"
 #include "pipeline/session/session.h"
 #include "pipeline/stage.h"
-#include "pipeline/take_input/take_input.h"
+#include "stages/take_input/take_input.h"
 #include "stages/field_calibration/field_calibration.h"
 #include "stages/scan_fusion/lens.h"
 #include "stages/scan_fusion/scan_fusion.h"

@@ -1,7 +1,7 @@
-// pipeline/take_input: known answers for the shared take loader's queries.
+// stages/take_input: known answers for the shared take loader's queries.
 #include <gtest/gtest.h>
 
-#include "pipeline/take_input/take_input.h"
+#include "stages/take_input/take_input.h"
 
 namespace closecap::take_input {
 namespace {

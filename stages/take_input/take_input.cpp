@@ -1,4 +1,4 @@
-#include "pipeline/take_input/take_input.h"
+#include "stages/take_input/take_input.h"
 
 #include <algorithm>
 #include <cstdlib>

@@ -1,3 +1,5 @@
+# Not a stage: the take loader shared by the take-scope stages. It lives under stages/ because it builds on
+# two of them (field_calibration, tracker_import), and pipeline/ never includes stages/ (tests/architecture).
 # Tracker samples of one take in the world frame: the one loader (tracker.csv +
 # field correction + world_from_magnetic) shared by the take stages
 # (template_alignment, skeleton_ik, object_motion), plus sensor queries at a host time.
