@@ -1,6 +1,7 @@
 #include "stages/eval_command/eval_report.h"
 
 #include <nlohmann/json.hpp>
+#include <yaml-cpp/yaml.h>
 
 #include <algorithm>
 #include <cmath>
@@ -140,6 +141,45 @@ Result<WorldAlignmentEval> EvalWorldAlignment(const fs::path& stage_dir, const f
   }
   out.translation_error_mm = (t - truth.translation).norm() * 1e3;
   out.rotation_error_deg = RotationErrorDeg(q, truth.rotation);
+  return out;
+}
+
+// Missing stage output or a truth without the Kinect's true parameters: every figure null.
+Result<CameraIntrinsicsEval> EvalCameraIntrinsics(const fs::path& stage_dir, const fs::path& gt_dir) {
+  CameraIntrinsicsEval out;
+  const fs::path path = stage_dir / "intrinsics.yaml";
+  if (!Exists(path)) return out;
+  CLOSECAP_ASSIGN_OR_RETURN(json scene, ReadJson(gt_dir / "scene.json"));
+  if (!scene.contains("kinect") || !scene["kinect"].contains("fx")) return out;
+  const json& k = scene["kinect"];
+  try {
+    const YAML::Node y = YAML::LoadFile(path.string());
+    auto num = [&](const char* key, double def) { return y[key] ? y[key].as<double>() : def; };
+    const json nominal = k.contains("nominal") ? k["nominal"] : k;
+    const double fx = k["fx"], fy = k["fy"], cx = k["cx"], cy = k["cy"];
+    auto focal = [&](double efx, double efy) {
+      return 100.0 * std::max(std::abs(efx / fx - 1.0), std::abs(efy / fy - 1.0));
+    };
+    out.focal_error_percent = focal(num("fx", 0), num("fy", 0));
+    out.principal_point_error_px = std::hypot(num("cx", 0) - cx, num("cy", 0) - cy);
+    out.focal_error_percent_nominal = focal(nominal.value("fx", fx), nominal.value("fy", fy));
+    out.principal_point_error_px_nominal = std::hypot(nominal.value("cx", cx) - cx, nominal.value("cy", cy) - cy);
+    const double k1_true = k.contains("distortion") ? k["distortion"][0].get<double>() : 0.0;
+    const double k1 = y["distortion"] && y["distortion"].size() > 0 ? y["distortion"][0].as<double>() : 0.0;
+    out.k1_error = std::abs(k1 - k1_true);
+    out.k1_error_nominal = std::abs(k1_true);
+    const double ds_true = k.value("depth_scale", 0.001);
+    out.depth_scale_error_percent = 100.0 * std::abs(num("depth_scale", 0.001) / ds_true - 1.0);
+    out.depth_scale_error_percent_nominal = 100.0 * std::abs(0.001 / ds_true - 1.0);
+    Vec3 reg_true = Vec3::Zero(), reg = Vec3::Zero();
+    if (k.contains("registration_px")) reg_true = Vec3(k["registration_px"][0], k["registration_px"][1], 0);
+    if (y["depth_registration_px"] && y["depth_registration_px"].size() == 2)
+      reg = Vec3(y["depth_registration_px"][0].as<double>(), y["depth_registration_px"][1].as<double>(), 0);
+    out.registration_error_px = (reg - reg_true).norm();
+    out.registration_error_px_nominal = reg_true.norm();
+  } catch (const std::exception& e) {
+    return DataLoss(path.string() + ": cannot read the calibrated intrinsics: " + e.what());
+  }
   return out;
 }
 
@@ -626,6 +666,7 @@ Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& 
   CLOSECAP_ASSIGN_OR_RETURN(s.field_calibration, EvalFieldCalibration(db / "field_calibration", gt_dir));
   CLOSECAP_ASSIGN_OR_RETURN(s.world_alignment,
                             EvalWorldAlignment(db / "world_alignment", gt_dir, s.field_calibration.true_from_corrected));
+  CLOSECAP_ASSIGN_OR_RETURN(s.camera_intrinsics, EvalCameraIntrinsics(db / "camera_intrinsics", gt_dir));
   CLOSECAP_ASSIGN_OR_RETURN(json scene, ReadJson(gt_dir / "scene.json"));
   std::set<std::string> objects;
   if (scene.contains("objects"))
@@ -743,6 +784,20 @@ std::string ToJson(const std::vector<SessionEval>& sessions) {
                               {"position_rms_mm_corrected_takes", Fig(f.position_rms_mm_corrected_takes)},
                               {"orientation_rms_deg_raw_takes", Fig(f.orientation_rms_deg_raw_takes)},
                               {"orientation_rms_deg_corrected_takes", Fig(f.orientation_rms_deg_corrected_takes)}};
+    {
+      const auto& c = s.camera_intrinsics;
+      j["camera_intrinsics"] = {
+          {"focal_error_percent", Fig(c.focal_error_percent)},
+          {"focal_error_percent_nominal", Fig(c.focal_error_percent_nominal)},
+          {"principal_point_error_px", Fig(c.principal_point_error_px)},
+          {"principal_point_error_px_nominal", Fig(c.principal_point_error_px_nominal)},
+          {"k1_error", Fig(c.k1_error)},
+          {"k1_error_nominal", Fig(c.k1_error_nominal)},
+          {"depth_scale_error_percent", Fig(c.depth_scale_error_percent)},
+          {"depth_scale_error_percent_nominal", Fig(c.depth_scale_error_percent_nominal)},
+          {"registration_error_px", Fig(c.registration_error_px)},
+          {"registration_error_px_nominal", Fig(c.registration_error_px_nominal)}};
+    }
     j["world_alignment"] = {{"translation_error_mm", Fig(s.world_alignment.translation_error_mm)},
                             {"rotation_error_deg", Fig(s.world_alignment.rotation_error_deg)}};
     j["objects"] = ojson::object();
@@ -853,6 +908,21 @@ std::string FormatTable(const std::vector<SessionEval>& sessions) {
     if (s.world_alignment.against_corrected_frame)
       os << "         (world_from_magnetic against the frame it maps: the field-corrected frame, truth * the field's "
             "gauge; world positions err by this plus the field's gauge-free residual)\n";
+    if (const auto& c = s.camera_intrinsics; c.focal_error_percent) {
+      const std::string ci = "camera_intrinsics";
+      row(s.id, ci, "focal_error_percent", Cell(c.focal_error_percent, 3));
+      row(s.id, ci, "focal_error_percent_nominal", Cell(c.focal_error_percent_nominal, 3));
+      row(s.id, ci, "principal_point_error_px", Cell(c.principal_point_error_px, 3));
+      row(s.id, ci, "principal_point_error_px_nominal", Cell(c.principal_point_error_px_nominal, 3));
+      row(s.id, ci, "k1_error", Cell(c.k1_error, 4));
+      row(s.id, ci, "k1_error_nominal", Cell(c.k1_error_nominal, 4));
+      row(s.id, ci, "depth_scale_error_percent", Cell(c.depth_scale_error_percent, 3));
+      row(s.id, ci, "depth_scale_error_percent_nominal", Cell(c.depth_scale_error_percent_nominal, 3));
+      row(s.id, ci, "registration_error_px", Cell(c.registration_error_px, 3));
+      row(s.id, ci, "registration_error_px_nominal", Cell(c.registration_error_px_nominal, 3));
+      os << "         (calibrated: camera_intrinsics/intrinsics.yaml; nominal: the device's kinect/intrinsics.yaml, "
+            "what the stages use without a calibration recording)\n";
+    }
     for (const auto& [id, o] : s.objects) {
       std::string item = "object " + id;
       row(s.id, item, "cloud_median_mm", Cell(o.cloud_median_mm, 3));

@@ -110,10 +110,22 @@ struct TakesSummary {
 constexpr double kPairPositionMm = 5.0, kPairRotationDeg = 3.0, kPairFraction = 0.95, kOffsetMm = 3.0;
 constexpr double kFieldPositionMm = 2.0, kFieldImprovement = 5.0, kWorldMm = 2.0, kWorldDeg = 0.3;
 
+// camera_intrinsics/intrinsics.yaml against the simulated Kinect's truth (gt/scene.json kinect), and the
+// nominal kinect/intrinsics.yaml's error for comparison (figures without targets: what matters downstream is
+// the take and cloud figures).
+struct CameraIntrinsicsEval {
+  Figure focal_error_percent, focal_error_percent_nominal;      // worst of fx, fy
+  Figure principal_point_error_px, principal_point_error_px_nominal;
+  Figure k1_error, k1_error_nominal;                             // nominal: k1 = 0
+  Figure depth_scale_error_percent, depth_scale_error_percent_nominal;
+  Figure registration_error_px, registration_error_px_nominal;  // depth-to-colour shift
+};
+
 struct SessionEval {
   std::string id;
   FieldCalibrationEval field_calibration;
   WorldAlignmentEval world_alignment;
+  CameraIntrinsicsEval camera_intrinsics;
   std::map<std::string, ObjectEval> objects;
   std::map<std::string, TakeEval> takes;
   // take -> object -> template_alignment figures (the take row holds the worst object).

@@ -133,7 +133,11 @@ TEST(EvaluateSession, MissingStagesAreNullAndShapeIsExact) {
     return k;
   };
   using V = std::vector<std::string>;
-  EXPECT_EQ(keys(js), (V{"field_calibration", "objects", "takes", "takes_summary", "targets", "world_alignment"}));
+  EXPECT_EQ(keys(js), (V{"camera_intrinsics", "field_calibration", "objects", "takes", "takes_summary", "targets",
+                         "world_alignment"}));
+  // No camera_intrinsics output: every figure null.
+  for (const auto& [k, v] : js["camera_intrinsics"].items()) EXPECT_TRUE(v.is_null()) << k;
+  EXPECT_EQ(js["camera_intrinsics"].size(), 10u);
   EXPECT_EQ(keys(js["field_calibration"]),
             (V{"gauge_rotation_deg", "gauge_translation_mm", "linear_baseline_position_rms_mm",
                "orientation_rms_deg_corrected", "orientation_rms_deg_corrected_gauge_free",
@@ -427,6 +431,47 @@ TEST(OuterSurface, HiddenFacesOfOverlappingPartsAreNotCounted) {
   ASSERT_TRUE(part.ok());
   EXPECT_NEAR(part->b_to_a.max, 0.02, 0.001);
   EXPECT_LT(part->a_to_b.max, 1e-9);
+}
+
+}  // namespace
+}  // namespace closecap::evalreport
+
+namespace closecap::evalreport {
+namespace {
+
+// camera_intrinsics against the simulated Kinect's truth (sample s03: a Kinect off its nominal intrinsics):
+// an intrinsics.yaml planted with the truth and a focal length 1 % off measures exactly that; the nominal
+// file's errors are the drawn ones.
+TEST(EvaluateSession, CameraIntrinsicsAgainstTheTrueKinect) {
+  const fs::path gt = fs::path(CLOSECAP_SOURCE_DIR) / "sample_sessions" / "s03" / "gt";
+  ASSERT_TRUE(fs::exists(gt / "scene.json")) << "sample session s03 missing at " << gt;
+  const auto k = nlohmann::json::parse(*ReadFile(gt / "scene.json"))["kinect"];
+  ASSERT_TRUE(k.contains("nominal")) << "s03's Kinect should be off its nominal intrinsics";
+  fs::path out = TempDir("intrinsics");
+  const fs::path d = out / "database" / "s03" / "camera_intrinsics";
+  fs::create_directories(d);
+  std::ofstream(d / "intrinsics.yaml") << "fx: " << k["fx"].get<double>() * 1.01 << "\nfy: " << k["fy"].get<double>()
+                                       << "\ncx: " << k["cx"].get<double>() << "\ncy: " << k["cy"].get<double>()
+                                       << "\nwidth: 640\nheight: 480\ndistortion: [" << k["distortion"][0].get<double>()
+                                       << ", 0, 0, 0, 0]\ndepth_scale: " << k["depth_scale"].get<double>()
+                                       << "\ndepth_registration_px: [" << k["registration_px"][0].get<double>() << ", "
+                                       << k["registration_px"][1].get<double>() << "]\n";
+  auto s = EvaluateSession(out, gt, "s03");
+  ASSERT_TRUE(s.ok()) << s.status().ToString();
+  const auto& c = s->camera_intrinsics;
+  ASSERT_TRUE(c.focal_error_percent.has_value());
+  EXPECT_NEAR(*c.focal_error_percent, 1.0, 1e-3);
+  EXPECT_NEAR(*c.principal_point_error_px, 0.0, 1e-3);
+  EXPECT_NEAR(*c.k1_error, 0.0, 1e-5);
+  EXPECT_NEAR(*c.depth_scale_error_percent, 0.0, 1e-3);
+  EXPECT_NEAR(*c.registration_error_px, 0.0, 1e-3);
+  const double nominal_focal = 100.0 * std::max(std::abs(k["nominal"]["fx"].get<double>() / k["fx"].get<double>() - 1),
+                                                std::abs(k["nominal"]["fy"].get<double>() / k["fy"].get<double>() - 1));
+  EXPECT_NEAR(*c.focal_error_percent_nominal, nominal_focal, 1e-9);
+  EXPECT_NEAR(*c.k1_error_nominal, std::abs(k["distortion"][0].get<double>()), 1e-12);
+  EXPECT_GT(*c.depth_scale_error_percent_nominal, 0.49);  // the scene draws 0.5-1 %
+  EXPECT_NE(FormatTable({*s}).find("depth_scale_error_percent_nominal"), std::string::npos);
+  fs::remove_all(out);
 }
 
 }  // namespace
