@@ -57,7 +57,7 @@ sessions:
     landmarks:
       recording: landmarks
       stations: {1: marker0_corner0, 2: marker0_corner2, 3: marker1_corner0, 4: marker1_corner2, 5: marker2_corner0, 6: marker2_corner2, 7: marker3_corner0, 8: marker3_corner2}
-      sensor_offset_m: [0.0, 0.0, 0.0045]   # nominal: half the sensor housing's height (datasheet)
+      sensor_offset_m: [0.0, 0.0, 0.0045]   # nominal: half the sensor housing's height (issue 12: 3-6 mm)
       orientation: unknown   # the sensors lie at an unknown turn: positions only
     world_scan: world_scan
     objects:
@@ -111,7 +111,7 @@ sessions:
     landmarks:
       recording: landmarks
       stations: {1: marker4_corner0, 2: marker4_corner2, 3: marker5_corner0, 4: marker5_corner2, 5: marker6_corner0, 6: marker6_corner2, 7: marker7_corner0, 8: marker7_corner2}
-      sensor_offset_m: [0.0, 0.0, 0.0045]   # nominal: half the sensor housing's height (datasheet)
+      sensor_offset_m: [0.0, 0.0, 0.0045]   # nominal: half the sensor housing's height (issue 12: 3-6 mm)
       orientation: unknown   # the sensors lie at an unknown turn: positions only
     world_scan: world_scan
     objects:
@@ -167,7 +167,7 @@ sessions:
     landmarks:
       recording: landmarks
       stations: {1: marker0_corner0, 2: marker0_corner2, 3: marker1_corner0, 4: marker1_corner2, 5: marker2_corner0, 6: marker2_corner2, 7: marker3_corner0, 8: marker3_corner2}
-      sensor_offset_m: [0.0, 0.0, 0.0045]   # nominal: half the sensor housing's height (datasheet)
+      sensor_offset_m: [0.0, 0.0, 0.0045]   # nominal: half the sensor housing's height (issue 12: 3-6 mm)
       orientation: unknown   # the sensors lie at an unknown turn: positions only
     world_scan: world_scan
     objects:

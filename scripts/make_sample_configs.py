@@ -15,9 +15,10 @@ Only what an operator knows on set goes in (never a value of a session's gt/ fol
     when pole_yaw_jitter_deg >= 10, else keyed to the grid with that sigma), the sensor mounting tolerance
     (mount_tilt_deg's upper bound, else 1.5 deg), one position per grid cell;
   - landmarks: which sensor lies on which marker corner, with the nominal sensor_offset_m [0, 0, 0.0045]:
-    the sensor centre half the housing's height above the corner. 4.5 mm is a datasheet figure (the LIBERTY
-    standard sensor's housing is about 9 mm high), not a measurement of these sessions. The sensor's turn
-    on the floor is not known (orientation: unknown);
+    the sensor centre half the housing's height above the corner. 4.5 mm is the middle of the 3-6 mm that
+    issue 12 states for a sensor lying on the floor (a lab writes its own sensor's half-height), not a
+    measurement of these sessions; it is off by up to 1.5 mm per landmark. The sensor's turn on the floor is
+    not known (orientation: unknown);
   - objects / object scans / takes: the recording labels of the plan; the rig from the scene's marker set
     (stations -> sensor names), its actor.rig and the objects' stations; skeleton and marker set files as
     the scene names them.
@@ -36,7 +37,7 @@ CONFIGS = os.path.join(REPO, "configs")
 SCENES = os.path.join(CONFIGS, "scenes")
 
 # Nominal landmark sensor offset in the marker frame (x top edge, y up the left edge, z out of the floor):
-# half the sensor housing's height (datasheet), metres.
+# half the sensor housing's height: the middle of issue 12's 3-6 mm for a sensor lying on the floor, metres.
 SENSOR_OFFSET_M = [0.0, 0.0, 0.0045]
 
 # Everything of sample.yaml that is not derived from a scene. {sessions} is replaced by the sessions.
@@ -220,7 +221,7 @@ def session_text(scene_path, scene):
             "    landmarks:",
             "      recording: %s" % lm.get("label", DEFAULTS["landmarks_label"]),
             "      stations: {%s}" % stations,
-            "      sensor_offset_m: %s   # nominal: half the sensor housing's height (datasheet)" % nums(SENSOR_OFFSET_M),
+            "      sensor_offset_m: %s   # nominal: half the sensor housing's height (issue 12: 3-6 mm)" % nums(SENSOR_OFFSET_M),
             "      orientation: unknown   # the sensors lie at an unknown turn: positions only",
         ]
     if scene.get("world_scan") is not None:

@@ -60,22 +60,10 @@ Result<DepthScaleEstimate> EstimateDepthScale(const std::vector<GrayImage>& colo
       const GrayImage& g = colour[f];
       if (g.width != w || g.height != h || depth[f].size() != static_cast<size_t>(w) * h)
         return InvalidArgument("depth scale: frame " + std::to_string(f) + " does not match the intrinsics' size");
-      cv::Mat image = internal::AsMat(g);
-      std::vector<std::vector<cv::Point2f>> corners;
-      std::vector<int> ids;
-      cv::aruco::detectMarkers(image, dict, corners, ids, params);
-      if (ids.empty()) continue;
-      internal::RefineCornersSubPix(image, dict->markerSize, detector, &corners);
       cv::Mat ch_corners, ch_ids;
-      const int n = cv::aruco::interpolateCornersCharuco(corners, ids, image, cboard, ch_corners, ch_ids);
+      const int n = internal::DetectCharucoCorners(internal::AsMat(g), dict, params, cboard, board, detector,
+                                                   o.min_corners, &ch_corners, &ch_ids);
       if (n < o.min_corners) continue;
-      // As CalibrateFromCharuco: refine the interpolated corners again.
-      double side_px = 0;
-      for (const auto& c : corners) side_px += cv::arcLength(c, true) / 4.0 / corners.size();
-      const double square_px = side_px * board.square_length_m / board.marker_length_m;
-      const int win = std::clamp(static_cast<int>(0.2 * square_px), 2, 5);
-      cv::cornerSubPix(image, ch_corners, cv::Size(win, win), cv::Size(-1, -1),
-                       cv::TermCriteria(cv::TermCriteria::MAX_ITER | cv::TermCriteria::EPS, 100, 0.001));
       // Pixels inside the convex hull of the detected corners.
       std::vector<cv::Point2f> pts(ch_corners.begin<cv::Point2f>(), ch_corners.end<cv::Point2f>()), hull;
       cv::convexHull(pts, hull);

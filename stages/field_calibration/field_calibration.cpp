@@ -92,6 +92,19 @@ Status FieldCorrectionOptions::Check() const {
 // ---------------------------------------------------------------------------
 // Averaging
 
+Quat MarkleyMean(const std::vector<Quat>& qs) {
+  Eigen::Matrix4d M = Eigen::Matrix4d::Zero();
+  for (const Quat& qi : qs) {
+    const Eigen::Vector4d q = qi.normalized().coeffs();
+    M += q * q.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> es(M);
+  const Eigen::Vector4d c = es.eigenvectors().col(3);
+  Quat q(c[3], c[0], c[1], c[2]);
+  if (q.w() < 0) q.coeffs() = -q.coeffs();  // canonical sign: same bytes whatever the input signs
+  return q;
+}
+
 Result<AveragedPose> AveragePoses(const std::vector<Rigid3>& samples, const AveragingOptions& o) {
   CLOSECAP_RETURN_IF_ERROR(o.Check());
   const int n = static_cast<int>(samples.size());
@@ -138,17 +151,9 @@ Result<AveragedPose> AveragePoses(const std::vector<Rigid3>& samples, const Aver
     for (int i : inliers) x.push_back(pos[i][a]);
     p[a] = TrimmedMean(std::move(x), o.trim_fraction);
   }
-  // Markley et al. 2007: the average is the dominant eigenvector of sum q q^T.
-  Eigen::Matrix4d M = Eigen::Matrix4d::Zero();
-  for (int i : inliers) {
-    const Eigen::Vector4d q = samples[i].rotation.normalized().coeffs();
-    M += q * q.transpose();
-  }
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> es(M);
-  Eigen::Vector4d c = es.eigenvectors().col(3);
-  Quat q(c[3], c[0], c[1], c[2]);
-  if (q.w() < 0) q.coeffs() = -q.coeffs();  // canonical sign: same bytes whatever the input signs
-  out.pose = Rigid3(q, p);
+  std::vector<Quat> qs;
+  for (int i : inliers) qs.push_back(samples[i].rotation);
+  out.pose = Rigid3(MarkleyMean(qs), p);
   double sp = 0, sr = 0;
   for (int i : inliers) {
     sp += (pos[i] - p).squaredNorm();

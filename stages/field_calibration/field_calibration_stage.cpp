@@ -135,8 +135,6 @@ class FieldCalibrationStage : public Stage {
       placement.recording = p.recording;
       placement.base_world = Vec3(fc.grid.origin_m[0] + p.col * fc.grid.spacing_m,
                                   fc.grid.origin_m[1] + p.row * fc.grid.spacing_m, fc.grid.base_height_m);
-      Vec3 base = p.base_m ? Vec3((*p.base_m)[0], (*p.base_m)[1], (*p.base_m)[2]) : Vec3::Zero();
-      Quat rot = Quat(Eigen::AngleAxisd(p.yaw_deg * M_PI / 180.0, dir)) * rot0;
       nlohmann::json sensors = nlohmann::json::array();
       for (size_t k = 0; k < fc.pole_stations.size(); ++k) {
         int st = fc.pole_stations[k];
@@ -145,24 +143,33 @@ class FieldCalibrationStage : public Stage {
           if (s.station == st) poses.push_back(Rigid3(s.orientation, s.position_m));
         auto avg = AveragePoses(poses, aopt);
         if (!avg.ok()) return avg.status().WithContext(pw + ", station " + std::to_string(st));
-        CalibrationPoint cp;
-        cp.position = p.recording;
-        cp.sensor = static_cast<int>(k);
-        cp.true_pose = Rigid3(rot, base + dir * (fc.pole_spacing_m * static_cast<double>(k)));
-        cp.measured_pose = avg->pose;
-        if (fc.transmitter) placement.measured.push_back(avg->pose);
-        else points.push_back(cp);
+        placement.measured.push_back(avg->pose);
         sensors.push_back({{"station", st}, {"samples", avg->num_samples}, {"rejected", avg->num_rejected},
                            {"spread_mm", avg->position_spread_m * 1e3}});
       }
       placements.push_back({{"recording", p.recording}, {"cell", {p.row, p.col}}, {"bad_records", rep.bad_records},
                             {"gaps", rep.gaps}, {"sensors", sensors}});
-      if (fc.transmitter) survey_placements.push_back(std::move(placement));
+      survey_placements.push_back(std::move(placement));
     }
     nlohmann::json survey_j;
     if (fc.transmitter) {
       CLOSECAP_ASSIGN_OR_RETURN(points, EstimateFromSurvey(fc, survey_placements, &survey_j, where));
       for (size_t j = 0; j < survey_placements.size(); ++j) placements[j]["yaw_deg"] = survey_j["yaw_deg"][j];
+    } else {
+      // Transmitter-frame survey: each placement's truth as measured.
+      for (size_t j = 0; j < fc.positions.size(); ++j) {
+        const auto& p = fc.positions[j];
+        const Vec3 base((*p.base_m)[0], (*p.base_m)[1], (*p.base_m)[2]);
+        const Quat rot = Quat(Eigen::AngleAxisd(p.yaw_deg * M_PI / 180.0, dir)) * rot0;
+        for (size_t k = 0; k < survey_placements[j].measured.size(); ++k) {
+          CalibrationPoint cp;
+          cp.position = p.recording;
+          cp.sensor = static_cast<int>(k);
+          cp.true_pose = Rigid3(rot, base + dir * (fc.pole_spacing_m * static_cast<double>(k)));
+          cp.measured_pose = survey_placements[j].measured[k];
+          points.push_back(cp);
+        }
+      }
     }
     FitReport report;
     auto corr = FieldCorrection::Fit(points, fopt, &report);

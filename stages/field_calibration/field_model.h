@@ -15,6 +15,10 @@ namespace closecap::field_calibration {
 // Rotation vector <-> unit quaternion (exact for any angle below pi).
 Quat ExpRotation(const Vec3& w);
 Vec3 LogRotation(const Quat& q);
+// Markley et al. 2007: the mean rotation is the dominant eigenvector of sum q q^T
+// (independent of the quaternions' signs); returned with w >= 0, so the same
+// rotations give the same bytes.
+Quat MarkleyMean(const std::vector<Quat>& q);
 
 // The calibrated volume: an orthonormal frame (rows of `frame_from_world`,
 // origin `origin`) and the box [lo, hi] in it, in metres.

@@ -1,10 +1,11 @@
 // Yaw and mount estimation of the calibration pole (see pole_survey.h).
 #include "stages/field_calibration/pole_survey.h"
 
-#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 
 #include <cmath>
+
+#include "stages/field_calibration/field_model.h"
 
 namespace closecap::field_calibration {
 namespace {
@@ -16,20 +17,6 @@ Mat3 Skew(const Vec3& a) {
 }
 
 Mat3 AxisRotation(const Vec3& axis, double angle) { return Eigen::AngleAxisd(angle, axis).toRotationMatrix(); }
-
-// Markley's quaternion mean (dominant eigenvector of sum q q^T), canonical sign.
-Quat MeanRotation(const std::vector<Mat3>& r) {
-  Eigen::Matrix4d m = Eigen::Matrix4d::Zero();
-  for (const Mat3& ri : r) {
-    const Eigen::Vector4d q = Quat(ri).normalized().coeffs();
-    m += q * q.transpose();
-  }
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> es(m);
-  const Eigen::Vector4d c = es.eigenvectors().col(3);
-  Quat q(c[3], c[0], c[1], c[2]);
-  if (q.w() < 0) q.coeffs() = -q.coeffs();
-  return q.normalized();
-}
 
 double Angle(const Mat3& a, const Mat3& b) {
   const double c = std::clamp(((a.transpose() * b).trace() - 1.0) / 2.0, -1.0, 1.0);
@@ -180,9 +167,9 @@ Result<PoleSurveyEstimate> EstimatePoleSurvey(const std::vector<PolePlacement>& 
   solve_yaws();
   for (int it = 0; it < o.iterations; ++it) {
     for (int k = 0; k < K; ++k) {
-      std::vector<Mat3> m;
-      for (int j = 0; j < J; ++j) m.push_back((AxisRotation(axis, yaw[j]) * S).transpose() * Ac[j][k]);
-      M[k] = MeanRotation(m).toRotationMatrix();
+      std::vector<Quat> m;
+      for (int j = 0; j < J; ++j) m.push_back(Quat((AxisRotation(axis, yaw[j]) * S).transpose() * Ac[j][k]));
+      M[k] = MarkleyMean(m).normalized().toRotationMatrix();
     }
     if (o.yaw_free) {
       // Gauge: the mounts carry no mean twist about the pole axis.

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <opencv2/aruco.hpp>
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/core.hpp>
 
 #include <string>
@@ -10,6 +11,7 @@
 
 #include "pipeline/status.h"
 #include "stages/world_alignment/aruco.h"
+#include "stages/world_alignment/camera.h"
 
 namespace closecap::world::internal {
 
@@ -33,6 +35,20 @@ void RefineCornersSubPix(const cv::Mat& grey, int marker_bits, const MarkerDetec
 // a side has too few edge points or a corner would move > edge_max_move_modules.
 bool RefineCornersByEdgeLines(const cv::Mat& grey, int marker_bits, const MarkerDetectorOptions& options,
                               std::vector<cv::Point2f>* corners);
+
+// The chessboard corners of a ChArUco board in one image: markers detected
+// (CORNER_REFINE_NONE in `params`) and refined by RefineCornersSubPix, corners
+// interpolated, and, when at least `min_corners` were found, refined again:
+// OpenCV 4.6's interpolated corners sit ~0.5 px off in x and y (measured on
+// exact synthetic renders, where cornerSubPix from the same start lands within
+// 0.01 px), so cornerSubPix runs once more with a window of a fifth of a
+// chessboard square (2-5 px). Returns the number of corners (0: no marker).
+// Shared by CalibrateFromCharuco and camera_intrinsics' depth-scale step.
+int DetectCharucoCorners(const cv::Mat& grey, const cv::Ptr<cv::aruco::Dictionary>& dict,
+                         const cv::Ptr<cv::aruco::DetectorParameters>& params,
+                         const cv::Ptr<cv::aruco::CharucoBoard>& board, const CharucoBoardSpec& spec,
+                         const MarkerDetectorOptions& detector, int min_corners, cv::Mat* ch_corners,
+                         cv::Mat* ch_ids);
 
 inline cv::Mat AsMat(const GrayImage& image) {
   return cv::Mat(image.height, image.width, CV_8UC1, const_cast<std::uint8_t*>(image.pixels.data()));

@@ -380,6 +380,31 @@ Status CharucoBoardSpec::Check() const {
   return Status::Ok();
 }
 
+namespace internal {
+
+int DetectCharucoCorners(const cv::Mat& grey, const cv::Ptr<cv::aruco::Dictionary>& dict,
+                         const cv::Ptr<cv::aruco::DetectorParameters>& params,
+                         const cv::Ptr<cv::aruco::CharucoBoard>& board, const CharucoBoardSpec& spec,
+                         const MarkerDetectorOptions& detector, int min_corners, cv::Mat* ch_corners,
+                         cv::Mat* ch_ids) {
+  std::vector<std::vector<cv::Point2f>> corners;
+  std::vector<int> ids;
+  cv::aruco::detectMarkers(grey, dict, corners, ids, params);
+  if (ids.empty()) return 0;
+  RefineCornersSubPix(grey, dict->markerSize, detector, &corners);
+  const int n = cv::aruco::interpolateCornersCharuco(corners, ids, grey, board, *ch_corners, *ch_ids);
+  if (n < min_corners) return n;
+  double side_px = 0;
+  for (const auto& c : corners) side_px += cv::arcLength(c, true) / 4.0 / corners.size();
+  const double square_px = side_px * spec.square_length_m / spec.marker_length_m;
+  const int win = std::clamp(static_cast<int>(0.2 * square_px), 2, 5);
+  cv::cornerSubPix(grey, *ch_corners, cv::Size(win, win), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::MAX_ITER | cv::TermCriteria::EPS, 100, 0.001));
+  return n;
+}
+
+}  // namespace internal
+
 Status CharucoCalibrationOptions::Check() const {
   if (min_corners_per_frame < 6) return InvalidArgument("charuco calibration: min_corners_per_frame must be >= 6");
   if (min_frames < 3) return InvalidArgument("charuco calibration: min_frames must be >= 3");
@@ -408,28 +433,13 @@ Result<CharucoCalibration> CalibrateFromCharuco(const std::vector<GrayImage>& fr
                                "x" + std::to_string(g.height) + ", frame 0 is " + std::to_string(width) + "x" +
                                std::to_string(height));
       }
-      cv::Mat image = internal::AsMat(g);
-      std::vector<std::vector<cv::Point2f>> corners;
-      std::vector<int> ids;
-      cv::aruco::detectMarkers(image, dict, corners, ids, params);
-      internal::RefineCornersSubPix(image, dict->markerSize, options.detector, &corners);
       cv::Mat ch_corners, ch_ids;
-      int n = 0;
-      if (!ids.empty()) n = cv::aruco::interpolateCornersCharuco(corners, ids, image, cboard, ch_corners, ch_ids);
+      const int n = internal::DetectCharucoCorners(internal::AsMat(g), dict, params, cboard, board, options.detector,
+                                                   options.min_corners_per_frame, &ch_corners, &ch_ids);
       if (n < options.min_corners_per_frame) {
         out.frames_skipped.push_back(static_cast<int>(f));
         continue;
       }
-      // OpenCV 4.6's interpolated ChArUco corners sit ~0.5 px off in x and y
-      // (measured on exact synthetic renders, where cornerSubPix from the same
-      // start lands within 0.01 px): refine them again ourselves, with a window
-      // of a fifth of a chessboard square (2-5 px).
-      double side_px = 0;
-      for (const auto& c : corners) side_px += cv::arcLength(c, true) / 4.0 / corners.size();
-      const double square_px = side_px * board.square_length_m / board.marker_length_m;
-      const int win = std::clamp(static_cast<int>(0.2 * square_px), 2, 5);
-      cv::cornerSubPix(image, ch_corners, cv::Size(win, win), cv::Size(-1, -1),
-                       cv::TermCriteria(cv::TermCriteria::MAX_ITER | cv::TermCriteria::EPS, 100, 0.001));
       all_corners.push_back(ch_corners);
       all_ids.push_back(ch_ids);
     }

@@ -9,3 +9,10 @@ closecap_add_gtest(eval_e2e_test
   LIBS closecap_core yaml-cpp
   LABEL e2e)
 add_dependencies(eval_e2e_test closecap)
+
+# The transmitter-frame survey schema through the field_calibration stage (s01, the survey taken from gt).
+closecap_add_gtest(transmitter_frame_survey_test
+  SOURCES transmitter_frame_survey_test.cpp
+  LIBS closecap_core yaml-cpp
+  LABEL e2e)
+add_dependencies(transmitter_frame_survey_test closecap)
