@@ -5,6 +5,7 @@ if(NOT CLOSECAP_WITH_HEAVY)
 endif()
 add_library(closecap_template_alignment STATIC
   template_alignment.cpp
+  global_registration.cpp
   cloud_io.cpp
   pose_file.cpp
   options_json.cpp)

@@ -40,6 +40,7 @@ void RunAlign(const AlignArgs& a) {
   opt.inlier_distance *= k;
   opt.prerejective_inlier_distance *= k;
   opt.sac_ia_inlier_distance *= k;
+  opt.ransac_inlier_distance *= k;
   for (double& d : opt.icp_max_correspondence_distances) d *= k;
   if (Status st = opt.Check(); !st.ok()) Fail(st);
 
@@ -60,7 +61,10 @@ void RunAlign(const AlignArgs& a) {
   if (!scene.ok()) Fail(scene.status().WithContext("scene"));
 
   if (a.template_viewpoint.size() == 3) tmpl->viewpoint = Vec3(a.template_viewpoint.data());
-  if (a.scene_viewpoint.size() == 3) scene->viewpoint = Vec3(a.scene_viewpoint.data());
+  if (a.scene_viewpoint.size() == 3) {
+    scene->viewpoint = Vec3(a.scene_viewpoint.data());
+    scene->viewpoint_known = true;
+  }
   Result<AlignmentResult> r = AlignTemplate(*tmpl, *scene, priors, opt);
   if (!r.ok()) Fail(r.status());
   for (const std::string& line : r->attempts) std::fprintf(stderr, "  %s\n", line.c_str());
@@ -89,16 +93,17 @@ void AddAlignCommand(CLI::App& app) {
   cmd->add_option("-o,--output", args->output, "pose file to write")->required();
   cmd->add_option("--init", args->init, "prior pose file (scene_from_template): ICP starts there");
   cmd->add_option("--manual", args->manual, "manual pose file: used as is (only scored)");
-  cmd->add_option("--method", args->method, "auto | sac_ia | prerejective | icp")
-      ->check(CLI::IsMember({"auto", "sac_ia", "prerejective", "icp"}));
-  cmd->add_option("--seed", args->seed, "seed for the global search (srand)");
+  cmd->add_option("--method", args->method, "auto | ransac | sac_ia | prerejective | icp")
+      ->check(CLI::IsMember({"auto", "ransac", "sac_ia", "prerejective", "icp"}));
+  cmd->add_option("--seed", args->seed, "seed for the global search");
   cmd->add_option("--voxel", args->voxel, "ICP voxel in metres (default 0.005); every other distance scales with it")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--template-viewpoint", args->template_viewpoint,
                   "sensor position in template coordinates (orients estimated normals); default: from the file")
       ->expected(3);
   cmd->add_option("--scene-viewpoint", args->scene_viewpoint,
-                  "sensor position in scene coordinates; default: from the file (PCD VIEWPOINT, else origin)")
+                  "sensor position in scene coordinates; default: from the file (PCD VIEWPOINT; a PLY file has none: the "
+                  "visibility tests are then off and confidence rests on the overlap evidence)")
       ->expected(3);
   cmd->callback([args] { RunAlign(*args); });
 }

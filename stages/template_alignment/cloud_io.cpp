@@ -98,10 +98,11 @@ Status CheckPcdFile(const fs::path& path) {
   return Status::Ok();
 }
 
-// PLY files carry no viewpoint: the origin (see PointCloudData::viewpoint).
+// PLY files carry no viewpoint: the origin, marked unknown (see PointCloudData::viewpoint_known).
 Result<PointCloudData> ReadPlyAsPointCloudData(const fs::path& path) {
   CLOSECAP_ASSIGN_OR_RETURN(PointCloud ply, ReadPlyPointCloud(path));
   PointCloudData out;
+  out.viewpoint_known = false;
   bool all_normals = ply.has_normals();
   out.points.reserve(ply.size());
   for (size_t i = 0; i < ply.size(); ++i) {

@@ -28,6 +28,18 @@ void ForEachField(TemplateAlignmentOptions& o, Fn&& fn) {
   fn("sac_ia_min_sample_distance", o.sac_ia_min_sample_distance);
   fn("sac_ia_correspondence_randomness", o.sac_ia_correspondence_randomness);
   fn("sac_ia_inlier_distance", o.sac_ia_inlier_distance);
+  fn("ransac_max_iterations", o.ransac_max_iterations);
+  fn("ransac_confidence", o.ransac_confidence);
+  fn("ransac_inlier_distance", o.ransac_inlier_distance);
+  fn("ransac_edge_similarity", o.ransac_edge_similarity);
+  fn("ransac_normal_angle_deg", o.ransac_normal_angle_deg);
+  fn("ransac_mutual_filter", o.ransac_mutual_filter);
+  fn("ransac_ratio", o.ransac_ratio);
+  fn("ransac_hypotheses", o.ransac_hypotheses);
+  fn("min_overlap_ratio", o.min_overlap_ratio);
+  fn("min_support", o.min_support);
+  fn("max_plane_rmse_noise_ratio", o.max_plane_rmse_noise_ratio);
+  fn("boundary_radius_voxels", o.boundary_radius_voxels);
   fn("prerejective_max_iterations", o.prerejective_max_iterations);
   fn("prerejective_iterations_per_round", o.prerejective_iterations_per_round);
   fn("prerejective_samples", o.prerejective_samples);

@@ -10,6 +10,7 @@ namespace closecap {
 const char* AlignmentMethodName(AlignmentMethod m) {
   switch (m) {
     case AlignmentMethod::kAuto: return "auto";
+    case AlignmentMethod::kRansac: return "ransac";
     case AlignmentMethod::kSacIa: return "sac_ia";
     case AlignmentMethod::kPrerejective: return "prerejective";
     case AlignmentMethod::kIcp: return "icp";
@@ -18,12 +19,12 @@ const char* AlignmentMethodName(AlignmentMethod m) {
 }
 
 Result<AlignmentMethod> ParseAlignmentMethod(const std::string& name) {
-  for (AlignmentMethod m : {AlignmentMethod::kAuto, AlignmentMethod::kSacIa,
+  for (AlignmentMethod m : {AlignmentMethod::kAuto, AlignmentMethod::kRansac, AlignmentMethod::kSacIa,
                             AlignmentMethod::kPrerejective, AlignmentMethod::kIcp}) {
     if (name == AlignmentMethodName(m)) return m;
   }
   return InvalidArgument("unknown alignment method '" + name +
-                         "' (expected auto, sac_ia, prerejective or icp)");
+                         "' (expected auto, ransac, sac_ia, prerejective or icp)");
 }
 
 const char* AlignmentSourceName(AlignmentSource s) {
@@ -33,6 +34,7 @@ const char* AlignmentSourceName(AlignmentSource s) {
     case AlignmentSource::kPriorIcp: return "prior_icp";
     case AlignmentSource::kSacIa: return "sac_ia";
     case AlignmentSource::kPrerejective: return "prerejective";
+    case AlignmentSource::kRansac: return "ransac";
   }
   return "?";
 }
@@ -89,6 +91,27 @@ Status TemplateAlignmentOptions::Check() const {
   }
   if (!(min_facing_fraction >= 0.0 && min_facing_fraction <= 1.0)) {
     return InvalidArgument("template_alignment.min_facing_fraction must be in [0, 1]");
+  }
+  CLOSECAP_RETURN_IF_ERROR(positive(ransac_inlier_distance, "ransac_inlier_distance"));
+  CLOSECAP_RETURN_IF_ERROR(positive(boundary_radius_voxels, "boundary_radius_voxels"));
+  CLOSECAP_RETURN_IF_ERROR(positive(max_plane_rmse_noise_ratio, "max_plane_rmse_noise_ratio"));
+  if (ransac_max_iterations < 1 || ransac_hypotheses < 1) {
+    return InvalidArgument("template_alignment.ransac_max_iterations and ransac_hypotheses must be >= 1");
+  }
+  if (!(ransac_confidence > 0.0 && ransac_confidence < 1.0)) {
+    return InvalidArgument("template_alignment.ransac_confidence must be in (0, 1)");
+  }
+  if (!(ransac_edge_similarity >= 0.0 && ransac_edge_similarity < 1.0)) {
+    return InvalidArgument("template_alignment.ransac_edge_similarity must be in [0, 1)");
+  }
+  if (!(ransac_normal_angle_deg > 0.0 && ransac_normal_angle_deg <= 180.0)) {
+    return InvalidArgument("template_alignment.ransac_normal_angle_deg must be in (0, 180]");
+  }
+  if (!(ransac_ratio > 0.0 && ransac_ratio <= 1.0)) {
+    return InvalidArgument("template_alignment.ransac_ratio must be in (0, 1]");
+  }
+  if (!(min_overlap_ratio >= 0.0 && min_overlap_ratio <= 1.0) || !(min_support >= 0.0 && min_support <= 1.0)) {
+    return InvalidArgument("template_alignment.min_overlap_ratio and min_support must be in [0, 1]");
   }
   if (!(prerejective_inlier_fraction >= 0.0 && prerejective_inlier_fraction <= 1.0)) {
     return InvalidArgument("template_alignment.prerejective_inlier_fraction must be in [0, 1]");

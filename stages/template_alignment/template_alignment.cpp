@@ -1,8 +1,8 @@
 // Template alignment with PCL: preprocessing, SAC-IA / SampleConsensusPrerejective
 // global search, point-to-plane ICP refinement and scoring. See the header for
 // the method order and the determinism contract.
-#include <pcl/features/fpfh.h>
-#include <pcl/features/normal_3d.h>
+#include <pcl/features/fpfh_omp.h>
+#include <pcl/features/normal_3d_omp.h>
 #include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -23,9 +23,11 @@
 #include <cstdlib>
 #include <exception>
 #include <limits>
+#include <memory>
 #include <numeric>
 #include <unordered_map>
 
+#include "stages/template_alignment/global_registration.h"
 #include "stages/template_alignment/template_alignment.h"
 
 namespace closecap {
@@ -127,7 +129,9 @@ Result<Prepared> Prepare(const PointCloudData& cloud, const std::vector<const Cl
     for (const CloudPoint& c : down) {
       centres->push_back(pcl::PointXYZ(c.position.x(), c.position.y(), c.position.z()));
     }
-    pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
+    // OpenMP: every point's normal is computed on its own from the same neighbours, so the result
+    // does not depend on the thread count.
+    pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(0);
     ne.setInputCloud(centres);
     ne.setSearchSurface(surface);
     ne.setSearchMethod(pcl::search::KdTree<pcl::PointXYZ>::Ptr(new pcl::search::KdTree<pcl::PointXYZ>));
@@ -159,7 +163,8 @@ Result<Prepared> Prepare(const PointCloudData& cloud, const std::vector<const Cl
 // Computes FPFH on the prepared points and drops points whose feature is not finite.
 Status ComputeFeatures(Prepared* prep, const TemplateAlignmentOptions& o, const char* what) {
   if (prep->features) return Status::Ok();
-  pcl::FPFHEstimation<PointT, PointT, FeatureT> fe;
+  // OpenMP, as the normals: each signature depends only on the point's neighbourhood.
+  pcl::FPFHEstimationOMP<PointT, PointT, FeatureT> fe(0);
   fe.setInputCloud(prep->points);
   fe.setInputNormals(prep->points);
   fe.setSearchMethod(pcl::search::KdTree<PointT>::Ptr(new pcl::search::KdTree<PointT>));
@@ -266,62 +271,181 @@ struct Score {
   double fitness = 0.0;
   double rmse = 0.0;
   double facing = 0.0;  // fraction of template points that face the scene's sensor
+  // Overlap evidence (header, "Confidence"): inliers / (inliers + off-surface points), inliers / counted.
+  double overlap_ratio = 0.0;
+  double support = 0.0;
+  double plane_rmse = 0.0;  // inlier distances along the template's normals
+  double noise = 0.0;       // the scene's noise (SceneIndex)
+};
+
+// Scene points on the boundary of what the sensor saw (the edge of a partial scan, a depth
+// discontinuity, the rim of a hole): a template point whose nearest scene surface is such a point
+// lies beyond the data, neither confirmed nor contradicted. Computed on voxel centroids of the
+// scene (one per voxel_size cell): PCA normal over the centroids within `radius`, boundary when
+// those neighbours, projected onto the tangent plane, leave an angular gap > 90 deg (PCL's
+// BoundaryEstimation criterion), or when there are fewer than 3 of them.
+class BoundaryIndex {
+ public:
+  BoundaryIndex(const pcl::PointCloud<pcl::PointXYZ>& points, double voxel, double radius) {
+    std::vector<CloudPoint> cps(points.size());
+    std::vector<const CloudPoint*> ptrs(points.size());
+    for (size_t i = 0; i < points.size(); ++i) {
+      cps[i].position = points[i].getVector3fMap();
+      ptrs[i] = &cps[i];
+    }
+    const std::vector<CloudPoint> down = VoxelDownsample(ptrs, voxel, false);
+    centres_.reset(new pcl::PointCloud<pcl::PointXYZ>);
+    for (const CloudPoint& c : down) centres_->push_back(pcl::PointXYZ(c.position.x(), c.position.y(), c.position.z()));
+    boundary_.assign(centres_->size(), 1);
+    if (centres_->empty()) return;
+    tree_.setInputCloud(centres_);
+    std::vector<int> idx;
+    std::vector<float> d2;
+    std::vector<double> angles;
+    for (size_t i = 0; i < centres_->size(); ++i) {
+      const Eigen::Vector3f p = (*centres_)[i].getVector3fMap();
+      if (tree_.radiusSearch((*centres_)[i], radius, idx, d2) < 4) continue;  // itself + >= 3
+      Eigen::Vector3f mean = Eigen::Vector3f::Zero();
+      for (int j : idx) mean += (*centres_)[j].getVector3fMap();
+      mean /= static_cast<float>(idx.size());
+      Eigen::Matrix3f cov = Eigen::Matrix3f::Zero();
+      for (int j : idx) {
+        const Eigen::Vector3f d = (*centres_)[j].getVector3fMap() - mean;
+        cov += d * d.transpose();
+      }
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3f> es(cov);
+      const Eigen::Vector3f u = es.eigenvectors().col(2), v = es.eigenvectors().col(1);
+      angles.clear();
+      for (int j : idx) {
+        const Eigen::Vector3f d = (*centres_)[j].getVector3fMap() - p;
+        if (d.squaredNorm() < 1e-12f) continue;
+        angles.push_back(std::atan2(static_cast<double>(d.dot(v)), static_cast<double>(d.dot(u))));
+      }
+      if (angles.size() < 3) continue;
+      std::sort(angles.begin(), angles.end());
+      double gap = angles.front() + 2 * M_PI - angles.back();
+      for (size_t k = 1; k < angles.size(); ++k) gap = std::max(gap, angles[k] - angles[k - 1]);
+      boundary_[i] = gap > M_PI / 2 ? 1 : 0;
+    }
+  }
+  // Whether the scene centroid nearest to q is a boundary point (true when there is none).
+  bool NearestIsBoundary(const Eigen::Vector3f& q) const {
+    if (centres_->empty()) return true;
+    std::vector<int> idx(1);
+    std::vector<float> d2(1);
+    if (tree_.nearestKSearch(pcl::PointXYZ(q.x(), q.y(), q.z()), 1, idx, d2) != 1) return true;
+    return boundary_[idx[0]] != 0;
+  }
+
+ private:
+  pcl::PointCloud<pcl::PointXYZ>::Ptr centres_;
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree_;
+  std::vector<uint8_t> boundary_;
+};
+
+// The scene's full-resolution points in one k-d tree and its boundary (built once per alignment:
+// every pose scored against the same scene reuses them).
+class SceneIndex {
+ public:
+  SceneIndex(const PointCloudData& scene, const TemplateAlignmentOptions& o) : points_(new pcl::PointCloud<pcl::PointXYZ>) {
+    points_->reserve(scene.points.size());
+    for (const CloudPoint& p : scene.points) points_->push_back(pcl::PointXYZ(p.position.x(), p.position.y(), p.position.z()));
+    tree_.setInputCloud(points_);
+    boundary_ = std::make_unique<BoundaryIndex>(*points_, o.voxel_size, o.boundary_radius_voxels * o.voxel_size);
+    // The scene's noise: the median RMS distance of the points within normal_radius of a point to
+    // their best-fit plane (sqrt of the least covariance eigenvalue), over up to 2000 evenly spread
+    // points. Range noise dominates it (curvature adds ~r^2 / 8R: 0.3 mm at r = 10 mm, R = 4 cm).
+    std::vector<double> sig;
+    const size_t step = std::max<size_t>(1, points_->size() / 2000);
+    std::vector<int> idx;
+    std::vector<float> d2;
+    for (size_t i = 0; i < points_->size(); i += step) {
+      if (tree_.radiusSearch((*points_)[i], o.normal_radius, idx, d2) < 6) continue;
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (int j : idx) mean += (*points_)[j].getVector3fMap().cast<double>();
+      mean /= static_cast<double>(idx.size());
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      for (int j : idx) {
+        const Eigen::Vector3d d = (*points_)[j].getVector3fMap().cast<double>() - mean;
+        cov += d * d.transpose();
+      }
+      cov /= static_cast<double>(idx.size());
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov, Eigen::EigenvaluesOnly);
+      sig.push_back(std::sqrt(std::max(0.0, es.eigenvalues()(0))));
+    }
+    if (!sig.empty()) {
+      std::nth_element(sig.begin(), sig.begin() + sig.size() / 2, sig.end());
+      noise_ = sig[sig.size() / 2];
+    }
+  }
+  // Metres; 0 when the scene is too sparse to tell.
+  double noise() const { return noise_; }
+  // Squared distance to the nearest scene point.
+  float NearestD2(const Eigen::Vector3f& q, Eigen::Vector3f* nearest = nullptr) const {
+    std::vector<int> idx(1);
+    std::vector<float> d2(1);
+    if (tree_.nearestKSearch(pcl::PointXYZ(q.x(), q.y(), q.z()), 1, idx, d2) != 1) return std::numeric_limits<float>::max();
+    if (nearest) *nearest = (*points_)[idx[0]].getVector3fMap();
+    return d2[0];
+  }
+  const BoundaryIndex& boundary() const { return *boundary_; }
+
+ private:
+  pcl::PointCloud<pcl::PointXYZ>::Ptr points_;
+  pcl::KdTreeFLANN<pcl::PointXYZ> tree_;
+  std::unique_ptr<BoundaryIndex> boundary_;
+  double noise_ = 0.0;
 };
 
 // Inlier fraction and RMSE of the downsampled template against the scene's
-// full-resolution points (cropped to the posed template's box, so a full frame
-// costs one linear pass). With facing_only, only template points whose posed
+// full-resolution points, and the overlap evidence. With facing_only, only template points whose posed
 // normal faces the scene's sensor count: one view never sees the object's back.
-Score ScorePose(const Cloud& tmpl, const PointCloudData& scene, const OcclusionMap& occlusion,
+Score ScorePose(const Cloud& tmpl, const SceneIndex& index, const PointCloudData& scene, const OcclusionMap& occlusion,
                 const Mat4& scene_from_template, const TemplateAlignmentOptions& o) {
   const Eigen::Matrix4f m = scene_from_template.cast<float>();
   const Eigen::Vector3f eye = scene.viewpoint.cast<float>();
-  std::vector<Eigen::Vector3f> posed;
+  std::vector<Eigen::Vector3f> posed, posed_normals;
   posed.reserve(tmpl.size());
-  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
-  Eigen::Vector3f hi = -lo;
+  posed_normals.reserve(tmpl.size());
   for (const PointT& p : tmpl) {
     const Eigen::Vector3f q = m.block<3, 3>(0, 0) * p.getVector3fMap() + m.block<3, 1>(0, 3);
+    const Eigen::Vector3f n = m.block<3, 3>(0, 0) * p.getNormalVector3fMap();
     if (o.fitness_facing_only) {
-      const Eigen::Vector3f n = m.block<3, 3>(0, 0) * p.getNormalVector3fMap();
       if (!Facing(n, q, eye, CosMin(o))) continue;
       if (occlusion.Hidden(q)) continue;
     }
     posed.push_back(q);
-    lo = lo.cwiseMin(q);
-    hi = hi.cwiseMax(q);
+    posed_normals.push_back(n);
   }
   Score s;
   s.facing = static_cast<double>(posed.size()) / static_cast<double>(std::max<size_t>(1, tmpl.size()));
   if (posed.size() < 10) return s;
-  const float margin = static_cast<float>(o.inlier_distance);
-  lo.array() -= margin;
-  hi.array() += margin;
-  pcl::PointCloud<pcl::PointXYZ>::Ptr crop(new pcl::PointCloud<pcl::PointXYZ>);
-  for (const CloudPoint& p : scene.points) {
-    if ((p.position.array() >= lo.array()).all() && (p.position.array() <= hi.array()).all()) {
-      crop->push_back(pcl::PointXYZ(p.position.x(), p.position.y(), p.position.z()));
-    }
-  }
-  if (crop->empty()) return s;
-  pcl::KdTreeFLANN<pcl::PointXYZ> tree;
-  tree.setInputCloud(crop);
-  std::vector<int> idx(1);
-  std::vector<float> d2(1);
   const double max_d2 = o.inlier_distance * o.inlier_distance;
-  size_t inliers = 0;
-  double sum = 0.0;
-  for (const Eigen::Vector3f& q : posed) {
-    if (tree.nearestKSearch(pcl::PointXYZ(q.x(), q.y(), q.z()), 1, idx, d2) == 1 && d2[0] <= max_d2) {
+  size_t inliers = 0, off_surface = 0;
+  double sum = 0.0, plane_sum = 0.0;
+  for (size_t i = 0; i < posed.size(); ++i) {
+    const Eigen::Vector3f& q = posed[i];
+    Eigen::Vector3f nearest;
+    const float d2 = index.NearestD2(q, &nearest);
+    if (d2 <= max_d2) {
       ++inliers;
-      sum += d2[0];
+      sum += d2;
+      // Across the template's surface only: the lateral part of d is the scene's sampling.
+      const double dn = posed_normals[i].dot(q - nearest);
+      plane_sum += dn * dn;
+    } else if (!index.boundary().NearestIsBoundary(q)) {
+      ++off_surface;  // the scene saw surface here, and the template is not on it
     }
   }
   // A pose that turns most of the template away from the sensor is judged on
   // few points: count at least min_facing_fraction of the template.
   const double counted = std::max(static_cast<double>(posed.size()), o.min_facing_fraction * tmpl.size());
   s.fitness = static_cast<double>(inliers) / counted;
+  s.support = s.fitness;
+  s.overlap_ratio = inliers > 0 ? static_cast<double>(inliers) / static_cast<double>(inliers + off_surface) : 0.0;
   s.rmse = inliers > 0 ? std::sqrt(sum / static_cast<double>(inliers)) : 0.0;
+  s.plane_rmse = inliers > 0 ? std::sqrt(plane_sum / static_cast<double>(inliers)) : 0.0;
+  s.noise = index.noise();
   return s;
 }
 
@@ -467,8 +591,16 @@ Mat4 RefineIcpPlanar(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eige
   return pose;
 }
 
+// Confident: enough of what the scene could see is matched (fitness), or, when nothing says what it
+// could see (fitness_facing_only off: no viewpoint, or by choice), the overlap evidence holds (header,
+// "Confidence"); and the inliers fit within max_inlier_rmse. With the visibility test on, it already
+// names the template points the scene must show, and a full model posed wrongly can still leave most
+// of its misses beyond the view's boundary (measured: a re-attached box 110 mm off, overlap 1.00).
 bool Accept(const Score& s, const TemplateAlignmentOptions& o) {
-  return s.fitness >= o.min_fitness && s.rmse <= o.max_inlier_rmse;
+  const bool overlap = !o.fitness_facing_only && s.overlap_ratio >= o.min_overlap_ratio &&
+                       s.support >= o.min_support && s.noise > 0 &&
+                       s.plane_rmse <= o.max_plane_rmse_noise_ratio * s.noise;
+  return (s.fitness >= o.min_fitness || overlap) && s.rmse <= o.max_inlier_rmse;
 }
 
 std::string FacingNote(double facing) {
@@ -479,7 +611,9 @@ std::string FacingNote(double facing) {
 
 std::string Describe(const char* name, const Score& s, bool accepted) {
   return std::string(name) + Fmt(": fitness %.3f rmse %.2f mm", s.fitness, s.rmse * 1000.0) +
-         FacingNote(s.facing) + (accepted ? " accepted" : " rejected");
+         FacingNote(s.facing) + Fmt(" overlap %.2f support %.2f", s.overlap_ratio, s.support) +
+         Fmt(" plane rmse %.2f mm noise %.2f mm", s.plane_rmse * 1000.0, s.noise * 1000.0) +
+         (accepted ? " accepted" : " rejected");
 }
 
 struct Candidate {
@@ -568,24 +702,35 @@ Mat4 TwistSearch(const TemplateData& t, const PointCloudData& scene, const Occlu
 // ICP from `initial` against the scene points in a ball around where `initial`
 // puts the template (so a full frame is never preprocessed at the fine
 // resolution), then scores the result against the full-resolution scene.
-Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const OcclusionMap& occlusion, Mat4 initial,
-                     AlignmentSource source, const AlignmentPriors& pr, const TemplateAlignmentOptions& o,
-                     std::string* note) {
+// `fine_scene`, when given, is the whole scene prepared at the fine resolution (the global path
+// refines several hypotheses against the same scene): the ball is cut from it instead of preparing
+// the scene points in the ball again.
+Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const SceneIndex& index,
+                     const OcclusionMap& occlusion, Mat4 initial, AlignmentSource source, const AlignmentPriors& pr,
+                     const TemplateAlignmentOptions& o, std::string* note, const Prepared* fine_scene = nullptr) {
   if (pr.planar_normal)
     initial = ProjectToPlanarMotion(initial, pr.planar_reference, *pr.planar_normal, t.centre.cast<double>());
   const Eigen::Vector3f posed_centre =
       initial.block<3, 3>(0, 0).cast<float>() * t.centre + initial.block<3, 1>(0, 3).cast<float>();
   const float r = t.radius + static_cast<float>(o.prior_crop_margin + o.icp_max_correspondence_distances[0]);
   std::vector<const CloudPoint*> near;
-  for (const CloudPoint& p : scene.points) {
-    if ((p.position - posed_centre).squaredNorm() <= r * r) near.push_back(&p);
+  if (!fine_scene) {
+    for (const CloudPoint& p : scene.points) {
+      if ((p.position - posed_centre).squaredNorm() <= r * r) near.push_back(&p);
+    }
   }
   Candidate c;
   c.pose = initial;
   c.source = source;
-  Result<Prepared> crop = near.size() >= 10
-                              ? Prepare(scene, near, {o.voxel_size, o.normal_radius}, o, "scene near the pose")
-                              : Result<Prepared>(FailedPrecondition("no scene points near the pose"));
+  Result<Prepared> crop = FailedPrecondition("no scene points near the pose");
+  if (fine_scene) {
+    Prepared cut;
+    for (const PointT& p : *fine_scene->points)
+      if ((p.getVector3fMap() - posed_centre).squaredNorm() <= r * r) cut.points->push_back(p);
+    if (cut.points->size() >= 10) crop = cut;
+  } else if (near.size() >= 10) {
+    crop = Prepare(scene, near, {o.voxel_size, o.normal_radius}, o, "scene near the pose");
+  }
   if (!crop.ok()) {
     *note = crop.status().message();
     return c;
@@ -594,7 +739,7 @@ Candidate RefineNear(const TemplateData& t, const PointCloudData& scene, const O
                                                initial, *pr.planar_normal, o)
                             : RefineIcp(t.fine.points, crop->points, scene.viewpoint.cast<float>(), occlusion, initial, o);
   c.pose = TwistSearch(t, scene, occlusion, c.pose, o);
-  c.score = ScorePose(*t.fine.points, scene, occlusion, c.pose, o);
+  c.score = ScorePose(*t.fine.points, index, scene, occlusion, c.pose, o);
   c.confident = Accept(c.score, o);
   return c;
 }
@@ -635,9 +780,31 @@ bool GlobalRound(AlignmentSource method, int iterations, const Prepared& tmpl, c
   return sac.hasConverged() && coarse->allFinite();
 }
 
+// FeatureCloud (global_registration.h) of prepared points with features.
+FeatureCloud ToFeatureCloud(const Prepared& p) {
+  FeatureCloud c;
+  c.points.reserve(p.points->size());
+  for (size_t i = 0; i < p.points->size(); ++i) {
+    c.points.push_back((*p.points)[i].getVector3fMap());
+    c.normals.push_back((*p.points)[i].getNormalVector3fMap());
+    std::array<float, 33> h;
+    std::copy((*p.features)[i].histogram, (*p.features)[i].histogram + 33, h.begin());
+    c.features.push_back(h);
+  }
+  return c;
+}
+
 Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const PointCloudData& scene,
-                                  const AlignmentPriors& priors, const TemplateAlignmentOptions& o) {
-  CLOSECAP_RETURN_IF_ERROR(o.Check());
+                                  const AlignmentPriors& priors, const TemplateAlignmentOptions& options) {
+  CLOSECAP_RETURN_IF_ERROR(options.Check());
+  // Without a known viewpoint nothing says which side of the template the scene could see: every
+  // template point counts (ICP and scoring), and the overlap evidence decides confidence.
+  TemplateAlignmentOptions o = options;
+  if (!scene.viewpoint_known) {
+    o.fitness_facing_only = false;
+    o.icp_facing_only = false;
+    o.occlusion_bin_rad = 0.0;
+  }
   if (template_cloud.points.empty()) return InvalidArgument("template cloud is empty");
   if (scene.points.empty()) return InvalidArgument("scene cloud is empty");
 
@@ -664,11 +831,14 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
 
   const OcclusionMap occlusion(scene, o.occlusion_bin_rad, o.occlusion_tolerance, priors.scene_removed_points,
                                o.removed_point_radius);
+  const SceneIndex index(scene, o);
 
   auto finish = [&](const Candidate& c) {
     result.scene_from_template = c.pose;
     result.fitness = c.score.fitness;
     result.inlier_rmse = c.score.rmse;
+    result.overlap_ratio = c.score.overlap_ratio;
+    result.support = c.score.support;
     result.source = c.source;
     result.confident = c.confident;
     return result;
@@ -677,7 +847,7 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
   if (priors.manual_scene_from_template) {
     Candidate c;
     c.pose = *priors.manual_scene_from_template;
-    c.score = ScorePose(*t.fine.points, scene, occlusion, c.pose, o);
+    c.score = ScorePose(*t.fine.points, index, scene, occlusion, c.pose, o);
     c.source = AlignmentSource::kManual;
     c.confident = true;
     result.attempts.push_back(Describe("manual", c.score, true) + " (manual pose wins)");
@@ -689,7 +859,7 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
                          (o.method == AlignmentMethod::kAuto && priors.prior_scene_from_template);
   if (try_prior) {
     std::string note;
-    Candidate c = RefineNear(t, scene, occlusion, priors.prior_scene_from_template.value_or(Mat4::Identity()),
+    Candidate c = RefineNear(t, scene, index, occlusion, priors.prior_scene_from_template.value_or(Mat4::Identity()),
                              AlignmentSource::kPriorIcp, priors, o, &note);
     result.attempts.push_back(note.empty() ? Describe("prior_icp", c.score, c.confident) : "prior_icp: " + note);
     spdlog::debug("template_alignment: prior ICP done, {:.3f} s", SecondsSince(t0));
@@ -714,7 +884,7 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
           m.block<3, 3>(0, 0) = r;
           m.block<3, 1>(0, 3) = pc - r * pc + sh;
           std::string ignored;
-          Candidate lc = RefineNear(t, scene, occlusion, m * start, AlignmentSource::kPriorIcp, priors, o, &ignored);
+          Candidate lc = RefineNear(t, scene, index, occlusion, m * start, AlignmentSource::kPriorIcp, priors, o, &ignored);
           ++starts;
           Keep(lc, &local);
         }
@@ -738,8 +908,52 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
   spdlog::debug("template_alignment: global features: template {} scene {} points, {:.3f} s",
                 t.coarse.points->size(), full.points->size(), SecondsSince(t0));
 
+  if (o.method == AlignmentMethod::kAuto || o.method == AlignmentMethod::kRansac) {
+    FeatureRansacOptions ro;
+    ro.mutual_filter = o.ransac_mutual_filter;
+    ro.ratio = o.ransac_ratio;
+    ro.inlier_distance = o.ransac_inlier_distance;
+    ro.edge_similarity = o.ransac_edge_similarity;
+    ro.normal_angle_deg = o.ransac_normal_angle_deg;
+    ro.min_sample_distance = 2.0 * o.global_voxel_size;
+    ro.max_iterations = o.ransac_max_iterations;
+    ro.min_iterations = std::min(1000, o.ransac_max_iterations);
+    ro.confidence = o.ransac_confidence;
+    ro.hypotheses = o.ransac_hypotheses;
+    ro.seed = o.seed;
+    CLOSECAP_ASSIGN_OR_RETURN(FeatureRansacResult rr,
+                              FeatureRansac(ToFeatureCloud(t.coarse), ToFeatureCloud(full), ro));
+    spdlog::debug("template_alignment: ransac {} correspondences, {} draws, {} checked, {:.3f} s",
+                  rr.correspondences, rr.iterations, rr.checked, SecondsSince(t0));
+    char head[160];
+    std::snprintf(head, sizeof(head), "ransac: %d %s correspondences, %d draws, %d passed the checks, %zu hypotheses",
+                  rr.correspondences, rr.mutual ? "mutual" : "one-way", rr.iterations, rr.checked,
+                  rr.hypotheses.size());
+    result.attempts.push_back(head);
+    // The hypotheses come best first (by correspondence inliers); the first one the evidence accepts
+    // ends the search: a confident pose is one the data supports, the rest would only cost ICPs.
+    std::optional<Prepared> fine_scene;
+    for (size_t i = 0; i < rr.hypotheses.size(); ++i) {
+      if (!fine_scene) {
+        CLOSECAP_ASSIGN_OR_RETURN(fine_scene, Prepare(scene, All(scene), {o.voxel_size, o.normal_radius}, o, "scene"));
+      }
+      std::string note;
+      Candidate c = RefineNear(t, scene, index, occlusion, rr.hypotheses[i].target_from_source,
+                               AlignmentSource::kRansac, priors, o, &note, &*fine_scene);
+      const std::string name = "ransac hypothesis " + std::to_string(i + 1) + " (" +
+                               std::to_string(rr.hypotheses[i].inliers) + " inliers)";
+      result.attempts.push_back(note.empty() ? Describe(name.c_str(), c.score, c.confident) : name + ": " + note);
+      Keep(c, &best);
+      if (c.confident) break;
+    }
+    if (!best) {
+      result.attempts.push_back("no method produced a pose");
+      return finish(Candidate());
+    }
+    return finish(*best);
+  }
+
   std::vector<AlignmentSource> order;
-  if (o.method == AlignmentMethod::kAuto) order = {AlignmentSource::kPrerejective, AlignmentSource::kSacIa};
   if (o.method == AlignmentMethod::kPrerejective) order = {AlignmentSource::kPrerejective};
   if (o.method == AlignmentMethod::kSacIa) order = {AlignmentSource::kSacIa};
 
@@ -759,7 +973,7 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
       Eigen::Matrix4f coarse;
       if (!GlobalRound(method, n, t.coarse, full, o, &coarse)) continue;
       std::string note;
-      Candidate c = RefineNear(t, scene, occlusion, coarse.cast<double>(), method, priors, o, &note);
+      Candidate c = RefineNear(t, scene, index, occlusion, coarse.cast<double>(), method, priors, o, &note);
       result.attempts.push_back(note.empty() ? Describe(name, c.score, c.confident) + " after " +
                                                    std::to_string(done) + " iterations"
                                              : std::string(name) + ": " + note);

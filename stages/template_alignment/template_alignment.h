@@ -11,20 +11,32 @@
 //   1. a manual pose, when given, wins over everything (it is only scored);
 //   2. point-to-plane ICP from the prior, coarse-to-fine; accepted when its
 //      fitness and inlier RMSE pass the thresholds below;
-//   3. otherwise global: SampleConsensusPrerejective, then SAC-IA if that is not
-//      confident either; each candidate is refined with the same ICP and the best
-//      by fitness is returned.
+//   3. otherwise global: FPFH correspondences + RANSAC with geometric checkers
+//      (global_registration.h; Open3D's recipe, issue 16); each of its distinct
+//      hypotheses is refined with the same ICP and scored, the best confident one
+//      (by fitness) is returned. SAC-IA (the seed paper) and PCL's
+//      SampleConsensusPrerejective stay as explicit methods for comparison.
 // A resting object (AlignmentPriors::planar_normal: it stands on the scene's
 // support plane as it stood in its template frame) moves only by a turn about the
 // plane's normal and a shift along the plane: every ICP then solves those 3
 // parameters, and before going global a local search of planar ICPs around the
 // prior runs (planar_search_*); the global searches run only when it finds no
 // pose with min_fitness.
-// Determinism: PCL samples with the C library's rand(); AlignTemplate calls
-// srand(options.seed) right before each global search and runs single-threaded,
+// Confidence is overlap-aware: a pose is accepted when its fitness (inlier
+// fraction of the template points the scene could see) passes min_fitness, or,
+// when no visibility test says what the scene could see (a scene without a
+// known viewpoint, or fitness_facing_only off), when the overlap evidence does: among the template points that the scene saw
+// surface near (nearest scene point not on the scene's boundary), the inlier
+// ratio passes min_overlap_ratio, and these inliers are at least min_support of
+// the template. Template points beyond the edge of a partial scan pair with the
+// scan's boundary and count neither way, so a right pose on 30 % overlap is
+// confident; a wrong pose leaves template points off surface the scene did see.
+// Determinism: RANSAC draws from its own seeded std::mt19937 (thread-safe). The
+// PCL methods sample with the C library's rand(); AlignTemplate calls
+// srand(options.seed) right before each of their rounds and runs single-threaded,
 // so the same inputs and seed give bit-identical poses. rand() is process
-// global: do not call AlignTemplate from two threads at once when a global
-// method may run.
+// global: do not call AlignTemplate from two threads at once with method
+// sac_ia or prerejective.
 //
 // PCL stays inside the .cpp files; this header uses Eigen/std types only.
 #pragma once
@@ -54,6 +66,10 @@ struct PointCloudData {
   // Sensor position in the cloud's own frame; estimated normals are oriented
   // towards it. PCD files carry it (VIEWPOINT); PLY files give the origin.
   Vec3 viewpoint = Vec3::Zero();
+  // False when nobody said where the sensor was (a PLY file without --scene-viewpoint): the
+  // visibility tests (facing, occlusion) that need it are then off for this cloud as a scene,
+  // and confidence rests on the overlap evidence alone (see TemplateAlignmentOptions).
+  bool viewpoint_known = true;
 };
 
 // Reads a .ply (through closecap_ply, the project's PLY reader) or .pcd (PCL)
@@ -66,7 +82,8 @@ Result<PointCloudData> ReadPointCloud(const fs::path& path);
 PointCloudData TransformPointCloud(const PointCloudData& cloud, const Mat4& b_from_a);
 
 enum class AlignmentMethod {
-  kAuto,          // manual > prior ICP > prerejective > SAC-IA (see top of file)
+  kAuto,          // manual > prior ICP > RANSAC (see top of file)
+  kRansac,        // global FPFH + RANSAC with geometric checkers only (global_registration.h), then ICP
   kSacIa,         // global SAC-IA only (the seed paper), then ICP refinement
   kPrerejective,  // global SampleConsensusPrerejective only, then ICP refinement
   kIcp,           // ICP from the prior (identity when there is none), no fallback
@@ -75,7 +92,7 @@ const char* AlignmentMethodName(AlignmentMethod m);  // "auto", "sac_ia", ...
 Result<AlignmentMethod> ParseAlignmentMethod(const std::string& name);
 
 // Which step produced the returned pose.
-enum class AlignmentSource { kNone, kManual, kPriorIcp, kSacIa, kPrerejective };
+enum class AlignmentSource { kNone, kManual, kPriorIcp, kSacIa, kPrerejective, kRansac };
 const char* AlignmentSourceName(AlignmentSource s);  // "none", "manual", "prior_icp", ...
 
 struct TemplateAlignmentOptions {
@@ -127,6 +144,32 @@ struct TemplateAlignmentOptions {
   double sac_ia_min_sample_distance = 0.03;  // metres between samples
   int sac_ia_correspondence_randomness = 10; // pick among this many nearest features
   double sac_ia_inlier_distance = 0.015;     // truncated error distance (squared for PCL)
+
+  // --- FPFH + RANSAC (global_registration.h; Open3D's recipe at the global voxel v) ---
+  int ransac_max_iterations = 100000;       // hypotheses drawn at most (Open3D's default)
+  double ransac_confidence = 0.999;         // stop once the best would have been drawn with this probability
+  double ransac_inlier_distance = 0.015;    // 1.5 x global voxel: a correspondence within this is an inlier
+  double ransac_edge_similarity = 0.9;      // sample edge lengths agree to this ratio (a rigid motion keeps them)
+  double ransac_normal_angle_deg = 60.0;    // sample normals turned onto their partners within this; 180 = off
+  bool ransac_mutual_filter = true;         // only mutual nearest features (falls back to one-way below 30)
+  double ransac_ratio = 1.0;                // Lowe's ratio test on feature distances; 1 = off
+  int ransac_hypotheses = 5;                // distinct hypotheses refined with ICP and judged
+
+  // --- overlap-aware confidence (see the top of the file) ---
+  // Accept on overlap evidence when the inlier ratio over the template points in the overlap is >=
+  // min_overlap_ratio and those inliers are >= min_support of the counted template points. A
+  // scene point is on the boundary (its nearest template points count neither way) when its
+  // neighbours within boundary_radius_voxels x voxel_size leave an angular gap > 90 deg about it in
+  // its tangent plane (PCL's BoundaryEstimation rule).
+  double min_overlap_ratio = 0.8;
+  double min_support = 0.2;
+  // ... and when the inliers' RMS distance along the template's normals is <= this x the scene's
+  // noise (the median plane-fit RMS of its points within normal_radius). At the right pose that RMS
+  // is the scene's noise (the template's own is averaged away by the voxel grid), within
+  // 1/sqrt(2N) for N inliers; 2x leaves room for model error. Measured on the bunny pairs: right
+  // poses 0.4-1.3x, wrong ones (flips that stay within inlier_distance of the surface) 2.3-3.3x.
+  double max_plane_rmse_noise_ratio = 2.0;
+  double boundary_radius_voxels = 2.5;
 
   // --- SampleConsensusPrerejective ---
   int prerejective_max_iterations = 20000;   // bounds the time
@@ -240,6 +283,10 @@ struct AlignmentResult {
   Mat4 scene_from_template = Mat4::Identity();
   double fitness = 0.0;  // inlier fraction of the downsampled (facing) template points, [0, 1]
   double inlier_rmse = 0.0;  // metres, over the inliers
+  // Overlap evidence (see the top of the file): inliers / (inliers + template points off surface the
+  // scene saw), and inliers / counted template points.
+  double overlap_ratio = 0.0;
+  double support = 0.0;
   AlignmentSource source = AlignmentSource::kNone;
   bool confident = false;  // fitness and RMSE pass the thresholds (always true for manual)
   // One line per attempt, e.g. "prior_icp: fitness 0.912 rmse 1.31 mm accepted".

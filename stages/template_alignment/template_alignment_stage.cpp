@@ -569,7 +569,7 @@ struct ObjectResult {
 class TemplateAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "template_alignment"; }
-  int Version() const override { return 9; }
+  int Version() const override { return 11; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
@@ -1168,24 +1168,26 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       if (!icp.ok()) return icp.status().WithContext(ow);
       double tw = 0;
       const Rigid3 w = posed(*icp, &tw);
-      // The gate defends the prior against a global search's wrong pick, which
-      // holds only while the prior explains the scene. When the global result is
-      // confident and prior ICP matches less than half the template points it
-      // matches, the data contradict the prior: the marker moved on the object
-      // (taken off and stuck back between takes), and the global result stands.
-      const bool prior_contradicted = al->confident && al->source != AlignmentSource::kPriorIcp &&
-                                      icp->fitness < 0.5 * al->fitness;
-      if (icp->source == AlignmentSource::kPriorIcp && plausible(w)) {
-        gate += "; prior_icp kept";
+      // Beyond the gate the evidence decides (issue 16), not the distance: a pose the scene confirms
+      // (confident: overlap-aware fitness, residual within the noise) beats one it does not. Prior ICP
+      // confident within the gate: the prior explains the scene, and the global result is at best an
+      // equal (a symmetric object's other pose); it is kept. Otherwise a confident global result
+      // stands, however far from the prior: the marker moved on the object (taken off and stuck back
+      // between takes), and the take is flagged for review (a run warning and qa.json
+      // "marker_moved"). Neither confident: prior ICP when within the gate, else the prior as is.
+      const bool icp_within = icp->source == AlignmentSource::kPriorIcp && plausible(w);
+      const bool global_confident = al->confident && al->source != AlignmentSource::kPriorIcp;
+      if (icp_within && (icp->confident || !global_confident)) {
+        gate += icp->confident ? "; prior_icp confident within it: kept" : "; prior_icp kept";
         res.align = *icp;
         res.world_from_object = w;
         twist_deg = tw;
-      } else if (prior_contradicted) {
-        char why[200];
+      } else if (global_confident) {
+        char why[240];
         std::snprintf(why, sizeof(why),
-                      "; the prior explains the scene poorly (prior_icp fitness %.3f vs %.3f): the marker moved on "
-                      "the object, %s result kept",
-                      icp->fitness, al->fitness, AlignmentSourceName(al->source));
+                      "; the scene confirms it (fitness %.3f, overlap %.2f) and not the prior (prior_icp fitness %.3f): "
+                      "the marker moved on the object, %s result kept",
+                      al->fitness, al->overlap_ratio, icp->fitness, AlignmentSourceName(al->source));
         gate += why;
         res.marker_moved = true;
       } else {

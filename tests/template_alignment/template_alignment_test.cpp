@@ -99,6 +99,13 @@ TEST(TemplateAlignmentMilk, PrerejectiveRecoversKnownMotions) {
   MilkGlobal(AlignmentMethod::kPrerejective, AlignmentSource::kPrerejective, 0, 3);
 }
 
+// The default global search (issue 16): every known motion, the milk carton among clutter.
+TEST(TemplateAlignmentMilk, RansacRecoversKnownMotions) {
+  REQUIRE_FILE(kMilk);
+  REQUIRE_FILE(kScene);
+  MilkGlobal(AlignmentMethod::kRansac, AlignmentSource::kRansac, 0, 4);
+}
+
 TEST(TemplateAlignmentMilk, SacIaRecoversKnownMotions) {
   REQUIRE_FILE(kMilk);
   REQUIRE_FILE(kScene);
@@ -349,7 +356,14 @@ TEST(TemplateAlignmentOptionsTest, CheckRejectsBadValues) {
   o = {};
   o.global_feature_radius = o.global_normal_radius;
   EXPECT_FALSE(o.Check().ok());
-  EXPECT_FALSE(ParseAlignmentMethod("ransac").ok());
+  EXPECT_FALSE(ParseAlignmentMethod("ransack").ok());
+  EXPECT_EQ(ParseAlignmentMethod("ransac").value(), AlignmentMethod::kRansac);
+  o = {};
+  o.ransac_confidence = 1.0;
+  EXPECT_FALSE(o.Check().ok());
+  o = {};
+  o.max_plane_rmse_noise_ratio = 0;
+  EXPECT_FALSE(o.Check().ok());
 
   // JSON round trip, unknown keys and bad values.
   TemplateAlignmentOptions custom;
