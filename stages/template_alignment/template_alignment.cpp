@@ -190,6 +190,31 @@ Status ComputeFeatures(Prepared* prep, const TemplateAlignmentOptions& o, const 
   return Status::Ok();
 }
 
+// The fine prepared points grouped by a coarser voxel grid: centroids with averaged (renormalised)
+// normals, the same orientation as the fine ones.
+Result<Prepared> Coarsen(const Prepared& fine, double voxel, const char* what) {
+  std::vector<CloudPoint> cps(fine.points->size());
+  std::vector<const CloudPoint*> ptrs(cps.size());
+  for (size_t i = 0; i < cps.size(); ++i) {
+    cps[i].position = (*fine.points)[i].getVector3fMap();
+    cps[i].normal = (*fine.points)[i].getNormalVector3fMap();
+    ptrs[i] = &cps[i];
+  }
+  Prepared out;
+  for (const CloudPoint& c : VoxelDownsample(ptrs, voxel, true)) {
+    if (c.normal.squaredNorm() < 0.5f) continue;
+    PointT p;
+    p.getVector3fMap() = c.position;
+    p.getNormalVector3fMap() = c.normal;
+    p.curvature = 0.f;
+    out.points->push_back(p);
+  }
+  if (out.points->size() < 10)
+    return FailedPrecondition(std::string(what) + ": only " + std::to_string(out.points->size()) +
+                              " points with normals at " + std::to_string(voxel) + " m (need >= 10)");
+  return out;
+}
+
 // A posed template normal n at q faces the sensor at eye when the incidence angle is below the
 // options' max_incidence_deg (90: any front-facing point): a depth sensor loses grazing surfaces
 // (Kinect v1: beyond ~80 deg), and template points there would pair with what it did see.
@@ -353,10 +378,10 @@ class SceneIndex {
     tree_.setInputCloud(points_);
     boundary_ = std::make_unique<BoundaryIndex>(*points_, o.voxel_size, o.boundary_radius_voxels * o.voxel_size);
     // The scene's noise: the median RMS distance of the points within normal_radius of a point to
-    // their best-fit plane (sqrt of the least covariance eigenvalue), over up to 2000 evenly spread
-    // points. Range noise dominates it (curvature adds ~r^2 / 8R: 0.3 mm at r = 10 mm, R = 4 cm).
+    // their best-fit plane (sqrt of the least covariance eigenvalue), over up to 500 evenly spread
+    // points (the median of 500 is within ~5 %). Range noise dominates it (curvature adds ~r^2 / 8R: 0.3 mm at r = 10 mm, R = 4 cm).
     std::vector<double> sig;
-    const size_t step = std::max<size_t>(1, points_->size() / 2000);
+    const size_t step = std::max<size_t>(1, points_->size() / 500);
     std::vector<int> idx;
     std::vector<float> d2;
     for (size_t i = 0; i < points_->size(); i += step) {
@@ -832,6 +857,8 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
   const OcclusionMap occlusion(scene, o.occlusion_bin_rad, o.occlusion_tolerance, priors.scene_removed_points,
                                o.removed_point_radius);
   const SceneIndex index(scene, o);
+  spdlog::debug("template_alignment: scene index ({} points, noise {:.2f} mm), {:.3f} s", scene.points.size(),
+                index.noise() * 1e3, SecondsSince(t0));
 
   auto finish = [&](const Candidate& c) {
     result.scene_from_template = c.pose;
@@ -892,23 +919,42 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
         result.attempts.push_back(Describe("prior_icp local search", local->score, local->confident) + " (best of " +
                                   std::to_string(starts) + " starts)");
         Keep(*local, &best);
-        if (local->confident || local->score.fitness >= o.min_fitness) return finish(*best);
+        // Only a confident local result ends the search: one that matches enough points but not within
+        // the noise is a neighbour of the right pose at best, and the global search (which the stage
+        // judges on evidence, not on distance from the prior) may still find it. Measured from seeded
+        // random priors 8-12 deg / 6-9 mm off the milk carton: stopping at min_fitness, 1 of 5 right;
+        // going on to the global search, 3 of 5.
+        if (local->confident) return finish(*best);
       }
       spdlog::debug("template_alignment: planar local search done, {:.3f} s", SecondsSince(t0));
     }
   }
 
-  // Global search over the whole scene, at the coarse resolution.
+  // Global search over the whole scene, at the coarse resolution. RANSAC: the coarse clouds come from
+  // the fine ones (voxel centroids of their points, normals averaged): the scene is needed at the
+  // fine resolution anyway to refine the hypotheses, and PCA normals over the full-resolution points
+  // at the coarse radius cost more than everything else of a scan pair (0.3 of 0.9 s). The PCL
+  // methods keep their own preparation (PCA at global_normal_radius).
+  const bool ransac = o.method == AlignmentMethod::kAuto || o.method == AlignmentMethod::kRansac;
   const Resolution coarse_res{o.global_voxel_size, o.global_normal_radius};
-  CLOSECAP_ASSIGN_OR_RETURN(t.coarse, Prepare(template_cloud, All(template_cloud), coarse_res, o, "template"));
-  CLOSECAP_ASSIGN_OR_RETURN(Prepared full, Prepare(scene, All(scene), coarse_res, o, "scene"));
+  std::optional<Prepared> fine_scene;
+  Prepared full;
+  if (ransac) {
+    CLOSECAP_ASSIGN_OR_RETURN(fine_scene, Prepare(scene, All(scene), {o.voxel_size, o.normal_radius}, o, "scene"));
+    spdlog::debug("template_alignment: scene prepared at the fine voxel, {:.3f} s", SecondsSince(t0));
+    CLOSECAP_ASSIGN_OR_RETURN(t.coarse, Coarsen(t.fine, o.global_voxel_size, "template"));
+    CLOSECAP_ASSIGN_OR_RETURN(full, Coarsen(*fine_scene, o.global_voxel_size, "scene"));
+  } else {
+    CLOSECAP_ASSIGN_OR_RETURN(t.coarse, Prepare(template_cloud, All(template_cloud), coarse_res, o, "template"));
+    CLOSECAP_ASSIGN_OR_RETURN(full, Prepare(scene, All(scene), coarse_res, o, "scene"));
+  }
   result.scene_points = static_cast<int>(full.points->size());
   CLOSECAP_RETURN_IF_ERROR(ComputeFeatures(&t.coarse, o, "template"));
   CLOSECAP_RETURN_IF_ERROR(ComputeFeatures(&full, o, "scene"));
   spdlog::debug("template_alignment: global features: template {} scene {} points, {:.3f} s",
                 t.coarse.points->size(), full.points->size(), SecondsSince(t0));
 
-  if (o.method == AlignmentMethod::kAuto || o.method == AlignmentMethod::kRansac) {
+  if (ransac) {
     FeatureRansacOptions ro;
     ro.mutual_filter = o.ransac_mutual_filter;
     ro.ratio = o.ransac_ratio;
@@ -932,17 +978,14 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
     result.attempts.push_back(head);
     // The hypotheses come best first (by correspondence inliers); the first one the evidence accepts
     // ends the search: a confident pose is one the data supports, the rest would only cost ICPs.
-    std::optional<Prepared> fine_scene;
     for (size_t i = 0; i < rr.hypotheses.size(); ++i) {
-      if (!fine_scene) {
-        CLOSECAP_ASSIGN_OR_RETURN(fine_scene, Prepare(scene, All(scene), {o.voxel_size, o.normal_radius}, o, "scene"));
-      }
       std::string note;
       Candidate c = RefineNear(t, scene, index, occlusion, rr.hypotheses[i].target_from_source,
                                AlignmentSource::kRansac, priors, o, &note, &*fine_scene);
       const std::string name = "ransac hypothesis " + std::to_string(i + 1) + " (" +
                                std::to_string(rr.hypotheses[i].inliers) + " inliers)";
       result.attempts.push_back(note.empty() ? Describe(name.c_str(), c.score, c.confident) : name + ": " + note);
+      spdlog::debug("template_alignment: ransac hypothesis {} refined, {:.3f} s", i + 1, SecondsSince(t0));
       Keep(c, &best);
       if (c.confident) break;
     }

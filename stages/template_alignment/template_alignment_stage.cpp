@@ -569,7 +569,7 @@ struct ObjectResult {
 class TemplateAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "template_alignment"; }
-  int Version() const override { return 11; }
+  int Version() const override { return 13; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
@@ -1168,15 +1168,21 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       if (!icp.ok()) return icp.status().WithContext(ow);
       double tw = 0;
       const Rigid3 w = posed(*icp, &tw);
-      // Beyond the gate the evidence decides (issue 16), not the distance: a pose the scene confirms
-      // (confident: overlap-aware fitness, residual within the noise) beats one it does not. Prior ICP
-      // confident within the gate: the prior explains the scene, and the global result is at best an
-      // equal (a symmetric object's other pose); it is kept. Otherwise a confident global result
-      // stands, however far from the prior: the marker moved on the object (taken off and stuck back
-      // between takes), and the take is flagged for review (a run warning and qa.json
-      // "marker_moved"). Neither confident: prior ICP when within the gate, else the prior as is.
+      // Beyond the gate the evidence decides (issue 16), not the distance. Prior ICP confident within
+      // the gate: the prior explains the scene and is kept (the global result is at best an equal, a
+      // symmetric object's other pose). A global result overrides the prior when it is confident and
+      // the prior explains less than half of what it explains (prior-ICP fitness < 0.5 x the global
+      // fitness): the marker moved on the object (taken off and stuck back between takes), and the
+      // take is flagged for review (a run warning and qa.json "marker_moved"). Why half: a right pose
+      // explains >= min_fitness (0.8) of the visible template; a marker prior off by a re-attachment
+      // (>= 15 mm / 20 deg on a 10-20 cm object) leaves it overlapping well under half, while a wrong
+      // global pick of a box-like object (its faces match at a flipped place) still leaves the right
+      // prior most of the view (measured: the re-attached s02 box, a confident 180 deg / 91 mm wrong
+      // RANSAC pose at fitness 0.84 against the prior's 0.74). Neither: prior ICP within the gate, else
+      // the prior as is, both not confident.
       const bool icp_within = icp->source == AlignmentSource::kPriorIcp && plausible(w);
-      const bool global_confident = al->confident && al->source != AlignmentSource::kPriorIcp;
+      const bool global_confident = al->confident && al->source != AlignmentSource::kPriorIcp &&
+                                    icp->fitness < 0.5 * al->fitness;
       if (icp_within && (icp->confident || !global_confident)) {
         gate += icp->confident ? "; prior_icp confident within it: kept" : "; prior_icp kept";
         res.align = *icp;
@@ -1185,9 +1191,9 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       } else if (global_confident) {
         char why[240];
         std::snprintf(why, sizeof(why),
-                      "; the scene confirms it (fitness %.3f, overlap %.2f) and not the prior (prior_icp fitness %.3f): "
+                      "; the scene confirms it (fitness %.3f) and not the prior (prior_icp fitness %.3f): "
                       "the marker moved on the object, %s result kept",
-                      al->fitness, al->overlap_ratio, icp->fitness, AlignmentSourceName(al->source));
+                      al->fitness, icp->fitness, AlignmentSourceName(al->source));
         gate += why;
         res.marker_moved = true;
       } else {

@@ -187,10 +187,10 @@ TEST(GlobalRegistrationBunny, ScanPairsAtTheDefaultVoxel) {
   EXPECT_EQ(t.confident_wrong, 0);
   // Every right pose is confident (the overlap evidence accepts partial overlap).
   EXPECT_EQ(t.confident_right, t.right);
-  // Regression floor, not the target (measured 19 of 24 on 2026-12-20): the default voxel is set for
+  // Regression floor, not the target (measured 22 of 24 on 2026-12-20): the default voxel is set for
   // Kinect views of 10-20 cm objects; 10 mm FPFH on the bunny's front scan (bun000 as template)
-  // finds no right hypothesis. The target (>= 95 %) is met at the finer voxel below.
-  EXPECT_GE(t.right, 19);
+  // finds no right hypothesis on two made pairs. The target (>= 95 %) is met at the finer voxel below.
+  EXPECT_GE(t.right, 22);
 }
 
 // The finer setting (Open3D's recipe at a 3 mm voxel): every distance scales with the voxel

@@ -11,6 +11,7 @@
 #include <cstring>
 #include <fstream>
 #include <map>
+#include <random>
 #include <sstream>
 
 #include "stages/template_alignment/template_alignment.h"
@@ -423,39 +424,80 @@ TEST(TemplateAlignmentCli, AlignWritesPoseFile) {
 // Resting local search: a prior turned 8 deg and shifted 6 mm along the table from the carton's place, outside
 // the (narrowed) basin of prior ICP; one of the search's starts (the prior turned by up to 8 deg and shifted by
 // 6 mm) lies in it and is confident, before any global search.
-TEST(TemplateAlignmentMilk, PlanarLocalSearchRecoversAPriorThatIcpMisses) {
+// The planar local search from seeded random resting perturbations of the truth (turn about the table
+// normal uniform in +-max, shift in a random direction along the table up to max), none of them on the
+// search's grid (4 deg steps, 6 mm along two axes), against plain planar ICP from the same priors.
+// The ICP basin is made narrow (2 steps of 4 mm pairs, confident only within ~1.2 mm RMSE: the carton's
+// own is 0.82 mm at its place) so that ICP alone misses some. Success: confident and within
+// 2 deg / 5 mm (issue 16's criterion). The rates per perturbation size are printed ([measured]).
+TEST(TemplateAlignmentMilk, PlanarLocalSearchFromRandomPerturbations) {
   REQUIRE_FILE(kMilk);
   REQUIRE_FILE(kScene);
   const Vec3 n = TableNormal();
   const PointCloudData& tmpl = Milk();
   const Vec3 c = Centroid(tmpl);
   const Mat4 truth = Mat4::Identity();
-  const Vec3 h = n.unitOrthogonal();
-  Mat4 wrong = Mat4::Identity();
-  const Mat3 rw = Eigen::AngleAxisd(8.0 * M_PI / 180.0, n).toRotationMatrix();
-  wrong.block<3, 3>(0, 0) = rw;
-  wrong.block<3, 1>(0, 3) = c - rw * c + 0.006 * h;
-  AlignmentPriors priors;
-  priors.prior_scene_from_template = wrong;
-  priors.planar_normal = n;
-  priors.planar_reference = truth;
+  const Vec3 e1 = n.unitOrthogonal(), e2 = n.cross(e1);
   TemplateAlignmentOptions o;
-  // A narrow basin: ICP gets 2 steps of 4 mm pairs, and only a pose within ~1.2 mm RMSE (the carton's own
-  // 0.82 mm at its place) is confident. From the prior that ends 2.8 deg / 2.5 mm off, 1.63 mm RMSE.
   o.icp_max_correspondence_distances = {0.004};
   o.icp_max_iterations_per_level = 2;
   o.max_inlier_rmse = 0.0012;
-  Result<AlignmentResult> r = AlignTemplate(tmpl, Scene(), priors, o);
-  ASSERT_TRUE(r.ok()) << r.status().ToString();
-  ExpectRecovered(*r, truth, c, "milk planar local search");
-  ASSERT_GE(r->attempts.size(), 2u);
-  EXPECT_NE(r->attempts[0].find("rejected"), std::string::npos) << r->attempts[0];
-  EXPECT_NE(r->attempts[1].find("prior_icp local search"), std::string::npos) << r->attempts[1];
-  EXPECT_NE(r->attempts[1].find("accepted"), std::string::npos) << r->attempts[1];
-  EXPECT_EQ(r->source, AlignmentSource::kPriorIcp);
-  const PoseError e = Error(r->scene_from_template, truth, c);
-  EXPECT_LT(e.rot_deg, 0.5);  // measured 0.27
-  EXPECT_LT(e.trans_m, 0.001);  // measured 0.56 mm
+  TemplateAlignmentOptions icp_only = o;
+  icp_only.method = AlignmentMethod::kIcp;  // planar ICP from the prior, no local search, no global fallback
+  TemplateAlignmentOptions no_search = o;
+  no_search.planar_search_deg = 0;  // auto without the local search: ICP, then the global search
+  std::mt19937 rng(20261220);
+  std::uniform_real_distribution<double> u(-1.0, 1.0), frac(0.0, 1.0);
+  struct Band {
+    double max_deg, max_m;
+    int n = 0, search_ok = 0, icp_ok = 0, no_search_ok = 0;
+  };
+  // Inside the search's reach (+-8 deg, 6 mm) and beyond it.
+  std::vector<Band> bands = {{4.0, 0.003}, {8.0, 0.006}, {12.0, 0.009}};
+  const int per_band = 5;
+  for (Band& b : bands) {
+    for (int k = 0; k < per_band; ++k) {
+      const double deg = u(rng) * b.max_deg;
+      const double phi = frac(rng) * 2 * M_PI;
+      const Vec3 shift = frac(rng) * b.max_m * (std::cos(phi) * e1 + std::sin(phi) * e2);
+      Mat4 prior = Mat4::Identity();
+      const Mat3 r = Eigen::AngleAxisd(deg * M_PI / 180.0, n).toRotationMatrix();
+      prior.block<3, 3>(0, 0) = r;
+      prior.block<3, 1>(0, 3) = c - r * c + shift;
+      AlignmentPriors priors;
+      priors.prior_scene_from_template = prior;
+      priors.planar_normal = n;
+      priors.planar_reference = truth;
+      auto ok = [&](const TemplateAlignmentOptions& opt) {
+        Result<AlignmentResult> res = AlignTemplate(tmpl, Scene(), priors, opt);
+        EXPECT_TRUE(res.ok()) << res.status().ToString();
+        if (!res.ok()) return false;
+        const PoseError e = Error(res->scene_from_template, truth, c);
+        if (std::getenv("CLOSECAP_TEST_VERBOSE")) {
+          std::printf("  %s: %.2f deg %.2f mm %s\n", AlignmentMethodName(opt.method), e.rot_deg, e.trans_m * 1e3,
+                      res->confident ? "confident" : "not confident");
+          for (const auto& a : res->attempts) std::printf("     %s\n", a.substr(0, 160).c_str());
+        }
+        return res->confident && e.rot_deg < 2.0 && e.trans_m < 0.005;
+      };
+      ++b.n;
+      b.search_ok += ok(o);
+      b.icp_ok += ok(icp_only);
+      b.no_search_ok += ok(no_search);
+    }
+  }
+  for (const Band& b : bands)
+    std::printf("[measured] planar perturbations up to %.0f deg / %.0f mm: auto %d of %d, ICP alone %d, auto without "
+                "the local search %d\n",
+                b.max_deg, b.max_m * 1000, b.search_ok, b.n, b.icp_ok, b.no_search_ok);
+  // auto (prior ICP, the local search, then the global search) never does worse than ICP alone, and
+  // finds what ICP alone misses beyond its basin. Regression floors, not targets (measured on
+  // 2026-12-20: auto 5/5 in every band; ICP alone 5, 5, 2 of 5).
+  for (const Band& b : bands) EXPECT_GE(b.search_ok, b.icp_ok) << b.max_deg << " deg";
+  EXPECT_GE(bands[0].search_ok, 5);
+  EXPECT_GE(bands[1].search_ok, 5);
+  EXPECT_GE(bands[2].search_ok, 4);
+  EXPECT_GT(bands[2].search_ok, bands[2].icp_ok);
 }
 
 // A cylinder wall (radius 40 mm, 4 mm thick like the sample cup: outer and inner face) sampled every 1.5 mm,
