@@ -178,6 +178,60 @@ Tally RunCases(const std::vector<Case>& cases, const TemplateAlignmentOptions& o
   return t;
 }
 
+// FeatureRansac alone on a made correspondence problem: 400 source points with random features, the
+// target holds 120 of them moved by a known rigid motion (same features) plus 600 points with random
+// features, so that most one-way matches are outliers. The pose comes back to numerical precision,
+// and the same seed gives the same bytes.
+TEST(FeatureRansacTest, RecoversAKnownMotionAmongOutliers) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-0.1f, 0.1f), f(0.f, 100.f);
+  auto feature = [&] {
+    std::array<float, 33> h;
+    for (float& v : h) v = f(rng);
+    return h;
+  };
+  FeatureCloud src, dst;
+  for (int i = 0; i < 400; ++i) {
+    src.points.emplace_back(u(rng), u(rng), u(rng));
+    src.normals.push_back(Eigen::Vector3f(u(rng), u(rng), u(rng)).normalized());
+    src.features.push_back(feature());
+  }
+  Mat4 truth = Mat4::Identity();
+  truth.block<3, 3>(0, 0) = Eigen::AngleAxisd(2.0, Vec3(1, 2, 3).normalized()).toRotationMatrix();
+  truth.block<3, 1>(0, 3) = Vec3(0.3, -0.2, 0.1);
+  const Eigen::Matrix3f r = truth.block<3, 3>(0, 0).cast<float>();
+  const Eigen::Vector3f t = truth.block<3, 1>(0, 3).cast<float>();
+  for (int i = 0; i < 120; ++i) {
+    dst.points.push_back(r * src.points[i] + t);
+    dst.normals.push_back(r * src.normals[i]);
+    dst.features.push_back(src.features[i]);
+  }
+  for (int i = 0; i < 600; ++i) {
+    dst.points.emplace_back(u(rng), u(rng), u(rng));
+    dst.normals.push_back(Eigen::Vector3f(u(rng), u(rng), u(rng)).normalized());
+    dst.features.push_back(feature());
+  }
+  FeatureRansacOptions o;
+  o.inlier_distance = 0.002;
+  o.min_sample_distance = 0.01;
+  Result<FeatureRansacResult> a = FeatureRansac(src, dst, o);
+  ASSERT_TRUE(a.ok()) << a.status().ToString();
+  ASSERT_FALSE(a->hypotheses.empty());
+  EXPECT_TRUE(a->mutual);
+  EXPECT_EQ(a->hypotheses[0].inliers, 120);
+  EXPECT_LT((a->hypotheses[0].target_from_source - truth).cwiseAbs().maxCoeff(), 1e-5);
+  Result<FeatureRansacResult> b = FeatureRansac(src, dst, o);
+  ASSERT_TRUE(b.ok());
+  EXPECT_EQ(a->iterations, b->iterations);
+  EXPECT_TRUE((a->hypotheses[0].target_from_source.array() == b->hypotheses[0].target_from_source.array()).all());
+  // Bad options and clouds are errors, not empty results.
+  o.edge_similarity = 1.0;
+  EXPECT_FALSE(FeatureRansac(src, dst, o).ok());
+  FeatureCloud broken = src;
+  broken.normals.pop_back();
+  EXPECT_FALSE(FeatureRansac(broken, dst, FeatureRansacOptions()).ok());
+}
+
 TEST(GlobalRegistrationBunny, ScanPairsAtTheDefaultVoxel) {
   REQUIRE_FILE(kBunny / "bun.conf");
   TemplateAlignmentOptions o;
