@@ -6,6 +6,7 @@ endif()
 add_library(closecap_template_alignment STATIC
   template_alignment.cpp
   global_registration.cpp
+  prior_decision.cpp
   cloud_io.cpp
   pose_file.cpp
   options_json.cpp)

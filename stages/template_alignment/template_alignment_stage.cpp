@@ -50,6 +50,7 @@
 #include "stages/field_calibration/field_calibration.h"
 #include "stages/scan_fusion/lens.h"
 #include "stages/scan_fusion/scan_fusion.h"
+#include "stages/template_alignment/prior_decision.h"
 #include "stages/template_alignment/template_alignment.h"
 #include "stages/tracker_import/tracker_import.h"
 #include "stages/world_alignment/aruco.h"
@@ -1172,27 +1173,21 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       if (!icp.ok()) return icp.status().WithContext(ow);
       double tw = 0;
       const Rigid3 w = posed(*icp, &tw);
-      // Beyond the gate the evidence decides (issue 16), not the distance. Prior ICP confident within
-      // the gate: the prior explains the scene and is kept (the global result is at best an equal, a
-      // symmetric object's other pose). A global result overrides the prior when it is confident and
-      // the prior explains less than half of what it explains (prior-ICP fitness < 0.5 x the global
-      // fitness): the marker moved on the object (taken off and stuck back between takes), and the
-      // take is flagged for review (a run warning and qa.json "marker_moved"). Why half: a right pose
-      // explains >= min_fitness (0.8) of the visible template; a marker prior off by a re-attachment
-      // (>= 15 mm / 20 deg on a 10-20 cm object) leaves it overlapping well under half, while a wrong
-      // global pick of a box-like object (its faces match at a flipped place) still leaves the right
-      // prior most of the view (measured: the re-attached s02 box, a confident 180 deg / 91 mm wrong
-      // RANSAC pose at fitness 0.84 against the prior's 0.74). Neither: prior ICP within the gate, else
-      // the prior as is, both not confident.
-      const bool icp_within = icp->source == AlignmentSource::kPriorIcp && plausible(w);
-      const bool global_confident = al->confident && al->source != AlignmentSource::kPriorIcp &&
-                                    icp->fitness < 0.5 * al->fitness;
-      if (icp_within && (icp->confident || !global_confident)) {
-        gate += icp->confident ? "; prior_icp confident within it: kept" : "; prior_icp kept";
+      // Beyond the gate the evidence decides, not the distance (prior_decision.h).
+      GateEvidence ev;
+      ev.result_is_global = al->source != AlignmentSource::kPriorIcp;
+      ev.result_confident = al->confident;
+      ev.result_fitness = al->fitness;
+      ev.icp_within_gate = icp->source == AlignmentSource::kPriorIcp && plausible(w);
+      ev.icp_confident = icp->confident;
+      ev.icp_fitness = icp->fitness;
+      const BeyondGate decision = DecideBeyondGate(ev);
+      if (decision == BeyondGate::kPriorIcp) {
+        gate += "; prior_icp kept";
         res.align = *icp;
         res.world_from_object = w;
         twist_deg = tw;
-      } else if (global_confident) {
+      } else if (decision == BeyondGate::kMarkerMoved) {
         char why[240];
         std::snprintf(why, sizeof(why),
                       "; the scene confirms it (fitness %.3f) and not the prior (prior_icp fitness %.3f): "

@@ -13,3 +13,8 @@ closecap_add_gtest(global_registration_test
   SOURCES global_registration_test.cpp
   LIBS closecap_template_alignment
   LABEL integration)
+
+closecap_add_gtest(prior_decision_test
+  SOURCES prior_decision_test.cpp
+  LIBS closecap_template_alignment
+  LABEL unit)
