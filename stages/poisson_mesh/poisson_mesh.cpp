@@ -6,11 +6,14 @@
 #define CGAL_ALLOCATOR(T) closecap::internal::ArenaAllocator<T>
 
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <numeric>
 #include <unordered_map>
 
 #include <boost/iterator/counting_iterator.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/Orthogonal_k_neighbor_search.h>
@@ -26,6 +29,8 @@
 #include <CGAL/property_map.h>
 
 #include "pipeline/log.h"
+#include "stages/poisson_mesh/octree_poisson.h"
+#include "stages/poisson_mesh/spatial_grid.h"
 
 namespace closecap {
 namespace {
@@ -151,18 +156,16 @@ size_t KeepBestComponent(const Nearest& nearest, double near, TriangleMesh* m) {
       a = find(f[0]);
     }
   }
-  std::vector<double> score(nv, 0.0);
   std::vector<char> is_root(nv, 0);
-  for (const auto& f : m->faces) {
-    int r = find(f[0]);
-    is_root[r] = 1;
-    if (nearest.Query(Centroid(*m, f)).second <= near) score[r] += FaceArea(*m, f);
-  }
-  size_t count = 0;
+  for (const auto& f : m->faces) is_root[find(f[0])] = 1;
+  const size_t count = static_cast<size_t>(std::count(is_root.begin(), is_root.end(), 1));
+  if (count <= 1) return count;  // nothing to choose (and no queries to pay for)
+  std::vector<double> score(nv, 0.0);
+  for (const auto& f : m->faces)
+    if (nearest.Query(Centroid(*m, f)).second <= near) score[find(f[0])] += FaceArea(*m, f);
   int best = -1;
   for (size_t v = 0; v < nv; ++v) {
     if (!is_root[v]) continue;
-    ++count;
     if (best < 0 || score[v] > score[best]) best = static_cast<int>(v);
   }
   if (count > 1) {
@@ -273,6 +276,66 @@ size_t KeepComponentNearData(TriangleMesh* mesh, const std::vector<Eigen::Vector
   return KeepBestComponent(nearest, near_distance, mesh);
 }
 
+namespace {
+
+// jet_estimate_normals, then oriented towards the nearest sensor position, or by
+// mst_orient_normals (unorientable points are removed from pwn; their count is returned).
+size_t EstimateNormalsPwn(std::vector<Pwn>* pwn, int k, const std::vector<Eigen::Vector3d>& sensors) {
+  CGAL::jet_estimate_normals<CGAL::Sequential_tag>(*pwn, k,
+                                                   CGAL::parameters::point_map(PointMap()).normal_map(NormalMap()));
+  if (!sensors.empty()) {
+    for (auto& [p, n] : *pwn) {
+      Eigen::Vector3d q(p.x(), p.y(), p.z());
+      const Eigen::Vector3d* best = &sensors[0];
+      for (const auto& s : sensors)
+        if ((s - q).squaredNorm() < (*best - q).squaredNorm()) best = &s;
+      if ((*best - q).dot(Eigen::Vector3d(n.x(), n.y(), n.z())) < 0) n = -n;
+    }
+    return 0;
+  }
+  auto unoriented =
+      CGAL::mst_orient_normals(*pwn, k, CGAL::parameters::point_map(PointMap()).normal_map(NormalMap()));
+  const size_t dropped = static_cast<size_t>(std::distance(unoriented, pwn->end()));
+  pwn->erase(unoriented, pwn->end());
+  return dropped;
+}
+
+double SignedVolume(const TriangleMesh& m) {
+  double v = 0;
+  for (const auto& f : m.faces) v += m.vertices[f[0]].dot(m.vertices[f[1]].cross(m.vertices[f[2]]));
+  return v / 6.0;
+}
+
+std::string Mm(double metres) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.2f mm", metres * 1e3);
+  return buf;
+}
+
+}  // namespace
+
+Status EstimateNormals(PointCloud* cloud, int k, const std::vector<Eigen::Vector3d>& sensor_positions) {
+  if (cloud->size() < static_cast<size_t>(k) + 1 || k < 3)
+    return InvalidArgument("EstimateNormals: need k >= 3 and more than k points");
+  std::lock_guard<std::mutex> lock(internal::ArenaMutex());
+  internal::ArenaReset();
+  std::vector<Pwn> pwn(cloud->size());
+  for (size_t i = 0; i < cloud->size(); ++i) {
+    const auto& p = cloud->points[i];
+    pwn[i].first = Point(p.x(), p.y(), p.z());
+  }
+  const bool keep_colors = cloud->has_colors() && !sensor_positions.empty();  // mst reorders the points
+  EstimateNormalsPwn(&pwn, k, sensor_positions);
+  if (!keep_colors) cloud->colors.clear();
+  cloud->points.resize(pwn.size());
+  cloud->normals.resize(pwn.size());
+  for (size_t i = 0; i < pwn.size(); ++i) {
+    cloud->points[i] = Eigen::Vector3d(pwn[i].first.x(), pwn[i].first.y(), pwn[i].first.z());
+    cloud->normals[i] = Eigen::Vector3d(pwn[i].second.x(), pwn[i].second.y(), pwn[i].second.z()).normalized();
+  }
+  return Status::Ok();
+}
+
 Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptions& options,
                                  PoissonMeshReport* report_out) {
   CLOSECAP_RETURN_IF_ERROR(options.Check());
@@ -281,28 +344,47 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
   internal::ArenaReset();
   PoissonMeshReport report;
   const auto t_start = std::chrono::steady_clock::now();
+  // Every return after this point hands the report back (QA failures included).
+  auto done = [&](Result<TriangleMesh> r) -> Result<TriangleMesh> {
+    report.time_total = Seconds(t_start);
+    if (report_out) *report_out = report;
+    return r;
+  };
+  const bool octree = options.method == PoissonMethod::kOctree;
+  report.method = octree ? "octree" : "delaunay";
   report.input_points = cloud.size();
   if (cloud.size() < 100)
-    return InvalidArgument("poisson_mesh: need at least 100 points, got " + std::to_string(cloud.size()));
+    return done(InvalidArgument("poisson_mesh: need at least 100 points, got " + std::to_string(cloud.size())));
   for (const auto& p : cloud.points)
-    if (!p.allFinite()) return InvalidArgument("poisson_mesh: input has a non-finite point");
+    if (!p.allFinite()) return done(InvalidArgument("poisson_mesh: input has a non-finite point"));
   const bool use_given_normals = cloud.has_normals() && !options.force_normal_estimation;
 
-  // 1. Downsample (the floor cap, made at its own spacing, after).
+  // 0. The input's sampling: every derived default follows from it.
   auto t0 = std::chrono::steady_clock::now();
+  const CloudStats stats = MeasureCloud(cloud.points);
+  report.spacing = stats.spacing;
+  report.noise = stats.noise;
+  report.time_spacing = Seconds(t0);
+  if (!(stats.spacing > 0.0) || !std::isfinite(stats.spacing))
+    return done(InvalidArgument("poisson_mesh: average point spacing is zero (duplicate points?)"));
+  const double resolution = std::max(stats.spacing, 2.0 * stats.noise);
+
+  // 1. Downsample (the floor cap, made at its own spacing, after).
+  t0 = std::chrono::steady_clock::now();
+  const size_t max_points = options.max_points != 0 ? options.max_points : (octree ? 0 : 40000);
   PointCloud work;
-  if (options.max_points != 0 && cloud.size() > options.max_points) {
+  if (max_points != 0 && cloud.size() > max_points) {
     PointCloud src;
     src.points = cloud.points;
     if (use_given_normals) src.normals = cloud.normals;
-    work = DownsampleTo(src, options.max_points);
+    work = DownsampleTo(src, max_points);
   } else {
     work.points = cloud.points;
     if (use_given_normals) work.normals = cloud.normals;
   }
   PointCloud cap;
   if (options.floor_cap && use_given_normals) {
-    cap = FloorCapPoints(cloud, options);
+    cap = FloorCapPoints(cloud, options, stats);
     report.floor_cap_points = cap.size();
     work.points.insert(work.points.end(), cap.points.begin(), cap.points.end());
     work.normals.insert(work.normals.end(), cap.normals.begin(), cap.normals.end());
@@ -317,8 +399,8 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
       Eigen::Vector3d n = work.normals[i];
       double len = n.norm();
       if (!(len > 1e-12) || !n.allFinite())
-        return InvalidArgument("poisson_mesh: input normal #" + std::to_string(i) +
-                               " is zero or not finite (pass force_normal_estimation to recompute)");
+        return done(InvalidArgument("poisson_mesh: input normal #" + std::to_string(i) +
+                                    " is zero or not finite (pass force_normal_estimation to recompute)"));
       n /= len;
       pwn[i].second = Vector(n.x(), n.y(), n.z());
     }
@@ -328,56 +410,63 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
   t0 = std::chrono::steady_clock::now();
   if (!use_given_normals) {
     report.normals_estimated = true;
-    CGAL::jet_estimate_normals<CGAL::Sequential_tag>(
-        pwn, options.normal_neighbors,
-        CGAL::parameters::point_map(PointMap()).normal_map(NormalMap()));
-    if (!options.sensor_positions.empty()) {
-      for (auto& [p, n] : pwn) {
-        Eigen::Vector3d q(p.x(), p.y(), p.z());
-        const Eigen::Vector3d* best = &options.sensor_positions[0];
-        for (const auto& s : options.sensor_positions)
-          if ((s - q).squaredNorm() < (*best - q).squaredNorm()) best = &s;
-        Eigen::Vector3d to_sensor = *best - q;
-        if (to_sensor.dot(Eigen::Vector3d(n.x(), n.y(), n.z())) < 0) n = -n;
-      }
-    } else {
-      auto unoriented = CGAL::mst_orient_normals(
-          pwn, options.normal_neighbors, CGAL::parameters::point_map(PointMap()).normal_map(NormalMap()));
-      report.unoriented_dropped = static_cast<size_t>(std::distance(unoriented, pwn.end()));
-      pwn.erase(unoriented, pwn.end());
-    }
+    report.unoriented_dropped = EstimateNormalsPwn(&pwn, options.normal_neighbors, options.sensor_positions);
   }
   report.time_normals = Seconds(t0);
   report.meshed_points = pwn.size();
   if (pwn.size() < 100)
-    return FailedPrecondition("poisson_mesh: only " + std::to_string(pwn.size()) +
-                              " points with oriented normals remain");
+    return done(FailedPrecondition("poisson_mesh: only " + std::to_string(pwn.size()) +
+                                   " points with oriented normals remain"));
+  PointCloud oriented;  // what was meshed, with its normals (vertex fitting)
+  oriented.points.resize(pwn.size());
+  oriented.normals.resize(pwn.size());
+  for (size_t i = 0; i < pwn.size(); ++i) {
+    oriented.points[i] = Eigen::Vector3d(pwn[i].first.x(), pwn[i].first.y(), pwn[i].first.z());
+    oriented.normals[i] = Eigen::Vector3d(pwn[i].second.x(), pwn[i].second.y(), pwn[i].second.z());
+  }
 
-  // 3. Spacing.
-  t0 = std::chrono::steady_clock::now();
-  const double spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(
-      pwn, options.spacing_neighbors, CGAL::parameters::point_map(PointMap()));
-  report.spacing = spacing;
-  report.time_spacing = Seconds(t0);
-  if (!(spacing > 0.0) || !std::isfinite(spacing))
-    return InvalidArgument("poisson_mesh: average spacing is zero (duplicate points?)");
-
-  // 4. Poisson. The surface mesher draws its initial points from CGAL's default
-  // generator: reseed it so repeated calls in one process give the same mesh.
-  t0 = std::chrono::steady_clock::now();
-  CGAL::get_default_random() = CGAL::Random(0);
-  Mesh cgal_mesh;
-  const bool ok = Reconstruct(pwn, spacing, options, &cgal_mesh);
-  report.time_poisson = Seconds(t0);
-  if (!ok || cgal_mesh.number_of_faces() == 0)
-    return Internal("poisson_mesh: CGAL Poisson reconstruction failed on " + std::to_string(pwn.size()) +
-                    " points (solver did not converge or the surface is empty)");
+  // 3-4. Poisson.
   TriangleMesh mesh;
-  ToArrays(cgal_mesh, &mesh);
-  cgal_mesh.clear();
+  double spacing = stats.spacing;  // the unit of near_data_distance
+  double derived_leaf = 0.0;       // the leaf of the derived depth (the QA's unit, whatever depth was forced)
+  t0 = std::chrono::steady_clock::now();
+  if (octree) {
+    internal::OctreePoissonParams params;
+    const double cube = internal::OctreeCubeWidth(oriented.points, params.scale);
+    const int derived =
+        std::clamp(static_cast<int>(std::floor(std::log2(cube / (options.resolution_spacings * resolution)))), 4, 10);
+    const int depth = options.depth != 0 ? options.depth : derived;
+    derived_leaf = cube / static_cast<double>(1 << derived);
+    params.depth = depth;
+    report.depth = depth;
+    report.leaf = cube / static_cast<double>(1 << depth);
+    spacing = std::max(spacing, report.leaf);
+    auto m = internal::OctreePoisson(oriented.points, oriented.normals, params);
+    report.time_poisson = Seconds(t0);
+    if (!m.ok()) return done(m.status());
+    mesh = std::move(*m);
+  } else {
+    spacing = CGAL::compute_average_spacing<CGAL::Sequential_tag>(pwn, options.spacing_neighbors,
+                                                                  CGAL::parameters::point_map(PointMap()));
+    if (!(spacing > 0.0) || !std::isfinite(spacing))
+      return done(InvalidArgument("poisson_mesh: average spacing is zero (duplicate points?)"));
+    report.leaf = spacing;
+    // The surface mesher draws its initial points from CGAL's default generator: reseed it so
+    // repeated calls in one process give the same mesh.
+    CGAL::get_default_random() = CGAL::Random(0);
+    Mesh cgal_mesh;
+    const bool ok = Reconstruct(pwn, spacing, options, &cgal_mesh);
+    report.time_poisson = Seconds(t0);
+    if (!ok || cgal_mesh.number_of_faces() == 0)
+      return done(Internal("poisson_mesh: CGAL Poisson reconstruction failed on " + std::to_string(pwn.size()) +
+                           " points (solver did not converge or the surface is empty)"));
+    ToArrays(cgal_mesh, &mesh);
+    cgal_mesh.clear();
+  }
   report.raw_faces = mesh.faces.size();
 
-  // 5. Component selection, against the full input.
+  // 5. Component selection, against the full input; holes closed, orientation outward, vertices
+  // fitted to the points (octree).
   t0 = std::chrono::steady_clock::now();
   Nearest nearest(cloud.points);
   const double near = options.near_data_distance * spacing;
@@ -386,8 +475,27 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
   } else {
     report.components = CountComponents(mesh);
   }
+  if (octree) {
+    if (!options.trim) report.holes_filled = FillSmallHoles(&mesh, options.max_hole_edges);
+    if (SignedVolume(mesh) < 0)
+      for (auto& f : mesh.faces) std::swap(f[1], f[2]);
+    if (options.fit_vertices) internal::FitVerticesToPoints(&mesh, oriented, report.leaf);
+  }
   report.faces_after_component = mesh.faces.size();
+  report.vertices_before_decimation = mesh.vertices.size();
   report.time_component = Seconds(t0);
+  // QA: a reconstruction that collapsed (far fewer vertices than the data fills leaf cells).
+  // Cells of a leaf (octree: about one vertex each), or of 5 spacings for CGAL's adaptive mesher (large
+  // faces on flat parts: the s01 bottle's good mesh has 765 vertices for 10.5k points).
+  const double qa_cell = octree ? report.leaf : 5 * spacing;
+  report.occupied_cells = internal::CountOccupiedCells(cloud.points, qa_cell);
+  if (static_cast<double>(mesh.vertices.size()) < options.qa_min_vertex_fraction * report.occupied_cells)
+    return done(FailedPrecondition(
+        "poisson_mesh: QA failed: the reconstruction collapsed to " + std::to_string(mesh.vertices.size()) +
+        " vertices, but the " + std::to_string(cloud.size()) + " input points fill " +
+        std::to_string(report.occupied_cells) + " cells of " + Mm(qa_cell) + " (at least " +
+        std::to_string(static_cast<size_t>(options.qa_min_vertex_fraction * report.occupied_cells)) +
+        " vertices expected)"));
 
   // 6. Decimation. Count_stop_predicate counts edges; a closed triangle mesh has
   // 3F/2 of them, so aim at 3/2 of the face budget and tighten if a boundary
@@ -423,7 +531,7 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
   report.faces_after_trim = mesh.faces.size();
   report.time_trim = Seconds(t0);
   if (mesh.faces.empty())
-    return FailedPrecondition("poisson_mesh: no faces left after component selection/trimming");
+    return done(FailedPrecondition("poisson_mesh: no faces left after component selection/trimming"));
 
   // 8. Colours.
   t0 = std::chrono::steady_clock::now();
@@ -434,26 +542,71 @@ Result<TriangleMesh> PoissonMesh(const PointCloud& cloud, const PoissonMeshOptio
   }
   report.time_colors = Seconds(t0);
 
-  // Surface far from the data and the floor cap (made up where the scan saw nothing).
+  // 9. QA. Surface far from the data and the floor cap (made up where the scan saw nothing).
+  t0 = std::chrono::steady_clock::now();
   {
     std::vector<Eigen::Vector3d> support = cloud.points;
     support.insert(support.end(), cap.points.begin(), cap.points.end());
-    Nearest near_support(support);
+    // Near faces by a grid search within `near` (parallel); the distance of the far ones exactly (kd-tree).
+    const internal::PointGrid grid(support, std::max(near, 1e-6));
+    std::vector<double> dist(mesh.faces.size());
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, mesh.faces.size(), 1024), [&](const tbb::blocked_range<size_t>& r) {
+      for (size_t i = r.begin(); i != r.end(); ++i) dist[i] = grid.Nearest(Centroid(mesh, mesh.faces[i]), 1).second;
+    });
+    const internal::KdTree exact(support);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, mesh.faces.size(), 1024), [&](const tbb::blocked_range<size_t>& r) {
+      for (size_t i = r.begin(); i != r.end(); ++i)
+        if (dist[i] > near) dist[i] = exact.Nearest(Centroid(mesh, mesh.faces[i])).second;
+    });
     double total = 0, far = 0;
-    for (const auto& f : mesh.faces) {
-      const double a = FaceArea(mesh, f), d = near_support.Query(Centroid(mesh, f)).second;
+    for (size_t i = 0; i < mesh.faces.size(); ++i) {
+      const double a = FaceArea(mesh, mesh.faces[i]);
       total += a;
-      if (d > near) far += a;
-      report.far_from_data_max = std::max(report.far_from_data_max, d);
+      if (dist[i] > near) far += a;
+      report.far_from_data_max = std::max(report.far_from_data_max, dist[i]);
     }
     report.far_from_data_area_fraction = total > 0 ? far / total : 0.0;
+  }
+  // The input points -> the mesh.
+  // The QA distance follows the input (its resolution, and the leaf it calls for), not a depth forced
+  // coarser: a mesh that cannot follow the points is an error whatever asked for it.
+  report.qa_distance = std::max(options.qa_distance_leaves * (octree ? derived_leaf : std::max(resolution, spacing)),
+                                options.qa_distance_noise * stats.noise);
+  {
+    const std::vector<double> d =
+        PointToMeshDistances(mesh, cloud.points, std::max(10 * report.qa_distance, 0.01));
+    double sum = 0;
+    size_t far = 0;
+    for (double x : d) {
+      sum += x;
+      report.points_to_mesh_max = std::max(report.points_to_mesh_max, x);
+      if (x > report.qa_distance) ++far;
+    }
+    report.points_to_mesh_mean = sum / d.size();
+    report.points_far_fraction = static_cast<double>(far) / d.size();
   }
   report.vertices = mesh.vertices.size();
   report.faces = mesh.faces.size();
   report.watertight = IsWatertight(mesh);
-  report.time_total = Seconds(t_start);
-  if (report_out) *report_out = report;
-  return mesh;
+  report.time_qa = Seconds(t0);
+  if (report.points_far_fraction > options.qa_max_far_fraction) {
+    char buf[320];
+    std::snprintf(buf, sizeof(buf),
+                  "poisson_mesh: QA failed: %.1f %% of the %zu input points lie farther than %s from the mesh "
+                  "(at most %.1f %% allowed; mean %s, max %s; %zu vertices, %zu faces)%s",
+                  100 * report.points_far_fraction, cloud.size(), Mm(report.qa_distance).c_str(),
+                  100 * options.qa_max_far_fraction, Mm(report.points_to_mesh_mean).c_str(),
+                  Mm(report.points_to_mesh_max).c_str(), report.vertices, report.faces,
+                  options.max_faces != 0 && report.faces_after_component > options.max_faces
+                      ? ": the face budget may be too small"
+                      : "");
+    return done(FailedPrecondition(buf));
+  }
+  if (!options.trim && options.require_watertight && !report.watertight)
+    return done(FailedPrecondition("poisson_mesh: QA failed: the untrimmed mesh is not watertight (" +
+                                   std::to_string(report.faces) + " faces, " +
+                                   std::to_string(report.holes_filled) + " holes closed)"));
+  return done(std::move(mesh));
 }
 
 }  // namespace closecap

@@ -1,5 +1,6 @@
 // Stage poisson_mesh (object scope): the fused scan cloud -> the object's
-// database mesh (CGAL Poisson, best component, decimated, coloured).
+// database mesh (octree Poisson at a depth derived from the cloud's spacing and noise, best component,
+// holes closed, decimated, coloured; a mesh that fails the QA fails the node).
 //
 // trim is off by default so the mesh stays watertight (contact and
 // penetration tests downstream need a closed surface). PoissonMesh is
@@ -17,7 +18,9 @@ namespace {
 class PoissonMeshStage : public Stage {
  public:
   std::string Name() const override { return "poisson_mesh"; }
-  int Version() const override { return 4; }
+  // 5: octree Poisson (PCL) instead of CGAL's Delaunay Poisson, resolution and floor-cap lengths derived
+  // from the cloud, a floor cap per floor contact instead of one convex hull, QA failures are errors.
+  int Version() const override { return 5; }
   Scope GetScope() const override { return Scope::kObject; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.object && !ctx.object->scan.empty(); }
   std::vector<InputDecl> Inputs() const override { return {{"scan_fusion", "cloud.ply", Relation::kSame}}; }
@@ -25,7 +28,17 @@ class PoissonMeshStage : public Stage {
 
   nlohmann::json DefaultOptions() const override {
     PoissonMeshOptions o;
-    return {{"max_faces", o.max_faces},
+    // The database keeps CGAL's Delaunay Poisson with the local isovalue for the Kinect object scans: on the
+    // sample cups (4 mm walls around a cavity whose inner bottom no view sees) the octree method was worse
+    // against the truth (s01 cup Chamfer / Hausdorff 0.82 / 6.26 mm -> 1.03 / 8.68 mm at the derived depth,
+    // 0.95 / 7.19 mm one level finer; s03 cup 16.3 -> 31.4 / 27.5 mm Hausdorff), the bottles and the box
+    // alike. The octree method is the library's and `closecap mesh`'s default (real scans: docs/poisson_mesh.md).
+    return {{"method", "delaunay"},
+            {"depth", o.depth},
+            {"resolution_spacings", o.resolution_spacings},
+            {"fit_vertices", o.fit_vertices},
+            // Contact and penetration tests and the template alignment downstream want a bounded mesh.
+            {"max_faces", 100000},
             {"max_points", o.max_points},
             {"trim", o.trim},
             {"force_normal_estimation", o.force_normal_estimation},
@@ -33,9 +46,9 @@ class PoissonMeshStage : public Stage {
             {"sm_angle", o.sm_angle},
             {"sm_radius", o.sm_radius},
             {"sm_distance", o.sm_distance},
-            // Thin parts (the s01 cup's 5 mm handle) shrink under CGAL's one global isovalue: its underside sat
-            // 1-2 mm above the lowest handle points. Local isovalue over 10 average spacings (~20 mm; measured:
-            // cup truth -> mesh 5.49 -> 5.32 mm, the other objects within their targets).
+            // method delaunay only: thin parts (the s01 cup's 5 mm handle) shrink under CGAL's one global
+            // isovalue: its underside sat 1-2 mm above the lowest handle points. Local isovalue over 10 average
+            // spacings (~20 mm; measured: cup truth -> mesh 5.49 -> 5.32 mm).
             {"local_iso_radius", 10.0},
             {"near_data_distance", o.near_data_distance},
             {"transfer_colors", o.transfer_colors},
@@ -48,12 +61,32 @@ class PoissonMeshStage : public Stage {
             {"floor_cap", true},
             {"floor_cap_band", o.floor_cap_band},
             {"floor_cap_min_width", o.floor_cap_min_width},
-            {"floor_cap_spacing", o.floor_cap_spacing}};
+            {"floor_cap_spacing", o.floor_cap_spacing},
+            {"floor_cap_link", o.floor_cap_link},
+            {"qa_max_far_fraction", o.qa_max_far_fraction},
+            {"qa_distance_leaves", o.qa_distance_leaves},
+            {"qa_distance_noise", o.qa_distance_noise}};
   }
 
   static Result<PoissonMeshOptions> Parse(const nlohmann::json& j, bool* clamp = nullptr) {
     PoissonMeshOptions o;
     try {
+      const std::string method = j.at("method");
+      if (method == "octree") {
+        o.method = PoissonMethod::kOctree;
+      } else if (method == "delaunay") {
+        o.method = PoissonMethod::kDelaunay;
+      } else {
+        return InvalidArgument("poisson_mesh options: method must be \"octree\" or \"delaunay\", got \"" + method +
+                               "\"");
+      }
+      o.depth = j.at("depth");
+      o.resolution_spacings = j.at("resolution_spacings");
+      o.fit_vertices = j.at("fit_vertices");
+      o.floor_cap_link = j.at("floor_cap_link");
+      o.qa_max_far_fraction = j.at("qa_max_far_fraction");
+      o.qa_distance_leaves = j.at("qa_distance_leaves");
+      o.qa_distance_noise = j.at("qa_distance_noise");
       bool c = j.at("clamp_to_floor");
       if (clamp) *clamp = c;
       o.max_faces = j.at("max_faces");

@@ -1,6 +1,6 @@
 closecap_add_gtest(poisson_mesh_test
   SOURCES poisson_mesh_test.cpp
-  LIBS closecap_poisson_mesh closecap_ply
+  LIBS closecap_poisson_mesh closecap_ply TBB::tbb
   LABEL integration)
 
 # Runs build/bin/closecap mesh end to end.
