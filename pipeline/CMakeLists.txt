@@ -11,6 +11,7 @@ add_library(closecap_core STATIC
   engine_dag.cpp
   engine_run.cpp
   engine_tools.cpp
+  slurm_executor.cpp
   polygon2d.cpp
 )
 target_include_directories(closecap_core PUBLIC ${CMAKE_SOURCE_DIR})

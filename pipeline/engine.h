@@ -73,6 +73,18 @@ struct RunOptions {
   // verify` does) instead of only checking that the declared outputs exist and
   // are listed: catches changed bytes, costs reading the whole cache.
   bool verify_cached = false;
+  // Where nodes run: "local" (threads of this process) or "slurm" (a job per node, docs/slurm.md).
+  std::string executor = "local";
+  struct Slurm {
+    std::string partition;              // sbatch --partition (default: the cluster's default)
+    int max_jobs = 500;                 // array tasks queued or running at once
+    std::string sbatch_args;            // more sbatch options, split as a shell would
+    // Pack ready nodes of one stage into one task until their expected time (the mean of the stage's nodes run
+    // so far in this run) reaches this many seconds; 0: one node per task. Fewer, longer jobs for small nodes.
+    double group_seconds = 0;
+    std::filesystem::path program;      // the closecap binary the jobs run (default: this one)
+    double poll_seconds = 0.2;          // how often the driver looks for finished jobs
+  } slurm;
 };
 
 struct RunSummary {

@@ -1,6 +1,8 @@
 // Internals shared by engine*.cpp (not part of the public API).
 #pragma once
 
+#include <atomic>
+#include <functional>
 #include <mutex>
 #include <unordered_map>
 
@@ -95,6 +97,36 @@ class OutputLock {
  private:
   int fd_ = -1;
 };
+
+// One node's execution, shared by the in-process run and `closecap run-node` (the Slurm executor's jobs), so a
+// node writes the same bytes and the same manifest whichever way it runs.
+struct Upstream {
+  std::string key;                                     // the producer's cache key
+  const std::map<std::string, std::string>* outputs;   // its outputs (file -> sha256)
+};
+// Fills ctx->inputs (upstream outputs, then raw files) and the key parts. `upstream(i)` gives producer node i's
+// entry; raw files are hashed through `hashes` (`fresh`: hash again whatever the stat says, as --force does).
+Status ResolveNode(const Dag& dag, const Node& n, const std::filesystem::path& output,
+                   const std::function<Upstream(int)>& upstream, RawHashCache* hashes, bool fresh, StageContext* ctx,
+                   KeyParts* kp);
+
+// A usable cache entry: the cheap check (and with `verify` the full one) passed; its outputs and warnings.
+struct CachedEntry {
+  std::map<std::string, std::string> outputs;
+  std::vector<std::string> warnings;
+};
+Result<CachedEntry> LoadCachedEntry(const std::filesystem::path& entry, const Node& n, bool verify);
+
+// Runs the node's stage into cache/.tmp/<key>.<tmp_tag>/ and commits it as cache/<key> by one rename (after the
+// one-key-one-output check against an intact entry of the same key). `seconds` is set also on failure.
+struct Executed {
+  std::map<std::string, std::string> outputs;
+  std::vector<std::string> warnings;
+  double seconds = 0;
+};
+Status ExecuteNode(const Dag& dag, const Node& n, StageContext ctx, const KeyParts& kp,
+                   const std::filesystem::path& output, const std::atomic<bool>* cancel, const std::string& tmp_tag,
+                   Executed* out);
 
 std::string NowIso8601();
 std::string Hostname();

@@ -8,10 +8,13 @@
 #include <cstring>
 #include <iostream>
 #include <memory>
+#include <sstream>
 
 #include "pipeline/cli.h"
 #include "pipeline/engine.h"
+#include "pipeline/fs.h"
 #include "pipeline/log.h"
+#include "pipeline/slurm_executor.h"
 
 namespace closecap {
 namespace {
@@ -155,6 +158,18 @@ void AddRun(CLI::App& app) {
   cmd->add_flag("--quiet,-q", opt->quiet, "only failures and the summary");
   cmd->add_flag("--verify", opt->verify_cached,
                 "hash every cached output before using it; recompute entries that fail (reads the whole cache)");
+  cmd->add_option("--executor", opt->executor, "where nodes run: local (this machine) or slurm (a job per node, "
+                                               "docs/slurm.md)")
+      ->check(CLI::IsMember({"local", "slurm"}));
+  cmd->add_option("--partition", opt->slurm.partition, "with --executor slurm: the partition to submit to");
+  cmd->add_option("--max-jobs", opt->slurm.max_jobs, "with --executor slurm: jobs queued or running at once")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--group-seconds", opt->slurm.group_seconds,
+                  "with --executor slurm: pack small nodes of a stage into one job until their expected time (the "
+                  "stage's mean so far) reaches this (default 0: a job per node)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--sbatch-args", opt->slurm.sbatch_args,
+                  "with --executor slurm: more sbatch options, e.g. \"--time=2:00:00 --mem=8G\"");
   cmd->callback([=] {
     auto l = LoadOrExit(*file);
     RunOptions ro = *opt;
@@ -181,6 +196,57 @@ void AddRun(CLI::App& app) {
     std::fflush(stdout);
     if (sum->interrupted) ExitWith(130);
     if (sum->failed > 0) ExitWith(1);
+  });
+}
+
+// One node of a Slurm run: what each job of `run --executor slurm` runs (docs/slurm.md).
+void AddRunNode(CLI::App& app) {
+  auto* cmd = app.add_subcommand("run-node", "Run nodes from job specs written by `run --executor slurm` "
+                                             "(what its Slurm jobs run)");
+  auto files = std::make_shared<std::vector<std::string>>();
+  auto list = std::make_shared<std::string>();
+  auto jobs = std::make_shared<int>(0);
+  cmd->add_option("spec", *files, "job specs (<output>/logs/slurm-*/a<n>-<task>.<k>.json), run in order");
+  cmd->add_option("--list", *list, "a file naming the specs, one a line");
+  cmd->add_option("--jobs,-j", *jobs, "threads (default: SLURM_CPUS_PER_TASK, else all cores)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->callback([=] {
+    std::vector<std::string> paths = *files;
+    if (!list->empty()) {
+      auto text = ReadFile(*list);
+      if (!text.ok()) {
+        std::fprintf(stderr, "run-node: %s\n", text.status().message().c_str());
+        ExitWith(2);
+      }
+      std::istringstream in(*text);
+      for (std::string line; std::getline(in, line);)
+        if (!line.empty()) paths.push_back(line);
+    }
+    if (paths.empty()) {
+      std::fprintf(stderr, "run-node: no job spec given\n");
+      ExitWith(2);
+    }
+    std::vector<slurm::NodeJobSpec> specs;
+    for (const auto& p : paths) {
+      auto spec = slurm::ReadNodeJobSpec(p);
+      if (!spec.ok()) {
+        std::fprintf(stderr, "run-node: %s\n", spec.status().message().c_str());
+        ExitWith(2);
+      }
+      if (!specs.empty() && (spec->config != specs[0].config || spec->cwd != specs[0].cwd)) {
+        std::fprintf(stderr, "run-node: %s: another config than %s\n", p.c_str(), specs[0].file.c_str());
+        ExitWith(2);
+      }
+      specs.push_back(std::move(*spec));
+    }
+    // The config path as the driver gave it, from the driver's folder: the manifests record it as a local run does.
+    if (::chdir(specs[0].cwd.c_str()) != 0) {
+      std::fprintf(stderr, "run-node: cannot enter %s: %s\n", specs[0].cwd.c_str(), std::strerror(errno));
+      ExitWith(2);
+    }
+    auto l = LoadOrExit(specs[0].config.string());
+    const int code = slurm::RunNodeJobs(l->dag, specs, *jobs);
+    if (code != 0) ExitWith(code);
   });
 }
 
@@ -337,6 +403,7 @@ void AddEngineCommands(CLI::App& app) {
   AddCheck(app);
   AddPlan(app);
   AddRun(app);
+  AddRunNode(app);
   AddStatus(app);
   AddClean(app);
   AddReproduce(app);
