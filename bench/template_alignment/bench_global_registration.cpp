@@ -16,6 +16,7 @@
 #include <array>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -74,7 +75,9 @@ TemplateAlignmentOptions AtVoxel(double voxel) {
 }
 
 void BM_Open3dRansac(benchmark::State& state) {
-  const std::string cmd = "/usr/bin/python3 " + std::string(CLOSECAP_SOURCE_DIR) +
+  // Debian's python3 (where python3-open3d lives), not whatever python3 comes first on PATH.
+  const char* py = std::getenv("CLOSECAP_BENCH_PYTHON");
+  const std::string cmd = std::string(py && *py ? py : "/usr/bin/python3") + " " + std::string(CLOSECAP_SOURCE_DIR) +
                           "/bench/template_alignment/open3d_ransac_baseline.py " + kBunny.string() + " 0.003 2>&1";
   for (auto _ : state) {
     FILE* p = popen(cmd.c_str(), "r");

@@ -6,7 +6,7 @@ then ICP at 0.4v) on the real bunny scan pairs, timed per pair on this machine.
 Prints one JSON object: per pair seconds, rotation and translation error against bun.conf.
 
 Usage: open3d_ransac_baseline.py BUNNY_DIR VOXEL [REPEATS]
-Needs Debian's python3-open3d (scripts/install_bench_deps.sh)."""
+Needs Debian's python3-open3d (scripts/bench.sh installs it: scripts/bench_baselines/packages.txt)."""
 import json, sys, time
 import numpy as np
 import open3d as o3d
