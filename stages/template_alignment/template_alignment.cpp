@@ -978,10 +978,19 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
     result.attempts.push_back(head);
     // The hypotheses come best first (by correspondence inliers); the first one the evidence accepts
     // ends the search: a confident pose is one the data supports, the rest would only cost ICPs.
+    // A refitted hypothesis maps its inliers within ransac_inlier_distance: ICP levels wider than that
+    // would only pair points the hypothesis already placed (a third of a scan pair's time at the
+    // default levels), so its ICP starts at the first level within it.
+    TemplateAlignmentOptions ho = o;
+    ho.icp_max_correspondence_distances.clear();
+    for (double d : o.icp_max_correspondence_distances)
+      if (d <= o.ransac_inlier_distance + 1e-12) ho.icp_max_correspondence_distances.push_back(d);
+    if (ho.icp_max_correspondence_distances.empty())
+      ho.icp_max_correspondence_distances.push_back(o.icp_max_correspondence_distances.back());
     for (size_t i = 0; i < rr.hypotheses.size(); ++i) {
       std::string note;
       Candidate c = RefineNear(t, scene, index, occlusion, rr.hypotheses[i].target_from_source,
-                               AlignmentSource::kRansac, priors, o, &note, &*fine_scene);
+                               AlignmentSource::kRansac, priors, ho, &note, &*fine_scene);
       const std::string name = "ransac hypothesis " + std::to_string(i + 1) + " (" +
                                std::to_string(rr.hypotheses[i].inliers) + " inliers)";
       result.attempts.push_back(note.empty() ? Describe(name.c_str(), c.score, c.confident) : name + ": " + note);
