@@ -9,14 +9,28 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "pipeline/fs.h"
 
 namespace closecap::testing {
+
+// Runs a shell command; exit status (128 + signal when killed) and stdout+stderr.
+inline std::pair<int, std::string> Sh(const std::string& cmd) {
+  std::string out;
+  FILE* p = ::popen((cmd + " 2>&1").c_str(), "r");
+  if (!p) return {127, "popen failed: " + cmd};
+  char buf[4096];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
+  int st = ::pclose(p);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st), out};
+}
 
 inline int64_t MonoNs() {
   timespec ts;

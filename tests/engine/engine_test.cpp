@@ -18,6 +18,7 @@
 #include "pipeline/engine.h"
 #include "pipeline/fs.h"
 #include "pipeline/hash.h"
+#include "tests/common/child_process.h"
 
 namespace closecap {
 namespace {
@@ -94,15 +95,7 @@ class EngineTest : public ::testing::Test {
     return r.ok() ? *r : RunSummary{};
   }
   // Runs a command, returns exit status and captured stdout+stderr.
-  static std::pair<int, std::string> Sh(const std::string& cmd) {
-    std::string out;
-    FILE* p = ::popen((cmd + " 2>&1").c_str(), "r");
-    char buf[4096];
-    size_t n;
-    while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-    int st = ::pclose(p);
-    return {WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st), out};
-  }
+  static std::pair<int, std::string> Sh(const std::string& cmd) { return testing::Sh(cmd); }
   static std::string Bin() { return std::string(CLOSECAP_BIN_DIR) + "/closecap-teststages"; }
 
   fs::path root_;

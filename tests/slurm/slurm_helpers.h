@@ -17,21 +17,13 @@
 
 #include "pipeline/fs.h"
 #include "pipeline/hash.h"
+#include "tests/common/child_process.h"
 
 namespace closecap::slurm_test {
 
 namespace fs = std::filesystem;
 
-// Runs a shell command; exit status and stdout+stderr.
-inline std::pair<int, std::string> Sh(const std::string& cmd) {
-  std::string out;
-  FILE* p = ::popen((cmd + " 2>&1").c_str(), "r");
-  char buf[4096];
-  size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) out.append(buf, n);
-  int st = ::pclose(p);
-  return {WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st), out};
-}
+using closecap::testing::Sh;  // tests/common/child_process.h
 
 // Starts (or checks) the single-node cluster; "" when it takes jobs, else why not.
 inline std::string StartCluster() {
