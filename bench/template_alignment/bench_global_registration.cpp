@@ -22,6 +22,7 @@
 #include <sstream>
 
 #include "stages/template_alignment/template_alignment.h"
+#include "tests/common/registration_truth.h"
 
 namespace closecap {
 namespace {
@@ -31,48 +32,6 @@ const char* kPairs[6][2] = {{"bun045.ply", "bun000.ply"}, {"bun000.ply", "bun045
                             {"bun045.ply", "bun090.ply"}, {"bun000.ply", "bun090.ply"}, {"bun090.ply", "bun000.ply"}};
 
 double g_open3d_seconds_per_pair = 0.0;
-
-std::map<std::string, Mat4> ReadBunConf() {
-  std::map<std::string, Mat4> out;
-  std::ifstream in(kBunny / "bun.conf");
-  std::string line;
-  while (std::getline(in, line)) {
-    std::istringstream ls(line);
-    std::string tag, file;
-    double tx, ty, tz, qx, qy, qz, qw;
-    if (!(ls >> tag >> file >> tx >> ty >> tz >> qx >> qy >> qz >> qw) || tag != "bmesh") continue;
-    Mat4 m = Mat4::Identity();
-    m.block<3, 3>(0, 0) = Quat(qw, qx, qy, qz).normalized().toRotationMatrix().transpose();
-    m.block<3, 1>(0, 3) = Vec3(tx, ty, tz);
-    out[file] = m;
-  }
-  return out;
-}
-
-bool Right(const Mat4& est, const Mat4& truth, const Vec3& c) {
-  const Mat3 r = est.block<3, 3>(0, 0).transpose() * truth.block<3, 3>(0, 0);
-  const double deg = std::acos(std::clamp((r.trace() - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / M_PI;
-  const Vec3 a = est.block<3, 3>(0, 0) * c + est.block<3, 1>(0, 3), b = truth.block<3, 3>(0, 0) * c + truth.block<3, 1>(0, 3);
-  return deg <= 2.0 && (a - b).norm() <= 0.005;
-}
-
-TemplateAlignmentOptions AtVoxel(double voxel) {
-  TemplateAlignmentOptions o;
-  const double k = voxel / o.voxel_size;  // as `closecap align --voxel` scales them
-  o.voxel_size *= k;
-  o.normal_radius *= k;
-  o.global_voxel_size *= k;
-  o.global_normal_radius *= k;
-  o.global_feature_radius *= k;
-  o.sac_ia_min_sample_distance *= k;
-  o.max_inlier_rmse *= k;
-  o.inlier_distance *= k;
-  o.prerejective_inlier_distance *= k;
-  o.sac_ia_inlier_distance *= k;
-  o.ransac_inlier_distance *= k;
-  for (double& d : o.icp_max_correspondence_distances) d *= k;
-  return o;
-}
 
 void BM_Open3dRansac(benchmark::State& state) {
   // Debian's python3 (where python3-open3d lives), not whatever python3 comes first on PATH.
@@ -106,10 +65,10 @@ void BM_Open3dRansac(benchmark::State& state) {
 BENCHMARK(BM_Open3dRansac)->UseManualTime()->Iterations(1)->Unit(benchmark::kMillisecond);
 
 void BM_ClosecapRansac(benchmark::State& state) {
-  auto conf = ReadBunConf();
+  auto conf = testing::ReadBunConf(kBunny);
   std::map<std::string, PointCloudData> scans;
   for (const char* f : {"bun000.ply", "bun045.ply", "bun090.ply"}) scans[f] = ReadPointCloud(kBunny / f).value();
-  const TemplateAlignmentOptions o = AtVoxel(0.003);
+  const TemplateAlignmentOptions o = ScaledToVoxel(TemplateAlignmentOptions(), 0.003);
   int i = 0, right = 0, n = 0;
   double secs = 0;
   for (auto _ : state) {
@@ -124,7 +83,8 @@ void BM_ClosecapRansac(benchmark::State& state) {
     Vec3 c = Vec3::Zero();
     for (const auto& p : scans[a].points) c += p.position.cast<double>();
     c /= static_cast<double>(scans[a].points.size());
-    right += Right(r->scene_from_template, conf[b].inverse() * conf[a], c);
+    const testing::PoseError e = testing::Error(r->scene_from_template, conf[b].inverse() * conf[a], c);
+    right += e.rot_deg <= 2.0 && e.trans_m <= 0.005;
     ++n;
   }
   state.counters["success"] = static_cast<double>(right) / n;

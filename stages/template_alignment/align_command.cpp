@@ -29,19 +29,7 @@ void RunAlign(const AlignArgs& a) {
   opt.method = *method;
   opt.seed = a.seed;
   // Every other distance scales with the voxel, as in the defaults (5 mm).
-  const double k = a.voxel / opt.voxel_size;
-  opt.voxel_size = a.voxel;
-  opt.normal_radius *= k;
-  opt.global_voxel_size *= k;
-  opt.global_normal_radius *= k;
-  opt.global_feature_radius *= k;
-  opt.sac_ia_min_sample_distance *= k;
-  opt.max_inlier_rmse *= k;
-  opt.inlier_distance *= k;
-  opt.prerejective_inlier_distance *= k;
-  opt.sac_ia_inlier_distance *= k;
-  opt.ransac_inlier_distance *= k;
-  for (double& d : opt.icp_max_correspondence_distances) d *= k;
+  opt = ScaledToVoxel(opt, a.voxel);
   if (Status st = opt.Check(); !st.ok()) Fail(st);
 
   AlignmentPriors priors;

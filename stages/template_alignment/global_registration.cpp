@@ -101,12 +101,10 @@ std::vector<FeatureCorrespondence> MatchFeatures(const FeatureCloud& source, con
   const int k = o.ratio < 1.0 && target.features.size() >= 2 ? 2 : 1;
   std::vector<int> idx(2);
   std::vector<float> d2(2);
-  std::vector<int> src_nearest(source.features.size(), -1);
   for (size_t i = 0; i < src->size(); ++i) {
     if (tgt_tree.nearestKSearch((*src)[i], k, idx, d2) < 1) continue;
     // Lowe's ratio on distances (the search returns squared ones).
     if (k == 2 && d2.size() >= 2 && d2[1] > 0 && std::sqrt(d2[0] / d2[1]) > o.ratio) continue;
-    src_nearest[i] = idx[0];
     one_way.push_back({static_cast<int>(i), idx[0]});
   }
   if (!o.mutual_filter) return one_way;

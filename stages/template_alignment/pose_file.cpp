@@ -39,6 +39,24 @@ const char* AlignmentSourceName(AlignmentSource s) {
   return "?";
 }
 
+TemplateAlignmentOptions ScaledToVoxel(const TemplateAlignmentOptions& options, double voxel) {
+  TemplateAlignmentOptions o = options;
+  const double k = voxel / options.voxel_size;
+  o.voxel_size = voxel;
+  o.normal_radius *= k;
+  o.global_voxel_size *= k;
+  o.global_normal_radius *= k;
+  o.global_feature_radius *= k;
+  o.sac_ia_min_sample_distance *= k;
+  o.max_inlier_rmse *= k;
+  o.inlier_distance *= k;
+  o.prerejective_inlier_distance *= k;
+  o.sac_ia_inlier_distance *= k;
+  o.ransac_inlier_distance *= k;
+  for (double& d : o.icp_max_correspondence_distances) d *= k;
+  return o;
+}
+
 Status TemplateAlignmentOptions::Check() const {
   auto positive = [](double v, const char* name) -> Status {
     if (!(v > 0.0) || !std::isfinite(v)) {

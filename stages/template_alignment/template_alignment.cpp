@@ -296,11 +296,13 @@ struct Score {
   double fitness = 0.0;
   double rmse = 0.0;
   double facing = 0.0;  // fraction of template points that face the scene's sensor
-  // Overlap evidence (header, "Confidence"): inliers / (inliers + off-surface points), inliers / counted.
+  // Overlap evidence (header, "Confidence"), computed only when the overlap route is on (no
+  // visibility test): inliers / (inliers + off-surface points), the inliers' RMS distance along the
+  // template's normals, and the scene's noise (SceneIndex). The support is the fitness.
+  bool evidence = false;
   double overlap_ratio = 0.0;
-  double support = 0.0;
-  double plane_rmse = 0.0;  // inlier distances along the template's normals
-  double noise = 0.0;       // the scene's noise (SceneIndex)
+  double plane_rmse = 0.0;
+  double noise = 0.0;
 };
 
 // Scene points on the boundary of what the sensor saw (the edge of a partial scan, a depth
@@ -376,6 +378,9 @@ class SceneIndex {
     points_->reserve(scene.points.size());
     for (const CloudPoint& p : scene.points) points_->push_back(pcl::PointXYZ(p.position.x(), p.position.y(), p.position.z()));
     tree_.setInputCloud(points_);
+    // The boundary and the noise serve only the overlap evidence, which is off when a visibility test
+    // says what the scene must show (Accept).
+    if (o.fitness_facing_only) return;
     boundary_ = std::make_unique<BoundaryIndex>(*points_, o.voxel_size, o.boundary_radius_voxels * o.voxel_size);
     // The scene's noise: the median RMS distance of the points within normal_radius of a point to
     // their best-fit plane (sqrt of the least covariance eigenvalue), over up to 500 evenly spread
@@ -413,7 +418,8 @@ class SceneIndex {
     if (nearest) *nearest = (*points_)[idx[0]].getVector3fMap();
     return d2[0];
   }
-  const BoundaryIndex& boundary() const { return *boundary_; }
+  // Null when the overlap evidence is off.
+  const BoundaryIndex* boundary() const { return boundary_.get(); }
 
  private:
   pcl::PointCloud<pcl::PointXYZ>::Ptr points_;
@@ -446,6 +452,7 @@ Score ScorePose(const Cloud& tmpl, const SceneIndex& index, const PointCloudData
   s.facing = static_cast<double>(posed.size()) / static_cast<double>(std::max<size_t>(1, tmpl.size()));
   if (posed.size() < 10) return s;
   const double max_d2 = o.inlier_distance * o.inlier_distance;
+  const BoundaryIndex* boundary = index.boundary();
   size_t inliers = 0, off_surface = 0;
   double sum = 0.0, plane_sum = 0.0;
   for (size_t i = 0; i < posed.size(); ++i) {
@@ -458,7 +465,7 @@ Score ScorePose(const Cloud& tmpl, const SceneIndex& index, const PointCloudData
       // Across the template's surface only: the lateral part of d is the scene's sampling.
       const double dn = posed_normals[i].dot(q - nearest);
       plane_sum += dn * dn;
-    } else if (!index.boundary().NearestIsBoundary(q)) {
+    } else if (boundary && !boundary->NearestIsBoundary(q)) {
       ++off_surface;  // the scene saw surface here, and the template is not on it
     }
   }
@@ -466,11 +473,13 @@ Score ScorePose(const Cloud& tmpl, const SceneIndex& index, const PointCloudData
   // few points: count at least min_facing_fraction of the template.
   const double counted = std::max(static_cast<double>(posed.size()), o.min_facing_fraction * tmpl.size());
   s.fitness = static_cast<double>(inliers) / counted;
-  s.support = s.fitness;
-  s.overlap_ratio = inliers > 0 ? static_cast<double>(inliers) / static_cast<double>(inliers + off_surface) : 0.0;
   s.rmse = inliers > 0 ? std::sqrt(sum / static_cast<double>(inliers)) : 0.0;
-  s.plane_rmse = inliers > 0 ? std::sqrt(plane_sum / static_cast<double>(inliers)) : 0.0;
-  s.noise = index.noise();
+  if (boundary) {
+    s.evidence = true;
+    s.overlap_ratio = inliers > 0 ? static_cast<double>(inliers) / static_cast<double>(inliers + off_surface) : 0.0;
+    s.plane_rmse = inliers > 0 ? std::sqrt(plane_sum / static_cast<double>(inliers)) : 0.0;
+    s.noise = index.noise();
+  }
   return s;
 }
 
@@ -622,8 +631,8 @@ Mat4 RefineIcpPlanar(const Cloud::Ptr& tmpl, const Cloud::Ptr& scene, const Eige
 // names the template points the scene must show, and a full model posed wrongly can still leave most
 // of its misses beyond the view's boundary (measured: a re-attached box 110 mm off, overlap 1.00).
 bool Accept(const Score& s, const TemplateAlignmentOptions& o) {
-  const bool overlap = !o.fitness_facing_only && s.overlap_ratio >= o.min_overlap_ratio &&
-                       s.support >= o.min_support && s.noise > 0 &&
+  const bool overlap = s.evidence && s.overlap_ratio >= o.min_overlap_ratio &&
+                       s.fitness >= o.min_support && s.noise > 0 &&
                        s.plane_rmse <= o.max_plane_rmse_noise_ratio * s.noise;
   return (s.fitness >= o.min_fitness || overlap) && s.rmse <= o.max_inlier_rmse;
 }
@@ -636,8 +645,10 @@ std::string FacingNote(double facing) {
 
 std::string Describe(const char* name, const Score& s, bool accepted) {
   return std::string(name) + Fmt(": fitness %.3f rmse %.2f mm", s.fitness, s.rmse * 1000.0) +
-         FacingNote(s.facing) + Fmt(" overlap %.2f support %.2f", s.overlap_ratio, s.support) +
-         Fmt(" plane rmse %.2f mm noise %.2f mm", s.plane_rmse * 1000.0, s.noise * 1000.0) +
+         FacingNote(s.facing) +
+         (s.evidence ? Fmt(" overlap %.2f plane rmse %.2f mm", s.overlap_ratio, s.plane_rmse * 1000.0) +
+                           Fmt(" noise %.2f mm", s.noise * 1000.0, 0.0)
+                     : std::string()) +
          (accepted ? " accepted" : " rejected");
 }
 
@@ -857,15 +868,13 @@ Result<AlignmentResult> AlignImpl(const PointCloudData& template_cloud, const Po
   const OcclusionMap occlusion(scene, o.occlusion_bin_rad, o.occlusion_tolerance, priors.scene_removed_points,
                                o.removed_point_radius);
   const SceneIndex index(scene, o);
-  spdlog::debug("template_alignment: scene index ({} points, noise {:.2f} mm), {:.3f} s", scene.points.size(),
-                index.noise() * 1e3, SecondsSince(t0));
+  spdlog::debug("template_alignment: scene index ({} points), {:.3f} s", scene.points.size(), SecondsSince(t0));
 
   auto finish = [&](const Candidate& c) {
     result.scene_from_template = c.pose;
     result.fitness = c.score.fitness;
     result.inlier_rmse = c.score.rmse;
     result.overlap_ratio = c.score.overlap_ratio;
-    result.support = c.score.support;
     result.source = c.source;
     result.confident = c.confident;
     return result;

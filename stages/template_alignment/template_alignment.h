@@ -239,6 +239,10 @@ struct TemplateAlignmentOptions {
   Status Check() const;
 };
 
+// The options at another ICP voxel: every distance scales with voxel / voxel_size, as the defaults
+// (5 mm) are set (what `closecap align --voxel` does). Counts, ratios and angles stay.
+TemplateAlignmentOptions ScaledToVoxel(const TemplateAlignmentOptions& options, double voxel);
+
 // Options as a JSON object text (all fields, "method" by name) and back; unknown
 // keys, wrong types and Check() failures are errors naming the key.
 std::string TemplateAlignmentOptionsToJson(const TemplateAlignmentOptions& options);
@@ -283,10 +287,9 @@ struct AlignmentResult {
   Mat4 scene_from_template = Mat4::Identity();
   double fitness = 0.0;  // inlier fraction of the downsampled (facing) template points, [0, 1]
   double inlier_rmse = 0.0;  // metres, over the inliers
-  // Overlap evidence (see the top of the file): inliers / (inliers + template points off surface the
-  // scene saw), and inliers / counted template points.
+  // Overlap evidence (see the top of the file), when it was computed (no visibility test; else 0):
+  // inliers / (inliers + template points off surface the scene saw).
   double overlap_ratio = 0.0;
-  double support = 0.0;
   AlignmentSource source = AlignmentSource::kNone;
   bool confident = false;  // fitness and RMSE pass the thresholds (always true for manual)
   // One line per attempt, e.g. "prior_icp: fitness 0.912 rmse 1.31 mm accepted".

@@ -63,7 +63,7 @@ namespace {
 
 using json = nlohmann::json;
 
-// Serialises AlignTemplate: PCL's global searches draw from the process-wide rand().
+// Serialises PCL's SAC-IA and prerejective searches: they draw from the process-wide rand().
 std::mutex g_align_mutex;
 
 json PoseJson(const Rigid3& p) {
@@ -570,7 +570,7 @@ struct ObjectResult {
 class TemplateAlignmentStage : public Stage {
  public:
   std::string Name() const override { return "template_alignment"; }
-  int Version() const override { return 17; }
+  int Version() const override { return 18; }
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return ctx.take && !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
@@ -1080,16 +1080,15 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     if (scene.points.size() < 10)
       return FailedPrecondition(ow + ": only " + std::to_string(scene.points.size()) +
                                 " scene points near the predicted pose (object out of view or occluded?)");
-    auto align_with = [&](const PointCloudData& t, const AlignmentPriors& pr, AlignmentMethod method) {
+    auto align = [&](const AlignmentPriors& pr, AlignmentMethod method) {
       TemplateAlignmentOptions o = opt.align;
       o.method = method;
       // PCL's SAC-IA and prerejective draw from the process-wide rand(): one at a time. The rest
       // (ICP, RANSAC with its own generator) is thread-safe.
       std::unique_lock<std::mutex> lock(g_align_mutex, std::defer_lock);
       if (method == AlignmentMethod::kSacIa || method == AlignmentMethod::kPrerejective) lock.lock();
-      return AlignTemplate(t, scene, pr, o);
+      return AlignTemplate(*icp_template, scene, pr, o);
     };
-    auto align = [&](const AlignmentPriors& pr, AlignmentMethod method) { return align_with(*icp_template, pr, method); };
     // A template thinner than min_thickness_m cannot be told from the floor band and the depth noise:
     // with a prior, the prior is used as is (scored, not confident) and no alignment runs.
     const double thickness = ThinnestExtent(*tmpl);

@@ -5,28 +5,23 @@
 #pragma once
 
 #include <fstream>
-#include <sstream>
+#include <map>
 #include <string>
 
 #include <Eigen/Geometry>
 
 #include "pipeline/ply/ply.h"
 #include "stages/poisson_mesh/poisson_mesh.h"
+#include "tests/common/registration_truth.h"
 
 namespace closecap::testing {
 
 inline Result<PointCloud> LoadMergedBunnyScans(const std::string& dir) {
-  std::ifstream conf(dir + "/bun.conf");
-  if (!conf) return NotFound(dir + "/bun.conf missing");
+  const std::map<std::string, Mat4> conf = ReadBunConf(dir);
+  if (conf.empty()) return NotFound(dir + "/bun.conf missing");
   PointCloud merged;
-  std::string line;
   int loaded = 0;
-  while (std::getline(conf, line)) {
-    std::istringstream ls(line);
-    std::string kw, file;
-    double tx, ty, tz, qx, qy, qz, qw;
-    if (!(ls >> kw) || kw != "bmesh") continue;
-    ls >> file >> tx >> ty >> tz >> qx >> qy >> qz >> qw;
+  for (const auto& [file, common_from_scan] : conf) {
     if (!std::ifstream(dir + "/" + file)) continue;  // only some scans are shipped
     auto scan = ReadPlyPointCloud(dir + "/" + file);
     if (!scan.ok()) return scan.status();
@@ -34,11 +29,11 @@ inline Result<PointCloud> LoadMergedBunnyScans(const std::string& dir) {
     // A far point on the scanner's axis: orientation by direction, as the scanner is far away.
     Status st = EstimateNormals(&*scan, 18, {Eigen::Vector3d(0, 0, 10)});
     if (!st.ok()) return st.WithContext(dir + "/" + file);
-    // CONF_CONVENTION.txt: p_common = R(q)^T * p_scan + t.
-    const Eigen::Matrix3d rt = Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix().transpose();
+    const Eigen::Matrix3d r = common_from_scan.block<3, 3>(0, 0);
+    const Eigen::Vector3d t = common_from_scan.block<3, 1>(0, 3);
     for (size_t i = 0; i < scan->size(); ++i) {
-      merged.points.push_back(rt * scan->points[i] + Eigen::Vector3d(tx, ty, tz));
-      merged.normals.push_back(rt * scan->normals[i]);
+      merged.points.push_back(r * scan->points[i] + t);
+      merged.normals.push_back(r * scan->normals[i]);
     }
     ++loaded;
   }

@@ -17,49 +17,23 @@
 
 #include "stages/template_alignment/global_registration.h"
 #include "stages/template_alignment/template_alignment.h"
+#include "tests/common/registration_truth.h"
 
 namespace closecap {
 namespace {
+
+using testing::Error;
+using testing::PoseError;
+using testing::ReadBunConf;
 
 const fs::path kBunny = fs::path(CLOSECAP_SHARED_DATA) / "bunny_scans";
 
 #define REQUIRE_FILE(p) ASSERT_TRUE(fs::exists(p)) << "test data missing: " << (p) << " (see tests/data/SOURCES.md)"
 
-// bun.conf: "bmesh FILE tx ty tz qx qy qz qw", p_common = R(q)^T p_scan + t (CONF_CONVENTION.txt).
-std::map<std::string, Mat4> ReadBunConf() {
-  std::map<std::string, Mat4> out;
-  std::ifstream in(kBunny / "bun.conf");
-  std::string line;
-  while (std::getline(in, line)) {
-    std::istringstream ls(line);
-    std::string tag, file;
-    double tx, ty, tz, qx, qy, qz, qw;
-    if (!(ls >> tag >> file >> tx >> ty >> tz >> qx >> qy >> qz >> qw) || tag != "bmesh") continue;
-    Mat4 m = Mat4::Identity();
-    m.block<3, 3>(0, 0) = Quat(qw, qx, qy, qz).normalized().toRotationMatrix().transpose();
-    m.block<3, 1>(0, 3) = Vec3(tx, ty, tz);
-    out[file] = m;
-  }
-  return out;
-}
-
 Vec3 Centroid(const PointCloudData& c) {
   Vec3 s = Vec3::Zero();
   for (const auto& p : c.points) s += p.position.cast<double>();
   return s / static_cast<double>(c.points.size());
-}
-
-struct PoseError {
-  double rot_deg;
-  double trans_m;
-};
-
-PoseError Error(const Mat4& est, const Mat4& truth, const Vec3& template_centre) {
-  const Mat3 r = est.block<3, 3>(0, 0).transpose() * truth.block<3, 3>(0, 0);
-  const double c = std::clamp((r.trace() - 1.0) / 2.0, -1.0, 1.0);
-  const Vec3 a = est.block<3, 3>(0, 0) * template_centre + est.block<3, 1>(0, 3);
-  const Vec3 b = truth.block<3, 3>(0, 0) * template_centre + truth.block<3, 1>(0, 3);
-  return {std::acos(c) * 180.0 / M_PI, (a - b).norm()};
 }
 
 Mat4 RandomMotion(std::mt19937* rng, double max_angle_deg, double max_shift_m) {
@@ -116,7 +90,7 @@ const std::map<std::string, PointCloudData>& Scans() {
 // The 6 ordered real pairs, then per real pair `per_pair` made ones: the template moved by a random
 // motion (any angle, up to 0.3 m), the scene cropped to 60-90 % and both given 0.3 mm noise.
 std::vector<Case> MakeCases(int per_pair, uint32_t seed) {
-  auto conf = ReadBunConf();
+  auto conf = ReadBunConf(kBunny);
   const auto& scans = Scans();
   std::vector<Case> cases;
   const std::vector<std::pair<std::string, std::string>> pairs = {
@@ -165,9 +139,9 @@ Tally RunCases(const std::vector<Case>& cases, const TemplateAlignmentOptions& o
     t.right += right;
     t.confident_right += right && r->confident;
     t.confident_wrong += !right && r->confident;
-    std::printf("[measured] %s %s: rot %.2f deg trans %.2f mm fitness %.3f overlap %.2f support %.2f rmse %.2f mm "
+    std::printf("[measured] %s %s: rot %.2f deg trans %.2f mm fitness %.3f overlap %.2f rmse %.2f mm "
                 "%s%s, %.2f s\n",
-                label, c.name.c_str(), e.rot_deg, e.trans_m * 1000, r->fitness, r->overlap_ratio, r->support,
+                label, c.name.c_str(), e.rot_deg, e.trans_m * 1000, r->fitness, r->overlap_ratio,
                 r->inlier_rmse * 1000, r->confident ? "confident" : "not confident",
                 right ? "" : (r->confident ? " WRONG (confident)" : " wrong"), s);
     if ((!right || std::getenv("CLOSECAP_TEST_ALL")) && std::getenv("CLOSECAP_TEST_VERBOSE"))
@@ -251,20 +225,7 @@ TEST(GlobalRegistrationBunny, ScanPairsAtTheDefaultVoxel) {
 // as `closecap align --voxel 0.003` scales them.
 TEST(GlobalRegistrationBunny, ScanPairsAtAFinerVoxel) {
   REQUIRE_FILE(kBunny / "bun.conf");
-  TemplateAlignmentOptions o;
-  const double k = 0.003 / o.voxel_size;
-  o.voxel_size *= k;
-  o.normal_radius *= k;
-  o.global_voxel_size *= k;
-  o.global_normal_radius *= k;
-  o.global_feature_radius *= k;
-  o.sac_ia_min_sample_distance *= k;
-  o.max_inlier_rmse *= k;
-  o.inlier_distance *= k;
-  o.prerejective_inlier_distance *= k;
-  o.sac_ia_inlier_distance *= k;
-  o.ransac_inlier_distance *= k;
-  for (double& d : o.icp_max_correspondence_distances) d *= k;
+  const TemplateAlignmentOptions o = ScaledToVoxel(TemplateAlignmentOptions(), 0.003);
   const Tally t = RunCases(MakeCases(3, 7), o, "voxel 3 mm");
   EXPECT_GE(t.right, 0.95 * t.n);  // issue 16's target
   EXPECT_EQ(t.confident_wrong, 0);

@@ -15,9 +15,14 @@
 #include <sstream>
 
 #include "stages/template_alignment/template_alignment.h"
+#include "tests/common/registration_truth.h"
 
 namespace closecap {
 namespace {
+
+using testing::Error;
+using testing::PoseError;
+using testing::ReadBunConf;
 
 const fs::path kData = CLOSECAP_SHARED_DATA;
 const fs::path kMilk = kData / "kinect_scans" / "milk.pcd";
@@ -38,19 +43,6 @@ Vec3 Centroid(const PointCloudData& c) {
   Vec3 s = Vec3::Zero();
   for (const auto& p : c.points) s += p.position.cast<double>();
   return s / static_cast<double>(c.points.size());
-}
-
-struct PoseError {
-  double rot_deg;
-  double trans_m;
-};
-
-PoseError Error(const Mat4& est, const Mat4& truth, const Vec3& template_centre) {
-  const Mat3 r = est.block<3, 3>(0, 0).transpose() * truth.block<3, 3>(0, 0);
-  const double c = std::clamp((r.trace() - 1.0) / 2.0, -1.0, 1.0);
-  const Vec3 a = est.block<3, 3>(0, 0) * template_centre + est.block<3, 1>(0, 3);
-  const Vec3 b = truth.block<3, 3>(0, 0) * template_centre + truth.block<3, 1>(0, 3);
-  return {std::acos(c) * 180.0 / M_PI, (a - b).norm()};
 }
 
 const PointCloudData& Milk() {
@@ -261,24 +253,6 @@ TEST(TemplateAlignmentMilk, SameSeedGivesBitIdenticalPoses) {
   }
 }
 
-// bun.conf: "bmesh FILE tx ty tz qx qy qz qw", p_common = R(q)^T p_scan + t (CONF_CONVENTION.txt).
-std::map<std::string, Mat4> ReadBunConf() {
-  std::map<std::string, Mat4> out;
-  std::ifstream in(kBunny / "bun.conf");
-  std::string line;
-  while (std::getline(in, line)) {
-    std::istringstream ls(line);
-    std::string tag, file;
-    double tx, ty, tz, qx, qy, qz, qw;
-    if (!(ls >> tag >> file >> tx >> ty >> tz >> qx >> qy >> qz >> qw) || tag != "bmesh") continue;
-    Mat4 m = Mat4::Identity();
-    m.block<3, 3>(0, 0) = Quat(qw, qx, qy, qz).normalized().toRotationMatrix().transpose();
-    m.block<3, 1>(0, 3) = Vec3(tx, ty, tz);
-    out[file] = m;
-  }
-  return out;
-}
-
 PointCloudData Bunny(const std::string& file) {
   PointCloudData c = ReadPointCloud(kBunny / file).value();
   // Range scans: the scanner looks along the scan's z axis. Any viewpoint on
@@ -289,7 +263,7 @@ PointCloudData Bunny(const std::string& file) {
 
 TEST(TemplateAlignmentBunny, ScanPairsMatchBunConf) {
   REQUIRE_FILE(kBunny / "bun.conf");
-  auto conf = ReadBunConf();
+  auto conf = ReadBunConf(kBunny);
   ASSERT_EQ(conf.count("bun045.ply"), 1u);
   const std::vector<std::pair<std::string, std::string>> pairs = {
       {"bun045.ply", "bun000.ply"}, {"bun090.ply", "bun045.ply"}, {"bun000.ply", "bun090.ply"}};
@@ -359,6 +333,14 @@ TEST(TemplateAlignmentOptionsTest, CheckRejectsBadValues) {
   EXPECT_FALSE(o.Check().ok());
   EXPECT_FALSE(ParseAlignmentMethod("ransack").ok());
   EXPECT_EQ(ParseAlignmentMethod("ransac").value(), AlignmentMethod::kRansac);
+  // Every distance scales with the voxel; counts and ratios stay.
+  const TemplateAlignmentOptions twice = ScaledToVoxel(TemplateAlignmentOptions(), 0.01);
+  EXPECT_DOUBLE_EQ(twice.inlier_distance, 2 * TemplateAlignmentOptions().inlier_distance);
+  EXPECT_DOUBLE_EQ(twice.ransac_inlier_distance, 2 * TemplateAlignmentOptions().ransac_inlier_distance);
+  EXPECT_DOUBLE_EQ(twice.icp_max_correspondence_distances.back(),
+                   2 * TemplateAlignmentOptions().icp_max_correspondence_distances.back());
+  EXPECT_EQ(twice.ransac_max_iterations, TemplateAlignmentOptions().ransac_max_iterations);
+  EXPECT_TRUE(twice.Check().ok());
   o = {};
   o.ransac_confidence = 1.0;
   EXPECT_FALSE(o.Check().ok());
