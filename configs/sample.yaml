@@ -8,7 +8,7 @@ database: sample
 output: ../out/sample
 # Stages in dependency order (the engine sorts them anyway); template_alignment needs tracker_import,
 # world_alignment and scan_fusion (field_calibration optional).
-pipeline: [tracker_import, field_calibration, camera_intrinsics, world_alignment, scan_fusion, poisson_mesh, template_alignment,
+pipeline: [tracker_import, field_calibration, camera_intrinsics, world_alignment, actor_calibration, scan_fusion, poisson_mesh, template_alignment,
            skeleton_ik, object_motion, export]
 sessions:
   - id: s01

@@ -125,3 +125,6 @@ takes:
     objects:
       - {id: bottle, rest_xy_yaw: [0.58, -0.06, 45.0], hand: right}
       - {id: cup, rest_xy_yaw: [0.4, 0.1, 90.0], hand: left}
+# The actor's range-of-motion recording (after the takes): each finger on its own, fist and wrists.
+# The actor_calibration stage estimates bone lengths and sensor placements from it.
+actor_calibration: {label: rom, duration_s: 12.0}

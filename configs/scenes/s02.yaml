@@ -127,3 +127,6 @@ takes:
     objects:
       - {id: pen, rest_xy_yaw: [0.5, -0.37, 150.0], hand: right}
       - {id: box, rest_xy_yaw: [0.4, -0.12, 100.0], hand: left}
+# The actor's range-of-motion recording (after the takes): each finger on its own, fist and wrists, arms, spine, legs.
+# The actor_calibration stage estimates bone lengths and sensor placements from it.
+actor_calibration: {label: rom, duration_s: 18.0}

@@ -115,3 +115,6 @@ takes:
     objects:
       - {id: bottle, rest_xy_yaw: [0.5, -0.1, 0.0], hand: right}
       - {id: cup, rest_xy_yaw: [0.5, 0.12, 20.0], hand: left}
+# The actor's range-of-motion recording (after the takes): each finger on its own, fist and wrists.
+# The actor_calibration stage estimates bone lengths and sensor placements from it.
+actor_calibration: {label: rom, duration_s: 12.0}

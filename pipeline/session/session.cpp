@@ -94,6 +94,7 @@ const char* RecordingKindName(RecordingKind kind) {
     case RecordingKind::kObjectScan: return "object_scan";
     case RecordingKind::kTake: return "take";
     case RecordingKind::kCameraCalibration: return "camera_calibration";
+    case RecordingKind::kActorCalibration: return "actor_calibration";
   }
   return "take";
 }
@@ -101,10 +102,10 @@ const char* RecordingKindName(RecordingKind kind) {
 Result<RecordingKind> ParseRecordingKind(std::string_view name) {
   for (RecordingKind k : {RecordingKind::kFieldCalibration, RecordingKind::kLandmarks,
                           RecordingKind::kWorldScan, RecordingKind::kObjectScan, RecordingKind::kTake,
-                          RecordingKind::kCameraCalibration})
+                          RecordingKind::kCameraCalibration, RecordingKind::kActorCalibration})
     if (name == RecordingKindName(k)) return k;
   return InvalidArgument("unknown recording kind '" + std::string(name) +
-                         "' (expected field_calibration, landmarks, world_scan, object_scan, take or camera_calibration)");
+                         "' (expected field_calibration, landmarks, world_scan, object_scan, take, camera_calibration or actor_calibration)");
 }
 
 const Recording* Session::FindRecording(std::string_view label) const {

@@ -35,10 +35,19 @@ namespace fs = std::filesystem;
 // Version written as `format_version` in session.yaml; readers refuse newer ones.
 inline constexpr int kSessionFormatVersion = 1;
 
-enum class RecordingKind { kFieldCalibration, kLandmarks, kWorldScan, kObjectScan, kTake, kCameraCalibration };
+enum class RecordingKind {
+  kFieldCalibration,
+  kLandmarks,
+  kWorldScan,
+  kObjectScan,
+  kTake,
+  kCameraCalibration,
+  kActorCalibration,  // a range-of-motion take of the actor (fingers one by one, wrists, arms): tracker only
+};
 
 // "field_calibration", "landmarks", "world_scan", "object_scan", "take",
-// "camera_calibration" (Kinect colour frames of a ChArUco board).
+// "camera_calibration" (Kinect colour frames of a ChArUco board), "actor_calibration" (the actor's
+// range-of-motion take, read by the actor_calibration stage).
 const char* RecordingKindName(RecordingKind kind);
 Result<RecordingKind> ParseRecordingKind(std::string_view name);
 

@@ -79,4 +79,17 @@ std::vector<Rigid3> SensorPoses(const MarkerSet& ms, const std::vector<Rigid3>& 
   return out;
 }
 
+std::string FormatMarkerSetYaml(const MarkerSet& ms, const std::string& header) {
+  std::string s = header + "name: " + ms.name + "\n";
+  if (!ms.skeleton.empty()) s += "skeleton: " + ms.skeleton + "\n";
+  s += "sensors:\n";
+  for (const auto& p : ms.sensors) {
+    s += "  - station: " + std::to_string(p.station) + "\n    name: " + p.name + "\n    segment: " + p.segment + "\n";
+    s += "    segment_from_sensor: {translation: " + internal::V3Text(p.segment_from_sensor.translation) +
+         ", rotation: " + internal::QText(p.segment_from_sensor.rotation) + "}\n";
+  }
+  return s;
+}
+
+
 }  // namespace closecap::skeleton

@@ -30,6 +30,8 @@ struct MarkerSet {
 
 Result<MarkerSet> ParseMarkerSet(const std::string& yaml_text, const std::string& source);
 Result<MarkerSet> LoadMarkerSet(const std::string& path);
+// Marker-set YAML as configs/marker_sets/*.yaml, `header` (comment lines) first; ParseMarkerSet reads it back.
+std::string FormatMarkerSetYaml(const MarkerSet& marker_set, const std::string& header = "");
 
 // Resolves every sensor's segment name to a joint index of `skeleton`; a
 // NotFound names the marker set, the station and the missing segment.

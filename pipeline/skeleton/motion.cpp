@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <random>
 
 #include "pipeline/skeleton/ik.h"
 
@@ -1118,6 +1119,20 @@ std::vector<std::vector<Rigid3>> SensorTrajectories(const Skeleton& sk, const Ma
   out.reserve(motion.frames.size());
   for (const MotionFrame& f : motion.frames)
     out.push_back(SensorPoses(ms, ForwardKinematics(sk, f.world_from_root, f.angles)));
+  return out;
+}
+
+std::vector<std::vector<Rigid3>> AddSensorNoise(const std::vector<std::vector<Rigid3>>& tracks, double position_sigma_m,
+                                                double rotation_sigma_rad, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::vector<std::vector<Rigid3>> out = tracks;
+  for (auto& frame : out)
+    for (Rigid3& p : frame) {
+      p.translation += position_sigma_m * Vec3(n01(rng), n01(rng), n01(rng));
+      const Vec3 dr = rotation_sigma_rad * Vec3(n01(rng), n01(rng), n01(rng));
+      if (dr.norm() > 0) p.rotation = (Quat(Eigen::AngleAxisd(dr.norm(), dr.normalized())) * p.rotation).normalized();
+    }
   return out;
 }
 

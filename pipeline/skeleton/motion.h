@@ -175,4 +175,11 @@ Result<std::vector<FingerChain>> HandFingerChains(const Skeleton& skeleton, cons
 std::vector<std::vector<Rigid3>> SensorTrajectories(const Skeleton& skeleton, const MarkerSet& marker_set,
                                                     const Motion& motion);
 
+// The same poses as a LIBERTY would report them without field distortion: Gaussian noise of
+// `position_sigma_m` per axis on each position and a rotation of `rotation_sigma_rad` per axis (applied on the
+// world side) on each orientation, drawn from std::mt19937_64(seed) frame by frame, sensor by sensor (3 position
+// then 3 rotation draws). The device's spec: 0.71 mm and 0.15 deg (../shared/reference/FIELD_NOTES.md).
+std::vector<std::vector<Rigid3>> AddSensorNoise(const std::vector<std::vector<Rigid3>>& tracks, double position_sigma_m,
+                                                double rotation_sigma_rad, uint64_t seed);
+
 }  // namespace closecap::skeleton

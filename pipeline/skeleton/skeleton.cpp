@@ -230,4 +230,27 @@ Result<Skeleton> LoadSkeleton(const std::string& path) {
   return ParseSkeleton(*text, path);
 }
 
+// Skeleton YAML as configs/skeletons/*.yaml (ParseSkeleton reads it back).
+std::string FormatSkeletonYaml(const Skeleton& sk, const std::string& header) {
+  std::string s = header + "name: " + sk.name + "\nunits: {length: m, angle: deg}\njoints:\n";
+  const double deg = 180.0 / M_PI;
+  for (const auto& j : sk.joints) {
+    if (j.end_site) continue;
+    s += "  - name: " + j.name + "\n    parent: " + (j.parent < 0 ? std::string("~") : sk.joints[j.parent].name) + "\n";
+    s += "    offset: " + internal::V3Text(j.offset) + "\n    rotation_order: " + j.RotationOrderString() + "\n";
+    s += "    limits: {x: [" + internal::Num(j.min_angle.x() * deg) + ", " + internal::Num(j.max_angle.x() * deg) + "], y: [" +
+         internal::Num(j.min_angle.y() * deg) + ", " + internal::Num(j.max_angle.y() * deg) + "], z: [" + internal::Num(j.min_angle.z() * deg) + ", " +
+         internal::Num(j.max_angle.z() * deg) + "]}\n";
+    if (j.orient.angularDistance(Quat::Identity()) > 1e-12) s += "    orient: " + internal::QText(j.orient) + "\n";
+  }
+  bool ends = false;
+  for (const auto& j : sk.joints) {
+    if (!j.end_site) continue;
+    if (!ends) s += "end_sites:\n", ends = true;
+    s += "  - {name: " + j.name + ", parent: " + sk.joints[j.parent].name + ", offset: " + internal::V3Text(j.offset) + "}\n";
+  }
+  return s;
+}
+
+
 }  // namespace closecap::skeleton

@@ -58,6 +58,9 @@ struct Skeleton {
 
 // Parses a skeleton YAML text; `source` names the file in error messages.
 Result<Skeleton> ParseSkeleton(const std::string& yaml_text, const std::string& source);
+// Skeleton YAML as configs/skeletons/*.yaml, `header` (comment lines) first; ParseSkeleton reads it back
+// (end sites included; numbers %.9g).
+std::string FormatSkeletonYaml(const Skeleton& skeleton, const std::string& header = "");
 // Loads configs/skeletons/<name>.yaml (or any path).
 Result<Skeleton> LoadSkeleton(const std::string& path);
 

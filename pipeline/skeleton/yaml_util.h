@@ -4,6 +4,8 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <cmath>
+#include <cstdio>
 #include <string>
 
 #include "pipeline/geometry.h"
@@ -73,6 +75,18 @@ inline Result<Quat> GetQuatWxyz(const YAML::Node& v, const std::string& where) {
     return InvalidArgument(where + ": quaternion [w, x, y, z] has norm " + std::to_string(q.norm()) +
                            ", expected 1");
   return q.normalized();
+}
+
+// Numbers for the YAML writers: %.9g, tiny values written as 0 (round trip through the parsers).
+inline std::string Num(double v) {
+  char b[40];
+  std::snprintf(b, sizeof(b), "%.9g", std::abs(v) < 5e-13 ? 0.0 : v);
+  return b;
+}
+inline std::string V3Text(const Vec3& v) { return "[" + Num(v.x()) + ", " + Num(v.y()) + ", " + Num(v.z()) + "]"; }
+inline std::string QText(Quat q) {
+  q.normalize();
+  return "[" + Num(q.w()) + ", " + Num(q.x()) + ", " + Num(q.y()) + ", " + Num(q.z()) + "]";
 }
 
 }  // namespace closecap::skeleton::internal

@@ -140,7 +140,7 @@ int main(int argc, char** argv) {
   Options o;
   CLI::App app{"closecap-record: record one LIBERTY + Kinect recording into a raw session folder"};
   app.add_option("--session", o.session_dir, "session folder (created if missing)")->required();
-  app.add_option("--kind", o.kind, "field_calibration | landmarks | world_scan | object_scan | take | camera_calibration")->required();
+  app.add_option("--kind", o.kind, "field_calibration | landmarks | world_scan | object_scan | take | camera_calibration | actor_calibration")->required();
   app.add_option("--label", o.label, "recording label, unique in the session (letters, digits, _ - .)")->required();
   app.add_option("--liberty", o.liberty_port, "LIBERTY serial port, e.g. /dev/ttyUSB0 (omit for none)");
   app.add_option("--kinect", o.kinect, "freenect | openni2 | replay:DIR | none");

@@ -484,3 +484,18 @@ recordings:
       - "liberty/t03.txt"
       - "liberty/t03.idx"
       - "kinect/t03/frames.csv"
+  - label: rom
+    kind: actor_calibration
+    start_host_ns: 3698593461097
+    stop_host_ns: 3710603999125
+    start_wall_ns: 1797130898593461097
+    complete: true
+    stop_reason: "duration"
+    liberty_bytes: 2755260
+    kinect_frames_offered: 0
+    kinect_frames_written: 0
+    kinect_frames_dropped: 0
+    stations: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]
+    files:
+      - "liberty/rom.txt"
+      - "liberty/rom.idx"

@@ -484,3 +484,18 @@ recordings:
       - "liberty/t03.txt"
       - "liberty/t03.idx"
       - "kinect/t03/frames.csv"
+  - label: rom
+    kind: actor_calibration
+    start_host_ns: 7298584438795
+    stop_host_ns: 7316594403464
+    start_wall_ns: 1797138098584438795
+    complete: true
+    stop_reason: "duration"
+    liberty_bytes: 4154940
+    kinect_frames_offered: 0
+    kinect_frames_written: 0
+    kinect_frames_dropped: 0
+    stations: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]
+    files:
+      - "liberty/rom.txt"
+      - "liberty/rom.idx"

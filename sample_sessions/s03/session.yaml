@@ -465,3 +465,18 @@ recordings:
       - "liberty/t01.txt"
       - "liberty/t01.idx"
       - "kinect/t01/frames.csv"
+  - label: rom
+    kind: actor_calibration
+    start_host_ns: 3694762946066
+    stop_host_ns: 3706774759015
+    start_wall_ns: 1797130894762946066
+    complete: true
+    stop_reason: "duration"
+    liberty_bytes: 2755260
+    kinect_frames_offered: 0
+    kinect_frames_written: 0
+    kinect_frames_dropped: 0
+    stations: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]
+    files:
+      - "liberty/rom.txt"
+      - "liberty/rom.idx"

@@ -2,6 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <set>
@@ -147,10 +148,11 @@ Result<ActorTakeFigures> EvalTakeActor(const fs::path& take_dir, const fs::path&
   std::vector<ObjectAt> objects;
   const fs::path objects_csv = take_dir / "object_motion" / "objects.csv";
   if (Exists(objects_csv)) {
-    CLOSECAP_ASSIGN_OR_RETURN(Table t, ReadTable(objects_csv, {"object"}));
+    // object_motion v2 adds the offset's method and flag as text columns.
+    CLOSECAP_ASSIGN_OR_RETURN(Table t, ReadTable(objects_csv, {"object", "offset_method", "flag"}));
     const int cf = t.Col("frame"), co = t.Col("object"), cx = t.Col("x"), cqw = t.Col("qw");
     if (cf < 0 || co < 0 || cx < 0 || cqw < 0) return DataLoss(objects_csv.string() + ": missing columns");
-    // Text columns come first in `words` (there is one).
+    // `words` holds the text columns in header order: the object id first.
     std::map<std::string, size_t> index;
     for (size_t r = 0; r < t.rows.size(); ++r) {
       const std::string& id = t.words[r].at(0);
@@ -178,6 +180,15 @@ Result<ActorTakeFigures> EvalTakeActor(const fs::path& take_dir, const fs::path&
 
   double s_tip = 0, s_all = 0, s_ang = 0, depth = 0;
   long n_tip = 0, n_all = 0, n_ang = 0;
+  // Jitter: the observed joints' positions of the last two frames (est, truth), to take second differences
+  // over runs of consecutive frame numbers.
+  std::vector<Vec3> est_prev[2], gt_prev[2];
+  uint64_t prev_frame[2] = {0, 0};
+  int run = 0;  // consecutive frames seen so far (saturates at 2)
+  double s_jit_est = 0, s_jit_gt = 0;
+  long n_jit = 0;
+  std::vector<Vec3> gt_tip_prev;
+  std::vector<std::pair<double, double>> tip_by_speed;  // true fastest-fingertip speed, sum of squared tip errors
   bool penetration_measured = false;
   for (const auto& [frame, e] : est) {
     auto it = truth.find(frame);
@@ -193,6 +204,36 @@ Result<ActorTakeFigures> EvalTakeActor(const fs::path& take_dir, const fs::path&
       s_all += (fe[x].translation - ft[g].translation).squaredNorm();
       ++n_all;
     }
+    std::vector<Vec3> est_now, gt_now;
+    for (const auto& [g, x] : all) {
+      est_now.push_back(fe[x].translation);
+      gt_now.push_back(ft[g].translation);
+    }
+    {
+      // Fingertip error and true fingertip speed per frame, for the error in the fastest frames.
+      double e2 = 0, speed = 0;
+      for (size_t k = 0; k < tips.size(); ++k) {
+        e2 += (fe[tips[k].second].translation - ft[tips[k].first].translation).squaredNorm();
+        if (run > 0 && frame == prev_frame[0] + 1 && k < gt_tip_prev.size())
+          speed = std::max(speed, (ft[tips[k].first].translation - gt_tip_prev[k]).norm());
+      }
+      gt_tip_prev.clear();
+      for (const auto& tp : tips) gt_tip_prev.push_back(ft[tp.first].translation);
+      if (!tips.empty()) tip_by_speed.push_back({speed, e2});
+    }
+    run = (run > 0 && frame == prev_frame[0] + 1) ? std::min(run + 1, 3) : 1;
+    if (run == 3)
+      for (size_t k = 0; k < all.size(); ++k) {
+        s_jit_est += (est_prev[1][k] - 2.0 * est_prev[0][k] + est_now[k]).squaredNorm();
+        s_jit_gt += (gt_prev[1][k] - 2.0 * gt_prev[0][k] + gt_now[k]).squaredNorm();
+        ++n_jit;
+      }
+    est_prev[1] = std::move(est_prev[0]);
+    est_prev[0] = std::move(est_now);
+    gt_prev[1] = std::move(gt_prev[0]);
+    gt_prev[0] = std::move(gt_now);
+    prev_frame[1] = prev_frame[0];
+    prev_frame[0] = frame;
     for (const auto& [g, x] : fingers)
       for (int a = 0; a < 3; ++a) {
         if (!sk_gt.joints[g].IsFree(a)) continue;
@@ -222,6 +263,19 @@ Result<ActorTakeFigures> EvalTakeActor(const fs::path& take_dir, const fs::path&
   if (n_all > 0) out.joint_position_rms_mm = std::sqrt(s_all / n_all) * 1e3;
   if (n_ang > 0) out.joint_angle_rms_deg = std::sqrt(s_ang / n_ang);
   if (penetration_measured) out.max_penetration_mm = depth * 1e3;
+  if (n_jit > 0) {
+    out.jitter_mm = std::sqrt(s_jit_est / n_jit) * 1e3;
+    out.gt_jitter_mm = std::sqrt(s_jit_gt / n_jit) * 1e3;
+    if (*out.gt_jitter_mm > 0) out.jitter_ratio = *out.jitter_mm / *out.gt_jitter_mm;
+  }
+  if (tip_by_speed.size() >= 10 && !tips.empty()) {
+    std::sort(tip_by_speed.begin(), tip_by_speed.end(),
+              [](const auto& a, const auto& b) { return a.first > b.first; });
+    double s = 0;
+    const size_t n = tip_by_speed.size() / 10;
+    for (size_t i = 0; i < n; ++i) s += tip_by_speed[i].second;
+    out.fast_fingertip_rms_mm = std::sqrt(s / (n * tips.size())) * 1e3;
+  }
   return out;
 }
 

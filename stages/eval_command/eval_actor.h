@@ -17,6 +17,13 @@
 //                          placed at object_motion's estimated world_from_object (which is in the
 //                          template's frame, the object scan's world: gt mesh -> scan world by the scan's
 //                          gt world_from_object); null without object_motion output.
+//   jitter_mm              RMS second difference (p[f-1] - 2 p[f] + p[f+1], per tracker frame, 3-D) of the
+//                          joints joint_position_rms_mm uses, over every run of three consecutive frame numbers
+//                          present in both; gt_jitter_mm the same of the truth over the same frames, and
+//                          jitter_ratio = jitter_mm / gt_jitter_mm (the smoother's target: <= 1.2). At 240 Hz
+//                          1 mm of second difference is 57.6 m/s^2 of acceleration.
+//   fast_fingertip_rms_mm  fingertip_rms_mm over the 10 % of frames where the truth's fastest fingertip moves
+//                          most from the previous frame: a smoother that lags or flattens fast motion shows here.
 #pragma once
 
 #include <filesystem>
@@ -29,6 +36,7 @@ namespace closecap::evalreport {
 
 struct ActorTakeFigures {
   std::optional<double> fingertip_rms_mm, joint_position_rms_mm, joint_angle_rms_deg, max_penetration_mm;
+  std::optional<double> jitter_mm, gt_jitter_mm, jitter_ratio, fast_fingertip_rms_mm;
   int frames = 0;
 };
 

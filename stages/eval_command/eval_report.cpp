@@ -431,6 +431,10 @@ static Status FillActorFigures(const fs::path& db, const fs::path& gt_dir, Sessi
     t.joint_position_rms_mm = a->joint_position_rms_mm;
     t.joint_angle_rms_deg = a->joint_angle_rms_deg;
     t.max_penetration_mm = a->max_penetration_mm;
+    t.jitter_mm = a->jitter_mm;
+    t.gt_jitter_mm = a->gt_jitter_mm;
+    t.jitter_ratio = a->jitter_ratio;
+    t.fast_fingertip_rms_mm = a->fast_fingertip_rms_mm;
   }
   auto f = EvalFieldAlongTakes(db, gt_dir);
   if (!f.ok()) return f.status().WithContext("session " + s->id + ", field calibration along the takes");
@@ -667,6 +671,7 @@ Result<SessionEval> EvaluateSession(const fs::path& output_dir, const fs::path& 
   CLOSECAP_ASSIGN_OR_RETURN(s.world_alignment,
                             EvalWorldAlignment(db / "world_alignment", gt_dir, s.field_calibration.true_from_corrected));
   CLOSECAP_ASSIGN_OR_RETURN(s.camera_intrinsics, EvalCameraIntrinsics(db / "camera_intrinsics", gt_dir));
+  CLOSECAP_ASSIGN_OR_RETURN(s.actor_calibration, EvalActorCalibration(db / "actor_calibration", gt_dir));
   CLOSECAP_ASSIGN_OR_RETURN(json scene, ReadJson(gt_dir / "scene.json"));
   std::set<std::string> objects;
   if (scene.contains("objects"))
@@ -785,6 +790,19 @@ std::string ToJson(const std::vector<SessionEval>& sessions) {
                               {"orientation_rms_deg_raw_takes", Fig(f.orientation_rms_deg_raw_takes)},
                               {"orientation_rms_deg_corrected_takes", Fig(f.orientation_rms_deg_corrected_takes)}};
     {
+      const auto& a = s.actor_calibration;
+      j["actor_calibration"] = {{"bones", a.bones},
+                                {"bone_rms_mm", Fig(a.bone_rms_mm)},
+                                {"bone_rms_mm_nominal", Fig(a.bone_rms_mm_nominal)},
+                                {"observed_bones", a.observed_bones},
+                                {"observed_bone_rms_mm", Fig(a.observed_bone_rms_mm)},
+                                {"observed_bone_rms_mm_nominal", Fig(a.observed_bone_rms_mm_nominal)},
+                                {"sensor_position_rms_mm", Fig(a.sensor_position_rms_mm)},
+                                {"sensor_position_rms_mm_nominal", Fig(a.sensor_position_rms_mm_nominal)},
+                                {"sensor_rotation_rms_deg", Fig(a.sensor_rotation_rms_deg)},
+                                {"sensor_rotation_rms_deg_nominal", Fig(a.sensor_rotation_rms_deg_nominal)}};
+    }
+    {
       const auto& c = s.camera_intrinsics;
       j["camera_intrinsics"] = {
           {"focal_error_percent", Fig(c.focal_error_percent)},
@@ -816,7 +834,11 @@ std::string ToJson(const std::vector<SessionEval>& sessions) {
                         {"fingertip_rms_mm", Fig(t.fingertip_rms_mm)},
                         {"joint_position_rms_mm", Fig(t.joint_position_rms_mm)},
                         {"joint_angle_rms_deg", Fig(t.joint_angle_rms_deg)},
-                        {"max_penetration_mm", Fig(t.max_penetration_mm)}};
+                        {"max_penetration_mm", Fig(t.max_penetration_mm)},
+                        {"jitter_mm", Fig(t.jitter_mm)},
+                        {"gt_jitter_mm", Fig(t.gt_jitter_mm)},
+                        {"jitter_ratio", Fig(t.jitter_ratio)},
+                        {"fast_fingertip_rms_mm", Fig(t.fast_fingertip_rms_mm)}};
     const auto& sum = s.takes_summary;
     ojson reattached = ojson::array();
     for (const auto& r : sum.reattached)
@@ -923,6 +945,20 @@ std::string FormatTable(const std::vector<SessionEval>& sessions) {
       os << "         (calibrated: camera_intrinsics/intrinsics.yaml; nominal: the device's kinect/intrinsics.yaml, "
             "what the stages use without a calibration recording)\n";
     }
+    if (const auto& a = s.actor_calibration; a.bone_rms_mm) {
+      const std::string ac = "actor_calibration";
+      row(s.id, ac, "bone_rms_mm (" + std::to_string(a.bones) + " bones)", Cell(a.bone_rms_mm, 3));
+      row(s.id, ac, "bone_rms_mm_nominal", Cell(a.bone_rms_mm_nominal, 3));
+      row(s.id, ac, "observed_bone_rms_mm (" + std::to_string(a.observed_bones) + ")", Cell(a.observed_bone_rms_mm, 3));
+      row(s.id, ac, "observed_bone_rms_mm_nominal", Cell(a.observed_bone_rms_mm_nominal, 3));
+      row(s.id, ac, "sensor_position_rms_mm", Cell(a.sensor_position_rms_mm, 3));
+      row(s.id, ac, "sensor_position_rms_mm_nominal", Cell(a.sensor_position_rms_mm_nominal, 3));
+      row(s.id, ac, "sensor_rotation_rms_deg", Cell(a.sensor_rotation_rms_deg, 3));
+      row(s.id, ac, "sensor_rotation_rms_deg_nominal", Cell(a.sensor_rotation_rms_deg_nominal, 3));
+      os << "         (calibrated: actor_calibration/skeleton.yaml and marker_set.yaml; nominal: the session's "
+            "skeleton and marker-set files; bones: those the calibration could estimate, end sites and bones above "
+            "every sensor excluded)\n";
+    }
     for (const auto& [id, o] : s.objects) {
       std::string item = "object " + id;
       row(s.id, item, "cloud_median_mm", Cell(o.cloud_median_mm, 3));
@@ -958,6 +994,10 @@ std::string FormatTable(const std::vector<SessionEval>& sessions) {
       row(s.id, item, "joint_position_rms_mm", Cell(t.joint_position_rms_mm, 3));
       row(s.id, item, "joint_angle_rms_deg", Cell(t.joint_angle_rms_deg, 3));
       row(s.id, item, "max_penetration_mm", Cell(t.max_penetration_mm, 3));
+      row(s.id, item, "jitter_mm", Cell(t.jitter_mm, 4));
+      row(s.id, item, "gt_jitter_mm", Cell(t.gt_jitter_mm, 4));
+      row(s.id, item, "jitter_ratio", Cell(t.jitter_ratio, 3));
+      row(s.id, item, "fast_fingertip_rms_mm", Cell(t.fast_fingertip_rms_mm, 3));
     }
     const auto& sum = s.takes_summary;
     {

@@ -27,6 +27,7 @@
 #include "pipeline/geometry.h"
 #include "pipeline/status.h"
 #include "pipeline/eval/metrics.h"
+#include "stages/eval_command/eval_actor_calibration.h"
 #include "stages/field_calibration/field_calibration.h"
 
 namespace closecap::evalreport {
@@ -75,7 +76,8 @@ struct ObjectEval {
 
 struct TakeEval {
   Figure object_translation_error_mm, object_rotation_error_deg, offset_error_mm, fingertip_rms_mm,
-      joint_position_rms_mm, joint_angle_rms_deg, max_penetration_mm;
+      joint_position_rms_mm, joint_angle_rms_deg, max_penetration_mm, jitter_mm, gt_jitter_mm, jitter_ratio,
+      fast_fingertip_rms_mm;
 };
 
 // template_alignment figures of one object in one take (see EvalTemplateAlignment).
@@ -126,6 +128,7 @@ struct SessionEval {
   FieldCalibrationEval field_calibration;
   WorldAlignmentEval world_alignment;
   CameraIntrinsicsEval camera_intrinsics;
+  ActorCalibrationEval actor_calibration;
   std::map<std::string, ObjectEval> objects;
   std::map<std::string, TakeEval> takes;
   // take -> object -> template_alignment figures (the take row holds the worst object).

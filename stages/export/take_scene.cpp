@@ -123,12 +123,19 @@ Result<std::vector<JointsRow>> ParseJointsCsv(const std::string& text, const ske
 Result<std::map<std::string, ObjectPoses>> ParseObjectsCsv(const std::string& text, const std::string& source) {
   const auto lines = Lines(text);
   if (lines.empty()) return DataLoss(source + ": empty (no header)");
-  static const char* kHeader = "frame,host_time_ns,object,x,y,z,qw,qx,qy,qz";
-  if (lines[0] != kHeader) return DataLoss(source + ": header is not '" + std::string(kHeader) + "'");
+  // object_motion v2 appends offset_method,offset_confident,flag (where the offset came from); the pose is
+  // in the first ten columns either way and that is all the export uses.
+  static const std::string kHeader = "frame,host_time_ns,object,x,y,z,qw,qx,qy,qz";
+  static const std::string kFlagged = kHeader + ",offset_method,offset_confident,flag";
+  if (lines[0] != kHeader && lines[0] != kFlagged)
+    return DataLoss(source + ": header is neither '" + kHeader + "' nor '" + kFlagged + "'");
+  const size_t ncells = lines[0] == kHeader ? 10 : 13;
   std::map<std::string, ObjectPoses> out;
   for (size_t l = 1; l < lines.size(); ++l) {
     const auto cells = SplitCsv(lines[l]);
-    if (cells.size() != 10) return DataLoss(At(source, l) + ": " + std::to_string(cells.size()) + " cells, expected 10");
+    if (cells.size() != ncells)
+      return DataLoss(At(source, l) + ": " + std::to_string(cells.size()) + " cells, expected " +
+                      std::to_string(ncells));
     uint64_t frame;
     if (!ParseU64(cells[0], &frame)) return DataLoss(At(source, l) + ": frame is not a frame number");
     double v[7];

@@ -25,6 +25,32 @@ Result<Rigid3> ParseObjectFromMarker(const nlohmann::json& poses, const std::str
   }
 }
 
+const char* OffsetFlag(const OffsetSource& source) {
+  if (source.method == "manual") return "manual";
+  if (source.confident.has_value() && !*source.confident) return "low_confidence";
+  if (!source.confident.has_value()) return "unknown";
+  return "ok";
+}
+
+Result<OffsetSource> ParseOffsetSource(const nlohmann::json& poses, const std::string& object,
+                                       const std::string& source) {
+  OffsetSource out;
+  if (!poses.contains("objects") || !poses["objects"].is_object() || !poses["objects"].contains(object)) return out;
+  const auto& o = poses["objects"][object];
+  if (o.contains("method") && !o["method"].is_null()) {
+    if (!o["method"].is_string()) return DataLoss(source + ": objects." + object + ".method is not a string");
+    out.method = o["method"].get<std::string>();
+    // The method lands in a CSV cell: refuse what would break the row.
+    if (out.method.empty() || out.method.find_first_of(",\n\r\"") != std::string::npos)
+      return DataLoss(source + ": objects." + object + ".method \"" + out.method + "\" is not a plain word");
+  }
+  if (o.contains("confident") && !o["confident"].is_null()) {
+    if (!o["confident"].is_boolean()) return DataLoss(source + ": objects." + object + ".confident is not true/false");
+    out.confident = o["confident"].get<bool>();
+  }
+  return out;
+}
+
 Result<std::vector<ObjectTrack>> TrackObjects(const std::vector<tracker::TrackerSample>& samples,
                                               const std::map<std::string, int>& station_of_object,
                                               const std::map<std::string, Rigid3>& object_from_marker,
@@ -89,16 +115,17 @@ std::string FormatObjectsCsv(const std::vector<ObjectTrack>& tracks) {
     return tracks[a.track].id < tracks[b.track].id;
   });
   std::ostringstream os;
-  os << "frame,host_time_ns,object,x,y,z,qw,qx,qy,qz\n";
+  os << "frame,host_time_ns,object,x,y,z,qw,qx,qy,qz,offset_method,offset_confident,flag\n";
   char buf[160];
   for (const Row& r : rows) {
     const ObjectTrack& t = tracks[r.track];
     const Rigid3& p = t.world_from_object[r.index];
     Quat q = p.rotation;
     if (q.w() < 0) q.coeffs() = -q.coeffs();
-    std::snprintf(buf, sizeof buf, ",%.6f,%.6f,%.6f,%.7f,%.7f,%.7f,%.7f\n", p.translation.x(), p.translation.y(),
+    std::snprintf(buf, sizeof buf, ",%.6f,%.6f,%.6f,%.7f,%.7f,%.7f,%.7f,", p.translation.x(), p.translation.y(),
                   p.translation.z(), q.w(), q.x(), q.y(), q.z());
-    os << r.frame << ',' << t.host_time_ns[r.index] << ',' << t.id << buf;
+    os << r.frame << ',' << t.host_time_ns[r.index] << ',' << t.id << buf << t.offset.method << ','
+       << (t.offset.confident.value_or(false) ? 1 : 0) << ',' << OffsetFlag(t.offset) << '\n';
   }
   return os.str();
 }

@@ -9,6 +9,7 @@
 #pragma once
 
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -22,10 +23,28 @@
 
 namespace closecap::objectmotion {
 
+// Where an object's object_from_marker came from (template_alignment/poses.json), so every row of
+// objects.csv says whether its pose rests on a trusted offset: a low-confidence or a hand-given one moves
+// the object exactly like a good one, and nothing downstream could tell otherwise.
+struct OffsetSource {
+  std::string method = "unknown";  // poses.json "method" (manual, prior_icp, ransac, prior, ...); "unknown" when absent
+  std::optional<bool> confident;   // poses.json "confident"; absent in files that do not score the offset
+};
+
+// The per-row flag of objects.csv: "manual" (a hand-given offset, only scored), else "low_confidence"
+// (template_alignment did not trust its own result), else "unknown" (poses.json does not say), else "ok".
+// Manual wins over low confidence: what a user must check first is that a person, not the data, set it.
+const char* OffsetFlag(const OffsetSource& source);
+
+// poses.json "objects.<id>.method" / ".confident"; DataLoss when present with the wrong type.
+Result<OffsetSource> ParseOffsetSource(const nlohmann::json& poses, const std::string& object,
+                                       const std::string& source);
+
 struct ObjectTrack {
   std::string id;
   int station = 0;
   Rigid3 object_from_marker;
+  OffsetSource offset;  // where object_from_marker came from (copied onto every row of objects.csv)
   std::vector<uint64_t> frames;
   std::vector<int64_t> host_time_ns;
   std::vector<Rigid3> world_from_object;
@@ -46,7 +65,11 @@ Result<std::vector<ObjectTrack>> TrackObjects(const std::vector<tracker::Tracker
                                               const Sim3& world_from_magnetic, bool correct_orientations,
                                               const std::string& where);
 
-// objects.csv: frame,host_time_ns,object,x,y,z,qw,qx,qy,qz (world_from_object; metres, qw >= 0), by frame then object.
+// objects.csv, by frame then object:
+//   frame,host_time_ns,object,x,y,z,qw,qx,qy,qz,offset_method,offset_confident,flag
+// world_from_object (metres, qw >= 0), then the track's OffsetSource: the method, 1 when template_alignment
+// called the offset confident (0 when not or unknown) and OffsetFlag. The first ten columns are those of
+// object_motion v1, so readers of the pose alone need not change.
 std::string FormatObjectsCsv(const std::vector<ObjectTrack>& tracks);
 
 }  // namespace closecap::objectmotion

@@ -4,7 +4,10 @@
 // alignment, and template_alignment/poses.json (object_from_marker per
 // object). poses.json is declared optional so a pipeline without the
 // template_alignment stage still builds; then objects.csv holds only its
-// header and qa.json says why (status "no_template_alignment").
+// header and qa.json says why (status "no_template_alignment"). Every row of
+// objects.csv carries where its object's offset came from (method, confident,
+// flag: object_motion.h FormatObjectsCsv), and a take whose object rests on a
+// low-confidence or manual offset gets a run warning.
 #include <cmath>
 
 #include "pipeline/fs.h"
@@ -24,7 +27,7 @@ nlohmann::json PoseJson(const Rigid3& p) {
 class ObjectMotionStage : public Stage {
  public:
   std::string Name() const override { return "object_motion"; }
-  int Version() const override { return 1; }
+  int Version() const override { return 2; }  // v2: offset_method, offset_confident, flag columns
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override { return !ctx.take->objects.empty(); }
   std::vector<InputDecl> Inputs() const override {
@@ -57,6 +60,7 @@ class ObjectMotionStage : public Stage {
 
     std::map<std::string, int> station_of_object;
     std::map<std::string, Rigid3> object_from_marker;
+    std::map<std::string, OffsetSource> offset_source;
     for (const std::string& id : ctx.take->objects) {
       const ObjectConfig* o = ctx.session->FindObject(id);
       if (!o) return InvalidArgument(where + ": object " + id + " is not an object of the session");
@@ -69,8 +73,11 @@ class ObjectMotionStage : public Stage {
         continue;
       }
       if (!p.ok()) return p.status().WithContext(where);
+      auto src = ParseOffsetSource(poses, id, poses_in[0]->path.string());
+      if (!src.ok()) return src.status().WithContext(where);
       station_of_object[id] = o->station;
       object_from_marker[id] = *p;
+      offset_source[id] = *src;
     }
 
     CLOSECAP_ASSIGN_OR_RETURN(take_input::TakeSensorInputs inputs, take_input::LoadTakeSensorInputs(ctx));
@@ -85,9 +92,16 @@ class ObjectMotionStage : public Stage {
     qa["field_corrected"] = correction.has_value();
     qa["orientations_corrected"] = correction.has_value() && correct_orientations;
     qa["objects"] = nlohmann::json::object();
-    for (const auto& t : tracks) {
+    for (auto& t : tracks) {
+      t.offset = offset_source.at(t.id);
+      const std::string flag = OffsetFlag(t.offset);
+      if (flag != "ok")
+        ctx.Warn("object_motion " + where + ": object " + t.id + " rests on a " +
+                 (flag == "manual" ? std::string("manual") : flag == "low_confidence" ? "low-confidence" : "unscored") +
+                 " offset (template_alignment method " + t.offset.method + "): its " + std::to_string(t.frames.size()) +
+                 " rows of objects.csv are flagged " + flag);
       const auto& src = poses["objects"][t.id];
-      nlohmann::json e = {{"station", t.station}, {"frames", t.frames.size()},
+      nlohmann::json e = {{"station", t.station}, {"frames", t.frames.size()}, {"flag", flag},
                           {"object_from_marker", PoseJson(t.object_from_marker)}};
       for (const char* k : {"confident", "method", "fitness", "inlier_rmse_mm"})
         if (src.contains(k)) e[k] = src[k];

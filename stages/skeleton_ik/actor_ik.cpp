@@ -24,9 +24,13 @@ Status ActorIkOptions::Check() const {
     return InvalidArgument("skeleton_ik priors must be >= 0");
   if (!(damping_m_per_rad > 0)) return InvalidArgument("skeleton_ik.damping_m_per_rad must be > 0");
   if (!(step_tolerance_rad > 0)) return InvalidArgument("skeleton_ik.step_tolerance_rad must be > 0");
+  if (!(cost_tolerance >= 0) || !(cost_tolerance < 1))
+    return InvalidArgument("skeleton_ik.cost_tolerance must be in [0, 1)");
   if (!(body_sensor_weight > 0)) return InvalidArgument("skeleton_ik.body_sensor_weight must be > 0");
   if (!(temporal_prior_m_per_rad >= 0)) return InvalidArgument("skeleton_ik.temporal_prior_m_per_rad must be >= 0");
   if (!(recovery_residual_m > 0)) return InvalidArgument("skeleton_ik.recovery_residual_mm must be > 0");
+  if (!(recovery_gain_m >= 0)) return InvalidArgument("skeleton_ik.recovery_gain_mm must be >= 0");
+  if (recovery_retry_frames < 1) return InvalidArgument("skeleton_ik.recovery_retry_frames must be >= 1");
   if (!(root_translation_prior > 0) || !(root_rotation_prior_m_per_rad > 0))
     return InvalidArgument("skeleton_ik root priors must be > 0");
   return Status::Ok();
@@ -163,6 +167,35 @@ Result<ActorSolver> ActorSolver::Create(const Skeleton& sk, const MarkerSet& ms,
       solver.affects_.push_back(aff);
     }
   }
+  // Sparse structure: each sensor's chain (ascending DOF index = root, then joints parents first), each DOF's
+  // row in the packed factor. All chains through a DOF share the prefix before it (the path to the root is
+  // unique), so that prefix is the DOF's whole coupling.
+  const int m = static_cast<int>(solver.dofs_.size());
+  solver.chains_.assign(ms.sensors.size(), {});
+  for (int k = 0; k < m; ++k) {
+    Dof& d = solver.dofs_[k];
+    if (d.joint >= 0) {
+      const Joint& jt = sk.joints[d.joint];
+      while (jt.rotation_order[d.slot] != d.axis) ++d.slot;
+    }
+    for (size_t s = 0; s < ms.sensors.size(); ++s)
+      if (solver.affects_[k][s]) {
+        if (d.chain < 0) {
+          d.chain = static_cast<int>(s);
+          d.depth = static_cast<int>(solver.chains_[s].size());
+        }
+        solver.chains_[s].push_back(k);
+      }
+  }
+  for (int k = 0; k < m; ++k) {
+    solver.dofs_[k].row = solver.packed_size_;
+    solver.packed_size_ += solver.dofs_[k].depth + 1;
+  }
+  solver.joint_dof_.assign(n, -1);
+  for (int k = m - 1; k >= 0; --k)
+    if (solver.dofs_[k].joint >= 0) solver.joint_dof_[solver.dofs_[k].joint] = k;
+  for (int j = 0; j < n; ++j)
+    if (relevant[j]) solver.fk_joints_.push_back(j);
   return solver;
 }
 
@@ -211,8 +244,251 @@ ActorPose ActorSolver::InitialPose(const std::vector<SensorGoal>& goals) const {
   return p;
 }
 
+namespace {
+
+// x * R_axis(a) for a local axis rotation: only two columns change.
+inline void RotateLocal(Mat3* m, int axis, double a) {
+  if (a == 0.0) return;
+  const double c = std::cos(a), s = std::sin(a);
+  const int i = (axis + 1) % 3, j = (axis + 2) % 3;
+  const Vec3 ci = m->col(i), cj = m->col(j);
+  m->col(i) = c * ci + s * cj;
+  m->col(j) = c * cj - s * ci;
+}
+
+}  // namespace
+
+// The sparse solver's per-frame state: FK of one pose, reused between attempts (swapped, never copied).
+struct ActorSolver::FkState {
+  std::vector<Mat3> rot;         // world_from_joint rotation, per joint (FK joints only)
+  std::vector<Vec3> pos;         // world_from_joint translation
+  std::vector<Vec3> axis;        // per DOF: its world rotation axis (root translation: the world axis)
+  std::vector<Vec3> sensor_pos;  // per goal: predicted sensor position
+  Eigen::VectorXd r;             // residuals, 6 per goal
+};
+
 ActorPose ActorSolver::Solve(const std::vector<SensorGoal>& goals, const ActorPose& initial, int max_iterations,
                              bool temporal) const {
+  if (options_.dense_reference) return SolveDense(goals, initial, max_iterations, temporal);
+  const Skeleton& sk = skeleton_;
+  const int m = static_cast<int>(dofs_.size());
+  const int ng = static_cast<int>(goals.size());
+  const double wr = options_.use_orientations ? options_.metres_per_radian : 0.0;
+  ActorPose cur = initial;
+  skeleton::ClampToLimits(sk, &cur.angles);
+  // The previous frame's angles per DOF (temporal prior) and the current ones.
+  Eigen::VectorXd previous(m), q(m);
+  for (int k = 0; k < m; ++k) {
+    const Dof& d = dofs_[k];
+    previous[k] = q[k] = d.joint >= 0 ? cur.angles[d.joint][d.axis] : 0.0;
+  }
+  const double tw2 = temporal ? options_.temporal_prior_m_per_rad * options_.temporal_prior_m_per_rad : 0.0;
+  std::vector<Quat> seg_rot(marker_set_.sensors.size());
+  for (size_t s = 0; s < seg_rot.size(); ++s) seg_rot[s] = marker_set_.sensors[s].segment_from_sensor.rotation;
+
+  FkState a_state, b_state;
+  for (FkState* st : {&a_state, &b_state}) {
+    st->rot.resize(sk.joints.size());
+    st->pos.resize(sk.joints.size());
+    st->axis.resize(m);
+    st->sensor_pos.resize(ng);
+    st->r.resize(6 * ng);
+  }
+  FkState* fk = &a_state;
+  FkState* trial_fk = &b_state;
+
+  // Cost of `p` (angles `qv` for the DOFs); fills `st`.
+  auto evaluate = [&](const ActorPose& p, const Eigen::VectorXd& qv, FkState* st) {
+    const Mat3 root_r = p.world_from_root.rotation.toRotationMatrix();
+    for (int j : fk_joints_) {
+      const Joint& jt = sk.joints[j];
+      const Mat3& pr = jt.parent < 0 ? root_r : st->rot[jt.parent];
+      const Vec3& pt = jt.parent < 0 ? p.world_from_root.translation : st->pos[jt.parent];
+      Mat3 mj = pr * jt.orient.toRotationMatrix();
+      st->pos[j] = pt + pr * jt.offset;
+      const int first = joint_dof_[j];
+      for (int slot = 0; slot < 3; ++slot) {
+        const int ax = jt.rotation_order[slot];
+        if (first >= 0)
+          for (int k = first; k < m && dofs_[k].joint == j; ++k)
+            if (dofs_[k].slot == slot) st->axis[k] = mj.col(ax);
+        RotateLocal(&mj, ax, p.angles[j][ax]);
+      }
+      st->rot[j] = mj;
+    }
+    for (int k = 0; k < m && dofs_[k].joint < 0; ++k) st->axis[k] = Vec3::Unit(dofs_[k].axis % 3);
+    for (int g = 0; g < ng; ++g) {
+      const auto& s = marker_set_.sensors[goals[g].sensor];
+      const Mat3& R = st->rot[s.joint];
+      const Vec3 ps = st->pos[s.joint] + R * s.segment_from_sensor.translation;
+      const Quat qs = Quat(R) * seg_rot[goals[g].sensor];
+      st->sensor_pos[g] = ps;
+      const double w = sensor_weight_[goals[g].sensor];
+      st->r.segment<3>(6 * g) = w * (goals[g].world_from_sensor.translation - ps);
+      st->r.segment<3>(6 * g + 3) = w * wr * LogQuat(goals[g].world_from_sensor.rotation * qs.conjugate());
+    }
+    double cost = st->r.squaredNorm() + RootPriorCost(p);
+    for (int k = 0; k < m; ++k) {
+      const Dof& d = dofs_[k];
+      if (d.joint < 0) continue;
+      const double v = qv[k], dv = v - previous[k];
+      cost += d.prior * d.prior * v * v + tw2 * dv * dv;
+    }
+    return cost;
+  };
+
+  double cost = evaluate(cur, q, fk);
+  double lambda = options_.damping_m_per_rad;
+  // Packed lower-triangular normal equations: row k holds H(k, chain prefix) then H(k, k).
+  std::vector<double> jtj(packed_size_), h(packed_size_);
+  Eigen::VectorXd jtr(m), g(m), dq(m), trial_q(m);
+  std::vector<Eigen::Matrix<double, 6, 1>> col;
+  std::vector<char> frozen(m);
+  ActorPose trial = cur;
+  int it = 0;
+  for (; it < max_iterations && m > 0; ++it) {
+    // J^T J and J^T r, sensor by sensor over its chain only.
+    std::fill(jtj.begin(), jtj.end(), 0.0);
+    jtr.setZero();
+    for (int gi = 0; gi < ng; ++gi) {
+      const int s = goals[gi].sensor;
+      const std::vector<int>& chain = chains_[s];
+      const int n = static_cast<int>(chain.size());
+      const double w = sensor_weight_[s];
+      col.resize(std::max<size_t>(col.size(), n));
+      const Vec3& ps = fk->sensor_pos[gi];
+      for (int i = 0; i < n; ++i) {
+        const Dof& d = dofs_[chain[i]];
+        const Vec3& u = fk->axis[chain[i]];
+        if (d.joint < 0 && d.axis < 3) {
+          col[i] << w * u, Vec3::Zero();
+        } else {
+          const Vec3& o = d.joint < 0 ? cur.world_from_root.translation : fk->pos[d.joint];
+          col[i] << w * u.cross(ps - o), (w * wr) * u;
+        }
+      }
+      const auto rg = fk->r.segment<6>(6 * gi);
+      for (int i = 0; i < n; ++i) {
+        double* row = &jtj[dofs_[chain[i]].row];
+        for (int j = 0; j <= i; ++j) row[j] += col[i].dot(col[j]);
+        jtr[chain[i]] += col[i].dot(rg);
+      }
+    }
+    Vec3 root_dt = Vec3::Zero(), root_dw = Vec3::Zero();
+    if (nominal_root_) {
+      root_dt = cur.world_from_root.translation - nominal_root_->translation;
+      root_dw = LogQuat(cur.world_from_root.rotation * nominal_root_->rotation.conjugate());
+    }
+    bool accepted = false;
+    for (int attempt = 0; attempt < 8 && !accepted; ++attempt) {
+      // Active set: an axis on a limit that the step would push further out is frozen.
+      std::fill(frozen.begin(), frozen.end(), 0);
+      for (int pass = 0; pass < 4; ++pass) {
+        h = jtj;
+        for (int k = 0; k < m; ++k) {
+          const Dof& d = dofs_[k];
+          double* row = &h[d.row];
+          row[d.depth] += lambda * lambda + d.prior * d.prior + (d.joint >= 0 ? tw2 : 0.0);
+          g[k] = jtr[k];
+          if (d.joint >= 0)
+            g[k] -= d.prior * d.prior * q[k] + tw2 * (q[k] - previous[k]);
+          else if (nominal_root_)
+            g[k] -= d.prior * d.prior * (d.axis < 3 ? root_dt[d.axis] : root_dw[d.axis - 3]);
+          if (frozen[k]) {
+            std::fill(row, row + d.depth, 0.0);
+            row[d.depth] = 1.0;
+            g[k] = 0.0;
+          } else {
+            const int* prefix = chains_[d.chain].data();
+            for (int i = 0; i < d.depth; ++i)
+              if (frozen[prefix[i]]) row[i] = 0.0;
+          }
+        }
+        // LDL^T without fill-in, deepest DOF first (see the header).
+        for (int k = m - 1; k >= 0; --k) {
+          const Dof& d = dofs_[k];
+          double* row = &h[d.row];
+          const double dk = row[d.depth];
+          const int* prefix = chains_[d.chain].data();
+          for (int i = 0; i < d.depth; ++i) {
+            const double f = row[i] / dk;
+            if (f == 0.0) continue;
+            double* arow = &h[dofs_[prefix[i]].row];  // its prefix is prefix[0..i)
+            for (int j = 0; j <= i; ++j) arow[j] -= f * row[j];
+            g[prefix[i]] -= f * g[k];
+          }
+          for (int i = 0; i < d.depth; ++i) row[i] /= dk;
+        }
+        for (int k = 0; k < m; ++k) {
+          const Dof& d = dofs_[k];
+          const double* row = &h[d.row];
+          const int* prefix = chains_[d.chain].data();
+          double x = g[k] / row[d.depth];
+          for (int i = 0; i < d.depth; ++i) x -= row[i] * dq[prefix[i]];
+          dq[k] = x;
+        }
+        bool froze = false;
+        for (int k = 0; k < m; ++k) {
+          const Dof& d = dofs_[k];
+          if (d.joint < 0 || frozen[k]) continue;
+          const Joint& jt = sk.joints[d.joint];
+          if ((q[k] <= jt.min_angle[d.axis] + 1e-9 && dq[k] < 0) || (q[k] >= jt.max_angle[d.axis] - 1e-9 && dq[k] > 0)) {
+            frozen[k] = 1;
+            froze = true;
+          }
+        }
+        if (!froze) break;
+      }
+      const double mx = dq.cwiseAbs().maxCoeff();
+      if (mx > 0.5) dq *= 0.5 / mx;
+      // Apply: angles projected onto their limits, the root rotation as a world-frame increment.
+      trial.world_from_root = cur.world_from_root;
+      trial.angles = cur.angles;
+      Vec3 dt = Vec3::Zero(), dw = Vec3::Zero();
+      double moved = 0;  // largest applied change (after the projection), radians
+      for (int k = 0; k < m; ++k) {
+        const Dof& d = dofs_[k];
+        if (d.joint < 0) {
+          (d.axis < 3 ? dt[d.axis] : dw[d.axis - 3]) += dq[k];
+          moved = std::max(moved, std::abs(dq[k]));
+          continue;
+        }
+        const Joint& jt = sk.joints[d.joint];
+        const double v = std::clamp(q[k] + dq[k], jt.min_angle[d.axis], jt.max_angle[d.axis]);
+        moved = std::max(moved, std::abs(v - q[k]));
+        trial_q[k] = v;
+        trial.angles[d.joint][d.axis] = v;
+      }
+      if (dw.norm() > 0)
+        trial.world_from_root.rotation =
+            (Quat(Eigen::AngleAxisd(dw.norm(), dw.normalized())) * trial.world_from_root.rotation).normalized();
+      trial.world_from_root.translation += dt;
+      const double tc = evaluate(trial, trial_q, trial_fk);
+      if (tc < cost) {
+        std::swap(cur.angles, trial.angles);
+        cur.world_from_root = trial.world_from_root;
+        for (int k = 0; k < m; ++k)
+          if (dofs_[k].joint >= 0) q[k] = trial_q[k];
+        std::swap(fk, trial_fk);
+        accepted = true;
+        // Converged when the applied step is below the tolerance (a DOF pushed into its limit does not count:
+        // the projection took its step back) or the cost falls by less than cost_tolerance of itself.
+        const bool small = moved < options_.step_tolerance_rad || cost - tc < options_.cost_tolerance * cost + 1e-14;
+        cost = tc;
+        lambda = std::max(lambda / 3.0, 1e-6);
+        if (small) it = max_iterations;
+      } else {
+        lambda *= 4.0;
+      }
+    }
+    if (!accepted) break;
+  }
+  cur.iterations = std::min(it, max_iterations);
+  return cur;
+}
+
+ActorPose ActorSolver::SolveDense(const std::vector<SensorGoal>& goals, const ActorPose& initial, int max_iterations,
+                                  bool temporal) const {
   const Skeleton& sk = skeleton_;
   const int m = static_cast<int>(dofs_.size());
   const int rows = 6 * static_cast<int>(goals.size());
@@ -512,22 +788,40 @@ std::vector<ActorPose> SolveTake(const ActorSolver& solver, const std::vector<Ta
   std::vector<ActorPose> out;
   out.reserve(frames.size());
   const ActorIkOptions& o = solver.options();
+  long last_futile = std::numeric_limits<long>::min() / 2;  // frame of the last cold start that lost
+  double previous_worst = std::numeric_limits<double>::infinity();  // worst residual of the previous frame
   for (size_t i = 0; i < frames.size(); ++i) {
     if (i == 0) {
       out.push_back(solver.SolveCold(frames[i].goals));
     } else {
       ActorPose p = solver.Solve(frames[i].goals, out.back(), o.max_iterations);
       // Recovery: a warm start carried from a wrong local minimum (or a jump in the data) leaves a large
-      // residual; a cold start decides then, and the better of the two is kept.
+      // residual; a cold start decides then.
       double worst = 0;
       for (const SensorResidual& r : solver.Residuals(frames[i].goals, p)) worst = std::max(worst, r.position_m);
-      if (worst > o.recovery_residual_m) {
+      if (o.dense_reference) {
+        // The pre-issue-15 rule: every such frame, and the lower cost wins.
+        if (worst > o.recovery_residual_m) {
+          ActorPose c = solver.SolveCold(frames[i].goals);
+          if (solver.Cost(frames[i].goals, c) < solver.Cost(frames[i].goals, p)) {
+            c.iterations += p.iterations;
+            p = c;
+          }
+        }
+      } else if (worst > o.recovery_residual_m &&
+                 (worst > 1.5 * previous_worst || static_cast<long>(i) - last_futile >= o.recovery_retry_frames)) {
         ActorPose c = solver.SolveCold(frames[i].goals);
-        if (solver.Cost(frames[i].goals, c) < solver.Cost(frames[i].goals, p)) {
+        if (solver.Cost(frames[i].goals, c) < solver.Cost(frames[i].goals, p) - o.recovery_gain_m * o.recovery_gain_m) {
           c.iterations += p.iterations;
           p = c;
+          worst = 0;
+          for (const SensorResidual& r : solver.Residuals(frames[i].goals, p)) worst = std::max(worst, r.position_m);
+        } else {
+          p.iterations += c.iterations;
+          last_futile = static_cast<long>(i);
         }
       }
+      previous_worst = worst;
       out.push_back(p);
     }
   }

@@ -30,6 +30,17 @@
 //
 // Bone lengths come from the skeleton file as they are: nothing is calibrated
 // per actor (docs/skeleton_ik.md says what that costs).
+//
+// Speed (issue 15): the normal equations are built per sensor (a sensor's 6
+// rows touch only the DOFs on its chain to the root) and factored without
+// fill-in: ordered root first, a DOF couples only with the DOFs of its own
+// joint and its ancestors (a kinematic tree), so eliminating the deepest DOF
+// first only updates entries that are already non-zero. That costs
+// sum(chain depth^2) instead of DOFs^3 per factorisation (the fingers of a
+// hand never couple with each other), so the active set can refactor freely;
+// the FK of a trial step is kept and swapped in, never copied.
+// `dense_reference` keeps the pre-issue-15 dense solver for the tests and the
+// bench to compare against.
 #pragma once
 
 #include <cstdint>
@@ -75,11 +86,27 @@ struct ActorIkOptions {
   // A warm-started frame whose worst sensor residual exceeds this is also
   // solved from a cold start, and the better solution kept, metres.
   double recovery_residual_m = 0.025;
+  // The cold start replaces the warm one only when it lowers the cost by more than this squared (metres):
+  // a warm start stuck in a wrong minimum leaves a sensor centimetres off, while two solutions of nearly
+  // the same cost (an elbow swivel either way, sensors outside the calibrated volume that no pose fits)
+  // are a tie, and switching between them frame to frame is a jump in the motion.
+  double recovery_gain_m = 0.01;
+  // After a cold start that lost, the next one waits this many frames (1 s at 240 Hz) unless the worst
+  // residual jumps (1.5x the previous frame's): a sensor that fits no pose (outside the calibrated volume,
+  // the sample takes' feet and torso at 25-40 mm) would otherwise cost a cold start every frame.
+  int recovery_retry_frames = 240;
   // Initial Levenberg-Marquardt damping, metres per radian.
   double damping_m_per_rad = 0.001;
-  // Converged when no angle moves more than this in a step, radians (or the
-  // cost falls by less than 1e-9 of itself).
+  // Converged when no angle moves more than this in a step, radians (after the
+  // projection onto the limits) ...
   double step_tolerance_rad = 1e-4;
+  // ... or when a step lowers the cost by less than this fraction of it (dense_reference: 1e-9). With noisy
+  // sensors Gauss-Newton converges only linearly (ratio ~0.7 per iteration) along the directions the data
+  // hardly fixes (a finger's flexion split, held by the weak priors): on a fixed-root rig 1e-6 stops after
+  // 4-5 iterations instead of 10, leaving < 0.3 deg in those directions, a cost change 1e-6 of the noise's.
+  // (The free or prior-held roots of the sample rigs creep along flatter valleys: most frames still
+  // reach max_iterations.)
+  double cost_tolerance = 1e-6;
   // Hands-only rig (no sensor fixes the root) without world_from_root: the
   // root's 6 DOF are solved with these pulls towards the per-take nominal
   // placement (EstimateNominalRoot). Much stronger than the arm priors, so the
@@ -88,6 +115,10 @@ struct ActorIkOptions {
   // moves the root rather than leaving a residual.
   double root_translation_prior = 0.1;       // metres of residual per metre of root offset
   double root_rotation_prior_m_per_rad = 0.05;  // metres per radian of root rotation
+  // Solve with the pre-issue-15 dense Levenberg-Marquardt (dense Jacobian,
+  // dense LDLT, its stop rule): the same cost, 4-5x slower; kept as the
+  // reference the tests and bench/skeleton_ik compare the sparse solver with.
+  bool dense_reference = false;
   Status Check() const;
 };
 
@@ -153,7 +184,14 @@ class ActorSolver {
     int joint = -1;  // -1: root
     int axis = 0;    // root: 0-2 translation, 3-5 rotation; joints: local axis
     double prior = 0.0;
+    int slot = 0;    // joints: position of `axis` in the joint's rotation order
+    int depth = 0;   // DOFs before this one on every sensor chain through it (its row length in the factor)
+    int row = 0;     // offset of its row (depth + 1 entries, the diagonal last) in the packed factor
+    int chain = -1;  // a marker-set sensor whose chain holds it (chains_[chain][0..depth) are its couplings)
   };
+  struct FkState;
+  ActorPose SolveDense(const std::vector<SensorGoal>& goals, const ActorPose& initial, int max_iterations,
+                       bool temporal) const;
   skeleton::Skeleton skeleton_;
   skeleton::MarkerSet marker_set_;
   std::optional<Rigid3> fixed_root_;
@@ -163,6 +201,11 @@ class ActorSolver {
   std::vector<double> sensor_weight_;  // per marker-set sensor
   // affects_[k][s]: DOF k moves sensor s (its joint is the sensor's segment or an ancestor).
   std::vector<std::vector<char>> affects_;
+  // chains_[s]: the DOFs that move marker-set sensor s, ascending (root first, then ancestors before descendants).
+  std::vector<std::vector<int>> chains_;
+  int packed_size_ = 0;          // entries of the packed lower-triangular factor
+  std::vector<int> fk_joints_;   // joints FK must visit (ancestors of some sensor), ascending
+  std::vector<int> joint_dof_;   // per joint: its first DOF (-1: none), DOFs of a joint are consecutive
   double RootPriorCost(const ActorPose& pose) const;
 };
 
@@ -184,7 +227,8 @@ struct TakeFrame {
 Result<Rigid3> EstimateNominalRoot(const skeleton::Skeleton& skeleton, const skeleton::MarkerSet& marker_set,
                                    const std::vector<TakeFrame>& frames);
 
-// Solves every frame in order, each warm-started from the previous solution.
+// Solves every frame in order, each warm-started from the previous solution (the recovery: see
+// recovery_residual_m, recovery_gain_m, recovery_retry_frames).
 std::vector<ActorPose> SolveTake(const ActorSolver& solver, const std::vector<TakeFrame>& frames);
 
 // Marker-set sensor index for each rig station: a station whose role names a

@@ -9,21 +9,25 @@
 
 #include "pipeline/fs.h"
 #include "pipeline/log.h"
-#include "pipeline/skeleton/bvh.h"
 #include "pipeline/stage.h"
 #include "stages/skeleton_ik/actor_ik.h"
+#include "stages/skeleton_ik/contact.h"  // contact-aware post-pass (issue 15)
+#include "stages/skeleton_ik/smoother.h"  // offline sensor smoothing (issue 15)
 #include "stages/skeleton_ik/take_frames.h"
+#include "stages/skeleton_ik/take_outputs.h"
 
 namespace closecap::actor {
 namespace {
 
 struct StageOptions {
   ActorIkOptions ik;
+  SmootherOptions smoother;
   TakeInputOptions input;
   std::vector<double> world_from_root;  // empty, or x, y, z, qw, qx, qy, qz
   double warn_residual_m = 0.02;        // warn when a sensor's RMS residual after IK exceeds this
   Status Check() const {
     CLOSECAP_RETURN_IF_ERROR(ik.Check());
+    CLOSECAP_RETURN_IF_ERROR(smoother.Check());
     if (!world_from_root.empty() && world_from_root.size() != 7)
       return InvalidArgument("skeleton_ik.world_from_root must be [] or [x, y, z, qw, qx, qy, qz] (got " +
                              std::to_string(world_from_root.size()) + " numbers)");
@@ -50,8 +54,18 @@ StageOptions FromJson(const nlohmann::json& o) {
   s.ik.finger_prior_m_per_rad = o.at("finger_prior_m_per_rad").get<double>();
   s.ik.damping_m_per_rad = o.at("damping_m_per_rad").get<double>();
   s.ik.step_tolerance_rad = o.at("step_tolerance_rad").get<double>();
+  s.ik.cost_tolerance = o.at("cost_tolerance").get<double>();
+  s.smoother.enabled = o.at("smoother").get<bool>();
+  s.smoother.joints = o.at("smoother_joints").get<bool>();
+  s.smoother.rate_hz = o.at("smoother_rate_hz").get<double>();
+  s.smoother.position_sigma_m = o.at("smoother_position_sigma_mm").get<double>() * 1e-3;
+  s.smoother.orientation_sigma_rad = o.at("smoother_orientation_sigma_deg").get<double>() * M_PI / 180.0;
+  s.smoother.acceleration_m_s2 = o.at("smoother_acceleration_m_s2").get<double>();
+  s.smoother.angular_acceleration_rad_s2 = o.at("smoother_angular_acceleration_rad_s2").get<double>();
   s.ik.temporal_prior_m_per_rad = o.at("temporal_prior_m_per_rad").get<double>();
   s.ik.recovery_residual_m = o.at("recovery_residual_mm").get<double>() * 1e-3;
+  s.ik.recovery_gain_m = o.at("recovery_gain_mm").get<double>() * 1e-3;
+  s.ik.recovery_retry_frames = o.at("recovery_retry_frames").get<int>();
   s.ik.root_translation_prior = o.at("root_translation_prior").get<double>();
   s.ik.root_rotation_prior_m_per_rad = o.at("root_rotation_prior_m_per_rad").get<double>();
   s.input.correct_orientations = o.at("correct_orientations").get<bool>();
@@ -60,12 +74,11 @@ StageOptions FromJson(const nlohmann::json& o) {
   return s;
 }
 
-nlohmann::json Round(double v, double scale) { return std::round(v * scale) / scale; }
 
 class SkeletonIkStage : public Stage {
  public:
   std::string Name() const override { return "skeleton_ik"; }
-  int Version() const override { return 2; }
+  int Version() const override { return 5; }  // 3: contact post-pass, 4: sparse solver + smoother, 5: contact corrections smoothed (issue 15)
   Scope GetScope() const override { return Scope::kTake; }
   bool AppliesTo(const StageContext& ctx) const override {
     return !ctx.session->skeleton.empty() && !ctx.session->marker_set.empty();
@@ -73,11 +86,18 @@ class SkeletonIkStage : public Stage {
   std::vector<InputDecl> Inputs() const override {
     return {{"tracker_import", "tracker.csv", Relation::kSame, false},
             {"field_calibration", "correction.json", Relation::kSession, /*optional=*/true},
-            {"world_alignment", "world.json", Relation::kSession, false}};
+            // The session's calibrated actor (range-of-motion recording), used instead of the nominal files.
+            {"actor_calibration", "skeleton.yaml", Relation::kSession, /*optional=*/true},
+            {"actor_calibration", "marker_set.yaml", Relation::kSession, /*optional=*/true},
+            {"world_alignment", "world.json", Relation::kSession, false},
+            // Contact post-pass (contact.h): the objects' poses and meshes; no cycle, neither reads skeleton_ik.
+            {"object_motion", "objects.csv", Relation::kSame, /*optional=*/true},
+            {"poisson_mesh", "mesh.ply", Relation::kObjectsOfTake, /*optional=*/true}};
   }
   std::vector<std::string> Outputs() const override { return {"joints.csv", "motion.bvh", "qa.json", "qa.svg", "skeleton.yaml"}; }
   nlohmann::json DefaultOptions() const override {
     ActorIkOptions d;
+    SmootherOptions sm;
     TakeInputOptions t;
     return {{"max_iterations", d.max_iterations},
             {"first_frame_iterations", d.first_frame_iterations},
@@ -89,8 +109,22 @@ class SkeletonIkStage : public Stage {
             {"finger_prior_m_per_rad", d.finger_prior_m_per_rad},
             {"damping_m_per_rad", d.damping_m_per_rad},
             {"step_tolerance_rad", d.step_tolerance_rad},
+            {"cost_tolerance", d.cost_tolerance},
+            // Offline smoothing of the sensor trajectories before the IK (smoother.h): noise per axis vs
+            // the plausible RMS acceleration of a sensor at the tracker rate.
+            {"smoother", sm.enabled},
+            {"smoother_joints", sm.joints},
+            {"smoother_rate_hz", sm.rate_hz},
+            {"smoother_position_sigma_mm", sm.position_sigma_m * 1e3},
+            {"smoother_orientation_sigma_deg", sm.orientation_sigma_rad * 180.0 / M_PI},
+            {"smoother_acceleration_m_s2", sm.acceleration_m_s2},
+            {"smoother_angular_acceleration_rad_s2", sm.angular_acceleration_rad_s2},
             {"temporal_prior_m_per_rad", d.temporal_prior_m_per_rad},
             {"recovery_residual_mm", d.recovery_residual_m * 1e3},
+            // A cold start must lower the cost by this squared to replace the warm solution (mm); after one
+            // that lost, the next waits this many frames.
+            {"recovery_gain_mm", d.recovery_gain_m * 1e3},
+            {"recovery_retry_frames", d.recovery_retry_frames},
             {"correct_orientations", t.correct_orientations},
             // Hands-only rig: pulls of the solved root towards its nominal placement (m/m, m/rad).
             {"root_translation_prior", d.root_translation_prior},
@@ -99,17 +133,27 @@ class SkeletonIkStage : public Stage {
             // [] = solved (with a body sensor) or estimated from the hand sensors (hands-only rig).
             {"world_from_root", nlohmann::json::array()},
             // A sensor whose RMS residual after IK exceeds this gets a run warning (mm).
-            {"warn_residual_mm", 20.0}};
+            {"warn_residual_mm", 20.0},
+            // Contact post-pass: finger capsules vs the objects' meshes (stages/skeleton_ik/contact.h).
+            {"contacts", ContactOptionsToJson(ContactOptions{})}};
   }
-  Status CheckOptions(const nlohmann::json& o) const override { return FromJson(o).Check(); }
+  Status CheckOptions(const nlohmann::json& o) const override {
+    CLOSECAP_RETURN_IF_ERROR(ContactOptionsFromJson(o.at("contacts")).status());  // contact post-pass
+    return FromJson(o).Check();
+  }
 
   Status Run(const StageContext& ctx) const override {
     const StageOptions opt = FromJson(ctx.options);
     const std::string where = "session " + ctx.scope.session + ", take " + ctx.scope.take;
     const SessionConfig& s = *ctx.session;
-    CLOSECAP_ASSIGN_OR_RETURN(std::string skeleton_text, ReadFile(s.skeleton));
-    CLOSECAP_ASSIGN_OR_RETURN(skeleton::Skeleton sk, skeleton::ParseSkeleton(skeleton_text, s.skeleton.string()));
-    CLOSECAP_ASSIGN_OR_RETURN(skeleton::MarkerSet ms, skeleton::LoadMarkerSet(s.marker_set.string()));
+    // The actor: calibrated for this session when actor_calibration ran, else the nominal files.
+    std::filesystem::path skeleton_path = s.skeleton, marker_set_path = s.marker_set;
+    const auto cal_sk = ctx.Inputs("actor_calibration/skeleton.yaml"), cal_ms = ctx.Inputs("actor_calibration/marker_set.yaml");
+    const bool calibrated = !cal_sk.empty() && !cal_ms.empty();
+    if (calibrated) skeleton_path = cal_sk[0]->path, marker_set_path = cal_ms[0]->path;
+    CLOSECAP_ASSIGN_OR_RETURN(std::string skeleton_text, ReadFile(skeleton_path));
+    CLOSECAP_ASSIGN_OR_RETURN(skeleton::Skeleton sk, skeleton::ParseSkeleton(skeleton_text, skeleton_path.string()));
+    CLOSECAP_ASSIGN_OR_RETURN(skeleton::MarkerSet ms, skeleton::LoadMarkerSet(marker_set_path.string()));
     CLOSECAP_RETURN_IF_ERROR(skeleton::BindMarkerSet(sk, &ms));
     CLOSECAP_ASSIGN_OR_RETURN(auto sensor_of_station, StationsToSensors(s.rig, ms, where));
 
@@ -138,87 +182,36 @@ class SkeletonIkStage : public Stage {
     if (!solver.ok()) return solver.status().WithContext(where);
     const auto t0 = std::chrono::steady_clock::now();
     const std::clock_t c0 = std::clock();
-    std::vector<ActorPose> poses = SolveTake(*solver, frames);
+    std::vector<ActorPose> poses = SolveTake(*solver, frames, opt.smoother);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     spdlog::info("skeleton_ik {}: {} frames, {} sensors, solved in {:.2f} s ({:.2f} s CPU)", where, frames.size(),
                  sensor_of_station.size(), secs, static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC);
     if (ctx.Cancelled()) return Interrupted("skeleton_ik interrupted");
+    // Contact post-pass (issue 15): fingers inside an object re-solved onto its surface; qa.json "contacts".
+    CLOSECAP_ASSIGN_OR_RETURN(nlohmann::json contacts_qa, ContactPostPass(ctx, *solver, frames, &poses));
 
     std::map<int, int> station_of_sensor;
     for (const auto& [st, se] : sensor_of_station) station_of_sensor[se] = st;
     const auto qa = TakeQa(*solver, frames, poses, station_of_sensor);
-
-    // BVH at the tracker rate (from the frame counter and host times).
-    double rate_hz = 240.0;
-    if (frames.size() > 1 && frames.back().host_time_ns > frames.front().host_time_ns)
-      rate_hz = static_cast<double>(frames.back().frame - frames.front().frame) /
-                ((frames.back().host_time_ns - frames.front().host_time_ns) * 1e-9);
-    std::vector<skeleton::MotionFrame> motion(frames.size());
-    for (size_t i = 0; i < frames.size(); ++i) {
-      motion[i].time_s = (frames[i].host_time_ns - frames.front().host_time_ns) * 1e-9;
-      motion[i].world_from_root = poses[i].world_from_root;
-      motion[i].angles = poses[i].angles;
-    }
-    skeleton::BvhOptions bo;
-    bo.bvh_from_world = Rigid3(Quat(Eigen::AngleAxisd(-M_PI / 2, Vec3::UnitX())), Vec3::Zero());  // z-up -> y-up
-
-    nlohmann::json sensors = nlohmann::json::array();
-    double worst_pos = 0, worst_rot = 0;
-    for (const auto& q : qa) {
-      sensors.push_back({{"station", q.station},
-                         {"name", q.name},
-                         {"samples", q.samples},
-                         {"position_rms_mm", Round(q.position_rms_m * 1e3, 1e4)},
-                         {"position_max_mm", Round(q.position_max_m * 1e3, 1e4)},
-                         {"orientation_rms_deg", Round(q.orientation_rms_rad * 180 / M_PI, 1e4)},
-                         {"orientation_max_deg", Round(q.orientation_max_rad * 180 / M_PI, 1e4)}});
-      worst_pos = std::max(worst_pos, q.position_max_m);
+    for (const auto& q : qa)
       if (q.position_rms_m > opt.warn_residual_m)
         ctx.Warn("skeleton_ik " + where + ": sensor " + q.name + " (station " + std::to_string(q.station) +
                  ") fits the skeleton to " + std::to_string(q.position_rms_m * 1e3).substr(0, 5) +
                  " mm RMS only (outside the calibrated volume, a slipped sensor or a wrong rig?)");
-      worst_rot = std::max(worst_rot, q.orientation_max_rad);
-    }
-    long iterations = 0;
-    int worst_it = 0;
-    double limit_violation = 0;
-    for (const auto& p : poses) {
-      iterations += p.iterations;
-      worst_it = std::max(worst_it, p.iterations);
-      limit_violation = std::max(limit_violation, skeleton::MaxLimitViolation(sk, p.angles));
-    }
-    nlohmann::json qa_json = {
-        {"session", ctx.scope.session},
-        {"take", ctx.scope.take},
-        {"frames", frames.size()},
-        {"rate_hz", Round(rate_hz, 1e3)},
-        {"skeleton", sk.name},
-        {"marker_set", ms.name},
-        {"root", fixed_root     ? "fixed (option world_from_root)"
-                 : nominal_root ? "estimated (hands-only rig: prior towards a nominal placement from the hand sensors)"
-                                : "solved"},
-        {"field_corrected", correction.has_value()},
-        {"orientations_corrected", correction.has_value() && opt.input.correct_orientations},
-        {"solved_joints", solver->SolvedJoints()},
-        {"mean_iterations", Round(frames.empty() ? 0.0 : static_cast<double>(iterations) / frames.size(), 1e3)},
-        {"max_iterations", worst_it},
-        {"max_limit_violation_deg", Round(limit_violation * 180 / M_PI, 1e6)},
-        {"max_position_residual_mm", Round(worst_pos * 1e3, 1e4)},
-        {"max_orientation_residual_deg", Round(worst_rot * 180 / M_PI, 1e4)},
-        {"sensors", sensors}};
-    if (nominal_root) {
-      const Quat q = nominal_root->rotation;
-      qa_json["nominal_root"] = {Round(nominal_root->translation.x(), 1e6), Round(nominal_root->translation.y(), 1e6),
-                                 Round(nominal_root->translation.z(), 1e6), Round(q.w(), 1e7), Round(q.x(), 1e7),
-                                 Round(q.y(), 1e7), Round(q.z(), 1e7)};
-    }
-    CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "joints.csv", FormatJointsCsv(*solver, frames, poses)));
-    CLOSECAP_RETURN_IF_ERROR(skeleton::WriteBvh((ctx.output_dir / "motion.bvh").string(), sk, motion, rate_hz, bo));
-    CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "qa.json", qa_json.dump(2) + "\n"));
-    // The skeleton the angles refer to (bone lengths, limits), so the database is self-contained.
-    CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "skeleton.yaml", skeleton_text));
-    return WriteFileAtomic(ctx.output_dir / "qa.svg",
-                           RenderResidualSvg(qa, frames, "skeleton_ik " + where + ": sensor residuals after IK"));
+    const double rate_hz = TrackerRateHz(frames);
+    nlohmann::json qa_json = SolveQaJson(*solver, frames, poses, qa, rate_hz, nominal_root);
+    qa_json.update({{"session", ctx.scope.session},
+                    {"take", ctx.scope.take},
+                    {"root", fixed_root     ? "fixed (option world_from_root)"
+                             : nominal_root ? "estimated (hands-only rig: prior towards a nominal placement from the "
+                                              "hand sensors)"
+                                            : "solved"},
+                    {"actor", calibrated ? "calibrated (actor_calibration)" : "nominal skeleton and marker-set files"},
+                    {"field_corrected", correction.has_value()},
+                    {"orientations_corrected", correction.has_value() && opt.input.correct_orientations},
+                    {"contacts", contacts_qa}});
+    return WriteSolvedTake(ctx.output_dir, *solver, frames, poses, qa, rate_hz, qa_json, skeleton_text,
+                           "skeleton_ik " + where + ": sensor residuals after IK");
   }
 };
 

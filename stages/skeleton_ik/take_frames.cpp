@@ -47,4 +47,17 @@ Result<std::vector<TakeFrame>> BuildTakeFrames(const std::vector<tracker::Tracke
   return out;
 }
 
+std::vector<TakeFrame> TakeFramesFromPoses(const std::vector<std::vector<Rigid3>>& world_from_sensor, double rate_hz) {
+  std::vector<TakeFrame> frames;
+  frames.reserve(world_from_sensor.size());
+  for (size_t f = 0; f < world_from_sensor.size(); ++f) {
+    TakeFrame tf;
+    tf.frame = f;
+    tf.host_time_ns = static_cast<int64_t>(f * 1e9 / rate_hz);
+    for (size_t s = 0; s < world_from_sensor[f].size(); ++s) tf.goals.push_back({static_cast<int>(s), world_from_sensor[f][s]});
+    frames.push_back(std::move(tf));
+  }
+  return frames;
+}
+
 }  // namespace closecap::actor

@@ -27,6 +27,10 @@ struct TakeInputOptions {
   Status Check() const { return Status::Ok(); }
 };
 
+// Frames from world sensor poses, every marker-set sensor in every frame (world_from_sensor[frame][sensor], as
+// skeleton::SensorTrajectories gives them), frame i at i / rate_hz: synthetic takes for tests and benchmarks.
+std::vector<TakeFrame> TakeFramesFromPoses(const std::vector<std::vector<Rigid3>>& world_from_sensor, double rate_hz = 240.0);
+
 // Groups samples by frame (ascending) and keeps the stations in
 // `sensor_of_station`. `where` ("session s01, take t01") prefixes errors; a
 // station of the map without any sample in the take is an error naming it.

@@ -41,11 +41,8 @@ Rigid3 CorrectedSample(const tracker::TrackerSample& s, const field_calibration:
 
 Rigid3 ToWorld(const Sim3& w, const Rigid3& m) { return Rigid3(w.rotation * m.rotation, w * m.translation); }
 
-Result<TakeSensorInputs> LoadTakeSensorInputs(const StageContext& ctx) {
+Result<TakeSensorInputs> LoadSensorFrameInputs(const StageContext& ctx) {
   TakeSensorInputs in;
-  CLOSECAP_ASSIGN_OR_RETURN(const InputFile* tracker_in, ctx.Input("tracker_import/tracker.csv"));
-  CLOSECAP_ASSIGN_OR_RETURN(std::string tracker_text, ReadFile(tracker_in->path));
-  CLOSECAP_ASSIGN_OR_RETURN(in.samples, tracker::ParseTrackerCsv(tracker_text, tracker_in->path.string()));
   for (const InputFile* f : ctx.Inputs("field_calibration/correction.json")) {
     CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(f->path));
     CLOSECAP_ASSIGN_OR_RETURN(auto c, field_calibration::FieldCorrection::FromJson(text, f->path.string()));
@@ -56,6 +53,14 @@ Result<TakeSensorInputs> LoadTakeSensorInputs(const StageContext& ctx) {
   nlohmann::json world_json = nlohmann::json::parse(world_text, nullptr, false);
   if (world_json.is_discarded()) return DataLoss(world_in->path.string() + ": not valid JSON");
   CLOSECAP_ASSIGN_OR_RETURN(in.world_from_magnetic, ParseWorldFromMagnetic(world_json, world_in->path.string()));
+  return in;
+}
+
+Result<TakeSensorInputs> LoadTakeSensorInputs(const StageContext& ctx) {
+  CLOSECAP_ASSIGN_OR_RETURN(TakeSensorInputs in, LoadSensorFrameInputs(ctx));
+  CLOSECAP_ASSIGN_OR_RETURN(const InputFile* tracker_in, ctx.Input("tracker_import/tracker.csv"));
+  CLOSECAP_ASSIGN_OR_RETURN(std::string tracker_text, ReadFile(tracker_in->path));
+  CLOSECAP_ASSIGN_OR_RETURN(in.samples, tracker::ParseTrackerCsv(tracker_text, tracker_in->path.string()));
   return in;
 }
 

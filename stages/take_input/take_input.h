@@ -36,6 +36,8 @@ struct TakeSensorInputs {
   const field_calibration::FieldCorrection* Correction() const { return correction ? &*correction : nullptr; }
 };
 Result<TakeSensorInputs> LoadTakeSensorInputs(const StageContext& ctx);
+// The same without the tracker samples (`samples` empty): for a session stage that imports its own recording.
+Result<TakeSensorInputs> LoadSensorFrameInputs(const StageContext& ctx);
 
 // The magnetic (transmitter) pose of a sample, field-corrected when `correction` is given.
 Rigid3 CorrectedSample(const tracker::TrackerSample& s, const field_calibration::FieldCorrection* correction,

@@ -667,27 +667,23 @@ class TemplateAlignmentStage : public Stage {
   Status Run(const StageContext& ctx) const override;
 };
 
-Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
-  const SessionConfig& sess = *ctx.session;
-  const TakeConfig& take = *ctx.take;
-  const std::string where = Where(ctx);
-  CLOSECAP_ASSIGN_OR_RETURN(StageOptions opt, ParseOptions(ctx.options));
-  opt.align.seed = static_cast<uint32_t>(ctx.seed ^ (ctx.seed >> 32));
+// ---------------------------------------------------------------------------------------------------------
+// The steps of Run(), in the order it takes them: the take's inputs, its Kinect view and camera pose, the
+// scenes; then per object (AlignObject) the marker, the prior, the search, the symmetry, the gate, the
+// colour refinement and its QA; then the outputs. Each step is one function that says why it exists.
 
-  // --- tracker samples of the take, field correction, world_from_magnetic (the shared take loader) ---
-  auto inputs = take_input::LoadTakeSensorInputs(ctx);
-  if (!inputs.ok()) return inputs.status().WithContext(where);
-  const field_calibration::FieldCorrection* corr = inputs->Correction();
-  const Sim3& world_from_magnetic = inputs->world_from_magnetic;
-  const std::vector<tracker::TrackerSample>* take_samples = &inputs->samples;
-  CLOSECAP_ASSIGN_OR_RETURN(const InputFile* tracker_in, ctx.Input("tracker_import/tracker.csv"));
+// The confident object_from_marker offset an earlier take of the session left for an object.
+struct Offset {
+  Rigid3 object_from_marker;
+  std::string from_take;
+};
+using PreviousOffsets = std::map<std::string, Offset>;  // object -> latest confident offset
 
-  // --- previous take's offsets ---
-  struct Offset {
-    Rigid3 object_from_marker;
-    std::string from_take;
-  };
-  std::map<std::string, Offset> previous;  // object -> latest confident offset
+// Step: the previous take's offsets. A marker can be re-taped between the scan and a take, so the offset a
+// previous take confirmed is a better prior than the scan's. Only confident results count: a take that was
+// not sure carries the older offset on (poses.json "carried").
+Result<PreviousOffsets> ReadPreviousOffsets(const StageContext& ctx, const std::string& where) {
+  PreviousOffsets previous;
   for (const InputFile* in : ctx.Inputs("template_alignment/poses.json")) {
     CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(in->path));
     json p = json::parse(text, nullptr, false);
@@ -707,109 +703,156 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
         previous[id] = {*r, p.value("take", in->from.take)};
       }
   }
+  return previous;
+}
 
-  // --- Kinect: intrinsics, initial frames, camera pose ---
-  // The session's ChArUco calibration (camera_intrinsics) wins over the nominal kinect/intrinsics.yaml;
-  // its distortion is undone in the back-projection, its depth_scale (metres per depth unit) honoured.
-  fs::path intr_path = sess.path / "kinect" / "intrinsics.yaml";
-  for (const InputFile* in : ctx.Inputs("camera_intrinsics/intrinsics.yaml")) intr_path = in->path;
-  auto intr = world::ReadIntrinsicsYaml(intr_path);
-  if (!intr.ok()) return intr.status().WithContext(where);
-  auto rgbd_intr = ReadRgbdIntrinsicsYaml(intr_path);
-  if (!rgbd_intr.ok()) return rgbd_intr.status().WithContext(where);
-  const double depth_scale = rgbd_intr->depth_scale;
-  // Depth pixel (u, v) is seen along colour pixel (u - dx, v - dy)'s ray (depth_registration_px).
-  const Eigen::Vector2d reg = rgbd_intr->registration_px;
-  const bool lens_distorted = lens::HasDistortion(intr->distortion) || !reg.isZero();
-  const std::vector<Eigen::Vector2d> pixel_rays =
-      lens_distorted ? lens::RayTable(intr->fx, intr->fy, intr->cx + reg.x(), intr->cy + reg.y(), intr->distortion,
-                                      intr->width, intr->height)
-                     : std::vector<Eigen::Vector2d>();
-  const std::string kdir = "kinect/" + take.recording;
-  std::vector<std::string> kinect_warnings;
-  CLOSECAP_RETURN_IF_ERROR(session::CheckRecordingFiles(sess.path, take.recording, session::kCheckKinect,
-                                                        &kinect_warnings).WithContext(where));
-  for (const auto& w : kinect_warnings) ctx.Warn(where + ": " + w);
-  auto rows = session::ReadFramesCsv(sess.path / kdir / "frames.csv");
-  if (!rows.ok()) return rows.status().WithContext(where);
-  const size_t nframes = std::min(rows->size(), static_cast<size_t>(opt.frames));
-  if (nframes == 0) return FailedPrecondition(where + ": " + kdir + "/frames.csv lists no frames");
+// The take's Kinect view: the camera's intrinsics and the leading frames of the take's recording.
+struct KinectView {
+  fs::path intr_path;
+  world::CameraIntrinsics intr;
+  double depth_scale = 0.0;  // metres per depth unit (ReadRgbdIntrinsicsYaml)
+  bool lens_distorted = false;
+  std::vector<Eigen::Vector2d> pixel_rays;  // per pixel (lens_distorted only): the normalised ray
+  std::string kdir;                         // kinect/<recording>
+  std::vector<session::FrameRow> rows;      // frames.csv
+  size_t nframes = 0;                       // leading frames considered (<= StageOptions::frames)
   std::vector<RgbdImage> images;
   std::vector<int64_t> frame_indices, frame_host_ns;
+};
+
+// Step: the Kinect view's intrinsics and frame list. The session's ChArUco calibration (camera_intrinsics)
+// wins over the nominal kinect/intrinsics.yaml; its distortion is undone in the back-projection, its
+// depth_scale honoured. Everything that can be wrong with the recording is said here, before any work.
+Result<KinectView> OpenKinectView(const StageContext& ctx, const StageOptions& opt, const std::string& where) {
+  const SessionConfig& sess = *ctx.session;
+  KinectView view;
+  view.intr_path = sess.path / "kinect" / "intrinsics.yaml";
+  for (const InputFile* in : ctx.Inputs("camera_intrinsics/intrinsics.yaml")) view.intr_path = in->path;
+  auto intr = world::ReadIntrinsicsYaml(view.intr_path);
+  if (!intr.ok()) return intr.status().WithContext(where);
+  view.intr = *intr;
+  auto rgbd_intr = ReadRgbdIntrinsicsYaml(view.intr_path);
+  if (!rgbd_intr.ok()) return rgbd_intr.status().WithContext(where);
+  view.depth_scale = rgbd_intr->depth_scale;
+  // Depth pixel (u, v) is seen along colour pixel (u - dx, v - dy)'s ray (depth_registration_px).
+  const Eigen::Vector2d reg = rgbd_intr->registration_px;
+  view.lens_distorted = lens::HasDistortion(intr->distortion) || !reg.isZero();
+  if (view.lens_distorted)
+    view.pixel_rays = lens::RayTable(intr->fx, intr->fy, intr->cx + reg.x(), intr->cy + reg.y(), intr->distortion,
+                                     intr->width, intr->height);
+  view.kdir = "kinect/" + ctx.take->recording;
+  std::vector<std::string> kinect_warnings;
+  CLOSECAP_RETURN_IF_ERROR(session::CheckRecordingFiles(sess.path, ctx.take->recording, session::kCheckKinect,
+                                                        &kinect_warnings).WithContext(where));
+  for (const auto& w : kinect_warnings) ctx.Warn(where + ": " + w);
+  auto rows = session::ReadFramesCsv(sess.path / view.kdir / "frames.csv");
+  if (!rows.ok()) return rows.status().WithContext(where);
+  view.rows = std::move(*rows);
+  view.nframes = std::min(view.rows.size(), static_cast<size_t>(opt.frames));
+  if (view.nframes == 0) return FailedPrecondition(where + ": " + view.kdir + "/frames.csv lists no frames");
+  return view;
+}
+
+// The camera pose of the take and how it was found (qa.json "camera").
+struct CameraFix {
+  world::MarkerLayout layout;
+  std::optional<world::CameraPose> camera;  // the lowest-RMS PnP, then refined with the floor
+  std::vector<world::MarkerDetection> detections;  // of the frame that gave `camera`
+  int64_t frame = -1;
+  json tries = json::array();  // one per frame searched for markers
+  json floor_qa;               // RefineCameraWithFloor's report (null when off)
+};
+
+// One frame's try at the camera pose from the floor markers; keeps it in `fix` if its RMS is the lowest.
+Status TryCameraPose(const RgbdImage& img, const session::FrameRow& r, const world::MarkerDetectorOptions& det_opt,
+                     const world::CameraPoseOptions& pose_opt, const KinectView& view, const std::string& fw,
+                     CameraFix* fix) {
+  world::GrayImage gray;
+  gray.width = img.width;
+  gray.height = img.height;
+  gray.pixels.resize(img.color.size());
+  for (size_t k = 0; k < img.color.size(); ++k) {
+    const auto& c = img.color[k];
+    gray.pixels[k] = static_cast<uint8_t>(std::lround(0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2]));
+  }
+  auto det = world::DetectMarkers(gray, det_opt);
+  if (!det.ok()) return det.status().WithContext(fw);
+  auto pose = world::EstimateCameraPose(*det, fix->layout, view.intr, pose_opt);
+  json t = {{"frame", r.index}, {"markers_detected", det->size()}};
+  if (pose.ok()) {
+    t["rms_px"] = pose->rms_px;
+    t["marker_ids"] = pose->marker_ids;
+    if (!pose->rejected_ids.empty()) t["rejected_ids"] = pose->rejected_ids;
+    if (!fix->camera || pose->rms_px < fix->camera->rms_px) {
+      fix->camera = *pose;
+      fix->detections = *det;
+      fix->frame = r.index;
+    }
+  } else {
+    t["error"] = pose.status().message();
+  }
+  fix->tries.push_back(t);
+  return Status::Ok();
+}
+
+// Step: load the leading frames and find the camera in them. The camera is static, so the floor markers
+// are searched in the first camera_frames frames only (one PnP per frame, the lowest RMS wins); the
+// frames are checked against the intrinsics as they are read.
+Result<CameraFix> LoadFramesAndFindCamera(const StageContext& ctx, const StageOptions& opt,
+                                          const std::string& where, KinectView* view) {
+  const SessionConfig& sess = *ctx.session;
+  const std::string& kdir = view->kdir;
+  CameraFix fix;
   if (sess.marker_layout.empty()) return FailedPrecondition(where + ": the session has no marker_layout");
   auto layout = world::ReadMarkerLayoutYaml(sess.marker_layout);
   if (!layout.ok()) return layout.status().WithContext(where);
+  fix.layout = std::move(*layout);
   world::MarkerDetectorOptions det_opt;
-  det_opt.dictionary = !layout->dictionary.empty() ? layout->dictionary : "DICT_6X6_250";
-  det_opt.dictionary_file = layout->dictionary_file;
+  det_opt.dictionary = !fix.layout.dictionary.empty() ? fix.layout.dictionary : "DICT_6X6_250";
+  det_opt.dictionary_file = fix.layout.dictionary_file;
   det_opt.refinement = opt.refinement;
   world::CameraPoseOptions pose_opt;
   pose_opt.min_markers = opt.min_markers;
   pose_opt.max_rms_px = opt.max_rms_px;
-  std::optional<world::CameraPose> camera;
-  std::vector<world::MarkerDetection> camera_detections;
-  int64_t camera_frame = -1;
-  json camera_tries = json::array();
-  for (size_t i = 0; i < nframes; ++i) {
+  for (size_t i = 0; i < view->nframes; ++i) {
     if (ctx.Cancelled()) return Interrupted("cancelled");
-    const auto& r = (*rows)[i];
+    const auto& r = view->rows[i];
     const std::string fw = where + ", Kinect frame " + std::to_string(r.index) + " (" + kdir + "/" + r.color_file + ")";
     RgbdFramePaths paths{std::to_string(r.index), sess.path / kdir / r.color_file, sess.path / kdir / r.depth_file};
     auto img = LoadRgbdImage(paths);
     if (!img.ok()) return img.status().WithContext(fw);
-    if (img->width != intr->width || img->height != intr->height)
+    if (img->width != view->intr.width || img->height != view->intr.height)
       return InvalidArgument(fw + ": image is " + std::to_string(img->width) + "x" + std::to_string(img->height) +
-                             " but " + intr_path.string() + " is for " + std::to_string(intr->width) + "x" +
-                             std::to_string(intr->height));
-    if (i >= static_cast<size_t>(opt.camera_frames)) {  // the camera is static: markers in the first frames only
-      images.push_back(std::move(*img));
-      frame_indices.push_back(r.index);
-      frame_host_ns.push_back(r.host_timestamp);
-      continue;
-    }
-    world::GrayImage gray;
-    gray.width = img->width;
-    gray.height = img->height;
-    gray.pixels.resize(img->color.size());
-    for (size_t k = 0; k < img->color.size(); ++k) {
-      const auto& c = img->color[k];
-      gray.pixels[k] = static_cast<uint8_t>(std::lround(0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2]));
-    }
-    auto det = world::DetectMarkers(gray, det_opt);
-    if (!det.ok()) return det.status().WithContext(fw);
-    auto pose = world::EstimateCameraPose(*det, *layout, *intr, pose_opt);
-    json t = {{"frame", r.index}, {"markers_detected", det->size()}};
-    if (pose.ok()) {
-      t["rms_px"] = pose->rms_px;
-      t["marker_ids"] = pose->marker_ids;
-      if (!pose->rejected_ids.empty()) t["rejected_ids"] = pose->rejected_ids;
-      if (!camera || pose->rms_px < camera->rms_px) {
-        camera = *pose;
-        camera_detections = *det;
-        camera_frame = r.index;
-      }
-    } else {
-      t["error"] = pose.status().message();
-    }
-    camera_tries.push_back(t);
-    images.push_back(std::move(*img));
-    frame_indices.push_back(r.index);
-    frame_host_ns.push_back(r.host_timestamp);
+                             " but " + view->intr_path.string() + " is for " + std::to_string(view->intr.width) + "x" +
+                             std::to_string(view->intr.height));
+    if (i < static_cast<size_t>(opt.camera_frames))  // the camera is static: markers in the first frames only
+      CLOSECAP_RETURN_IF_ERROR(TryCameraPose(*img, r, det_opt, pose_opt, *view, fw, &fix));
+    view->images.push_back(std::move(*img));
+    view->frame_indices.push_back(r.index);
+    view->frame_host_ns.push_back(r.host_timestamp);
   }
-  if (!camera)
+  if (!fix.camera)
     return FailedPrecondition(where + ": no camera pose from the floor markers in the first " +
-                              std::to_string(std::min<size_t>(nframes, opt.camera_frames)) + " frames of " + kdir + " (first: " +
-                              camera_tries[0].value("error", std::string("?")) + "); layout " +
+                              std::to_string(std::min<size_t>(view->nframes, opt.camera_frames)) + " frames of " + kdir +
+                              " (first: " + fix.tries[0].value("error", std::string("?")) + "); layout " +
                               sess.marker_layout.string());
-  // Per-pixel fusion of the first n frames (metres, 0 = invalid): the mean of the valid depths near their
-  // median, valid in more than half of the frames. Kept per n: the floor refinement and the scene of all
-  // frames use the same one.
-  const int img_w = images[0].width, img_h = images[0].height;
-  std::map<size_t, std::vector<float>> fused_depths;
-  auto fuse_depth = [&](size_t n) -> const std::vector<float>& {
-    if (auto it = fused_depths.find(n); it != fused_depths.end()) return it->second;
-    std::vector<float>& depth = fused_depths[n];
-    depth.assign(static_cast<size_t>(img_w) * img_h, 0.0f);
+  return fix;
+}
+
+// Per-pixel fusion of the first n frames (metres, 0 = invalid): the mean of the valid depths near their
+// median, valid in more than half of the frames. Kept per n: the floor refinement and the scene of all
+// frames use the same one.
+class DepthFusion {
+ public:
+  DepthFusion(const KinectView& view, const StageOptions& opt) : view_(view), opt_(opt) {}
+  int Width() const { return view_.images[0].width; }
+  int Height() const { return view_.images[0].height; }
+
+  const std::vector<float>& Fused(size_t n) {
+    if (auto it = fused_.find(n); it != fused_.end()) return it->second;
+    const std::vector<RgbdImage>& images = view_.images;
+    std::vector<float>& depth = fused_[n];
+    depth.assign(static_cast<size_t>(Width()) * Height(), 0.0f);
     std::vector<uint16_t> vals;
     for (size_t p = 0; p < depth.size(); ++p) {
       vals.clear();
@@ -820,65 +863,87 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       std::sort(vals.begin(), vals.end());
       const double med = vals[vals.size() / 2];
       double z = med;
-      if (opt.fusion_band_ratio > 0) {
+      if (opt_.fusion_band_ratio > 0) {
         // The mean of the depths near the median: a hand passing through a minority of the frames stays out.
         double sum = 0;
         int cnt = 0;
         for (uint16_t v : vals)
-          if (std::abs(v - med) <= opt.fusion_band_ratio * med) sum += v, ++cnt;
+          if (std::abs(v - med) <= opt_.fusion_band_ratio * med) sum += v, ++cnt;
         z = sum / cnt;  // cnt >= 1: the median itself
       }
-      depth[p] = static_cast<float>(z * depth_scale);
+      depth[p] = static_cast<float>(z * view_.depth_scale);
     }
     return depth;
-  };
-  // The markers fix the camera's bearings well but its range poorly (two or three small markers 1.3 m
-  // away); the floor in depth pins its height and tilt, and with them the range (world_alignment's
-  // RefineCameraPoseWithFloor). The resting alignment relies on the floor being at z = 0 in the scene.
-  json floor_qa;
-  if (opt.floor_refinement) {
-    auto fr = world::RefineCameraPoseWithFloor(*camera, camera_detections, *layout, *intr, fuse_depth(images.size()),
-                                               img_w, img_h, world::FloorRefinementOptions());
-    if (!fr.ok()) return fr.status().WithContext(where + ", camera floor refinement");
-    floor_qa = {{"refined", fr->refined},
-                {"floor_points", fr->floor_points},
-                {"plane_rms_mm", fr->plane_rms_m * 1e3},
-                {"pnp_floor_height_mm", fr->pnp_floor_height_m * 1e3},
-                {"pnp_floor_tilt_deg", fr->pnp_floor_tilt_rad * 180.0 / M_PI},
-                {"correction_mm", fr->correction_mm},
-                {"correction_deg", fr->correction_deg},
-                {"floor_rejected_ids", fr->floor_rejected_ids}};
-    if (fr->refined) {
-      floor_qa["world_from_camera_pnp"] = PoseJson(camera->world_from_camera);
-      camera = fr->pose;
-    } else {
-      floor_qa["fallback_reason"] = fr->fallback_reason;
-      ctx.Warn("camera pose not refined with the floor: " + fr->fallback_reason);
-    }
   }
-  const Rigid3 world_from_camera = camera->world_from_camera;
 
-  // --- scenes: the first n frames fused per pixel, back-projected into the world, floor and hands removed.
-  // One per distinct n (objects that start moving early use fewer frames). ---
-  struct Scene {
-    PointCloudData cloud;
-    int hand_points_removed = 0;
-    int hand_shapes = 0;
-    std::vector<Eigen::Vector3f> hand_points;  // the removed ones (the template is not expected there)
-  };
-  std::map<size_t, Scene> scenes;
-  auto scene_of = [&](size_t n) -> const Scene& {
-    auto it = scenes.find(n);
-    if (it != scenes.end()) return it->second;
-    Scene& sc = scenes[n];
+ private:
+  const KinectView& view_;
+  const StageOptions& opt_;
+  std::map<size_t, std::vector<float>> fused_;
+};
+
+// Step: refine the camera with the floor. The markers fix the camera's bearings well but its range poorly
+// (two or three small markers 1.3 m away); the floor in depth pins its height and tilt, and with them the
+// range (world_alignment's RefineCameraPoseWithFloor). The resting alignment relies on the floor being at
+// z = 0 in the scene.
+Status RefineCameraWithFloor(const StageContext& ctx, const StageOptions& opt, const std::string& where,
+                             const KinectView& view, DepthFusion* fusion, CameraFix* fix) {
+  if (!opt.floor_refinement) return Status::Ok();
+  auto fr = world::RefineCameraPoseWithFloor(*fix->camera, fix->detections, fix->layout, view.intr,
+                                             fusion->Fused(view.images.size()), fusion->Width(), fusion->Height(),
+                                             world::FloorRefinementOptions());
+  if (!fr.ok()) return fr.status().WithContext(where + ", camera floor refinement");
+  fix->floor_qa = {{"refined", fr->refined},
+                   {"floor_points", fr->floor_points},
+                   {"plane_rms_mm", fr->plane_rms_m * 1e3},
+                   {"pnp_floor_height_mm", fr->pnp_floor_height_m * 1e3},
+                   {"pnp_floor_tilt_deg", fr->pnp_floor_tilt_rad * 180.0 / M_PI},
+                   {"correction_mm", fr->correction_mm},
+                   {"correction_deg", fr->correction_deg},
+                   {"floor_rejected_ids", fr->floor_rejected_ids}};
+  if (fr->refined) {
+    fix->floor_qa["world_from_camera_pnp"] = PoseJson(fix->camera->world_from_camera);
+    fix->camera = fr->pose;
+  } else {
+    fix->floor_qa["fallback_reason"] = fr->fallback_reason;
+    ctx.Warn("camera pose not refined with the floor: " + fr->fallback_reason);
+  }
+  return Status::Ok();
+}
+
+// A scene: the first n frames fused per pixel, back-projected into the world, floor and hands removed.
+struct Scene {
+  PointCloudData cloud;
+  int hand_points_removed = 0;
+  int hand_shapes = 0;
+  std::vector<Eigen::Vector3f> hand_points;  // the removed ones (the template is not expected there)
+};
+
+// The scenes of the take, one per distinct n (objects that start moving early use fewer frames), each
+// built on first use.
+class SceneCache {
+ public:
+  SceneCache(const StageContext& ctx, const StageOptions& opt, const KinectView& view,
+             const take_input::TakeSensorInputs& sensors, const Rigid3& world_from_camera, DepthFusion* fusion)
+      : ctx_(ctx), opt_(opt), view_(view), sensors_(sensors), world_from_camera_(world_from_camera),
+        fusion_(fusion) {}
+
+  const Scene& Of(size_t n) {
+    auto it = scenes_.find(n);
+    if (it != scenes_.end()) return it->second;
+    const StageOptions& opt = opt_;
+    const world::CameraIntrinsics* intr = &view_.intr;
+    const Rigid3& world_from_camera = world_from_camera_;
+    Scene& sc = scenes_[n];
     PointCloudData& cloud = sc.cloud;
     cloud.viewpoint = world_from_camera.translation;
-    const int w = img_w, h = img_h;
-    const std::vector<float>& depth = fuse_depth(n);
+    const int w = fusion_->Width(), h = fusion_->Height();
+    const std::vector<float>& depth = fusion_->Fused(n);
     std::vector<Capsule> hands;
     if (opt.remove_hands) {
-      std::vector<int64_t> times(frame_host_ns.begin(), frame_host_ns.begin() + n);
-      hands = HandShapes(sess.rig, *take_samples, corr, world_from_magnetic, times, opt);
+      std::vector<int64_t> times(view_.frame_host_ns.begin(), view_.frame_host_ns.begin() + n);
+      hands = HandShapes(ctx_.session->rig, sensors_.samples, sensors_.Correction(), sensors_.world_from_magnetic,
+                         times, opt);
     }
     sc.hand_shapes = static_cast<int>(hands.size());
     const Mat3 r = world_from_camera.rotation.toRotationMatrix();
@@ -895,9 +960,9 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
           if (zn > 0 && std::abs(zn - z) > opt.depth_edge_ratio * z) edge = true;
         }
         if (edge) continue;
-        const Vec3 pc = lens_distorted ? Vec3(pixel_rays[static_cast<size_t>(y) * w + x].x() * z,
-                                              pixel_rays[static_cast<size_t>(y) * w + x].y() * z, z)
-                                       : Vec3((x - intr->cx) * z / intr->fx, (y - intr->cy) * z / intr->fy, z);
+        const Vec3 pc = view_.lens_distorted ? Vec3(view_.pixel_rays[static_cast<size_t>(y) * w + x].x() * z,
+                                                    view_.pixel_rays[static_cast<size_t>(y) * w + x].y() * z, z)
+                                             : Vec3((x - intr->cx) * z / intr->fx, (y - intr->cy) * z / intr->fy, z);
         const Vec3 pw = r * pc + world_from_camera.translation;
         if (pw.z() < opt.floor_distance_m) continue;
         CloudPoint cp;
@@ -913,370 +978,535 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
           sc.hand_points.push_back(cp.position);
           continue;
         }
-        const auto& c = images[0].color[static_cast<size_t>(y) * w + x];
+        const auto& c = view_.images[0].color[static_cast<size_t>(y) * w + x];
         cp.colour = Eigen::Vector3f(c[0], c[1], c[2]) / 255.0f;
         cloud.points.push_back(cp);
       }
     cloud.has_colour = true;
     return sc;
-  };
-  const PointCloudData& scene_all = scene_of(images.size()).cloud;
-  if (scene_all.points.empty())
-    return FailedPrecondition(where + ": no scene points above the floor in the first frames of " + kdir);
-
-  // --- per object ---
-  std::vector<ObjectResult> results;
-  std::vector<PointCloudData> templates;
-  json qa_objects = json::object();
-  for (const std::string& id : take.objects) {
-    if (ctx.Cancelled()) return Interrupted("cancelled");
-    const std::string ow = where + ", object " + id;
-    const ObjectConfig* oc = sess.FindObject(id);
-    if (!oc) return InvalidArgument(ow + ": not an object of the session");
-    const InputFile* tmpl_in = nullptr;
-    for (const InputFile* in : ctx.Inputs("scan_fusion/cloud.ply"))
-      if (in->from.object == id) tmpl_in = in;
-    if (!tmpl_in) return FailedPrecondition(ow + ": no scan_fusion/cloud.ply (the object has no scan)");
-    auto tmpl = ReadPointCloud(tmpl_in->path);
-    if (!tmpl.ok()) return tmpl.status().WithContext(ow + ", template");
-    if (!tmpl->has_normals)
-      return FailedPrecondition(ow + ": template " + tmpl_in->path.string() + " has no unit normals");
-    if (opt.template_normal_radius_m > 0) {
-      Status st = ReestimateNormals(&*tmpl, opt.template_normal_radius_m);
-      if (!st.ok()) return st.WithContext(ow + ", template " + tmpl_in->path.string());
-    }
-
-    ObjectResult res;
-    res.id = id;
-    // Frames before the object's sensor moves (at least the first), and the sensor over their time span.
-    size_t n_frames = images.size();
-    const auto moves = take_input::MotionStartNs(*take_samples, oc->station, frame_host_ns[0],
-                                                 static_cast<int64_t>(100e6), opt.motion_distance_m);
-    if (moves) {
-      const int64_t limit = *moves - static_cast<int64_t>(opt.motion_margin_ms * 1e6);
-      n_frames = 1;
-      while (n_frames < images.size() && frame_host_ns[n_frames] < limit) ++n_frames;
-    }
-    res.frames = n_frames;
-    std::vector<int64_t> used_indices(frame_indices.begin(), frame_indices.begin() + n_frames);
-    int64_t host_sum = 0;
-    for (size_t k = 0; k < n_frames; ++k) host_sum += frame_host_ns[k];
-    res.kinect_host_ns = host_sum / static_cast<int64_t>(n_frames);
-    res.kinect_frames = used_indices;
-    const int64_t half_window = static_cast<int64_t>(opt.marker_window_ms * 0.5e6);
-    int64_t before = res.kinect_host_ns - frame_host_ns[0] + half_window;
-    int64_t after = frame_host_ns[n_frames - 1] - res.kinect_host_ns + half_window;
-    if (moves) after = std::max<int64_t>(0, std::min(after, *moves - res.kinect_host_ns));
-    const Scene& sc = scene_of(n_frames);
-    res.hand_points_removed = sc.hand_points_removed;
-    auto measured =
-        take_input::SensorPoseAt(*take_samples, oc->station, res.kinect_host_ns, before, after, &res.marker_how);
-    if (!measured.ok())
-      return measured.status().WithContext(ow + ", " + tracker_in->path.string() + " (station " +
-                                           std::to_string(oc->station) + ")");
-    const Rigid3 world_from_marker = ToWorld(*measured, corr, opt.correct_orientations, world_from_magnetic);
-
-    // Prior offset: previous take, else the scan.
-    std::optional<Rigid3> object_from_marker_prior;
-    if (auto it = previous.find(id); it != previous.end()) {
-      object_from_marker_prior = it->second.object_from_marker;
-      res.prior = "previous_take";
-      res.prior_from_take = it->second.from_take;
-    } else if (!oc->scan.empty()) {
-      std::vector<tracker::TrackerSample> scan_samples;
-      tracker::ImportReport rep;
-      tracker::ImportOptions iopt;
-      iopt.latency_ms = opt.latency_ms;
-      const std::string sw = ow + ", scan recording " + oc->scan;
-      CLOSECAP_RETURN_IF_ERROR(tracker::ImportRecording(sess.path, oc->scan, iopt, &scan_samples, &rep).WithContext(sw));
-      for (const auto& w : rep.warnings) ctx.Warn(sw + ": " + w);
-      std::vector<Rigid3> poses;
-      for (const auto& s : scan_samples)
-        if (s.station == oc->station) poses.push_back(Rigid3(s.orientation, s.position_m));
-      if (!poses.empty()) {
-        auto avg = field_calibration::AveragePoses(poses);
-        if (!avg.ok()) return avg.status().WithContext(sw + ", station " + std::to_string(oc->station));
-        // Object frame = the scan's world frame: object_from_marker = world_from_marker at scan time.
-        object_from_marker_prior = ToWorld(avg->pose, corr, opt.correct_orientations, world_from_magnetic);
-        res.prior = "scan";
-      }
-    }
-    AlignmentPriors priors;
-    Vec3 centre_obj = Vec3::Zero();
-    double radius = 0.0;
-    for (const auto& p : tmpl->points) centre_obj += p.position.cast<double>();
-    centre_obj /= static_cast<double>(tmpl->points.size());
-    for (const auto& p : tmpl->points) radius = std::max(radius, (p.position.cast<double>() - centre_obj).norm());
-    if (object_from_marker_prior) {
-      res.prior_world_from_object = world_from_marker * object_from_marker_prior->Inverse();
-      res.has_prior = true;
-      priors.prior_scene_from_template = res.prior_world_from_object.ToMatrix();
-    }
-    // Resting: the template stood on its frame's floor, and the prior puts it upright on the take's floor.
-    // Then the prior itself becomes its nearest resting pose (height and tilt from the floor).
-    double template_min_z = 1e300, prior_min_z = 1e300;
-    for (const auto& p : tmpl->points) {
-      template_min_z = std::min(template_min_z, static_cast<double>(p.position.z()));
-      prior_min_z = std::min(prior_min_z, (res.prior_world_from_object * p.position.cast<double>()).z());
-    }
-    const double prior_tilt_deg =
-        std::acos(std::clamp((res.prior_world_from_object.rotation * Vec3::UnitZ()).z(), -1.0, 1.0)) * 180.0 / M_PI;
-    res.planar = opt.planar_resting && res.has_prior && prior_tilt_deg <= opt.planar_max_tilt_deg &&
-                 std::abs(template_min_z) <= opt.planar_max_floor_gap_m &&
-                 std::abs(prior_min_z) <= opt.planar_max_floor_gap_m;
-    res.marker_prior_world_from_object = res.prior_world_from_object;
-    if (res.planar) {
-      res.prior_world_from_object = Rigid3::FromMatrix(ProjectToPlanarMotion(
-          res.prior_world_from_object.ToMatrix(), Mat4::Identity(), Vec3::UnitZ(), centre_obj));
-      priors.prior_scene_from_template = res.prior_world_from_object.ToMatrix();
-      priors.planar_normal = Vec3::UnitZ();
-      priors.planar_reference = Mat4::Identity();
-    }
-    if (auto it = take.manual_pose.find(id); it != take.manual_pose.end()) {
-      Mat4 m;
-      for (int r = 0; r < 4; ++r)
-        for (int c = 0; c < 4; ++c) m(r, c) = it->second[r * 4 + c];
-      const Mat3 rot = m.block<3, 3>(0, 0);
-      if ((rot.transpose() * rot - Mat3::Identity()).cwiseAbs().maxCoeff() > 1e-3 || rot.determinant() < 0)
-        return InvalidArgument(ow + ": manual_pose (" + take.where.ToString() + ") is not a rigid transform");
-      priors.manual_scene_from_template = m;
-    }
-    // Scene: a ball around the predicted centre (the whole scene without a prior).
-    const PointCloudData& object_scene = sc.cloud;
-    PointCloudData scene;
-    scene.viewpoint = object_scene.viewpoint;
-    scene.has_colour = true;
-    if (res.has_prior || priors.manual_scene_from_template) {
-      const Rigid3 guess = priors.manual_scene_from_template
-                               ? Rigid3::FromMatrix(*priors.manual_scene_from_template)
-                               : res.prior_world_from_object;
-      const Eigen::Vector3f c = (guess * centre_obj).cast<float>();
-      const float r2 = static_cast<float>(std::pow(radius + opt.scene_crop_margin_m, 2));
-      for (const auto& p : object_scene.points)
-        if ((p.position - c).squaredNorm() <= r2) scene.points.push_back(p);
-      for (const auto& p : sc.hand_points)
-        if ((p - c).squaredNorm() <= r2) priors.scene_removed_points.push_back(p);
-    } else {
-      scene.points = object_scene.points;
-    }
-    res.scene_points = static_cast<int>(scene.points.size());
-    // The scene lost everything below floor_distance_m; cut the template the same way at the predicted pose,
-    // or its lowest band (kept by the scan's own floor cut) finds its neighbours above the cut and lifts the
-    // object: +2.5 mm on every sample bottle before this.
-    PointCloudData tmpl_cut;
-    const PointCloudData* icp_template = &*tmpl;
-    if (opt.cut_template_at_floor && (res.has_prior || priors.manual_scene_from_template)) {
-      const Rigid3 guess = priors.manual_scene_from_template
-                               ? Rigid3::FromMatrix(*priors.manual_scene_from_template)
-                               : res.prior_world_from_object;
-      tmpl_cut.has_normals = tmpl->has_normals;
-      tmpl_cut.has_colour = tmpl->has_colour;
-      tmpl_cut.viewpoint = tmpl->viewpoint;
-      for (const auto& p : tmpl->points)
-        if ((guess * p.position.cast<double>()).z() >= opt.floor_distance_m) tmpl_cut.points.push_back(p);
-      if (tmpl_cut.points.size() >= 10) icp_template = &tmpl_cut;
-    }
-    res.template_points_below_floor = static_cast<int>(tmpl->points.size() - icp_template->points.size());
-    if (scene.points.size() < 10)
-      return FailedPrecondition(ow + ": only " + std::to_string(scene.points.size()) +
-                                " scene points near the predicted pose (object out of view or occluded?)");
-    auto align = [&](const AlignmentPriors& pr, AlignmentMethod method) {
-      TemplateAlignmentOptions o = opt.align;
-      o.method = method;
-      // PCL's SAC-IA and prerejective draw from the process-wide rand(): one at a time. The rest
-      // (ICP, RANSAC with its own generator) is thread-safe.
-      std::unique_lock<std::mutex> lock(g_align_mutex, std::defer_lock);
-      if (method == AlignmentMethod::kSacIa || method == AlignmentMethod::kPrerejective) lock.lock();
-      return AlignTemplate(*icp_template, scene, pr, o);
-    };
-    // A template thinner than min_thickness_m cannot be told from the floor band and the depth noise:
-    // with a prior, the prior is used as is (scored, not confident) and no alignment runs.
-    const double thickness = ThinnestExtent(*tmpl);
-    // Resting on the floor, a thin template keeps its height and tilt: only its yaw and place are aligned.
-    const bool too_thin = thickness < opt.min_thickness_m && res.has_prior && !priors.manual_scene_from_template &&
-                          !res.planar;
-    Result<AlignmentResult> al = Result<AlignmentResult>(AlignmentResult());
-    if (too_thin) {
-      AlignmentPriors score_only = priors;  // scored as ICP would score it (hands, resting)
-      score_only.manual_scene_from_template = priors.prior_scene_from_template;
-      al = align(score_only, AlignmentMethod::kAuto);
-      if (!al.ok()) return al.status().WithContext(ow);
-      al->attempts = {Fmt2("template %.1f mm thin (< min_thickness_m %.1f mm): the prior as is", thickness * 1e3,
-                           opt.min_thickness_m * 1e3)};
-      al->confident = false;
-    } else {
-      al = align(priors, opt.align.method);
-      if (!al.ok()) return al.status().WithContext(ow);
-    }
-    std::optional<Symmetry> axis = SymmetryAxis(*tmpl, opt.symmetry_eigen_ratio);
-    const RevolutionAxis revolution = FindRevolutionAxis(*tmpl, centre_obj, opt.revolution_keep_fraction);
-    // The principal axes only say where the mass is: a cup with its handle has two near-equal variances
-    // about a horizontal axis. Where the normals give a revolution axis, a principal symmetry axis must
-    // agree with it (within ~10 deg), or the template is not symmetric about it.
-    if (axis && revolution.constraint < 1.0 && std::abs(axis->axis.dot(revolution.axis)) < std::cos(10.0 * M_PI / 180))
-      axis.reset();
-    // A near-revolution template (the fit drops the 10 % of points that least fit: a cup's handle) is
-    // symmetric in a take only when the template points visible at the found pose, all of them, do not
-    // constrain the turn about the axis: a cup seen with its handle keeps ICP's turn.
-    std::optional<double> visible_constraint;
-    if (!axis && revolution.constraint < opt.revolution_constraint) {
-      axis = Symmetry{revolution.axis, false, revolution.point};
-      if (opt.visible_revolution_constraint > 0 && al->source != AlignmentSource::kManual && !too_thin) {
-        const std::vector<int> visible =
-          VisibleTemplatePoints(*tmpl, scene, al->scene_from_template, opt.align, priors.scene_removed_points);
-        visible_constraint = RevolutionConstraint(*tmpl, visible, revolution);
-        // Seen, the handle is still a small part of the view: a turn far from the prior's is ICP sliding
-        // (s01 t01 cup: 9.8 deg, the marker's slip was 0.6 deg), not the marker slipping.
-        double tw = 0;
-        TwistFromPrior(Rigid3::FromMatrix(al->scene_from_template), res.prior_world_from_object, revolution.axis,
-                       revolution.point, false, &tw);
-        if (*visible_constraint >= opt.visible_revolution_constraint && tw <= opt.max_twist_deviation_deg)
-          axis.reset();
-      }
-    }
-    // Resting, the only free turn is about the vertical: a symmetry axis near it makes that turn the
-    // twist (from the prior); any other axis (a lying pen) leaves the turn to the geometry, the resting
-    // pose having fixed the roll about it.
-    std::optional<Vec3> symmetry_axis_scan;
-    if (axis) symmetry_axis_scan = axis->axis;
-    if (axis && res.planar) {
-      if (std::abs(axis->axis.z()) >= std::cos(20.0 * M_PI / 180.0))
-        axis->axis = Vec3::UnitZ();
-      else
-        axis.reset();
-    }
-    // The pose of a result: symmetric templates take their twist from the prior.
-    double twist_deg = 0;
-    auto posed = [&](const AlignmentResult& a, double* twist) {
-      Rigid3 w = Rigid3::FromMatrix(a.scene_from_template);
-      if (axis && res.has_prior && a.source != AlignmentSource::kManual)
-        w = TwistFromPrior(w, res.prior_world_from_object, axis->axis, axis->point.value_or(centre_obj),
-                           opt.axial_from_prior && axis->elongated, twist);
-      return w;
-    };
-    auto plausible = [&](const Rigid3& w) {
-      if (!res.has_prior) return true;
-      const double d = (w * centre_obj - res.prior_world_from_object * centre_obj).norm();
-      const double a = RotationErrorDeg(w.rotation, res.prior_world_from_object.rotation);
-      return d <= opt.max_prior_deviation_m && a <= opt.max_prior_deviation_deg;
-    };
-    res.align = *al;
-    res.world_from_object = too_thin ? res.prior_world_from_object : posed(*al, &twist_deg);
-    res.unrefined_prior = too_thin;
-    std::string gate;
-    if (!too_thin && al->source != AlignmentSource::kManual && !plausible(res.world_from_object)) {
-      gate = std::string(AlignmentSourceName(al->source)) + " result beyond the prior gate";
-      AlignmentPriors only_prior = priors;
-      only_prior.manual_scene_from_template.reset();
-      auto icp = al->source == AlignmentSource::kPriorIcp ? al : align(only_prior, AlignmentMethod::kIcp);
-      if (!icp.ok()) return icp.status().WithContext(ow);
-      double tw = 0;
-      const Rigid3 w = posed(*icp, &tw);
-      // Beyond the gate the evidence decides, not the distance (prior_decision.h).
-      GateEvidence ev;
-      ev.result_is_global = al->source != AlignmentSource::kPriorIcp;
-      ev.result_confident = al->confident;
-      ev.result_fitness = al->fitness;
-      ev.icp_within_gate = icp->source == AlignmentSource::kPriorIcp && plausible(w);
-      ev.icp_confident = icp->confident;
-      ev.icp_fitness = icp->fitness;
-      const BeyondGate decision = DecideBeyondGate(ev);
-      if (decision == BeyondGate::kPriorIcp) {
-        gate += "; prior_icp kept";
-        res.align = *icp;
-        res.world_from_object = w;
-        twist_deg = tw;
-      } else if (decision == BeyondGate::kMarkerMoved) {
-        char why[240];
-        std::snprintf(why, sizeof(why),
-                      "; the scene confirms it (fitness %.3f) and not the prior (prior_icp fitness %.3f): "
-                      "the marker moved on the object, %s result kept",
-                      al->fitness, icp->fitness, AlignmentSourceName(al->source));
-        gate += why;
-        res.marker_moved = true;
-      } else {
-        gate += "; prior_icp beyond it too: the prior as is";
-        AlignmentPriors score_only = priors;
-        score_only.manual_scene_from_template = priors.prior_scene_from_template;
-        auto scored = align(score_only, AlignmentMethod::kAuto);
-        if (!scored.ok()) return scored.status().WithContext(ow);
-        res.align = *scored;
-        res.world_from_object = res.prior_world_from_object;
-        twist_deg = 0;
-        res.unrefined_prior = true;
-      }
-      if (!res.marker_moved) res.align.confident = false;
-      res.align.attempts.insert(res.align.attempts.begin(), al->attempts.begin(), al->attempts.end());
-      res.align.attempts.push_back(gate);
-      if (res.marker_moved) ctx.Warn(ow + ": " + gate);
-    }
-    json colour_qa;
-    if (opt.colour_refinement && res.planar && !res.unrefined_prior && res.align.source != AlignmentSource::kManual &&
-        thickness < opt.colour_refinement_max_thickness_m) {
-      TemplateAlignmentOptions vis_opt = opt.align;
-      vis_opt.max_incidence_deg = 89.0;  // the whole silhouette, not only what depth keeps
-      // Hands hide what lies behind them in the view (occluders in the scene), not what is near them.
-      PointCloudData occluders = scene;
-      for (const auto& p : priors.scene_removed_points) occluders.points.push_back(CloudPoint{p, {}, {}});
-      const std::vector<int> visible = VisibleTemplatePoints(*tmpl, occluders, res.world_from_object.ToMatrix(), vis_opt);
-      ColourRefinementOptions copt;
-      copt.refine_yaw = !axis;
-      const RgbImageView view{images[0].width, images[0].height,
-                              reinterpret_cast<const uint8_t*>(images[0].color.data())};
-      auto cr = RefineRestingPoseWithColour(*tmpl, visible, res.world_from_object, world_from_camera, *intr, view,
-                                            priors.scene_removed_points, copt);
-      if (!cr.ok()) return cr.status().WithContext(ow + ", colour refinement");
-      colour_qa = {{"applied", cr->applied}, {"reason", cr->reason}, {"cost_before", cr->cost_before},
-                   {"cost_after", cr->cost_after}, {"shift_mm", cr->shift_m * 1e3},
-                   {"shift_xy_mm", {cr->shift_x_m * 1e3, cr->shift_y_m * 1e3}}, {"yaw_deg", cr->yaw_deg},
-                   {"points", cr->points}, {"region_pixels", cr->region_pixels},
-                   {"object_samples", cr->object_samples}, {"background_samples", cr->background_samples},
-                   {"colour_separation", cr->colour_separation}};
-      if (cr->applied) res.world_from_object = cr->world_from_object;
-    }
-    res.object_from_marker = res.world_from_object.Inverse() * world_from_marker;
-
-    json q = {{"template", tmpl_in->path.filename().string()},
-              {"template_points", al->template_points},
-              {"scene_points_cropped", res.scene_points},
-              {"template_points_below_floor", res.template_points_below_floor},
-              {"kinect_frames_fused", res.frames},
-              {"motion_start_host_ns", moves ? json(*moves) : json(nullptr)},
-              {"hand_points_removed", res.hand_points_removed},
-              {"template_thickness_mm", thickness * 1e3},
-              {"attempts", al->attempts},
-              {"marker_pose", res.marker_how},
-              {"world_from_marker", PoseJson(world_from_marker)},
-              {"prior", res.prior}};
-    if (!gate.empty()) q["gate"] = gate;
-    if (res.marker_moved) q["marker_moved"] = true;
-    q["revolution_axis_object"] = {revolution.axis.x(), revolution.axis.y(), revolution.axis.z()};
-    q["revolution_constraint"] = revolution.constraint;
-    if (visible_constraint) q["visible_revolution_constraint"] = *visible_constraint;
-    q["planar"] = res.planar;
-    if (!colour_qa.is_null()) q["colour_refinement"] = colour_qa;
-    if (res.has_prior) q["marker_prior_world_from_object"] = PoseJson(res.marker_prior_world_from_object);
-    if (symmetry_axis_scan && !axis) q["symmetry_axis_resting"] = "roll fixed by the resting pose";
-    if (axis) {
-      q["symmetry_axis_object"] = {axis->axis.x(), axis->axis.y(), axis->axis.z()};
-      q["axial_position_from_prior"] = opt.axial_from_prior && axis->elongated;
-      q["twist_replaced_by_prior_deg"] = twist_deg;
-    }
-    if (!res.prior_from_take.empty()) q["prior_from_take"] = res.prior_from_take;
-    if (res.has_prior) {
-      const Rigid3 d = res.prior_world_from_object.Inverse() * res.world_from_object;
-      q["prior_world_from_object"] = PoseJson(res.prior_world_from_object);
-      q["prior_to_result_mm"] = (res.world_from_object * centre_obj - res.prior_world_from_object * centre_obj).norm() * 1e3;
-      q["prior_to_result_deg"] = RotationErrorDeg(d.rotation, Quat::Identity());
-    }
-    qa_objects[id] = q;
-    results.push_back(res);
-    templates.push_back(std::move(*tmpl));
   }
 
-  // --- poses.json ---
-  json poses = {{"session", sess.id}, {"take", take.id}, {"objects", json::object()}, {"carried", json::object()}};
-  std::vector<std::string> warnings;
+ private:
+  const StageContext& ctx_;
+  const StageOptions& opt_;
+  const KinectView& view_;
+  const take_input::TakeSensorInputs& sensors_;
+  const Rigid3 world_from_camera_;
+  DepthFusion* fusion_;
+  std::map<size_t, Scene> scenes_;
+};
+
+// What every object of the take shares: the take's inputs, its view, its camera and its scenes.
+struct TakeView {
+  const StageContext& ctx;
+  const StageOptions& opt;
+  const std::string& where;
+  const take_input::TakeSensorInputs& sensors;
+  const InputFile* tracker_in;
+  const PreviousOffsets& previous;
+  const KinectView& view;
+  const Rigid3& world_from_camera;
+  SceneCache* scenes;
+};
+
+// Everything the per-object steps find out about one object, in the order they find it.
+struct ObjectWork {
+  std::string ow;  // where, for messages
+  const ObjectConfig* oc = nullptr;
+  // LoadTemplate
+  const InputFile* tmpl_in = nullptr;
+  PointCloudData tmpl;
+  // MarkerAtSceneTime
+  std::optional<int64_t> moves;  // host time the object's sensor starts moving
+  const Scene* sc = nullptr;     // the scene of the frames before it moves
+  Rigid3 world_from_marker;
+  // PriorOffset
+  std::optional<Rigid3> object_from_marker_prior;
+  // PriorPose
+  Vec3 centre_obj = Vec3::Zero();  // template centre (object frame)
+  double radius = 0.0;             // template radius about it
+  AlignmentPriors priors;
+  // CropScene
+  PointCloudData scene;
+  PointCloudData tmpl_cut;
+  bool use_cut = false;  // ICP aligns tmpl_cut (the template above the floor at the guess), else tmpl
+  const PointCloudData& IcpTemplate() const { return use_cut ? tmpl_cut : tmpl; }
+  // Search
+  double thickness = 0.0;
+  bool too_thin = false;
+  AlignmentResult found;
+  // DecideSymmetry
+  std::optional<Symmetry> axis;  // the turn about it comes from the prior
+  RevolutionAxis revolution;
+  std::optional<double> visible_constraint;
+  std::optional<Vec3> symmetry_axis_scan;  // the axis before the resting pose decided on it
+  // DecideGate
+  double twist_deg = 0;
+  std::string gate;
+  // RefineWithColour
+  json colour_qa;
+  // the result and its qa.json entry
+  ObjectResult res;
+  json qa;
+};
+
+// One AlignTemplate call on the object's (cut) template and cropped scene.
+Result<AlignmentResult> RunAlignment(const ObjectWork& w, const StageOptions& opt, const AlignmentPriors& pr,
+                                     AlignmentMethod method) {
+  TemplateAlignmentOptions o = opt.align;
+  o.method = method;
+  // PCL's SAC-IA and prerejective draw from the process-wide rand(): one at a time. The rest
+  // (ICP, RANSAC with its own generator) is thread-safe.
+  std::unique_lock<std::mutex> lock(g_align_mutex, std::defer_lock);
+  if (method == AlignmentMethod::kSacIa || method == AlignmentMethod::kPrerejective) lock.lock();
+  return AlignTemplate(w.IcpTemplate(), w.scene, pr, o);
+}
+
+// Step: the object's template (scan_fusion's cloud), its normals re-estimated: the fused cloud's own
+// scatter too much on thin walls for the revolution and facing tests (template_normal_radius_m).
+Status LoadTemplate(const TakeView& tv, const std::string& id, ObjectWork* w) {
+  w->ow = tv.where + ", object " + id;
+  w->oc = tv.ctx.session->FindObject(id);
+  if (!w->oc) return InvalidArgument(w->ow + ": not an object of the session");
+  for (const InputFile* in : tv.ctx.Inputs("scan_fusion/cloud.ply"))
+    if (in->from.object == id) w->tmpl_in = in;
+  if (!w->tmpl_in) return FailedPrecondition(w->ow + ": no scan_fusion/cloud.ply (the object has no scan)");
+  auto tmpl = ReadPointCloud(w->tmpl_in->path);
+  if (!tmpl.ok()) return tmpl.status().WithContext(w->ow + ", template");
+  if (!tmpl->has_normals)
+    return FailedPrecondition(w->ow + ": template " + w->tmpl_in->path.string() + " has no unit normals");
+  if (tv.opt.template_normal_radius_m > 0) {
+    Status st = ReestimateNormals(&*tmpl, tv.opt.template_normal_radius_m);
+    if (!st.ok()) return st.WithContext(w->ow + ", template " + w->tmpl_in->path.string());
+  }
+  w->tmpl = std::move(*tmpl);
+  w->res.id = id;
+  return Status::Ok();
+}
+
+// Step: the frames before the object's sensor moves (at least the first) and world_from_marker over
+// their time span. A frame after the object started moving would smear it in the fused scene, and the
+// marker must be where the object was when those frames saw it.
+Status MarkerAtSceneTime(const TakeView& tv, ObjectWork* w) {
+  const StageOptions& opt = tv.opt;
+  const KinectView& view = tv.view;
+  ObjectResult& res = w->res;
+  size_t n_frames = view.images.size();
+  w->moves = take_input::MotionStartNs(tv.sensors.samples, w->oc->station, view.frame_host_ns[0],
+                                       static_cast<int64_t>(100e6), opt.motion_distance_m);
+  const auto& moves = w->moves;
+  if (moves) {
+    const int64_t limit = *moves - static_cast<int64_t>(opt.motion_margin_ms * 1e6);
+    n_frames = 1;
+    while (n_frames < view.images.size() && view.frame_host_ns[n_frames] < limit) ++n_frames;
+  }
+  res.frames = n_frames;
+  std::vector<int64_t> used_indices(view.frame_indices.begin(), view.frame_indices.begin() + n_frames);
+  int64_t host_sum = 0;
+  for (size_t k = 0; k < n_frames; ++k) host_sum += view.frame_host_ns[k];
+  res.kinect_host_ns = host_sum / static_cast<int64_t>(n_frames);
+  res.kinect_frames = used_indices;
+  const int64_t half_window = static_cast<int64_t>(opt.marker_window_ms * 0.5e6);
+  int64_t before = res.kinect_host_ns - view.frame_host_ns[0] + half_window;
+  int64_t after = view.frame_host_ns[n_frames - 1] - res.kinect_host_ns + half_window;
+  if (moves) after = std::max<int64_t>(0, std::min(after, *moves - res.kinect_host_ns));
+  w->sc = &tv.scenes->Of(n_frames);
+  res.hand_points_removed = w->sc->hand_points_removed;
+  auto measured =
+      take_input::SensorPoseAt(tv.sensors.samples, w->oc->station, res.kinect_host_ns, before, after, &res.marker_how);
+  if (!measured.ok())
+    return measured.status().WithContext(w->ow + ", " + tv.tracker_in->path.string() + " (station " +
+                                         std::to_string(w->oc->station) + ")");
+  w->world_from_marker = ToWorld(*measured, tv.sensors.Correction(), opt.correct_orientations,
+                                 tv.sensors.world_from_magnetic);
+  return Status::Ok();
+}
+
+// Step: the prior offset object_from_marker: the previous take's confident one, else the scan's (object
+// frame = the scan's world frame, so at scan time object_from_marker = world_from_marker).
+Status PriorOffset(const TakeView& tv, ObjectWork* w) {
+  const StageOptions& opt = tv.opt;
+  const ObjectConfig* oc = w->oc;
+  ObjectResult& res = w->res;
+  if (auto it = tv.previous.find(res.id); it != tv.previous.end()) {
+    w->object_from_marker_prior = it->second.object_from_marker;
+    res.prior = "previous_take";
+    res.prior_from_take = it->second.from_take;
+  } else if (!oc->scan.empty()) {
+    std::vector<tracker::TrackerSample> scan_samples;
+    tracker::ImportReport rep;
+    tracker::ImportOptions iopt;
+    iopt.latency_ms = opt.latency_ms;
+    const std::string sw = w->ow + ", scan recording " + oc->scan;
+    CLOSECAP_RETURN_IF_ERROR(
+        tracker::ImportRecording(tv.ctx.session->path, oc->scan, iopt, &scan_samples, &rep).WithContext(sw));
+    for (const auto& wn : rep.warnings) tv.ctx.Warn(sw + ": " + wn);
+    std::vector<Rigid3> poses;
+    for (const auto& s : scan_samples)
+      if (s.station == oc->station) poses.push_back(Rigid3(s.orientation, s.position_m));
+    if (!poses.empty()) {
+      auto avg = field_calibration::AveragePoses(poses);
+      if (!avg.ok()) return avg.status().WithContext(sw + ", station " + std::to_string(oc->station));
+      // Object frame = the scan's world frame: object_from_marker = world_from_marker at scan time.
+      w->object_from_marker_prior =
+          ToWorld(avg->pose, tv.sensors.Correction(), opt.correct_orientations, tv.sensors.world_from_magnetic);
+      res.prior = "scan";
+    }
+  }
+  return Status::Ok();
+}
+
+// Step: the prior pose and what constrains the search. prior world_from_object = world_from_marker *
+// inverse(object_from_marker); an object resting on the floor as in its scan gets its prior projected onto
+// resting poses (height and tilt from the floor, 3-DOF ICP); a manual pose (config) overrides everything.
+Status PriorPose(const TakeView& tv, ObjectWork* w) {
+  const StageOptions& opt = tv.opt;
+  ObjectResult& res = w->res;
+  AlignmentPriors& priors = w->priors;
+  const PointCloudData& tmpl = w->tmpl;
+  Vec3& centre_obj = w->centre_obj;
+  double& radius = w->radius;
+  for (const auto& p : tmpl.points) centre_obj += p.position.cast<double>();
+  centre_obj /= static_cast<double>(tmpl.points.size());
+  for (const auto& p : tmpl.points) radius = std::max(radius, (p.position.cast<double>() - centre_obj).norm());
+  if (w->object_from_marker_prior) {
+    res.prior_world_from_object = w->world_from_marker * w->object_from_marker_prior->Inverse();
+    res.has_prior = true;
+    priors.prior_scene_from_template = res.prior_world_from_object.ToMatrix();
+  }
+  // Resting: the template stood on its frame's floor, and the prior puts it upright on the take's floor.
+  // Then the prior itself becomes its nearest resting pose (height and tilt from the floor).
+  double template_min_z = 1e300, prior_min_z = 1e300;
+  for (const auto& p : tmpl.points) {
+    template_min_z = std::min(template_min_z, static_cast<double>(p.position.z()));
+    prior_min_z = std::min(prior_min_z, (res.prior_world_from_object * p.position.cast<double>()).z());
+  }
+  const double prior_tilt_deg =
+      std::acos(std::clamp((res.prior_world_from_object.rotation * Vec3::UnitZ()).z(), -1.0, 1.0)) * 180.0 / M_PI;
+  res.planar = opt.planar_resting && res.has_prior && prior_tilt_deg <= opt.planar_max_tilt_deg &&
+               std::abs(template_min_z) <= opt.planar_max_floor_gap_m &&
+               std::abs(prior_min_z) <= opt.planar_max_floor_gap_m;
+  res.marker_prior_world_from_object = res.prior_world_from_object;
+  if (res.planar) {
+    res.prior_world_from_object = Rigid3::FromMatrix(ProjectToPlanarMotion(
+        res.prior_world_from_object.ToMatrix(), Mat4::Identity(), Vec3::UnitZ(), centre_obj));
+    priors.prior_scene_from_template = res.prior_world_from_object.ToMatrix();
+    priors.planar_normal = Vec3::UnitZ();
+    priors.planar_reference = Mat4::Identity();
+  }
+  const TakeConfig& take = *tv.ctx.take;
+  if (auto it = take.manual_pose.find(res.id); it != take.manual_pose.end()) {
+    Mat4 m;
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) m(r, c) = it->second[r * 4 + c];
+    const Mat3 rot = m.block<3, 3>(0, 0);
+    if ((rot.transpose() * rot - Mat3::Identity()).cwiseAbs().maxCoeff() > 1e-3 || rot.determinant() < 0)
+      return InvalidArgument(w->ow + ": manual_pose (" + take.where.ToString() + ") is not a rigid transform");
+    priors.manual_scene_from_template = m;
+  }
+  return Status::Ok();
+}
+
+// Step: what the search sees. The scene is cropped to a ball around the predicted centre (the whole scene
+// without a prior), so that the rest of the room cannot attract it; the template is cut at the floor at the
+// predicted pose, as the scene was.
+Status CropScene(const TakeView& tv, ObjectWork* w) {
+  const StageOptions& opt = tv.opt;
+  ObjectResult& res = w->res;
+  AlignmentPriors& priors = w->priors;
+  const PointCloudData& tmpl = w->tmpl;
+  const PointCloudData& object_scene = w->sc->cloud;
+  PointCloudData& scene = w->scene;
+  scene.viewpoint = object_scene.viewpoint;
+  scene.has_colour = true;
+  if (res.has_prior || priors.manual_scene_from_template) {
+    const Rigid3 guess = priors.manual_scene_from_template
+                             ? Rigid3::FromMatrix(*priors.manual_scene_from_template)
+                             : res.prior_world_from_object;
+    const Eigen::Vector3f c = (guess * w->centre_obj).cast<float>();
+    const float r2 = static_cast<float>(std::pow(w->radius + opt.scene_crop_margin_m, 2));
+    for (const auto& p : object_scene.points)
+      if ((p.position - c).squaredNorm() <= r2) scene.points.push_back(p);
+    for (const auto& p : w->sc->hand_points)
+      if ((p - c).squaredNorm() <= r2) priors.scene_removed_points.push_back(p);
+  } else {
+    scene.points = object_scene.points;
+  }
+  res.scene_points = static_cast<int>(scene.points.size());
+  // The scene lost everything below floor_distance_m; cut the template the same way at the predicted pose,
+  // or its lowest band (kept by the scan's own floor cut) finds its neighbours above the cut and lifts the
+  // object: +2.5 mm on every sample bottle before this.
+  PointCloudData& tmpl_cut = w->tmpl_cut;
+  if (opt.cut_template_at_floor && (res.has_prior || priors.manual_scene_from_template)) {
+    const Rigid3 guess = priors.manual_scene_from_template
+                             ? Rigid3::FromMatrix(*priors.manual_scene_from_template)
+                             : res.prior_world_from_object;
+    tmpl_cut.has_normals = tmpl.has_normals;
+    tmpl_cut.has_colour = tmpl.has_colour;
+    tmpl_cut.viewpoint = tmpl.viewpoint;
+    for (const auto& p : tmpl.points)
+      if ((guess * p.position.cast<double>()).z() >= opt.floor_distance_m) tmpl_cut.points.push_back(p);
+    if (tmpl_cut.points.size() >= 10) w->use_cut = true;
+  }
+  res.template_points_below_floor = static_cast<int>(tmpl.points.size() - w->IcpTemplate().points.size());
+  if (scene.points.size() < 10)
+    return FailedPrecondition(w->ow + ": only " + std::to_string(scene.points.size()) +
+                              " scene points near the predicted pose (object out of view or occluded?)");
+  return Status::Ok();
+}
+
+// Step: the search (AlignTemplate: manual > prior ICP > prerejective > SAC-IA, template_alignment.h). A
+// template thinner than min_thickness_m cannot be told from the floor band and the depth noise: with a
+// prior, the prior is used as is (scored as ICP would score it, not confident) and no alignment runs.
+Status Search(const TakeView& tv, ObjectWork* w) {
+  const StageOptions& opt = tv.opt;
+  const ObjectResult& res = w->res;
+  const AlignmentPriors& priors = w->priors;
+  w->thickness = ThinnestExtent(w->tmpl);
+  // Resting on the floor, a thin template keeps its height and tilt: only its yaw and place are aligned.
+  w->too_thin = w->thickness < opt.min_thickness_m && res.has_prior && !priors.manual_scene_from_template &&
+                !res.planar;
+  if (w->too_thin) {
+    AlignmentPriors score_only = priors;  // scored as ICP would score it (hands, resting)
+    score_only.manual_scene_from_template = priors.prior_scene_from_template;
+    auto al = RunAlignment(*w, opt, score_only, AlignmentMethod::kAuto);
+    if (!al.ok()) return al.status().WithContext(w->ow);
+    al->attempts = {Fmt2("template %.1f mm thin (< min_thickness_m %.1f mm): the prior as is",
+                         w->thickness * 1e3, opt.min_thickness_m * 1e3)};
+    al->confident = false;
+    w->found = std::move(*al);
+  } else {
+    auto al = RunAlignment(*w, opt, priors, opt.align.method);
+    if (!al.ok()) return al.status().WithContext(w->ow);
+    w->found = std::move(*al);
+  }
+  return Status::Ok();
+}
+
+// Step: the symmetry axis, if any, about which the turn comes from the prior: geometry cannot fix a turn
+// about an axis of symmetry (ICP drifts along it: 50 deg on the sample bottle).
+void DecideSymmetry(const TakeView& tv, ObjectWork* w) {
+  const StageOptions& opt = tv.opt;
+  const ObjectResult& res = w->res;
+  const AlignmentResult* al = &w->found;
+  std::optional<Symmetry>& axis = w->axis;
+  axis = SymmetryAxis(w->tmpl, opt.symmetry_eigen_ratio);
+  w->revolution = FindRevolutionAxis(w->tmpl, w->centre_obj, opt.revolution_keep_fraction);
+  const RevolutionAxis& revolution = w->revolution;
+  // The principal axes only say where the mass is: a cup with its handle has two near-equal variances
+  // about a horizontal axis. Where the normals give a revolution axis, a principal symmetry axis must
+  // agree with it (within ~10 deg), or the template is not symmetric about it.
+  if (axis && revolution.constraint < 1.0 && std::abs(axis->axis.dot(revolution.axis)) < std::cos(10.0 * M_PI / 180))
+    axis.reset();
+  // A near-revolution template (the fit drops the 10 % of points that least fit: a cup's handle) is
+  // symmetric in a take only when the template points visible at the found pose, all of them, do not
+  // constrain the turn about the axis: a cup seen with its handle keeps ICP's turn.
+  if (!axis && revolution.constraint < opt.revolution_constraint) {
+    axis = Symmetry{revolution.axis, false, revolution.point};
+    if (opt.visible_revolution_constraint > 0 && al->source != AlignmentSource::kManual && !w->too_thin) {
+      const std::vector<int> visible = VisibleTemplatePoints(w->tmpl, w->scene, al->scene_from_template, opt.align,
+                                                             w->priors.scene_removed_points);
+      w->visible_constraint = RevolutionConstraint(w->tmpl, visible, revolution);
+      // Seen, the handle is still a small part of the view: a turn far from the prior's is ICP sliding
+      // (s01 t01 cup: 9.8 deg, the marker's slip was 0.6 deg), not the marker slipping.
+      double tw = 0;
+      TwistFromPrior(Rigid3::FromMatrix(al->scene_from_template), res.prior_world_from_object, revolution.axis,
+                     revolution.point, false, &tw);
+      if (*w->visible_constraint >= opt.visible_revolution_constraint && tw <= opt.max_twist_deviation_deg)
+        axis.reset();
+    }
+  }
+  // Resting, the only free turn is about the vertical: a symmetry axis near it makes that turn the
+  // twist (from the prior); any other axis (a lying pen) leaves the turn to the geometry, the resting
+  // pose having fixed the roll about it.
+  if (axis) w->symmetry_axis_scan = axis->axis;
+  if (axis && res.planar) {
+    if (std::abs(axis->axis.z()) >= std::cos(20.0 * M_PI / 180.0))
+      axis->axis = Vec3::UnitZ();
+    else
+      axis.reset();
+  }
+}
+
+// The pose of a result: symmetric templates take their twist from the prior.
+Rigid3 Posed(const ObjectWork& w, const StageOptions& opt, const AlignmentResult& a, double* twist) {
+  Rigid3 p = Rigid3::FromMatrix(a.scene_from_template);
+  if (w.axis && w.res.has_prior && a.source != AlignmentSource::kManual)
+    p = TwistFromPrior(p, w.res.prior_world_from_object, w.axis->axis, w.axis->point.value_or(w.centre_obj),
+                       opt.axial_from_prior && w.axis->elongated, twist);
+  return p;
+}
+
+// Whether a pose lies within the prior gate (max_prior_deviation_m / _deg of the prior; always without one).
+bool WithinPriorGate(const ObjectWork& w, const StageOptions& opt, const Rigid3& p) {
+  if (!w.res.has_prior) return true;
+  const double d = (p * w.centre_obj - w.res.prior_world_from_object * w.centre_obj).norm();
+  const double a = RotationErrorDeg(p.rotation, w.res.prior_world_from_object.rotation);
+  return d <= opt.max_prior_deviation_m && a <= opt.max_prior_deviation_deg;
+}
+
+// Step: the pose the take keeps. The marker prior is good to a few mm and degrees, so a result beyond the
+// prior gate is suspect; then the evidence decides (DecideBeyondGate, prior_decision.h) between prior
+// ICP's pose, the global result (the marker moved on the object) and the prior itself.
+Status DecideGate(const TakeView& tv, ObjectWork* w) {
+  const StageOptions& opt = tv.opt;
+  ObjectResult& res = w->res;
+  const AlignmentResult* al = &w->found;
+  std::string& gate = w->gate;
+  res.align = *al;
+  res.world_from_object = w->too_thin ? res.prior_world_from_object : Posed(*w, opt, *al, &w->twist_deg);
+  res.unrefined_prior = w->too_thin;
+  if (w->too_thin || al->source == AlignmentSource::kManual || WithinPriorGate(*w, opt, res.world_from_object))
+    return Status::Ok();
+  gate = std::string(AlignmentSourceName(al->source)) + " result beyond the prior gate";
+  AlignmentPriors only_prior = w->priors;
+  only_prior.manual_scene_from_template.reset();
+  auto icp = al->source == AlignmentSource::kPriorIcp ? Result<AlignmentResult>(*al)
+                                                      : RunAlignment(*w, opt, only_prior, AlignmentMethod::kIcp);
+  if (!icp.ok()) return icp.status().WithContext(w->ow);
+  double tw = 0;
+  const Rigid3 p = Posed(*w, opt, *icp, &tw);
+  // Beyond the gate the evidence decides, not the distance (prior_decision.h).
+  GateEvidence ev;
+  ev.result_is_global = al->source != AlignmentSource::kPriorIcp;
+  ev.result_confident = al->confident;
+  ev.result_fitness = al->fitness;
+  ev.icp_within_gate = icp->source == AlignmentSource::kPriorIcp && WithinPriorGate(*w, opt, p);
+  ev.icp_confident = icp->confident;
+  ev.icp_fitness = icp->fitness;
+  const BeyondGate decision = DecideBeyondGate(ev);
+  if (decision == BeyondGate::kPriorIcp) {
+    gate += "; prior_icp kept";
+    res.align = *icp;
+    res.world_from_object = p;
+    w->twist_deg = tw;
+  } else if (decision == BeyondGate::kMarkerMoved) {
+    char why[240];
+    std::snprintf(why, sizeof(why),
+                  "; the scene confirms it (fitness %.3f) and not the prior (prior_icp fitness %.3f): "
+                  "the marker moved on the object, %s result kept",
+                  al->fitness, icp->fitness, AlignmentSourceName(al->source));
+    gate += why;
+    res.marker_moved = true;
+  } else {
+    gate += "; prior_icp beyond it too: the prior as is";
+    AlignmentPriors score_only = w->priors;
+    score_only.manual_scene_from_template = w->priors.prior_scene_from_template;
+    auto scored = RunAlignment(*w, opt, score_only, AlignmentMethod::kAuto);
+    if (!scored.ok()) return scored.status().WithContext(w->ow);
+    res.align = *scored;
+    res.world_from_object = res.prior_world_from_object;
+    w->twist_deg = 0;
+    res.unrefined_prior = true;
+  }
+  if (!res.marker_moved) res.align.confident = false;
+  res.align.attempts.insert(res.align.attempts.begin(), al->attempts.begin(), al->attempts.end());
+  res.align.attempts.push_back(gate);
+  if (res.marker_moved) tv.ctx.Warn(w->ow + ": " + gate);
+  return Status::Ok();
+}
+
+// Step: a thin resting object's turn about the vertical and shift along the floor against its silhouette
+// in the first colour frame (colour_refinement.h): its visible strip fixes its place across the view
+// poorly in depth, its outline in colour does.
+Status RefineWithColour(const TakeView& tv, ObjectWork* w) {
+  const StageOptions& opt = tv.opt;
+  ObjectResult& res = w->res;
+  if (!(opt.colour_refinement && res.planar && !res.unrefined_prior && res.align.source != AlignmentSource::kManual &&
+        w->thickness < opt.colour_refinement_max_thickness_m))
+    return Status::Ok();
+  const std::vector<RgbdImage>& images = tv.view.images;
+  TemplateAlignmentOptions vis_opt = opt.align;
+  vis_opt.max_incidence_deg = 89.0;  // the whole silhouette, not only what depth keeps
+  // Hands hide what lies behind them in the view (occluders in the scene), not what is near them.
+  PointCloudData occluders = w->scene;
+  for (const auto& p : w->priors.scene_removed_points) occluders.points.push_back(CloudPoint{p, {}, {}});
+  const std::vector<int> visible = VisibleTemplatePoints(w->tmpl, occluders, res.world_from_object.ToMatrix(), vis_opt);
+  ColourRefinementOptions copt;
+  copt.refine_yaw = !w->axis;
+  const RgbImageView view{images[0].width, images[0].height, reinterpret_cast<const uint8_t*>(images[0].color.data())};
+  auto cr = RefineRestingPoseWithColour(w->tmpl, visible, res.world_from_object, tv.world_from_camera, tv.view.intr,
+                                        view, w->priors.scene_removed_points, copt);
+  if (!cr.ok()) return cr.status().WithContext(w->ow + ", colour refinement");
+  w->colour_qa = {{"applied", cr->applied}, {"reason", cr->reason}, {"cost_before", cr->cost_before},
+                  {"cost_after", cr->cost_after}, {"shift_mm", cr->shift_m * 1e3},
+                  {"shift_xy_mm", {cr->shift_x_m * 1e3, cr->shift_y_m * 1e3}}, {"yaw_deg", cr->yaw_deg},
+                  {"points", cr->points}, {"region_pixels", cr->region_pixels},
+                  {"object_samples", cr->object_samples}, {"background_samples", cr->background_samples},
+                  {"colour_separation", cr->colour_separation}};
+  if (cr->applied) res.world_from_object = cr->world_from_object;
+  return Status::Ok();
+}
+
+// Step: the object's qa.json entry: the evidence of every step above, so a reviewer can tell which one
+// decided the pose.
+json ObjectQa(const TakeView& tv, const ObjectWork& w) {
+  const StageOptions& opt = tv.opt;
+  const ObjectResult& res = w.res;
+  const AlignmentResult* al = &w.found;
+  const std::optional<Symmetry>& axis = w.axis;
+  const Vec3& centre_obj = w.centre_obj;
+  json q = {{"template", w.tmpl_in->path.filename().string()},
+            {"template_points", al->template_points},
+            {"scene_points_cropped", res.scene_points},
+            {"template_points_below_floor", res.template_points_below_floor},
+            {"kinect_frames_fused", res.frames},
+            {"motion_start_host_ns", w.moves ? json(*w.moves) : json(nullptr)},
+            {"hand_points_removed", res.hand_points_removed},
+            {"template_thickness_mm", w.thickness * 1e3},
+            {"attempts", al->attempts},
+            {"marker_pose", res.marker_how},
+            {"world_from_marker", PoseJson(w.world_from_marker)},
+            {"prior", res.prior}};
+  if (!w.gate.empty()) q["gate"] = w.gate;
+  if (res.marker_moved) q["marker_moved"] = true;
+  q["revolution_axis_object"] = {w.revolution.axis.x(), w.revolution.axis.y(), w.revolution.axis.z()};
+  q["revolution_constraint"] = w.revolution.constraint;
+  if (w.visible_constraint) q["visible_revolution_constraint"] = *w.visible_constraint;
+  q["planar"] = res.planar;
+  if (!w.colour_qa.is_null()) q["colour_refinement"] = w.colour_qa;
+  if (res.has_prior) q["marker_prior_world_from_object"] = PoseJson(res.marker_prior_world_from_object);
+  if (w.symmetry_axis_scan && !axis) q["symmetry_axis_resting"] = "roll fixed by the resting pose";
+  if (axis) {
+    q["symmetry_axis_object"] = {axis->axis.x(), axis->axis.y(), axis->axis.z()};
+    q["axial_position_from_prior"] = opt.axial_from_prior && axis->elongated;
+    q["twist_replaced_by_prior_deg"] = w.twist_deg;
+  }
+  if (!res.prior_from_take.empty()) q["prior_from_take"] = res.prior_from_take;
+  if (res.has_prior) {
+    const Rigid3 d = res.prior_world_from_object.Inverse() * res.world_from_object;
+    q["prior_world_from_object"] = PoseJson(res.prior_world_from_object);
+    q["prior_to_result_mm"] = (res.world_from_object * centre_obj - res.prior_world_from_object * centre_obj).norm() * 1e3;
+    q["prior_to_result_deg"] = RotationErrorDeg(d.rotation, Quat::Identity());
+  }
+  return q;
+}
+
+// Step, per object: its template and marker, the prior, the search, the symmetry, the gate, the colour
+// refinement, then object_from_marker at the pose kept and the object's QA.
+Result<ObjectWork> AlignObject(const TakeView& tv, const std::string& id) {
+  ObjectWork w;
+  CLOSECAP_RETURN_IF_ERROR(LoadTemplate(tv, id, &w));
+  CLOSECAP_RETURN_IF_ERROR(MarkerAtSceneTime(tv, &w));
+  CLOSECAP_RETURN_IF_ERROR(PriorOffset(tv, &w));
+  CLOSECAP_RETURN_IF_ERROR(PriorPose(tv, &w));
+  CLOSECAP_RETURN_IF_ERROR(CropScene(tv, &w));
+  CLOSECAP_RETURN_IF_ERROR(Search(tv, &w));
+  DecideSymmetry(tv, &w);
+  CLOSECAP_RETURN_IF_ERROR(DecideGate(tv, &w));
+  CLOSECAP_RETURN_IF_ERROR(RefineWithColour(tv, &w));
+  w.res.object_from_marker = w.res.world_from_object.Inverse() * w.world_from_marker;
+  w.qa = ObjectQa(tv, w);
+  return w;
+}
+
+// Step: poses.json, the stage's product; and the warnings for low-confidence results. A low-confidence
+// offset is not carried to the next take: the last confident one (if any) goes on, as does every offset
+// of an object this take did not see.
+json PosesJson(const StageContext& ctx, const std::vector<ObjectResult>& results, const PreviousOffsets& previous,
+               std::vector<std::string>* warnings) {
+  json poses = {{"session", ctx.session->id}, {"take", ctx.take->id}, {"objects", json::object()},
+                {"carried", json::object()}};
   for (const auto& r : results) {
     json o = {{"world_from_object", PoseJson(r.world_from_object)},
               {"object_from_marker", PoseJson(r.object_from_marker)},
@@ -1292,7 +1522,7 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
       char buf[256];
       std::snprintf(buf, sizeof buf, "low confidence: %s fitness %.3f rmse %.2f mm (method %s)", r.id.c_str(),
                     r.align.fitness, r.align.inlier_rmse * 1e3, r.Method());
-      warnings.push_back(buf);
+      warnings->push_back(buf);
       // A low-confidence offset is not carried: the last confident one (if any) goes on.
       if (auto it = previous.find(r.id); it != previous.end())
         poses["carried"][r.id] = {{"object_from_marker", PoseJson(it->second.object_from_marker)},
@@ -1303,76 +1533,133 @@ Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
     if (poses["objects"].contains(id)) continue;
     poses["carried"][id] = {{"object_from_marker", PoseJson(off.object_from_marker)}, {"from_take", off.from_take}};
   }
-  for (const auto& w : warnings) ctx.Warn(w);
+  return poses;
+}
 
-  // --- qa.png: templates at the found poses over the first colour frame ---
-  {
-    const auto& im = images[0];
-    cv::Mat canvas(im.height, im.width, CV_8UC3);
-    for (int y = 0; y < im.height; ++y)
-      for (int x = 0; x < im.width; ++x) {
-        const auto& c = im.color[static_cast<size_t>(y) * im.width + x];
-        canvas.at<cv::Vec3b>(y, x) = cv::Vec3b(c[2] / 2, c[1] / 2, c[0] / 2);  // dimmed, BGR
-      }
-    std::vector<Eigen::Vector3f> scene_pts;
-    scene_pts.reserve(scene_all.points.size());
-    for (const auto& p : scene_all.points) scene_pts.push_back(p.position);
-    PointGrid grid(scene_pts, 0.01f);
-    const Rigid3 camera_from_world = world_from_camera.Inverse();
-    for (size_t i = 0; i < results.size(); ++i) {
-      const auto& r = results[i];
-      const auto& t = templates[i];
-      const size_t step = std::max<size_t>(1, t.points.size() / 4000);
-      int x0 = im.width, y0 = im.height, x1 = -1, y1 = -1;
-      for (size_t k = 0; k < t.points.size(); k += step) {
-        const Vec3 pw = r.world_from_object * t.points[k].position.cast<double>();
-        const Vec3 nw = r.world_from_object.rotation * t.points[k].normal.cast<double>();
-        if (nw.dot(world_from_camera.translation - pw) < 0) continue;  // back side
-        const Vec3 pc = camera_from_world * pw;
-        if (pc.z() <= 0.05) continue;
-        const int u = static_cast<int>(std::lround(intr->fx * pc.x() / pc.z() + intr->cx));
-        const int v = static_cast<int>(std::lround(intr->fy * pc.y() / pc.z() + intr->cy));
-        if (u < 0 || v < 0 || u >= im.width || v >= im.height) continue;
-        x0 = std::min(x0, u), y0 = std::min(y0, v), x1 = std::max(x1, u), y1 = std::max(y1, v);
-        // Distance to the scene: green 0 mm -> yellow 5 mm -> red >= 10 mm.
-        const float d = grid.Nearest(pw.cast<float>(), 0.01f) * 1e3f;
-        const float a = std::min(d / 10.0f, 1.0f);
-        const cv::Scalar col(0, a < 0.5f ? 255 : 255 * (1 - a) * 2, a < 0.5f ? 510 * a : 255);
-        cv::circle(canvas, cv::Point(u, v), 1, col, cv::FILLED);
-      }
-      if (x1 < 0) continue;
-      char label[128];
-      std::snprintf(label, sizeof label, "%s %s f%.2f %.1fmm", r.id.c_str(), r.Method(),
-                    r.align.fitness, r.align.inlier_rmse * 1e3);
-      const cv::Scalar c = r.align.confident ? cv::Scalar(80, 255, 80) : cv::Scalar(0, 0, 255);
-      if (!r.align.confident) {
-        cv::rectangle(canvas, cv::Point(x0 - 6, y0 - 6), cv::Point(x1 + 6, y1 + 6), c, 3);
-        cv::line(canvas, cv::Point(x0 - 6, y0 - 6), cv::Point(x1 + 6, y1 + 6), c, 2);
-        cv::line(canvas, cv::Point(x0 - 6, y1 + 6), cv::Point(x1 + 6, y0 - 6), c, 2);
-        std::snprintf(label, sizeof label, "LOW CONFIDENCE %s f%.2f %.1fmm", r.id.c_str(), r.align.fitness,
-                      r.align.inlier_rmse * 1e3);
-      }
-      cv::putText(canvas, label, cv::Point(std::max(0, x0), std::max(12, y0 - 10)), cv::FONT_HERSHEY_SIMPLEX, 0.45,
-                  c, 1, cv::LINE_AA);
+// Step: qa.png, for a reviewer's eye: the templates at the found poses over the first colour frame,
+// coloured by distance to the scene (green 0 mm -> yellow 5 mm -> red >= 10 mm); low confidence crossed out.
+Status WriteQaImage(const StageContext& ctx, const std::string& where, const KinectView& view,
+                    const Rigid3& world_from_camera, const PointCloudData& scene_all,
+                    const std::vector<ObjectResult>& results, const std::vector<PointCloudData>& templates) {
+  const world::CameraIntrinsics* intr = &view.intr;
+  const auto& im = view.images[0];
+  cv::Mat canvas(im.height, im.width, CV_8UC3);
+  for (int y = 0; y < im.height; ++y)
+    for (int x = 0; x < im.width; ++x) {
+      const auto& c = im.color[static_cast<size_t>(y) * im.width + x];
+      canvas.at<cv::Vec3b>(y, x) = cv::Vec3b(c[2] / 2, c[1] / 2, c[0] / 2);  // dimmed, BGR
     }
-    std::vector<uchar> png;
-    if (!cv::imencode(".png", canvas, png)) return Internal(where + ": cannot encode qa.png");
-    CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "qa.png", std::string(png.begin(), png.end())));
+  std::vector<Eigen::Vector3f> scene_pts;
+  scene_pts.reserve(scene_all.points.size());
+  for (const auto& p : scene_all.points) scene_pts.push_back(p.position);
+  PointGrid grid(scene_pts, 0.01f);
+  const Rigid3 camera_from_world = world_from_camera.Inverse();
+  for (size_t i = 0; i < results.size(); ++i) {
+    const auto& r = results[i];
+    const auto& t = templates[i];
+    const size_t step = std::max<size_t>(1, t.points.size() / 4000);
+    int x0 = im.width, y0 = im.height, x1 = -1, y1 = -1;
+    for (size_t k = 0; k < t.points.size(); k += step) {
+      const Vec3 pw = r.world_from_object * t.points[k].position.cast<double>();
+      const Vec3 nw = r.world_from_object.rotation * t.points[k].normal.cast<double>();
+      if (nw.dot(world_from_camera.translation - pw) < 0) continue;  // back side
+      const Vec3 pc = camera_from_world * pw;
+      if (pc.z() <= 0.05) continue;
+      const int u = static_cast<int>(std::lround(intr->fx * pc.x() / pc.z() + intr->cx));
+      const int v = static_cast<int>(std::lround(intr->fy * pc.y() / pc.z() + intr->cy));
+      if (u < 0 || v < 0 || u >= im.width || v >= im.height) continue;
+      x0 = std::min(x0, u), y0 = std::min(y0, v), x1 = std::max(x1, u), y1 = std::max(y1, v);
+      // Distance to the scene: green 0 mm -> yellow 5 mm -> red >= 10 mm.
+      const float d = grid.Nearest(pw.cast<float>(), 0.01f) * 1e3f;
+      const float a = std::min(d / 10.0f, 1.0f);
+      const cv::Scalar col(0, a < 0.5f ? 255 : 255 * (1 - a) * 2, a < 0.5f ? 510 * a : 255);
+      cv::circle(canvas, cv::Point(u, v), 1, col, cv::FILLED);
+    }
+    if (x1 < 0) continue;
+    char label[128];
+    std::snprintf(label, sizeof label, "%s %s f%.2f %.1fmm", r.id.c_str(), r.Method(), r.align.fitness,
+                  r.align.inlier_rmse * 1e3);
+    const cv::Scalar c = r.align.confident ? cv::Scalar(80, 255, 80) : cv::Scalar(0, 0, 255);
+    if (!r.align.confident) {
+      cv::rectangle(canvas, cv::Point(x0 - 6, y0 - 6), cv::Point(x1 + 6, y1 + 6), c, 3);
+      cv::line(canvas, cv::Point(x0 - 6, y0 - 6), cv::Point(x1 + 6, y1 + 6), c, 2);
+      cv::line(canvas, cv::Point(x0 - 6, y1 + 6), cv::Point(x1 + 6, y0 - 6), c, 2);
+      std::snprintf(label, sizeof label, "LOW CONFIDENCE %s f%.2f %.1fmm", r.id.c_str(), r.align.fitness,
+                    r.align.inlier_rmse * 1e3);
+    }
+    cv::putText(canvas, label, cv::Point(std::max(0, x0), std::max(12, y0 - 10)), cv::FONT_HERSHEY_SIMPLEX, 0.45, c,
+                1, cv::LINE_AA);
+  }
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", canvas, png)) return Internal(where + ": cannot encode qa.png");
+  return WriteFileAtomic(ctx.output_dir / "qa.png", std::string(png.begin(), png.end()));
+}
+
+// Step: qa.json: the take-level evidence (frames, camera and how it was found, scene size) and every
+// object's entry (ObjectQa).
+json QaJson(const StageContext& ctx, const KinectView& view, const CameraFix& camera, const PointCloudData& scene_all,
+            bool field_corrected, const json& qa_objects, const std::vector<std::string>& warnings) {
+  return {{"session", ctx.session->id},
+          {"take", ctx.take->id},
+          {"kinect_frames", view.frame_indices},
+          {"camera", {{"frame", camera.frame},
+                      {"world_from_camera", PoseJson(camera.camera->world_from_camera)},
+                      {"rms_px", camera.camera->rms_px},
+                      {"marker_ids", camera.camera->marker_ids},
+                      {"floor_refinement", camera.floor_qa},
+                      {"tries", camera.tries}}},
+          {"scene_points", scene_all.points.size()},
+          {"field_corrected", field_corrected},
+          {"objects", qa_objects},
+          {"warnings", warnings}};
+}
+
+// The stage, as the list of its steps (the file's header says what each does; each step's function says
+// why).
+Status TemplateAlignmentStage::Run(const StageContext& ctx) const {
+  const std::string where = Where(ctx);
+  CLOSECAP_ASSIGN_OR_RETURN(StageOptions opt, ParseOptions(ctx.options));
+  opt.align.seed = static_cast<uint32_t>(ctx.seed ^ (ctx.seed >> 32));
+
+  // 1. Inputs: the take's tracker samples, field correction and world_from_magnetic (the shared take
+  //    loader), and the offsets the previous takes confirmed.
+  auto sensors = take_input::LoadTakeSensorInputs(ctx);
+  if (!sensors.ok()) return sensors.status().WithContext(where);
+  CLOSECAP_ASSIGN_OR_RETURN(const InputFile* tracker_in, ctx.Input("tracker_import/tracker.csv"));
+  CLOSECAP_ASSIGN_OR_RETURN(const PreviousOffsets previous, ReadPreviousOffsets(ctx, where));
+
+  // 2. The Kinect view and world_from_camera: floor markers, then the floor in depth.
+  CLOSECAP_ASSIGN_OR_RETURN(KinectView view, OpenKinectView(ctx, opt, where));
+  CLOSECAP_ASSIGN_OR_RETURN(CameraFix camera, LoadFramesAndFindCamera(ctx, opt, where, &view));
+  DepthFusion fusion(view, opt);
+  CLOSECAP_RETURN_IF_ERROR(RefineCameraWithFloor(ctx, opt, where, view, &fusion, &camera));
+  const Rigid3 world_from_camera = camera.camera->world_from_camera;
+
+  // 3. The scene of all the leading frames (each object may use fewer: SceneCache).
+  SceneCache scenes(ctx, opt, view, *sensors, world_from_camera, &fusion);
+  const PointCloudData& scene_all = scenes.Of(view.images.size()).cloud;
+  if (scene_all.points.empty())
+    return FailedPrecondition(where + ": no scene points above the floor in the first frames of " + view.kdir);
+
+  // 4. Per object: prior, search, gate, refinement (AlignObject).
+  const TakeView tv{ctx, opt, where, *sensors, tracker_in, previous, view, world_from_camera, &scenes};
+  std::vector<ObjectResult> results;
+  std::vector<PointCloudData> templates;
+  json qa_objects = json::object();
+  for (const std::string& id : ctx.take->objects) {
+    if (ctx.Cancelled()) return Interrupted("cancelled");
+    CLOSECAP_ASSIGN_OR_RETURN(ObjectWork w, AlignObject(tv, id));
+    qa_objects[id] = std::move(w.qa);
+    results.push_back(w.res);
+    templates.push_back(std::move(w.tmpl));
   }
 
-  json qa = {{"session", sess.id},
-             {"take", take.id},
-             {"kinect_frames", frame_indices},
-             {"camera", {{"frame", camera_frame},
-                         {"world_from_camera", PoseJson(world_from_camera)},
-                         {"rms_px", camera->rms_px},
-                         {"marker_ids", camera->marker_ids},
-                         {"floor_refinement", floor_qa},
-                         {"tries", camera_tries}}},
-             {"scene_points", scene_all.points.size()},
-             {"field_corrected", corr != nullptr},
-             {"objects", qa_objects},
-             {"warnings", warnings}};
+  // 5. Outputs: poses.json, qa.png, qa.json.
+  std::vector<std::string> warnings;
+  const json poses = PosesJson(ctx, results, previous, &warnings);
+  for (const auto& w : warnings) ctx.Warn(w);
+  CLOSECAP_RETURN_IF_ERROR(WriteQaImage(ctx, where, view, world_from_camera, scene_all, results, templates));
+  const json qa = QaJson(ctx, view, camera, scene_all, sensors->Correction() != nullptr, qa_objects, warnings);
   CLOSECAP_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir / "qa.json", qa.dump(2) + "\n"));
   return WriteFileAtomic(ctx.output_dir / "poses.json", poses.dump(2) + "\n");
 }

@@ -133,8 +133,13 @@ TEST(EvaluateSession, MissingStagesAreNullAndShapeIsExact) {
     return k;
   };
   using V = std::vector<std::string>;
-  EXPECT_EQ(keys(js), (V{"camera_intrinsics", "field_calibration", "objects", "takes", "takes_summary", "targets",
-                         "world_alignment"}));
+  EXPECT_EQ(keys(js), (V{"actor_calibration", "camera_intrinsics", "field_calibration", "objects", "takes",
+                         "takes_summary", "targets", "world_alignment"}));
+  // No actor_calibration output: every figure null, counts 0.
+  for (const auto& [k, v] : js["actor_calibration"].items())
+    if (k == "bones" || k == "observed_bones") EXPECT_EQ(v, 0) << k;
+    else EXPECT_TRUE(v.is_null()) << k;
+  EXPECT_EQ(js["actor_calibration"].size(), 10u);
   // No camera_intrinsics output: every figure null.
   for (const auto& [k, v] : js["camera_intrinsics"].items()) EXPECT_TRUE(v.is_null()) << k;
   EXPECT_EQ(js["camera_intrinsics"].size(), 10u);
@@ -171,8 +176,9 @@ TEST(EvaluateSession, MissingStagesAreNullAndShapeIsExact) {
                                            "mesh_chamfer_mm", "mesh_hausdorff_mm", "watertight"}));
   EXPECT_EQ(keys(js["takes"]), (V{"t01", "t02", "t03"}));
   EXPECT_EQ(keys(js["takes"]["t01"]),
-            (V{"fingertip_rms_mm", "joint_angle_rms_deg", "joint_position_rms_mm", "max_penetration_mm",
-               "object_rotation_error_deg", "object_translation_error_mm", "offset_error_mm"}));
+            (V{"fast_fingertip_rms_mm", "fingertip_rms_mm", "gt_jitter_mm", "jitter_mm", "jitter_ratio",
+               "joint_angle_rms_deg", "joint_position_rms_mm", "max_penetration_mm", "object_rotation_error_deg",
+               "object_translation_error_mm", "offset_error_mm"}));
   for (const auto* group : {&js["field_calibration"], &js["world_alignment"], &js["objects"]["cup"],
                             &js["objects"]["bottle"], &js["takes"]["t02"]})
     for (auto it = group->begin(); it != group->end(); ++it) EXPECT_TRUE(it->is_null()) << it.key();

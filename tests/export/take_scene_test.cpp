@@ -94,6 +94,15 @@ TEST(TakeScene, ParsesObjectsCsv) {
   EXPECT_EQ(p->at("cup").frames.size(), 2u);
   EXPECT_NEAR(p->at("cup").world_from_object[1].translation.x(), 0.2, 1e-12);
   EXPECT_FALSE(ParseObjectsCsv("frame,object\n", "o.csv").ok());
+  // object_motion v2's flagged rows: the pose is read, the offset's source columns do not disturb it.
+  auto flagged = ParseObjectsCsv(
+      "frame,host_time_ns,object,x,y,z,qw,qx,qy,qz,offset_method,offset_confident,flag\n"
+      "5,1,cup,0.1,0.2,0.3,1,0,0,0,prior_icp,0,low_confidence\n",
+      "o.csv");
+  ASSERT_TRUE(flagged.ok()) << flagged.status().ToString();
+  EXPECT_NEAR(flagged->at("cup").world_from_object[0].translation.z(), 0.3, 1e-12);
+  EXPECT_FALSE(ParseObjectsCsv("frame,host_time_ns,object,x,y,z,qw,qx,qy,qz,offset_method,offset_confident,flag\n"
+                               "5,1,cup,0.1,0.2,0.3,1,0,0,0\n", "o.csv").ok());
 }
 
 // The scene's joints, played by its own forward kinematics, land where the skeleton's FK puts them (the

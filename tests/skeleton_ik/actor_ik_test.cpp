@@ -208,6 +208,80 @@ TEST(ActorIk, FullBodyRigSolvesTheRoot) {
   EXPECT_EQ(e.limit_violation, 0.0);
 }
 
+// The sparse solver (default) and the pre-issue-15 dense one (dense_reference) minimise the same cost: from
+// the same start, both iterated to convergence, they must land on the same pose. Noisy sensors, both root
+// modes (the hands-only rig's root with its priors, the full body's free root), every frame from the
+// previous frame's reference solution.
+TEST(ActorIk, SparseSolverMatchesTheDenseReference) {
+  for (const bool body : {false, true}) {
+    Rig rig = LoadRig(body ? "full_body" : "intricate_two_hand");
+    ActorIkOptions o;
+    o.step_tolerance_rad = 1e-12;  // converge fully: the flat directions converge linearly (~0.7 per step)
+    o.cost_tolerance = 0;
+    ActorIkOptions od = o;
+    od.dense_reference = true;
+    std::optional<Rigid3> nominal;
+    auto motion_solver = ActorSolver::Create(rig.sk, rig.ms, kSeatedRoot, o);
+    ASSERT_TRUE(motion_solver.ok());
+    Truth truth = MakeMotion(*motion_solver, kSeatedRoot, body, 60, 0.05);
+    auto frames = Sensors(rig, truth, 0.71e-3, 0.15 * kDeg, 21);
+    if (!body) nominal = *EstimateNominalRoot(rig.sk, rig.ms, frames);
+    auto sparse = ActorSolver::Create(rig.sk, rig.ms, std::nullopt, o, nominal);
+    auto dense = ActorSolver::Create(rig.sk, rig.ms, std::nullopt, od, nominal);
+    ASSERT_TRUE(sparse.ok() && dense.ok()) << sparse.status().ToString();
+    ActorPose start = dense->SolveCold(frames[0].goals);
+    double worst_tip_um = 0, worst_angle_deg = 0, worst_cost_rel = 0;
+    for (size_t f = 1; f < frames.size(); ++f) {
+      const ActorPose a = sparse->Solve(frames[f].goals, start, 300);
+      const ActorPose b = dense->Solve(frames[f].goals, start, 300);
+      const double ca = sparse->Cost(frames[f].goals, a), cb = dense->Cost(frames[f].goals, b);
+      worst_cost_rel = std::max(worst_cost_rel, std::abs(ca - cb) / cb);
+      const auto fa = skeleton::ForwardKinematics(rig.sk, a.world_from_root, a.angles);
+      const auto fb = skeleton::ForwardKinematics(rig.sk, b.world_from_root, b.angles);
+      for (size_t j = 0; j < rig.sk.joints.size(); ++j) {
+        const auto& n = rig.sk.joints[j].name;
+        if (n.size() > 3 && n.compare(n.size() - 3, 3, "Tip") == 0)
+          worst_tip_um = std::max(worst_tip_um, (fa[j].translation - fb[j].translation).norm() * 1e6);
+        for (int ax = 0; ax < 3; ++ax)
+          if (IsFingerJoint(n))
+            worst_angle_deg = std::max(worst_angle_deg, std::abs(a.angles[j][ax] - b.angles[j][ax]) / kDeg);
+      }
+      start = b;
+    }
+    std::printf("%s: sparse vs dense, worst fingertip %.4f um, finger angle %.2e deg, cost %.2e relative\n",
+                body ? "full body" : "two-hand", worst_tip_um, worst_angle_deg, worst_cost_rel);
+    // Neither reaches a stationary point in 300 iterations: along the directions the sensors hardly fix
+    // (finger flexion splits, the pelvis against hips and spine) Levenberg-Marquardt creeps, and each
+    // factorisation rounds its own way, so either may be a little ahead (measured: fingertips <= 0.63 um
+    // apart, finger angles <= 0.02 deg, costs <= 1.3e-5 relative, signs both ways). 1 um and 0.05 deg are
+    // 700x and 6x below what the LIBERTY's noise moves them: the same optimum.
+    EXPECT_LT(worst_tip_um, 1.0);
+    EXPECT_LT(worst_angle_deg, 0.05);
+    EXPECT_LT(worst_cost_rel, 5e-5);
+  }
+}
+
+// The solver the stage uses (default options: sparse, cost_tolerance, the recovery rule) is at least as
+// accurate as the pre-issue-15 one on the same noisy take.
+TEST(ActorIk, SparseSolverIsAsAccurateAsTheDenseReference) {
+  Rig rig = LoadRig("intricate_two_hand");
+  ActorIkOptions od;
+  od.dense_reference = true;
+  auto sparse = ActorSolver::Create(rig.sk, rig.ms, kSeatedRoot, ActorIkOptions{});
+  auto dense = ActorSolver::Create(rig.sk, rig.ms, kSeatedRoot, od);
+  ASSERT_TRUE(sparse.ok() && dense.ok());
+  Truth truth = MakeMotion(*sparse, kSeatedRoot, false, 480);
+  auto frames = Sensors(rig, truth, 0.71e-3, 0.15 * kDeg, 7);
+  Errors es = Compare(rig, *sparse, truth, frames, SolveTake(*sparse, frames), false);
+  Errors ed = Compare(rig, *dense, truth, frames, SolveTake(*dense, frames), false);
+  std::printf("noisy two-hand: sparse tips %.4f mm, angles %.3f deg; dense tips %.4f mm, angles %.3f deg\n",
+              es.tip_rms_mm, es.finger_rms_deg, ed.tip_rms_mm, ed.finger_rms_deg);
+  // Measured equal to 0.001 mm and 0.01 deg (cost_tolerance stops where the cost no longer moves).
+  EXPECT_LT(es.tip_rms_mm, ed.tip_rms_mm + 0.01);
+  EXPECT_LT(es.finger_rms_deg, ed.finger_rms_deg + 0.05);
+  EXPECT_EQ(es.limit_violation, 0.0);
+}
+
 TEST(ActorIk, HandsOnlyRigWithoutRootIsAnError) {
   Rig rig = LoadRig("intricate_two_hand");
   auto solver = ActorSolver::Create(rig.sk, rig.ms, std::nullopt, ActorIkOptions{});

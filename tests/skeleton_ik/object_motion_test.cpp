@@ -36,8 +36,11 @@ TEST(ObjectMotion, ComposesWorldMarkerAndObjectOffset) {
     EXPECT_LT(RotationErrorDeg(p.rotation, world_from_object_true.rotation), 1e-6);
   }
   const std::string csv = FormatObjectsCsv(*tracks);
-  EXPECT_EQ(csv.substr(0, csv.find('\n')), "frame,host_time_ns,object,x,y,z,qw,qx,qy,qz");
+  EXPECT_EQ(csv.substr(0, csv.find('\n')),
+            "frame,host_time_ns,object,x,y,z,qw,qx,qy,qz,offset_method,offset_confident,flag");
   EXPECT_NE(csv.find("\n10,10000,bottle,0.500000,0.100000,0.020000,"), std::string::npos) << csv;
+  // No offset source given: every row says so.
+  EXPECT_NE(csv.find(",unknown,0,unknown\n"), std::string::npos) << csv;
 
   // A station without samples names the object and the station.
   auto missing = TrackObjects(samples, {{"cup", 14}}, {{"cup", object_from_marker}}, nullptr, world_from_magnetic, true,
@@ -60,6 +63,59 @@ TEST(ObjectMotion, ParsesPosesJson) {
   auto pen = ParseObjectFromMarker(poses, "pen", "poses.json");
   EXPECT_EQ(pen.status().code(), StatusCode::kDataLoss);
   EXPECT_NE(pen.status().message().find("poses.json"), std::string::npos);
+}
+
+TEST(ObjectMotion, RowsFlagLowConfidenceAndManualOffsets) {
+  // Three objects as template_alignment leaves them: a confident RANSAC offset, a low-confidence ICP one and a
+  // manual one (only scored; confident or not), plus one from a file that carries no confidence at all.
+  auto poses = nlohmann::json::parse(R"({"objects": {
+      "bottle": {"method": "ransac", "confident": true},
+      "cup": {"method": "prior_icp", "confident": false},
+      "pen": {"method": "manual", "confident": true},
+      "box": {}}})");
+  std::map<std::string, std::string> flag;
+  std::vector<ObjectTrack> tracks;
+  for (const char* id : {"bottle", "cup", "pen", "box"}) {
+    auto src = ParseOffsetSource(poses, id, "poses.json");
+    ASSERT_TRUE(src.ok()) << src.status().ToString();
+    flag[id] = OffsetFlag(*src);
+    ObjectTrack t;
+    t.id = id;
+    t.offset = *src;
+    for (uint64_t f : {7, 8}) {
+      t.frames.push_back(f);
+      t.host_time_ns.push_back(static_cast<int64_t>(f) * 1000);
+      t.world_from_object.push_back(Rigid3(Quat::Identity(), Vec3(0.1, 0.2, 0.3)));
+    }
+    tracks.push_back(t);
+  }
+  EXPECT_EQ(flag["bottle"], "ok");
+  EXPECT_EQ(flag["cup"], "low_confidence");
+  EXPECT_EQ(flag["pen"], "manual");
+  EXPECT_EQ(flag["box"], "unknown");
+
+  // Every row of every frame carries its object's source: 4 objects x 2 frames.
+  const std::string csv = FormatObjectsCsv(tracks);
+  for (const char* f : {"7", "8"}) {
+    const std::string pre = std::string("\n") + f + "," + f + "000,";
+    EXPECT_NE(csv.find(pre + "bottle,0.100000,0.200000,0.300000,1.0000000,0.0000000,0.0000000,0.0000000,ransac,1,ok\n"),
+              std::string::npos) << csv;
+    EXPECT_NE(csv.find(pre + "cup,0.100000,0.200000,0.300000,1.0000000,0.0000000,0.0000000,0.0000000,prior_icp,0,"
+                             "low_confidence\n"), std::string::npos) << csv;
+    EXPECT_NE(csv.find(pre + "pen,0.100000,0.200000,0.300000,1.0000000,0.0000000,0.0000000,0.0000000,manual,1,manual\n"),
+              std::string::npos) << csv;
+    EXPECT_NE(csv.find(pre + "box,0.100000,0.200000,0.300000,1.0000000,0.0000000,0.0000000,0.0000000,unknown,0,"
+                             "unknown\n"), std::string::npos) << csv;
+  }
+
+  // A mistyped source is an error naming the file and key, not a silently "ok" row.
+  auto bad = ParseOffsetSource(nlohmann::json::parse(R"({"objects": {"cup": {"confident": "yes"}}})"), "cup",
+                               "t01/poses.json");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("t01/poses.json: objects.cup.confident"), std::string::npos)
+      << bad.status().message();
+  auto comma = ParseOffsetSource(nlohmann::json::parse(R"({"objects": {"cup": {"method": "a,b"}}})"), "cup", "p.json");
+  EXPECT_EQ(comma.status().code(), StatusCode::kDataLoss);
 }
 
 }  // namespace

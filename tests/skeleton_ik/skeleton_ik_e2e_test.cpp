@@ -38,7 +38,8 @@ std::string Config(const std::vector<std::string>& sessions, void (*edit)(YAML::
   out["database"] = "skeleton_ik_e2e";
   out["stage_defaults"] = (kSrc / "configs" / "stages").string();
   out["pipeline"] =
-      std::vector<std::string>{"tracker_import", "field_calibration", "world_alignment", "skeleton_ik", "object_motion"};
+      std::vector<std::string>{"tracker_import", "field_calibration", "world_alignment", "actor_calibration",
+                               "skeleton_ik", "object_motion"};
   for (const auto& s : root["sessions"]) {
     if (std::find(sessions.begin(), sessions.end(), s["id"].as<std::string>()) == sessions.end()) continue;
     YAML::Node c = YAML::Clone(s);
@@ -111,22 +112,38 @@ void CheckSessionTargets(const PipelineRun& run, const std::string& session) {
     SCOPED_TRACE(session + "/" + it.key());
     for (const char* k : {"fingertip_rms_mm", "joint_position_rms_mm", "joint_angle_rms_deg"})
       ASSERT_TRUE(t[k].is_number()) << k << " is " << t[k].dump();
-    // REGRESSION FLOORS, not targets (issue 12). Since the sample sessions' actor differs from the skeleton
-    // and marker-set files the config names (bones 5-10 %, sensors 3 mm / 5 deg off, as a real actor would),
-    // and skeleton_ik solves with the nominal files (no per-actor calibration yet: issue 15), the figures
-    // carry the morphology error. Measured (t01-t03): s01 fingertip 6.67 / 6.38 / 6.87 mm, joint angles
-    // 14.4 / 16.3 / 15.7 deg, observed joints 7.87 / 7.90 / 7.80 mm; s02 fingertip 5.53 / 5.54 / 5.23 mm,
-    // angles 15.0 / 11.7 / 15.0 deg, all joints 27.8 / 30.4 / 25.1 mm. The floors sit ~10 % above the worst.
-    // The TARGETS (docs/skeleton_ik.md: s01 3 mm / 6 deg / 4 mm, s02 5 mm / 10 deg / 25 mm) are missed until
-    // the actor is calibrated; they held (1.4-2.3 mm) only while the simulated actor was built from the very
-    // files the solve used.
+    // REGRESSION FLOORS, not targets. The sample sessions' actor differs from the skeleton and marker-set files
+    // the config names (bones 5-10 %, sensors 3 mm / 5 deg off, as a real actor would); actor_calibration
+    // estimates it from the session's range-of-motion recording (issue 15) and skeleton_ik solves with that and
+    // the offline smoother. Measured (t01-t03), nominal actor -> calibrated + smoothed: s01 fingertip
+    // 6.54 / 6.39 / 6.70 -> 3.59 / 3.65 / 3.81 mm, joint angles 13.0 / 15.2 / 12.8 -> 5.89 / 7.02 / 5.79 deg,
+    // observed joints 7.83 / 7.98 / 7.75 -> 3.46 / 3.80 / 3.40 mm, jitter 1.03 / 3.52 / 0.94 x the truth's;
+    // s02 fingertip 5.37 / 6.08 / 6.83 -> 2.56 / 3.08 / 3.00 mm, angles 14.9 / 14.8 / 14.9 -> 4.85 / 5.67 /
+    // 5.54 deg, all joints 27.2 / 29.9 / 26.1 mm (the legs and pelvis are not observable: no pelvis sensor),
+    // jitter 0.67 / 0.99 / 1.16. The floors sit ~10 % above the worst. The issue's TARGETS (fingertip 2 mm,
+    // finger angles 3 deg, jitter 1.2x) are missed: with the TRUE actor the same solve gives 1.3-2.0 mm at the
+    // fingertips (docs/actor_calibration.md: the end-site lengths and a sensor-rotation gauge are not
+    // observable from the range of motion); s01 t02's jitter is an arm swinging between its shoulder limits
+    // near the edge of reach.
     const bool s01 = session == "s01";
-    EXPECT_LE(t["fingertip_rms_mm"].get<double>(), s01 ? 7.5 : 6.1);
-    EXPECT_LE(t["joint_angle_rms_deg"].get<double>(), s01 ? 18.0 : 16.5);
-    EXPECT_LE(t["joint_position_rms_mm"].get<double>(), s01 ? 8.7 : 33.5);
+    EXPECT_LE(t["fingertip_rms_mm"].get<double>(), s01 ? 4.2 : 3.4);
+    EXPECT_LE(t["joint_angle_rms_deg"].get<double>(), s01 ? 7.8 : 6.3);
+    EXPECT_LE(t["joint_position_rms_mm"].get<double>(), s01 ? 4.2 : 33.0);
+    ASSERT_TRUE(t["jitter_ratio"].is_number()) << t.dump();
+    EXPECT_LE(t["jitter_ratio"].get<double>(), s01 ? 3.9 : 1.3);
     // No object_motion input (no template_alignment in this pipeline): penetration is missing, not 0.
     EXPECT_TRUE(t["max_penetration_mm"].is_null());
   }
+  // The actor calibrated from the session's range-of-motion recording (issue 15), against the true actor: the
+  // bones it says it observed must come out at most half as far off as the nominal file's (the truth is 5-10 %
+  // off per bone), and skeleton_ik must have used it.
+  const auto& a = (*j)["sessions"][session]["actor_calibration"];
+  ASSERT_TRUE(a["observed_bone_rms_mm"].is_number()) << a.dump();
+  EXPECT_GE(a["observed_bones"].get<int>(), 8) << a.dump();
+  EXPECT_LT(a["observed_bone_rms_mm"].get<double>(), 0.5 * a["observed_bone_rms_mm_nominal"].get<double>()) << a.dump();
+  // Over every bone it could estimate, weak and prior-held ones included (the priors hold those near the file),
+  // it must not be worse than the file by more than 5 %.
+  EXPECT_LE(a["bone_rms_mm"].get<double>(), 1.05 * a["bone_rms_mm_nominal"].get<double>()) << a.dump();
   const auto& f = (*j)["sessions"][session]["field_calibration"];
   ASSERT_TRUE(f["position_rms_mm_corrected_takes"].is_number()) << f.dump();
   EXPECT_LT(f["position_rms_mm_corrected_takes"].get<double>(), f["position_rms_mm_raw_takes"].get<double>());
@@ -139,6 +156,7 @@ void CheckSessionTargets(const PipelineRun& run, const std::string& session) {
   EXPECT_EQ((*qa)["root"].get<std::string>().rfind(session == "s01" ? "estimated" : "solved", 0), 0u)
       << (*qa)["root"].dump();
   EXPECT_EQ((*qa)["max_limit_violation_deg"].get<double>(), 0.0);
+  EXPECT_EQ((*qa)["actor"].get<std::string>().rfind("calibrated", 0), 0u) << (*qa)["actor"].dump();
 }
 
 TEST(SkeletonIkE2E, SampleSessionS01MeetsActorTargets) {

@@ -24,8 +24,11 @@ using namespace slurm_test;
 
 const fs::path kBuiltBin = fs::path(CLOSECAP_BIN_DIR) / "closecap";
 const fs::path kConfig = fs::path(CLOSECAP_SOURCE_DIR) / "configs" / "sample.yaml";
-// A long node (~45 s on one CPU) with few dependents: the resume stays cheap.
-const std::string kVictim = "skeleton_ik@s02/t01";
+// A long node (~21 s on one CPU) whose dependents are cheap (the session's skeleton_ik and export nodes, each
+// under a second), so the resume stays cheap. (skeleton_ik@s02/t01 was the victim until issue 15 made it 0.6 s:
+// too short to be caught running.)
+const std::string kVictim = "actor_calibration@s02";
+const std::string kVictimDescribed = kVictim + " (stage actor_calibration, session s02): ";
 
 double Since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
@@ -93,12 +96,12 @@ TEST(SlurmSample, DatabaseThroughSlurmWithAScancelledJobEqualsALocalRun) {
   std::printf("slurm run with %s cancelled: %.1f s: %s", kVictim.c_str(), first, sum1.substr(0, sum1.find('\n') + 1).c_str());
   EXPECT_EQ(Count(sum1, "failed"), local_failed + 1) << log1;
   EXPECT_GT(Count(sum1, "skipped"), local_skipped) << log1;
-  EXPECT_NE(log1.find(kVictim + " (stage skeleton_ik, session s02, take t01): "), std::string::npos) << log1;
+  EXPECT_NE(log1.find(kVictimDescribed), std::string::npos) << log1;
   EXPECT_NE(log1.find("Slurm job " + job), std::string::npos) << log1;
   // Nothing partial: every entry verifies, none is the cancelled node's.
   std::tie(rc, out) = Sh(kBin + " verify " + (dir / "slurm").string());
   EXPECT_EQ(rc, 0) << out;
-  EXPECT_FALSE(fs::exists(dir / "slurm" / "database" / "s02" / "takes" / "t01" / "skeleton_ik"));
+  EXPECT_FALSE(fs::exists(dir / "slurm" / "database" / "s02" / "actor_calibration"));
 
   // The rerun submits only the failed and skipped nodes.
   t0 = std::chrono::steady_clock::now();

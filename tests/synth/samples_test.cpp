@@ -1,5 +1,6 @@
 // The committed sample sessions are exactly what scripts/make_sample_sessions.sh
-// generates from configs/scenes/ (same bytes), and each stays under 25 MB.
+// generates from configs/scenes/ (same bytes), and each stays under 30 MB (25 MB until the actor's
+// range-of-motion recording of issue 15 added 3-5 MB of LIBERTY text per session).
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -55,7 +56,7 @@ TEST(SampleSessions, RegeneratedBytesEqualTheCommittedOnes) {
       EXPECT_EQ(it->second, digest) << s << "/" << path << " differs from the committed file";
     }
     std::printf("%s: %zu files, %.2f MB\n", s, b.size(), b_bytes / 1e6);
-    EXPECT_LT(b_bytes, 25 * 1000 * 1000) << s << " exceeds 25 MB";
+    EXPECT_LT(b_bytes, 30 * 1000 * 1000) << s << " exceeds 30 MB";
   }
   fs::remove_all(tmp);
 }
@@ -160,7 +161,7 @@ TEST(SampleSessions, EverySensorIsInTheTrackedHemisphere) {
     }
     std::printf("%s: %d recordings, nearest sensor to the hemisphere plane %.1f mm in front (%s)\n", sid, recordings, min_x * 1e3,
                 where.c_str());
-    EXPECT_EQ(recordings, 32) << sid;
+    EXPECT_EQ(recordings, 33) << sid;  // 32 + the actor's range of motion (rom)
     EXPECT_GT(min_x, 0.05) << sid << ": " << where;
   }
 }

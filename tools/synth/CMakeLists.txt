@@ -11,6 +11,7 @@ add_library(closecap_synth STATIC
   render.cpp
   calibration.cpp
   motion.cpp
+  rom_motion.cpp
   actor_mesh.cpp
   synth.cpp
 )

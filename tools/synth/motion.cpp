@@ -127,8 +127,6 @@ skeleton::SignedDistanceFn ObjectSdf(const ObjectOptions& o, Rigid3* sdf_from_me
   return skeleton::SphereSdf(0.03);
 }
 
-constexpr double kTableHeightM = 0.95;  // the scene's floor is a table top this high above the ground
-
 // Signed distance (world) of the table top: the floor's footprint, kTableTopM thick under the floor plane.
 std::function<double(const Vec3&)> TableSdf(const Scene& scene) {
   constexpr double kTableTopM = 0.04;
@@ -179,55 +177,6 @@ Rigid3 TableSideStance(const Scene& scene, const skeleton::Skeleton& sk, const V
 
 }  // namespace
 
-namespace {
-
-std::string Num(double v) {
-  char b[40];
-  std::snprintf(b, sizeof(b), "%.9g", std::abs(v) < 5e-13 ? 0.0 : v);
-  return b;
-}
-std::string V3Text(const Vec3& v) { return "[" + Num(v.x()) + ", " + Num(v.y()) + ", " + Num(v.z()) + "]"; }
-std::string QText(Quat q) {
-  q.normalize();
-  return "[" + Num(q.w()) + ", " + Num(q.x()) + ", " + Num(q.y()) + ", " + Num(q.z()) + "]";
-}
-
-// Skeleton YAML as configs/skeletons/*.yaml (ParseSkeleton reads it back).
-std::string FormatSkeletonYaml(const skeleton::Skeleton& sk, const std::string& header) {
-  std::string s = header + "name: " + sk.name + "\nunits: {length: m, angle: deg}\njoints:\n";
-  const double deg = 180.0 / M_PI;
-  for (const auto& j : sk.joints) {
-    if (j.end_site) continue;
-    s += "  - name: " + j.name + "\n    parent: " + (j.parent < 0 ? std::string("~") : sk.joints[j.parent].name) + "\n";
-    s += "    offset: " + V3Text(j.offset) + "\n    rotation_order: " + j.RotationOrderString() + "\n";
-    s += "    limits: {x: [" + Num(j.min_angle.x() * deg) + ", " + Num(j.max_angle.x() * deg) + "], y: [" +
-         Num(j.min_angle.y() * deg) + ", " + Num(j.max_angle.y() * deg) + "], z: [" + Num(j.min_angle.z() * deg) + ", " +
-         Num(j.max_angle.z() * deg) + "]}\n";
-    if (j.orient.angularDistance(Quat::Identity()) > 1e-12) s += "    orient: " + QText(j.orient) + "\n";
-  }
-  bool ends = false;
-  for (const auto& j : sk.joints) {
-    if (!j.end_site) continue;
-    if (!ends) s += "end_sites:\n", ends = true;
-    s += "  - {name: " + j.name + ", parent: " + sk.joints[j.parent].name + ", offset: " + V3Text(j.offset) + "}\n";
-  }
-  return s;
-}
-
-std::string FormatMarkerSetYaml(const skeleton::MarkerSet& ms, const std::string& header) {
-  std::string s = header + "name: " + ms.name + "\n";
-  if (!ms.skeleton.empty()) s += "skeleton: " + ms.skeleton + "\n";
-  s += "sensors:\n";
-  for (const auto& p : ms.sensors) {
-    s += "  - station: " + std::to_string(p.station) + "\n    name: " + p.name + "\n    segment: " + p.segment + "\n";
-    s += "    segment_from_sensor: {translation: " + V3Text(p.segment_from_sensor.translation) +
-         ", rotation: " + QText(p.segment_from_sensor.rotation) + "}\n";
-  }
-  return s;
-}
-
-}  // namespace
-
 Result<TrueActor> LoadTrueActor(const Scene& scene) {
   if (scene.actor.skeleton.empty() || scene.actor.marker_set.empty())
     return InvalidArgument("the true actor needs actor.skeleton and actor.marker_set");
@@ -263,8 +212,8 @@ Result<TrueActor> LoadTrueActor(const Scene& scene) {
       }
     const std::string note = "# TRUE actor of this session (closecap-synth actor.morphology, seed " + std::to_string(scene.seed) +
                              "): the nominal file with every bone scaled and the sensor placements perturbed.\n";
-    a.skeleton_yaml = FormatSkeletonYaml(sk, note + "# nominal: " + scene.actor.skeleton + "\n");
-    a.marker_set_yaml = FormatMarkerSetYaml(ms, note + "# nominal: " + scene.actor.marker_set + "\n");
+    a.skeleton_yaml = skeleton::FormatSkeletonYaml(sk, note + "# nominal: " + scene.actor.skeleton + "\n");
+    a.marker_set_yaml = skeleton::FormatMarkerSetYaml(ms, note + "# nominal: " + scene.actor.marker_set + "\n");
   }
   CLOSECAP_ASSIGN_OR_RETURN(a.skeleton, skeleton::ParseSkeleton(a.skeleton_yaml, sk_path));
   CLOSECAP_ASSIGN_OR_RETURN(a.marker_set, skeleton::ParseMarkerSet(a.marker_set_yaml, ms_path));

@@ -134,6 +134,9 @@ Result<TrueActor> LoadTrueActor(const Scene& scene);
 // about its x axis, then yawed, lying on the floor).
 Rigid3 TakeObjectRestPose(const Mesh& mesh, double floor_z, const TakeObject& object);
 
+// The scene's floor is a table top this high above the ground the actor stands on.
+inline constexpr double kTableHeightM = 0.95;
+
 // Where the actor stands: world_from_pelvis at rest (facing -x, towards the
 // transmitter side of the floor).
 Rigid3 ActorPelvis(const Scene& scene);

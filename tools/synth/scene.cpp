@@ -137,6 +137,10 @@ Status Scene::Check() const {
   CLOSECAP_RETURN_IF_ERROR(liberty.Check());
   CLOSECAP_RETURN_IF_ERROR(kinect.Check());
   CLOSECAP_RETURN_IF_ERROR(camera_calibration.Check());
+  if (actor_calibration.duration_s < 0 || actor_calibration.duration_s > 600)
+    return InvalidArgument("actor_calibration.duration_s must be in [0, 600] s");
+  if (actor_calibration.duration_s > 0 && actor.skeleton.empty())
+    return InvalidArgument("actor_calibration needs an actor with a skeleton and a marker set");
   std::set<int> active(liberty.stations.begin(), liberty.stations.end());
   auto need = [&](int st, const std::string& what) -> Status {
     if (!active.count(st))
@@ -315,7 +319,7 @@ Scene Parse(const YAML::Node& root) {
   Scene s;
   Keys(root, "", {"seed", "session_id", "host_start_ns", "wall_start_ns", "gap_s", "floor", "transmitter", "distortion", "liberty",
                   "kinect", "objects", "actor", "field_calibration", "landmarks", "world_scan", "object_scans",
-                  "takes", "camera_calibration"});
+                  "takes", "camera_calibration", "actor_calibration"});
   Opt(root, "seed", "", &s.seed);
   Req(root, "session_id", "", &s.session_id);
   Opt(root, "host_start_ns", "", &s.host_start_ns);
@@ -458,6 +462,12 @@ Scene Parse(const YAML::Node& root) {
     Arr(c, "tilt_deg", p, &o.tilt_deg);
     Opt(c, "spread", p, &o.spread);
     Opt(c, "supersample", p, &o.supersample);
+  }
+  if (YAML::Node a = root["actor_calibration"]; a.IsDefined()) {
+    const std::string p = "actor_calibration";
+    Keys(a, p, {"label", "duration_s"});
+    Opt(a, "label", p, &s.actor_calibration.label);
+    Opt(a, "duration_s", p, &s.actor_calibration.duration_s);
   }
   if (YAML::Node ob = root["objects"]; ob.IsDefined()) {
     if (!ob.IsSequence()) Fail(ob, "objects", "expected a list of objects");

@@ -271,6 +271,12 @@ struct ActorOptions {
   } morphology;
 };
 
+// The actor's range-of-motion recording (tools/synth/rom_motion.h), after the takes; duration_s = 0: none.
+struct ActorCalibrationOptions {
+  std::string label = "rom";
+  double duration_s = 0.0;
+};
+
 struct Scene {
   std::filesystem::path file;
   uint64_t seed = 1;
@@ -290,6 +296,7 @@ struct Scene {
   LandmarkOptions landmarks;
   WorldScanOptions world_scan;
   CameraCalibrationOptions camera_calibration;
+  ActorCalibrationOptions actor_calibration;
   std::vector<ObjectScanOptions> object_scans;
   std::vector<TakeOptions> takes;
 

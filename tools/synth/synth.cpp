@@ -22,6 +22,7 @@
 #include "tools/synth/motion.h"
 #include "tools/synth/render.h"
 #include "tools/synth/rng.h"
+#include "tools/synth/rom_motion.h"
 
 namespace closecap::synth {
 
@@ -356,6 +357,7 @@ class Simulator {
   Status CameraCalibration(int64_t* t);  // helper K: ChArUco recording (Kinect only)
   Status ObjectScan(const ObjectScanOptions& s, int64_t* t);
   Status Take(const TakeOptions& take, int64_t* t);
+  Status ActorCalibration(int64_t* t);  // the actor's range-of-motion recording (rom_motion.h)
   Status SceneGt();
 
   const Scene& scene_;
@@ -942,6 +944,84 @@ Status Simulator::Take(const TakeOptions& take, int64_t* t) {
   return Status::Ok();
 }
 
+Status Simulator::ActorCalibration(int64_t* t) {
+  const ActorCalibrationOptions& ac = scene_.actor_calibration;
+  CLOSECAP_ASSIGN_OR_RETURN(TrueActor actor, LoadTrueActor(scene_));
+  const bool full_body = scene_.actor.kind == "full_body";
+  // Where the actor stands for the takes (facing -x, beyond the table centre), hands held over the table
+  // near the field-calibration grid, where the field is calibrated.
+  const Vec3 c = scene_.floor.center_m;
+  const Rigid3 root = skeleton::StandingRootPose(actor.skeleton, Vec3(c.x() + 0.32, c.y(), c.z() - kTableHeightM),
+                                                 -Vec3::UnitX(), Vec3::UnitZ());
+  const Vec3 hands_at(c.x() - 0.02, c.y(), c.z() + 0.18);
+  auto rom = RomMotion::Create(actor.skeleton, root, hands_at, -Vec3::UnitX(), ac.duration_s, full_body);
+  if (!rom.ok()) return rom.status().WithContext("recording " + ac.label);
+  std::vector<int> stations;
+  for (const auto& s : actor.marker_set.sensors) stations.push_back(s.station);
+  std::sort(stations.begin(), stations.end());
+  const int64_t t0 = *t;
+  auto sensors_at = [&](int64_t host_ns, skeleton::JointAngles* angles) {
+    *angles = rom->At((host_ns - t0) * 1e-9);
+    const auto fk = skeleton::ForwardKinematics(actor.skeleton, rom->world_from_root(), *angles);
+    const auto poses = skeleton::SensorPoses(actor.marker_set, fk);
+    std::map<int, Rigid3> world;
+    for (size_t k = 0; k < poses.size(); ++k) world[actor.marker_set.sensors[k].station] = poses[k];
+    return world;
+  };
+  CLOSECAP_ASSIGN_OR_RETURN(TrackerOut tr, SimulateTracker(ac.label, t0, ac.duration_s, stations, [&](int64_t host_ns, size_t) {
+    skeleton::JointAngles q;
+    std::map<int, Rigid3> truth;
+    for (const auto& [st, p] : sensors_at(host_ns, &q)) truth[st] = TxFromWorld() * p;
+    return truth;
+  }));
+  // Truth at every 8th tracker frame (30 Hz: the session budget; the motion is smooth): joints.csv in the take
+  // format (the (joint, axis) columns that move, then the root columns) and sensors.csv (as a take's). What the
+  // calibration is scored on is the true actor (gt/skeleton.yaml, gt/marker_set.yaml).
+  const auto& sk = actor.skeleton;
+  std::vector<skeleton::JointAngles> rows;
+  std::vector<uint64_t> row_frames;
+  std::string sensors = "frame,station,x,y,z,qw,qx,qy,qz\n";  // true transmitter frame, like a take's
+  for (size_t i = 0; i < tr.frames.size(); i += 8) {
+    skeleton::JointAngles q;
+    const std::string fc = std::to_string(tr.frames[i].frame_count);
+    for (const auto& [st, p] : sensors_at(tr.frames[i].sample_host_ns, &q))
+      sensors += fc + "," + std::to_string(st) + "," + PoseCsv(TxFromWorld() * p, true) + "\n";
+    rows.push_back(q);
+    row_frames.push_back(tr.frames[i].frame_count);
+  }
+  std::vector<std::pair<int, int>> cols;
+  std::string joints = "frame";
+  for (size_t j = 0; j < sk.joints.size(); ++j)
+    for (int a = 0; a < 3; ++a) {
+      bool moves = false;
+      for (const auto& q : rows) moves |= std::abs(q[j][a]) > 1e-7;
+      if (!sk.joints[j].IsFree(a) || !moves) continue;
+      cols.push_back({static_cast<int>(j), a});
+      joints += "," + sk.joints[j].name + "_" + "xyz"[a];
+    }
+  joints += ",root_x,root_y,root_z,root_qw,root_qx,root_qy,root_qz\n";
+  Quat rq = rom->world_from_root().rotation.normalized();
+  if (rq.w() < 0) rq.coeffs() *= -1;
+  const Vec3& rt = rom->world_from_root().translation;
+  const std::string root_cols = "," + Fmt("%.6f", rt.x()) + "," + Fmt("%.6f", rt.y()) + "," + Fmt("%.6f", rt.z()) + "," +
+                                Fmt("%.6f", rq.w()) + "," + Fmt("%.6f", rq.x()) + "," + Fmt("%.6f", rq.y()) + "," +
+                                Fmt("%.6f", rq.z());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    joints += std::to_string(row_frames[i]);
+    for (const auto& [j, a] : cols) joints += "," + Fmt("%.4f", rows[i][j][a]);
+    joints += root_cols + "\n";
+  }
+  CLOSECAP_RETURN_IF_ERROR(WriteRecording(session::RecordingKind::kActorCalibration, ac.label, t0, stations, tr, 0, {}, tr.stop_host_ns));
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + ac.label + "/joints.csv", joints));
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + ac.label + "/sensors.csv", sensors));
+  json phases = json::array();
+  for (const auto& [name, start] : rom->phases()) phases.push_back({{"phase", name}, {"start_s", start}});
+  json info = {{"kind", "actor_calibration"}, {"duration_s", ac.duration_s}, {"full_body", full_body}, {"phases", phases}};
+  CLOSECAP_RETURN_IF_ERROR(WriteGt("recordings/" + ac.label + "/info.json", info.dump(2) + "\n"));
+  *t = tr.stop_host_ns + static_cast<int64_t>(scene_.gap_s * 1e9);
+  return Status::Ok();
+}
+
 Status Simulator::SceneGt() {
   json markers = json::array();
   for (size_t i = 0; i < scene_.floor.markers.size(); ++i) {
@@ -1086,6 +1166,8 @@ Status Simulator::Run(GenerateReport* report) {
   CLOSECAP_RETURN_IF_ERROR(WorldScan(&t));
   for (const auto& s : scene_.object_scans) CLOSECAP_RETURN_IF_ERROR(ObjectScan(s, &t));
   for (const auto& tk : scene_.takes) CLOSECAP_RETURN_IF_ERROR(Take(tk, &t));
+  // After the takes, so adding it leaves every earlier recording's times and bytes as they were.
+  if (scene_.actor_calibration.duration_s > 0) CLOSECAP_RETURN_IF_ERROR(ActorCalibration(&t));
   CLOSECAP_RETURN_IF_ERROR(SceneGt());
   CLOSECAP_RETURN_IF_ERROR(session::WriteSessionYaml(session::SessionYamlPath(out_), session_));
 
