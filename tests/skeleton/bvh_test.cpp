@@ -171,6 +171,49 @@ TEST(Bvh, RoundTripKeepsAnglesAndPositions) {
   EXPECT_LT(worst_pos, 1e-5);
 }
 
+// The library's reader (ParseBvh, used on the CMU motion): what the writer wrote comes back, joint positions
+// equal to our forward kinematics in the BVH frame; a cut file is an error naming it.
+TEST(Bvh, ParseBvhReadsWhatTheWriterWrote) {
+  Skeleton sk = testing::Adult();
+  const Rigid3 root = StandingRootPose(sk, Vec3(0.5, -0.2, 0), Vec3::UnitY(), Vec3::UnitZ());
+  GraspObject obj;
+  obj.signed_distance = CylinderSdf(0.035, 0.08);
+  obj.world_from_object = Rigid3(Quat::Identity(), Vec3(0.62, 0.12, 1.05));
+  auto m = GenerateGraspMotion(sk, root, obj, {});
+  ASSERT_TRUE(m.ok()) << m.status().ToString();
+  std::vector<MotionFrame> frames;
+  for (size_t i = 0; i < m->frames.size(); i += 40) frames.push_back(m->frames[i]);
+  BvhOptions opt;
+  opt.bvh_from_world = Rigid3(Quat(Eigen::AngleAxisd(-M_PI / 2, Vec3::UnitX())), Vec3::Zero());
+  auto text = FormatBvh(sk, frames, 6.0, opt);
+  ASSERT_TRUE(text.ok()) << text.status().ToString();
+  auto f = ParseBvh(*text, "written.bvh");
+  ASSERT_TRUE(f.ok()) << f.status().ToString();
+  size_t joints = 0, ends = 0, end_sites = 0;
+  for (const auto& j : sk.joints) (j.end_site ? ends : joints) += 1;
+  for (const auto& j : f->joints) end_sites += j.has_end;
+  ASSERT_EQ(f->joints.size(), joints);
+  EXPECT_EQ(end_sites, ends);
+  ASSERT_EQ(f->frames.size(), frames.size());
+  EXPECT_NEAR(f->frame_time, 1.0 / 6.0, 1e-6);
+  double worst = 0;
+  for (size_t fi = 0; fi < frames.size(); ++fi) {
+    const BvhPose pose = BvhFramePose(*f, f->frames[fi]);
+    const auto x = BvhWorldPositions(*f, pose, BvhWorldRotations(*f, pose));
+    const auto fk = ForwardKinematics(sk, frames[fi].world_from_root, frames[fi].angles);
+    for (size_t i = 0; i < f->joints.size(); ++i) {
+      const int k = sk.Find(f->joints[i].name);
+      ASSERT_GE(k, 0) << f->joints[i].name;
+      worst = std::max(worst, (x[i] - opt.bvh_from_world * fk[k].translation).norm());
+    }
+  }
+  EXPECT_LT(worst, 1e-5);  // the writer's 6 decimals
+  auto cut = ParseBvh(text->substr(0, text->size() - 40), "cut.bvh");
+  ASSERT_FALSE(cut.ok());
+  EXPECT_NE(cut.status().message().find("cut.bvh"), std::string::npos) << cut.status().message();
+  EXPECT_FALSE(ParseBvh("MOTION\nFrames: 1\n", "nohierarchy.bvh").ok());
+}
+
 TEST(Bvh, RejectsMismatchedFrames) {
   Skeleton sk = testing::Adult();
   MotionFrame f;

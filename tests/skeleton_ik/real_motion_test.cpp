@@ -39,6 +39,7 @@
 #include <sstream>
 
 #include "pipeline/fs.h"
+#include "pipeline/skeleton/bvh.h"
 #include "stages/skeleton_ik/actor_ik.h"
 
 namespace closecap::actor {
@@ -49,129 +50,16 @@ constexpr double kDeg = M_PI / 180.0;
 constexpr double kPosSigmaM = 0.71e-3;
 constexpr double kRotSigmaRad = 0.15 * kDeg;
 
-// ---------------------------------------------------------------------------
-// A minimal BVH reader (pipeline/skeleton/bvh.h only writes BVH).
-struct BvhJoint {
-  std::string name;
-  int parent = -1;
-  Vec3 offset = Vec3::Zero();
-  std::vector<std::string> channels;
-  Vec3 end_offset = Vec3::Zero();  // End Site offset, when the joint has one
-  bool has_end = false;
-};
-struct Bvh {
-  std::vector<BvhJoint> joints;
-  double frame_time = 0;
-  std::vector<std::vector<double>> frames;  // channel values, hierarchy order
-  int Find(const std::string& n) const {
-    for (size_t j = 0; j < joints.size(); ++j)
-      if (joints[j].name == n) return static_cast<int>(j);
-    return -1;
-  }
-};
-
-Result<Bvh> ReadBvh(const std::string& path) {
-  CLOSECAP_ASSIGN_OR_RETURN(std::string text, ReadFile(path));
-  std::istringstream in(text);
-  Bvh b;
-  std::string tok;
-  std::vector<int> stack;
-  int last = -1;
-  bool in_end = false;
-  in >> tok;
-  if (tok != "HIERARCHY") return DataLoss(path + ": not a BVH file (no HIERARCHY)");
-  while (in >> tok) {
-    if (tok == "ROOT" || tok == "JOINT") {
-      BvhJoint j;
-      in >> j.name;
-      j.parent = stack.empty() ? -1 : stack.back();
-      b.joints.push_back(j);
-      last = static_cast<int>(b.joints.size()) - 1;
-    } else if (tok == "End") {
-      in >> tok;  // Site
-      in_end = true;
-    } else if (tok == "{") {
-      if (!in_end) stack.push_back(last);
-    } else if (tok == "}") {
-      if (in_end) {
-        in_end = false;
-      } else {
-        stack.pop_back();
-      }
-    } else if (tok == "OFFSET") {
-      Vec3 o;
-      in >> o.x() >> o.y() >> o.z();
-      if (in_end) {
-        b.joints[stack.back()].end_offset = o;
-        b.joints[stack.back()].has_end = true;
-      } else {
-        b.joints.back().offset = o;
-      }
-    } else if (tok == "CHANNELS") {
-      int n = 0;
-      in >> n;
-      for (int i = 0; i < n; ++i) {
-        in >> tok;
-        b.joints.back().channels.push_back(tok);
-      }
-    } else if (tok == "MOTION") {
-      break;
-    }
-  }
-  size_t nframes = 0;
-  in >> tok >> nframes >> tok >> tok >> b.frame_time;  // Frames: N  Frame Time: t
-  size_t nch = 0;
-  for (const auto& j : b.joints) nch += j.channels.size();
-  for (size_t f = 0; f < nframes; ++f) {
-    std::vector<double> v(nch);
-    for (auto& x : v)
-      if (!(in >> x)) return DataLoss(path + ": frame " + std::to_string(f) + " is short");
-    b.frames.push_back(std::move(v));
-  }
-  if (b.frames.empty() || !(b.frame_time > 0)) return DataLoss(path + ": no motion");
-  return b;
-}
-
-// One BVH frame: every joint's local rotation and the root position (BVH units).
-struct BvhPose {
-  std::vector<Quat> local;
-  Vec3 root = Vec3::Zero();
-};
-BvhPose PoseOf(const Bvh& b, const std::vector<double>& v) {
-  BvhPose p;
-  size_t k = 0;
-  for (const auto& j : b.joints) {
-    Quat q = Quat::Identity();
-    for (const auto& c : j.channels) {
-      const double x = v[k++];
-      if (c == "Xposition") p.root.x() = x;
-      else if (c == "Yposition") p.root.y() = x;
-      else if (c == "Zposition") p.root.z() = x;
-      else {  // channels compose left to right: R = R_first * R_second * R_third
-        const Vec3 axis = c[0] == 'X' ? Vec3::UnitX() : c[0] == 'Y' ? Vec3::UnitY() : Vec3::UnitZ();
-        q = q * Quat(Eigen::AngleAxisd(x * kDeg, axis));
-      }
-    }
-    p.local.push_back(q.normalized());
-  }
-  return p;
-}
-
-std::vector<Quat> WorldRotations(const Bvh& b, const BvhPose& p) {
-  std::vector<Quat> w(b.joints.size());
-  for (size_t j = 0; j < b.joints.size(); ++j)
-    w[j] = b.joints[j].parent < 0 ? p.local[j] : (w[b.joints[j].parent] * p.local[j]).normalized();
-  return w;
-}
-
+// The BVH file: pipeline/skeleton/bvh.h (ParseBvh, BvhFramePose, BvhWorldRotations, BvhWorldPositions).
+using skeleton::BvhFile;
+using skeleton::BvhPose;
+using Bvh = skeleton::BvhFile;
+BvhPose PoseOf(const Bvh& b, const std::vector<double>& v) { return skeleton::BvhFramePose(b, v); }
+std::vector<Quat> WorldRotations(const Bvh& b, const BvhPose& p) { return skeleton::BvhWorldRotations(b, p); }
 std::vector<Vec3> WorldPositions(const Bvh& b, const BvhPose& p, const std::vector<Quat>& w) {
-  std::vector<Vec3> x(b.joints.size());
-  for (size_t j = 0; j < b.joints.size(); ++j) {
-    const int pj = b.joints[j].parent;
-    x[j] = pj < 0 ? Vec3(p.root + b.joints[j].offset) : Vec3(x[pj] + w[pj] * b.joints[j].offset);
-  }
-  return x;
+  return skeleton::BvhWorldPositions(b, p, w);
 }
+Result<Bvh> ReadBvh(const std::string& path) { return skeleton::ReadBvhFile(path); }
 
 // The direction of a CMU segment at rest: the first non-zero offset down its first-child chain.
 Vec3 CmuBoneDirection(const Bvh& b, int j) {
