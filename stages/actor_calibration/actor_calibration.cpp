@@ -34,12 +34,6 @@ Status ActorCalibrationOptions::Check() const {
 
 namespace {
 
-bool IsFinger(const std::string& n) {
-  for (const char* f : {"HandThumb", "HandIndex", "HandMiddle", "HandRing", "HandPinky"})
-    if (n.find(f) != std::string::npos) return true;
-  return false;
-}
-
 template <typename T>
 using M3 = Eigen::Matrix<T, 3, 3>;
 template <typename T>

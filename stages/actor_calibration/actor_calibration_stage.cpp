@@ -126,13 +126,9 @@ class ActorCalibrationStage : public Stage {
     // on s02: head and feet outside it bent the neck and shoulder bones 15-19 mm the wrong way).
     const long outside = DropOutsideCalibratedVolume(samples, sensor_of_station, inputs.Correction(), &frames);
     // Solve: a hands-only rig's root gets the same nominal placement as in skeleton_ik.
-    std::optional<Rigid3> nominal_root;
-    if (ActorSolver::RootUnobservable(sk, ms)) {
-      auto n = EstimateNominalRoot(sk, ms, frames);
-      if (!n.ok()) return n.status().WithContext(where);
-      nominal_root = *n;
-    }
-    auto result = CalibrateActor(sk, ms, frames, ActorIkOptions{}, nominal_root, opt);
+    auto nominal_root = NominalRootIfUnobservable(sk, ms, frames);
+    if (!nominal_root.ok()) return nominal_root.status().WithContext(where);
+    auto result = CalibrateActor(sk, ms, frames, ActorIkOptions{}, *nominal_root, opt);
     if (!result.ok()) return result.status().WithContext(where);
     result->goals_outside_calibrated_volume = outside;
     spdlog::info("actor_calibration {}: {} frames, residual {:.2f} -> {:.2f} mm, {:.2f} -> {:.2f} deg ({})", where,

@@ -29,11 +29,7 @@ Status RunCalibrate(const CalibrateArgs& a) {
   CLOSECAP_RETURN_IF_ERROR(skeleton::BindMarkerSet(sk, &ms));
   CLOSECAP_ASSIGN_OR_RETURN(SensorFile in, ReadSensorsCsv(a.sensors_csv, ms));
   for (const auto& w : in.warnings) std::fprintf(stderr, "closecap actor-calibrate: warning: %s\n", w.c_str());
-  std::optional<Rigid3> nominal_root;
-  if (ActorSolver::RootUnobservable(sk, ms)) {
-    CLOSECAP_ASSIGN_OR_RETURN(Rigid3 r, EstimateNominalRoot(sk, ms, in.frames));
-    nominal_root = r;
-  }
+  CLOSECAP_ASSIGN_OR_RETURN(std::optional<Rigid3> nominal_root, NominalRootIfUnobservable(sk, ms, in.frames));
   ActorCalibrationOptions options;
   options.max_frames = a.max_frames;
   auto result = CalibrateActor(sk, ms, in.frames, ActorIkOptions{}, nominal_root, options);

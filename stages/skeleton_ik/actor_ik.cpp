@@ -737,6 +737,13 @@ Result<Rigid3> EstimateNominalRoot(const Skeleton& sk, const MarkerSet& ms, cons
   return Rigid3(q.normalized(), hands - world_from_root * hands_r);
 }
 
+Result<std::optional<Rigid3>> NominalRootIfUnobservable(const Skeleton& sk, const MarkerSet& ms,
+                                                        const std::vector<TakeFrame>& frames) {
+  if (!ActorSolver::RootUnobservable(sk, ms)) return std::optional<Rigid3>();
+  CLOSECAP_ASSIGN_OR_RETURN(Rigid3 root, EstimateNominalRoot(sk, ms, frames));
+  return std::optional<Rigid3>(root);
+}
+
 ActorPose ActorSolver::SolveCold(const std::vector<SensorGoal>& goals) const {
   std::vector<SensorGoal> body;
   for (const SensorGoal& g : goals)

@@ -227,6 +227,12 @@ struct TakeFrame {
 Result<Rigid3> EstimateNominalRoot(const skeleton::Skeleton& skeleton, const skeleton::MarkerSet& marker_set,
                                    const std::vector<TakeFrame>& frames);
 
+// The root the solver needs for this rig: none when a body sensor observes the root (nullopt), else
+// EstimateNominalRoot. One rule for the stage, `closecap ik`, actor_calibration and `closecap actor-calibrate`.
+Result<std::optional<Rigid3>> NominalRootIfUnobservable(const skeleton::Skeleton& skeleton,
+                                                        const skeleton::MarkerSet& marker_set,
+                                                        const std::vector<TakeFrame>& frames);
+
 // Solves every frame in order, each warm-started from the previous solution (the recovery: see
 // recovery_residual_m, recovery_gain_m, recovery_retry_frames).
 std::vector<ActorPose> SolveTake(const ActorSolver& solver, const std::vector<TakeFrame>& frames);

@@ -95,12 +95,9 @@ Status RunIk(IkArgs a) {
   const auto& frames = in.frames;
 
   // As the stage does without world_from_root: a hands-only rig gets a nominal root from the hand sensors.
-  std::optional<Rigid3> nominal_root;
-  if (ActorSolver::RootUnobservable(sk, ms)) {
-    auto n = EstimateNominalRoot(sk, ms, frames);
-    if (!n.ok()) return n.status().WithContext(a.sensors_csv);
-    nominal_root = *n;
-  }
+  auto nominal_root_or = NominalRootIfUnobservable(sk, ms, frames);
+  if (!nominal_root_or.ok()) return nominal_root_or.status().WithContext(a.sensors_csv);
+  const std::optional<Rigid3> nominal_root = *nominal_root_or;
   const ActorIkOptions options;
   auto solver = ActorSolver::Create(sk, ms, std::nullopt, options, nominal_root);
   if (!solver.ok()) return solver.status().WithContext(a.sensors_csv);

@@ -173,8 +173,8 @@ class SkeletonIkStage : public Stage {
     // Hands-only rig and no override: the root is estimated from the hand sensors (a nominal per-take
     // placement the root priors pull towards); nothing about the actor's pelvis is measured.
     std::optional<Rigid3> nominal_root;
-    if (!fixed_root && ActorSolver::RootUnobservable(sk, ms)) {
-      auto n = EstimateNominalRoot(sk, ms, frames);
+    if (!fixed_root) {
+      auto n = NominalRootIfUnobservable(sk, ms, frames);
       if (!n.ok()) return n.status().WithContext(where);
       nominal_root = *n;
     }

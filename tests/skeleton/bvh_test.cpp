@@ -97,22 +97,30 @@ std::vector<Vec3> BvhPositions(const BvhFile& f, const std::vector<double>& v) {
   return out;
 }
 
-TEST(Bvh, RoundTripKeepsAnglesAndPositions) {
-  Skeleton sk = testing::Adult();
+// Every `step`-th frame of a generated grasp of a cylinder (empty when the generator fails, which the test says).
+std::vector<MotionFrame> GraspFrames(const Skeleton& sk, size_t step) {
   const Rigid3 root = StandingRootPose(sk, Vec3(0.5, -0.2, 0), Vec3::UnitY(), Vec3::UnitZ());
   GraspObject obj;
   obj.signed_distance = CylinderSdf(0.035, 0.08);
   obj.world_from_object = Rigid3(Quat::Identity(), Vec3(0.62, 0.12, 1.05));
   auto m = GenerateGraspMotion(sk, root, obj, {});
-  ASSERT_TRUE(m.ok()) << m.status().ToString();
-  // Every 20th frame keeps the test fast.
+  EXPECT_TRUE(m.ok()) << m.status().ToString();
   std::vector<MotionFrame> frames;
-  for (size_t i = 0; i < m->frames.size(); i += 20) frames.push_back(m->frames[i]);
+  if (m.ok())
+    for (size_t i = 0; i < m->frames.size(); i += step) frames.push_back(m->frames[i]);
+  return frames;
+}
+
+TEST(Bvh, RoundTripKeepsAnglesAndPositions) {
+  Skeleton sk = testing::Adult();
+  // Every 20th frame keeps the test fast.
+  const std::vector<MotionFrame> frames = GraspFrames(sk, 20);
+  ASSERT_FALSE(frames.empty());
 
   const std::string path = (std::filesystem::temp_directory_path() / "closecap_bvh_test.bvh").string();
   BvhOptions opt;
   opt.bvh_from_world = Rigid3(Quat(Eigen::AngleAxisd(-M_PI / 2, Vec3::UnitX())), Vec3::Zero());  // Z-up -> Y-up
-  ASSERT_TRUE(WriteBvh(path, sk, frames, m->rate_hz / 20, opt).ok());
+  ASSERT_TRUE(WriteBvh(path, sk, frames, 240.0 / 20, opt).ok());  // the generator samples at 240 Hz
   auto text = ReadFile(path);
   ASSERT_TRUE(text.ok());
   std::filesystem::remove(path);
@@ -175,14 +183,8 @@ TEST(Bvh, RoundTripKeepsAnglesAndPositions) {
 // equal to our forward kinematics in the BVH frame; a cut file is an error naming it.
 TEST(Bvh, ParseBvhReadsWhatTheWriterWrote) {
   Skeleton sk = testing::Adult();
-  const Rigid3 root = StandingRootPose(sk, Vec3(0.5, -0.2, 0), Vec3::UnitY(), Vec3::UnitZ());
-  GraspObject obj;
-  obj.signed_distance = CylinderSdf(0.035, 0.08);
-  obj.world_from_object = Rigid3(Quat::Identity(), Vec3(0.62, 0.12, 1.05));
-  auto m = GenerateGraspMotion(sk, root, obj, {});
-  ASSERT_TRUE(m.ok()) << m.status().ToString();
-  std::vector<MotionFrame> frames;
-  for (size_t i = 0; i < m->frames.size(); i += 40) frames.push_back(m->frames[i]);
+  const std::vector<MotionFrame> frames = GraspFrames(sk, 40);
+  ASSERT_FALSE(frames.empty());
   BvhOptions opt;
   opt.bvh_from_world = Rigid3(Quat(Eigen::AngleAxisd(-M_PI / 2, Vec3::UnitX())), Vec3::Zero());
   auto text = FormatBvh(sk, frames, 6.0, opt);
